@@ -1,0 +1,25 @@
+"""Point-cloud backbones for contact estimation behind one registry and one contact head.
+
+>>> from backbones import list_backbones, build_contact_model
+>>> model = build_contact_model("gcn_contact", k=10, d=4)   # logits = model(pos, feat)
+"""
+from . import dgcnn, gcn_contact, pointnet, pointnet2  # noqa: F401  (registers the factories)
+from .base import PointBackbone, check_points
+from .head import CONTACT_BINS, ContactHead, ContactHeadConfig
+from .model import ContactModel, build_contact_model
+from .registry import BackboneSpec, build_backbone, get_backbone_spec, list_backbones, register_backbone
+
+__all__ = [
+    "CONTACT_BINS",
+    "BackboneSpec",
+    "ContactHead",
+    "ContactHeadConfig",
+    "ContactModel",
+    "PointBackbone",
+    "build_backbone",
+    "build_contact_model",
+    "check_points",
+    "get_backbone_spec",
+    "list_backbones",
+    "register_backbone",
+]

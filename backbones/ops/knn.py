@@ -1,0 +1,148 @@
+"""Exact K nearest neighbours without the full (B, N, N) distance matrix, and dilated neighbourhoods.
+
+Paths (all return the same neighbours up to ties, sorted by distance, the query itself included when
+it is in the reference set):
+
+- ``brute``: exact pairwise distances (`torch.cdist` without the matrix-multiply shortcut) and one
+  `topk` over the whole (B, M, N) matrix. The tested reference; memory O(B·M·N).
+- ``tiled``: squared distances as ``|r|² − 2 q·r`` by `baddbmm` over query tiles of at most
+  `tile_bytes`, `topk` per tile. Memory O(B·M·K) plus one tile; CPU and CUDA.
+- ``kdtree``: SciPy's `cKDTree` per sample on CPU, queries on all cores. Fastest for 3-D positions
+  on CPU (see `tests/benchmarks/test_knn.py`), poor in high dimensions.
+- ``auto``: ``kdtree`` for concrete CPU tensors of dimension <= 3, ``tiled`` otherwise.
+"""
+from __future__ import annotations
+
+from typing import Literal
+
+import numpy as np
+import torch
+from scipy.spatial import cKDTree
+
+from ._checks import is_concrete
+
+KNNMethod = Literal["auto", "brute", "tiled", "kdtree"]
+KNN_METHODS: tuple[str, ...] = ("auto", "brute", "tiled", "kdtree")
+DILATION_MODES: tuple[str, ...] = ("paper", "edge_slice")
+DEFAULT_TILE_BYTES = 64 * 2**20
+KDTREE_MAX_DIM = 3
+
+
+def _check(query: torch.Tensor, ref: torch.Tensor, k: int, method: str) -> None:
+    if method not in KNN_METHODS:
+        raise ValueError(f"knn method must be one of {KNN_METHODS}, got {method!r}")
+    if query.dim() != 3 or ref.dim() != 3:
+        raise ValueError(
+            f"knn expects query (B, M, C) and ref (B, N, C); got query {tuple(query.shape)}, "
+            f"ref {tuple(ref.shape)}"
+        )
+    if query.shape[0] != ref.shape[0] or query.shape[2] != ref.shape[2]:
+        raise ValueError(
+            f"knn: query {tuple(query.shape)} and ref {tuple(ref.shape)} must agree in B and C"
+        )
+    if not 1 <= k <= ref.shape[1]:
+        raise ValueError(f"knn: k={k} must be between 1 and the number of reference points N={ref.shape[1]}")
+
+
+def _brute(query: torch.Tensor, ref: torch.Tensor, k: int) -> tuple[torch.Tensor, torch.Tensor]:
+    d = torch.cdist(query, ref, compute_mode="donot_use_mm_for_euclid_dist")
+    dist, idx = d.topk(k, dim=-1, largest=False, sorted=True)
+    return dist.square(), idx
+
+
+def _tiled(
+    query: torch.Tensor, ref: torch.Tensor, k: int, tile_bytes: int
+) -> tuple[torch.Tensor, torch.Tensor]:
+    B, M, _ = query.shape
+    N = ref.shape[1]
+    rows = max(1, tile_bytes // (B * N * query.element_size()))
+    ref_sq = ref.square().sum(-1).unsqueeze(1)  # (B, 1, N)
+    ref_t = ref.transpose(1, 2)
+    dist = query.new_empty(B, M, k)
+    idx = torch.empty(B, M, k, dtype=torch.long, device=query.device)
+    for s in range(0, M, rows):
+        q = query[:, s : s + rows]
+        part = torch.baddbmm(ref_sq, q, ref_t, alpha=-2.0)  # |r|² − 2 q·r, (B, T, N)
+        v, i = part.topk(k, dim=-1, largest=False, sorted=True)
+        dist[:, s : s + rows] = v + q.square().sum(-1, keepdim=True)
+        idx[:, s : s + rows] = i
+    return dist.clamp_min_(0.0), idx
+
+
+def _kdtree(query: torch.Tensor, ref: torch.Tensor, k: int) -> tuple[torch.Tensor, torch.Tensor]:
+    q = query.detach().double().numpy()
+    r = ref.detach().double().numpy()
+    B, M, _ = q.shape
+    dist = np.empty((B, M, k))
+    idx = np.empty((B, M, k), dtype=np.int64)
+    for b in range(B):
+        tree = cKDTree(r[b], balanced_tree=False, compact_nodes=False)
+        d, i = tree.query(q[b], k=k, workers=-1)
+        dist[b] = d.reshape(M, k)
+        idx[b] = i.reshape(M, k)
+    return torch.from_numpy(dist).square_().to(query.dtype), torch.from_numpy(idx)
+
+
+def resolve_knn_method(x: torch.Tensor, method: KNNMethod) -> str:
+    """The path ``auto`` takes for `x` (B, N, C)."""
+    if method != "auto":
+        return method
+    if x.device.type == "cpu" and x.shape[-1] <= KDTREE_MAX_DIM and is_concrete(x):
+        return "kdtree"
+    return "tiled"
+
+
+@torch.no_grad()
+def knn(
+    query: torch.Tensor,
+    ref: torch.Tensor,
+    k: int,
+    method: KNNMethod = "auto",
+    tile_bytes: int = DEFAULT_TILE_BYTES,
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """K nearest points of `ref` (B, N, C) for every `query` point (B, M, C).
+
+    Returns squared distances (B, M, k) and indices into `ref` (B, M, k), nearest first. Not
+    differentiable (indices are discrete); callers recompute what they need from gathered points.
+    """
+    _check(query, ref, k, method)
+    path = resolve_knn_method(query, method)
+    if path == "kdtree":
+        if query.device.type != "cpu" or not is_concrete(query):
+            raise ValueError("knn method 'kdtree' needs concrete CPU tensors; use 'tiled'")
+        return _kdtree(query, ref, k)
+    if path == "brute":
+        return _brute(query, ref, k)
+    return _tiled(query, ref, k, tile_bytes)
+
+
+def dilated_knn(
+    x: torch.Tensor, k: int, d: int, method: KNNMethod = "auto"
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """Dilated K-NN graph of `x` (B, N, C) in the DeepGCNs sense used by the S2Contact paper.
+
+    The k·d nearest neighbours are found and every d-th is kept, so each point has exactly `k`
+    neighbours over a d-times larger neighbourhood. Returns (B, N, k) squared distances and indices.
+    """
+    if d < 1:
+        raise ValueError(f"dilation d must be >= 1, got {d}")
+    dist, idx = knn(x, x, k * d, method)
+    return dist[..., ::d], idx[..., ::d]
+
+
+def edge_slice(idx: torch.Tensor, d: int) -> torch.Tensor:
+    """The public S2Contact code's dilation: every d-th edge of the flattened K-NN edge list.
+
+    `idx` (B, N, K) is read as the edge list ``(b·N + i)·K + j``; edges whose position is a
+    multiple of `d` are kept, which leaves each point ``ceil`` or ``floor`` of K/d neighbours.
+    Points with fewer are padded with their own first kept neighbour, which leaves max
+    aggregation unchanged. Returns (B, N, ceil(K/d)).
+    """
+    B, N, K = idx.shape
+    if not 1 <= d <= K:
+        raise ValueError(f"edge_slice: d={d} must be between 1 and K={K}, or some points keep no edge")
+    rows = torch.arange(B * N, device=idx.device).view(B, N, 1)
+    first = (-(rows * K)) % d  # first kept slot of each point's neighbour list
+    slots = first + d * torch.arange(-(-K // d), device=idx.device)
+    slots = torch.where(slots < K, slots, first)
+    return idx.gather(-1, slots)

@@ -1,0 +1,71 @@
+"""Farthest-point sampling and ball query for PointNet++ set abstraction (CPU and CUDA)."""
+from __future__ import annotations
+
+import torch
+
+from ._checks import is_concrete
+from .knn import DEFAULT_TILE_BYTES
+
+
+@torch.no_grad()
+def farthest_point_sample(
+    pos: torch.Tensor, m: int, start: torch.Tensor | None = None
+) -> torch.Tensor:
+    """Indices (B, m) of `m` points of `pos` (B, N, 3) chosen by iterative farthest-point sampling.
+
+    Sample 0 is `start` (B,) (index 0 when None); each next sample maximises the squared distance to
+    those already chosen, ties going to the lowest index, as in PointNet++ and torch_cluster.
+    Batched over B in torch: one (B, N) update per sample (see `tests/benchmarks` for the comparison
+    with a per-sample C implementation).
+    """
+    B, N, _ = pos.shape
+    if not 1 <= m <= N:
+        raise ValueError(f"farthest_point_sample: m={m} must be between 1 and N={N}")
+    rows = torch.arange(B, device=pos.device)
+    far = torch.zeros(B, dtype=torch.long, device=pos.device) if start is None else start.long()
+    idx = torch.empty(B, m, dtype=torch.long, device=pos.device)
+    dist = torch.full((B, N), float("inf"), dtype=pos.dtype, device=pos.device)
+    for s in range(m):
+        idx[:, s] = far
+        centre = pos[rows, far].unsqueeze(1)  # (B, 1, 3)
+        dist = torch.minimum(dist, (pos - centre).square().sum(-1))
+        far = dist.argmax(-1)
+    return idx
+
+
+@torch.no_grad()
+def ball_query(
+    pos: torch.Tensor,
+    centres: torch.Tensor,
+    radius: float,
+    nsample: int,
+    tile_bytes: int = DEFAULT_TILE_BYTES,
+) -> torch.Tensor:
+    """Up to `nsample` points of `pos` (B, N, 3) within `radius` of each centre (B, M, 3).
+
+    The first `nsample` in index order are taken (the PointNet++ and torch_cluster CUDA rule) and
+    short lists are padded with their first entry, so max aggregation sees the same set. Centres
+    must have a point within `radius` (a centre taken from `pos`, as FPS gives, always does).
+    Tiled over centres like `knn`. Returns indices (B, M, nsample).
+    """
+    B, N, _ = pos.shape
+    M = centres.shape[1]
+    take = min(nsample, N)
+    rows = max(1, tile_bytes // (B * N * pos.element_size()))
+    order = torch.arange(N, device=pos.device, dtype=pos.dtype)
+    far = torch.tensor(float(N), device=pos.device, dtype=pos.dtype)
+    pos_sq = pos.square().sum(-1).unsqueeze(1)
+    pos_t = pos.transpose(1, 2)
+    out = torch.empty(B, M, take, dtype=torch.long, device=pos.device)
+    r2 = radius * radius
+    for s in range(0, M, rows):
+        c = centres[:, s : s + rows]
+        d2 = torch.baddbmm(pos_sq, c, pos_t, alpha=-2.0).add_(c.square().sum(-1, keepdim=True))
+        key = torch.where(d2 <= r2, order, far)  # index if inside the ball, N otherwise
+        first = key.topk(take, dim=-1, largest=False, sorted=True).values
+        out[:, s : s + rows] = torch.where(first < N, first, first[..., :1]).long()
+    if is_concrete(out) and bool((out[..., 0] >= N).any()):
+        raise ValueError(f"ball_query: some centres have no point of pos within radius {radius}")
+    if take < nsample:
+        out = torch.cat([out, out[..., :1].expand(B, M, nsample - take)], dim=-1)
+    return out

@@ -1,0 +1,233 @@
+"""``python -m bench.cost``: parameters, FLOPs, memory access, peak memory and latency per backbone.
+
+Writes ``cost.csv`` / ``cost.tex`` (and ``cost_claims.csv``) under ``--out`` and prints the table with
+ratios against the PointNet++ baseline, plus the paper's cost claims as measured ratios.
+``--sweep k|d`` reports GCN-Contact across K or d instead (``cost_sweep_k.*`` / ``cost_sweep_d.*``).
+See `bench.counting` for what each number counts.
+"""
+from __future__ import annotations
+
+import argparse
+import sys
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import pandas as pd
+import torch
+from tqdm import tqdm
+
+from backbones import build_contact_model, list_backbones
+from s2contact.device import DEVICE_CHOICES, resolve_device
+
+from .counting import (
+    Workload,
+    count_flops,
+    count_memory_access,
+    gemm_gflops,
+    measure_latency,
+    peak_memory,
+)
+from .io import write_text_atomic
+from .tables import booktabs, write_table
+
+BASELINE = "pointnet2"
+SWEEP_VALUES: dict[str, tuple[int, ...]] = {"k": (5, 10, 15, 20, 25), "d": (1, 2, 4, 6, 8)}
+MAC_FLAT_TOLERANCE = 0.05  # "constant in d": largest / smallest MAC over the d sweep within 5 %
+MiB = 2**20
+
+
+@dataclass(frozen=True)
+class RunSpec:
+    """One row: a label, a registered backbone and its config overrides."""
+
+    label: str
+    backbone: str
+    cfg: dict[str, Any]
+
+
+def measure(spec: RunSpec, work: Workload, device: torch.device, repeats: int, gemm: float | None) -> dict[str, Any]:
+    """Every cost column for one configuration; latency columns only when `repeats` > 0."""
+    torch.manual_seed(0)
+    model = build_contact_model(spec.backbone, **spec.cfg)
+    params = sum(p.numel() for p in model.parameters())
+    pos1, feat1 = work.inputs(batch=1)
+    macs_one, _ = count_flops(model, pos1, feat1)
+    macs = macs_one * work.batch  # exact: every counted op is per sample
+    row: dict[str, Any] = {
+        "model": spec.label,
+        "backbone": spec.backbone,
+        "config": ",".join(f"{k}={v}" for k, v in spec.cfg.items()),
+        "batch": work.batch,
+        "points": work.points,
+        "params": params,
+        "gmacs": macs / 1e9,
+        "mac_gb": count_memory_access(spec.backbone, spec.cfg, work) / 1e9,
+        "peak_forward_mib": peak_memory(spec.backbone, spec.cfg, work, train=False) / MiB,
+        "peak_train_mib": peak_memory(spec.backbone, spec.cfg, work, train=True) / MiB,
+    }
+    if repeats > 0:
+        model = model.to(device)
+        pos, feat = work.inputs(device)
+        lat = measure_latency(model, pos, feat, repeats=repeats)
+        achieved = 2 * macs / lat.forward_s / 1e9
+        row |= {
+            "device": str(device),
+            "forward_ms": lat.forward_s * 1e3,
+            "train_ms": lat.train_s * 1e3,
+            "gflops": achieved,
+            "gemm_fraction": achieved / gemm if gemm else float("nan"),
+        }
+        if lat.cuda_peak_forward is not None:
+            row |= {
+                "cuda_peak_forward_mib": lat.cuda_peak_forward / MiB,
+                "cuda_peak_train_mib": (lat.cuda_peak_train or 0) / MiB,
+            }
+    return row
+
+
+def add_ratios(df: pd.DataFrame, reference: str) -> pd.DataFrame:
+    """Columns ``<col>_x``: each row's value over the `reference` row's, for the main cost columns."""
+    ref = df.loc[df["model"] == reference]
+    if ref.empty:
+        return df
+    for col in ("params", "gmacs", "mac_gb", "peak_train_mib", "forward_ms", "train_ms"):
+        if col in df:
+            df[f"{col}_x"] = df[col] / float(ref[col].iloc[0])
+    return df
+
+
+def claims(df: pd.DataFrame, d_sweep: pd.DataFrame | None) -> pd.DataFrame:
+    """The paper's cost claims, each with the measured value and whether it holds here."""
+    by = df.set_index("model")
+    rows = []
+
+    def add(claim: str, measured: float, bound: str, holds: bool | None) -> None:
+        status = "not run" if holds is None else ("holds" if holds else "does not hold")
+        rows.append({"claim": claim, "measured": measured, "bound": bound, "status": status})
+
+    if {"gcn_contact", BASELINE} <= set(by.index):
+        r = by.at[BASELINE, "params"] / by.at["gcn_contact", "params"]
+        add("GCN-Contact has >= 2.4x fewer parameters than the PointNet++ baseline", r, ">= 2.4", bool(r >= 2.4))
+    if {"gcn_contact", "dgcnn"} <= set(by.index):
+        for col, what in (("peak_train_mib", "train forward+backward"), ("peak_forward_mib", "eval forward")):
+            r = by.at["gcn_contact", col] / by.at["dgcnn", col]
+            add(f"GCN-Contact peak memory <= 0.5x DGCNN's at batch {int(by.at['dgcnn', 'batch'])} ({what})", r, "<= 0.5", bool(r <= 0.5))
+    if d_sweep is not None:
+        r = d_sweep["mac_gb"].max() / d_sweep["mac_gb"].min()
+        add(
+            f"GCN-Contact memory access cost constant in d (max/min over d={','.join(map(str, SWEEP_VALUES['d']))})",
+            r,
+            f"<= {1 + MAC_FLAT_TOLERANCE}",
+            bool(r <= 1 + MAC_FLAT_TOLERANCE),
+        )
+    return pd.DataFrame(rows)
+
+
+COLUMNS = [
+    ("model", "model", None),
+    ("params", "params", ",d"),
+    ("gmacs", "GMACs", ".1f"),
+    ("mac_gb", "MAC (GB)", ".1f"),
+    ("peak_forward_mib", "peak fwd (MiB)", ".0f"),
+    ("peak_train_mib", "peak train (MiB)", ".0f"),
+    ("forward_ms", "fwd (ms)", ".0f"),
+    ("train_ms", "fwd+bwd (ms)", ".0f"),
+    ("gflops", "GFLOP/s", ".1f"),
+    ("gemm_fraction", "of GEMM", ".1%"),
+    ("params_x", "params ×", ".2f"),
+    ("peak_train_mib_x", "memory ×", ".2f"),
+    ("train_ms_x", "time ×", ".2f"),
+]
+
+
+def render(df: pd.DataFrame) -> tuple[pd.DataFrame, dict[str, str]]:
+    """The display columns present in `df`, renamed, with their number formats."""
+    present = [(c, h, f) for c, h, f in COLUMNS if c in df]
+    view = df[[c for c, _, _ in present]].rename(columns={c: h for c, h, _ in present})
+    return view, {h: f for _, h, f in present if f}
+
+
+def print_table(df: pd.DataFrame) -> None:
+    view, formats = render(df)
+    text = view.copy()
+    for col, fmt in formats.items():
+        text[col] = [("--" if pd.isna(v) else format(v, fmt)) for v in view[col]]
+    print(text.to_string(index=False))
+
+
+def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
+    p = argparse.ArgumentParser(prog="python -m bench.cost", description=__doc__.splitlines()[0])
+    p.add_argument("--backbones", default=",".join(list_backbones()), help="comma-separated registered names")
+    p.add_argument("--batch", type=int, default=64)
+    p.add_argument("--hand-points", type=int, default=778)
+    p.add_argument("--object-points", type=int, default=2048)
+    p.add_argument("--device", default="auto", choices=DEVICE_CHOICES)
+    p.add_argument("--repeats", type=int, default=3, help="timed runs per latency (0: skip latency)")
+    p.add_argument("--sweep", choices=sorted(SWEEP_VALUES), help="GCN-Contact across K or d instead")
+    p.add_argument("--out", type=Path, default=Path("results"))
+    return p.parse_args(argv)
+
+
+def run_specs(specs: list[RunSpec], work: Workload, device: torch.device, repeats: int, gemm: float | None) -> pd.DataFrame:
+    rows = [measure(s, work, device, repeats, gemm) for s in tqdm(specs, desc="cost", unit="model")]
+    return pd.DataFrame(rows)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    args = parse_args(argv)
+    device = resolve_device(args.device)
+    work = Workload(batch=args.batch, hand_points=args.hand_points, object_points=args.object_points)
+    gemm = gemm_gflops(device) if args.repeats > 0 else None
+    header = f"# batch {work.batch}, N = {work.hand_points} + {work.object_points}, device {device}"
+    if gemm:
+        header += f", fp32 GEMM {gemm:.1f} GFLOP/s"
+    print(header)
+
+    if args.sweep:
+        key = args.sweep
+        specs = [RunSpec(f"gcn_contact {key}={v}", "gcn_contact", {key: v}) for v in SWEEP_VALUES[key]]
+        df = run_specs(specs, work, device, args.repeats, gemm)
+        view, formats = render(df)
+        tex = booktabs(view, f"GCN-Contact cost across {key.upper()} ({header[2:]}).", f"tab:cost_sweep_{key}", formats)
+        paths = write_table(df, args.out, f"cost_sweep_{key}", tex)
+        print_table(df)
+        print("wrote", *paths)
+        return 0
+
+    names = [n.strip() for n in args.backbones.split(",") if n.strip()]
+    unknown = sorted(set(names) - set(list_backbones()))
+    if unknown:
+        print(f"error: unknown backbone(s) {', '.join(unknown)}; registered: {', '.join(list_backbones())}", file=sys.stderr)
+        return 2
+    df = add_ratios(run_specs([RunSpec(n, n, {}) for n in names], work, device, args.repeats, gemm), BASELINE)
+    d_sweep = None
+    if "gcn_contact" in names:
+        d_sweep = pd.DataFrame(
+            {"d": d, "mac_gb": count_memory_access("gcn_contact", {"d": d}, work) / 1e9} for d in SWEEP_VALUES["d"]
+        )
+    claim_df = claims(df, d_sweep)
+    view, formats = render(df)
+    tex = booktabs(
+        view,
+        f"Cost per backbone ({header[2:]}). GMACs: fvcore multiply-adds; MAC: bytes read and written; "
+        "peak: live tensors; ratios against PointNet++.",
+        "tab:cost",
+        formats,
+        bold_min=["params", "GMACs", "MAC (GB)", "peak fwd (MiB)", "peak train (MiB)", "fwd (ms)", "fwd+bwd (ms)"],
+    )
+    paths = [*write_table(df, args.out, "cost", tex)]
+    paths.append(write_text_atomic(args.out / "cost_claims.csv", claim_df.to_csv(index=False)))
+    print_table(df)
+    if d_sweep is not None:
+        print("\nGCN-Contact memory access (GB) by d: " + ", ".join(f"d={int(r.d)}: {r.mac_gb:.2f}" for r in d_sweep.itertuples()))
+    print("\nPaper cost claims, measured:")
+    for r in claim_df.itertuples():
+        print(f"  [{r.status}] {r.claim}: {r.measured:.3f} (bound {r.bound})")
+    print("wrote", *paths)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

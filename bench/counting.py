@@ -1,0 +1,253 @@
+"""Cost of one network: FLOPs (fvcore), memory access, peak live memory, latency, GEMM ceiling.
+
+Conventions
+- FLOPs are fvcore's: one multiply-add counts as one (so "GMACs"). fvcore skips the ops point
+  networks live on; handlers below count them: distances (`baddbmm`, `cdist`) as multiply-adds,
+  `topk` and max reductions as one op per input element, gathers (`index_select`, `gather`,
+  `index`) as one per output element, scatters (`index_add`, `scatter*`) as one per source element.
+  K-NN is counted on its tiled torch path (the JIT trace cannot see SciPy's K-D tree).
+- Memory access cost (MAC): bytes of every tensor each aten op of the eval-mode forward reads and
+  writes, weights included (they are op inputs); views and metadata queries are free; gathers read
+  only what they gather.
+- Peak memory: the largest total of live tensors (parameters, gradients, activations, temporaries)
+  during an eval forward and during a train forward + backward, counted by PyTorch's `MemTracker`
+  on fake tensors: device-independent, and batch 64 needs no real memory.
+"""
+from __future__ import annotations
+
+import math
+import statistics
+import time
+from collections import Counter
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+import torch
+import torch.nn.functional as F
+from fvcore.nn import FlopCountAnalysis
+from fvcore.nn.jit_handles import get_shape
+from torch._subclasses.fake_tensor import FakeTensorMode
+from torch.distributed._tools.mem_tracker import MemTracker
+from torch.utils._python_dispatch import TorchDispatchMode
+from torch.utils._pytree import tree_flatten
+
+from backbones import CONTACT_BINS, ContactModel, build_contact_model
+
+
+@dataclass(frozen=True)
+class Workload:
+    """One cost measurement's input: batch B of N = hand + object points with F features."""
+
+    batch: int = 64
+    hand_points: int = 778
+    object_points: int = 2048
+    features: int = 25
+
+    @property
+    def points(self) -> int:
+        return self.hand_points + self.object_points
+
+    def inputs(self, device: torch.device | str = "cpu", batch: int | None = None) -> tuple[torch.Tensor, torch.Tensor]:
+        """Random (pos, feat) at hand-object scale: points in a 20 cm cube, features ~ N(0, 1)."""
+        b = self.batch if batch is None else batch
+        gen = torch.Generator().manual_seed(0)
+        pos = torch.rand(b, self.points, 3, generator=gen) * 0.2
+        feat = torch.randn(b, self.points, self.features, generator=gen)
+        return pos.to(device), feat.to(device)
+
+
+# ---------------------------------------------------------------- FLOPs (fvcore + handlers)
+def _numel(shape: list[int] | None) -> int:
+    return math.prod(shape) if shape else 0
+
+
+def _baddbmm(inputs: list[Any], outputs: list[Any]) -> int:
+    b, m, k = get_shape(inputs[1])
+    n = get_shape(inputs[2])[-1]
+    return b * m * k * n
+
+
+def _cdist(inputs: list[Any], outputs: list[Any]) -> int:
+    *_, m, c = get_shape(inputs[0])
+    return _numel(get_shape(outputs[0])) * c
+
+
+def _per_input(inputs: list[Any], outputs: list[Any]) -> int:
+    return _numel(get_shape(inputs[0]))
+
+
+def _per_output(inputs: list[Any], outputs: list[Any]) -> int:
+    return _numel(get_shape(outputs[0]))
+
+
+def _per_source(inputs: list[Any], outputs: list[Any]) -> int:
+    return _numel(get_shape(inputs[-1])) if len(inputs) >= 4 else _numel(get_shape(outputs[0]))
+
+
+FLOP_HANDLERS: dict[str, Callable[[list[Any], list[Any]], int]] = {
+    "aten::baddbmm": _baddbmm,
+    "aten::cdist": _cdist,
+    "aten::topk": _per_input,
+    "aten::amax": _per_input,
+    "aten::max": _per_input,
+    "aten::max_pool1d": _per_input,
+    "aten::max_pool2d": _per_input,
+    "aten::adaptive_max_pool1d": _per_input,
+    "aten::index_select": _per_output,
+    "aten::gather": _per_output,
+    "aten::index": _per_output,
+    "aten::index_add": _per_source,
+    "aten::index_add_": _per_source,
+    "aten::scatter": _per_source,
+    "aten::scatter_": _per_source,
+    "aten::scatter_add": _per_source,
+    "aten::scatter_add_": _per_source,
+    "aten::scatter_reduce": _per_source,
+}
+
+
+def count_flops(model: ContactModel, pos: torch.Tensor, feat: torch.Tensor) -> tuple[int, Counter[str]]:
+    """fvcore multiply-adds of one eval forward: (total, per operator)."""
+    analysis = FlopCountAnalysis(model.eval(), (pos, feat))
+    for op, fn in FLOP_HANDLERS.items():
+        analysis.set_op_handle(op, fn)
+    analysis.unsupported_ops_warnings(False).uncalled_modules_warnings(False).tracer_warnings("none")
+    return int(analysis.total()), Counter(analysis.by_operator())
+
+
+# ---------------------------------------------------------------- memory access (dispatch mode)
+_GATHERS = {torch.ops.aten.index_select.default, torch.ops.aten.gather.default, torch.ops.aten.index.Tensor}
+
+
+def _bytes(t: object) -> int:
+    return t.numel() * t.element_size() if isinstance(t, torch.Tensor) else 0
+
+
+class MemoryAccessCounter(TorchDispatchMode):
+    """Sums the bytes each aten op reads and writes; views cost nothing."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.total = 0
+        self.by_op: Counter[str] = Counter()
+
+    def __torch_dispatch__(self, func, types, args=(), kwargs=None):  # type: ignore[override]
+        kwargs = kwargs or {}
+        out = func(*args, **kwargs)
+        returns = func._schema.returns
+        if returns and all(r.alias_info is not None and not r.alias_info.is_write for r in returns):
+            return out  # a view: no data moves
+        outputs = [t for t in tree_flatten(out)[0] if isinstance(t, torch.Tensor)]
+        if not outputs:
+            return out  # metadata queries (device, sizes, item) move no tensor data
+        written = sum(_bytes(t) for t in outputs)
+        tensors = [t for t in tree_flatten((args, kwargs))[0] if isinstance(t, torch.Tensor)]
+        if func in _GATHERS:  # reads the index and the gathered rows only
+            read = sum(_bytes(t) for t in tensors[1:]) + written
+        else:
+            read = sum(_bytes(t) for t in tensors)
+        self.total += read + written
+        self.by_op[func.__name__.split(".")[0]] += read + written
+        return out
+
+
+def count_memory_access(name: str, cfg: dict[str, Any], work: Workload) -> int:
+    """Bytes read + written by one eval forward at `work`'s batch, on fake tensors."""
+    with FakeTensorMode():
+        model = build_contact_model(name, **cfg).eval()
+        pos, feat = _fake_inputs(work)
+        with torch.no_grad(), MemoryAccessCounter() as counter:
+            model(pos, feat)
+    return counter.total
+
+
+# ---------------------------------------------------------------- peak live memory (MemTracker)
+def _fake_inputs(work: Workload) -> tuple[torch.Tensor, torch.Tensor]:
+    return torch.rand(work.batch, work.points, 3), torch.randn(work.batch, work.points, work.features)
+
+
+def contact_loss(logits: torch.Tensor) -> torch.Tensor:
+    """A stand-in training loss of the right form (NLL over the bins) for cost measurements."""
+    target = torch.zeros(logits.shape[:-1], dtype=torch.long, device=logits.device)
+    return F.cross_entropy(logits.reshape(-1, CONTACT_BINS), target.reshape(-1))
+
+
+def peak_memory(name: str, cfg: dict[str, Any], work: Workload, train: bool) -> int:
+    """Peak bytes of live tensors in an eval forward (`train=False`) or a train forward + backward."""
+    with FakeTensorMode():
+        model = build_contact_model(name, **cfg).train(train)
+        tracker = MemTracker()
+        tracker.track_external(model)
+        with tracker:
+            pos, feat = _fake_inputs(work)
+            if train:
+                contact_loss(model(pos, feat)).backward()
+            else:
+                with torch.no_grad():
+                    model(pos, feat)
+        snapshot = tracker.get_tracker_snapshot("peak")
+    return max(int(dev["Total"]) for dev in snapshot.values())
+
+
+# ---------------------------------------------------------------- latency
+def _sync(device: torch.device) -> None:
+    if device.type == "cuda":
+        torch.cuda.synchronize(device)
+
+
+def median_seconds(fn: Callable[[], object], device: torch.device, repeats: int, warmup: int) -> float:
+    """Median wall time of `fn` over `repeats` runs after `warmup` runs, synchronising CUDA."""
+    for _ in range(warmup):
+        fn()
+    _sync(device)
+    times = []
+    for _ in range(repeats):
+        start = time.perf_counter()
+        fn()
+        _sync(device)
+        times.append(time.perf_counter() - start)
+    return statistics.median(times)
+
+
+@dataclass(frozen=True)
+class Latency:
+    forward_s: float
+    train_s: float
+    cuda_peak_forward: int | None  # torch.cuda.max_memory_allocated, bytes
+    cuda_peak_train: int | None
+
+
+def measure_latency(
+    model: ContactModel, pos: torch.Tensor, feat: torch.Tensor, repeats: int = 3, warmup: int = 1
+) -> Latency:
+    """Median eval-forward and train forward + backward time of `model` on the inputs' device."""
+    device = pos.device
+    cuda = device.type == "cuda"
+
+    def forward() -> None:
+        with torch.no_grad():
+            model(pos, feat)
+
+    def train_step() -> None:
+        model.zero_grad(set_to_none=True)
+        contact_loss(model(pos, feat)).backward()
+
+    peaks: list[int | None] = []
+    seconds = []
+    for mode, fn in ((False, forward), (True, train_step)):
+        model.train(mode)
+        if cuda:
+            torch.cuda.empty_cache()
+            torch.cuda.reset_peak_memory_stats(device)
+        seconds.append(median_seconds(fn, device, repeats, warmup))
+        peaks.append(torch.cuda.max_memory_allocated(device) if cuda else None)
+    model.zero_grad(set_to_none=True)
+    return Latency(seconds[0], seconds[1], peaks[0], peaks[1])
+
+
+def gemm_gflops(device: torch.device, n: int = 2048, repeats: int = 5) -> float:
+    """fp32 GFLOP/s (2 per multiply-add) of an n x n x n matrix multiply: the machine's ceiling."""
+    a = torch.randn(n, n, device=device)
+    b = torch.randn(n, n, device=device)
+    return 2 * n**3 / median_seconds(lambda: a @ b, device, repeats, warmup=2) / 1e9

@@ -1,0 +1,60 @@
+"""Tables as CSV and booktabs LaTeX, written atomically."""
+from __future__ import annotations
+
+from collections.abc import Sequence
+from pathlib import Path
+
+import pandas as pd
+
+from .io import write_text_atomic
+
+_LATEX_ESCAPES = {"&": r"\&", "%": r"\%", "_": r"\_", "#": r"\#", "$": r"\$", "×": r"$\times$", "±": r"$\pm$"}
+
+
+def latex_escape(text: str) -> str:
+    return "".join(_LATEX_ESCAPES.get(ch, ch) for ch in text)
+
+
+def booktabs(
+    df: pd.DataFrame,
+    caption: str,
+    label: str,
+    formats: dict[str, str] | None = None,
+    bold_min: Sequence[str] = (),
+    bold_max: Sequence[str] = (),
+) -> str:
+    """A booktabs ``table`` of `df`: numbers through `formats` (column -> format spec), the best value
+    of each `bold_min` / `bold_max` column in bold, first column left-aligned."""
+    formats = formats or {}
+    best: dict[str, object] = {c: df[c].min() for c in bold_min if c in df} | {
+        c: df[c].max() for c in bold_max if c in df
+    }
+
+    def cell(col: str, value: object) -> str:
+        if isinstance(value, float) and pd.isna(value):
+            return "--"
+        text = format(value, formats[col]) if col in formats and not isinstance(value, str) else str(value)
+        text = latex_escape(text)
+        return rf"\textbf{{{text}}}" if col in best and value == best[col] else text
+
+    lines = [
+        r"\begin{table}[t]",
+        r"\centering",
+        rf"\caption{{{caption}}}",
+        rf"\label{{{label}}}",
+        r"\begin{tabular}{l" + "r" * (len(df.columns) - 1) + "}",
+        r"\toprule",
+        " & ".join(latex_escape(str(c)) for c in df.columns) + r" \\",
+        r"\midrule",
+    ]
+    lines += [" & ".join(cell(c, row[c]) for c in df.columns) + r" \\" for _, row in df.iterrows()]
+    lines += [r"\bottomrule", r"\end{tabular}", r"\end{table}", ""]
+    return "\n".join(lines)
+
+
+def write_table(df: pd.DataFrame, out_dir: str | Path, stem: str, latex: str) -> tuple[Path, Path]:
+    """Write ``<stem>.csv`` (full precision) and ``<stem>.tex`` under `out_dir`, atomically."""
+    out_dir = Path(out_dir)
+    csv = write_text_atomic(out_dir / f"{stem}.csv", df.to_csv(index=False))
+    tex = write_text_atomic(out_dir / f"{stem}.tex", latex)
+    return csv, tex

@@ -1,0 +1,1 @@
+"""The hand-object contact problem: hands, objects, data, training, refinement, metrics."""
