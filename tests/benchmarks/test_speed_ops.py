@@ -1,0 +1,61 @@
+"""Speed of the point ops at batch 64, N = 2826: each K-NN path, FPS and ball query.
+
+The numbers justify `knn(method="auto")`: K-D tree for 3-D positions on CPU, tiled `baddbmm` + `topk`
+for features; ``brute`` is the full-matrix reference. fpsample (a C implementation of FPS) is timed
+beside the batched torch FPS when it is installed.
+"""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+
+from backbones.ops import ball_query, farthest_point_sample, knn
+from bench.counting import Workload
+
+B, K = 64, 10
+
+
+@pytest.fixture(scope="module")
+def points() -> tuple[torch.Tensor, torch.Tensor]:
+    return Workload(batch=B).inputs()
+
+
+@pytest.mark.parametrize("method", ["brute", "tiled", "kdtree"])
+@pytest.mark.parametrize("space", ["xyz", "features"])
+def test_knn_speed(benchmark, points, method: str, space: str) -> None:
+    x = points[0] if space == "xyz" else points[1]
+    benchmark.group = f"knn B={B} k={K} {space}"
+    benchmark.extra_info.update(method=method, shape=list(x.shape), k=K)
+    dist, idx = benchmark.pedantic(knn, args=(x, x, K, method), rounds=3, warmup_rounds=1)
+    assert idx.shape == (B, x.shape[1], K)
+
+
+def test_fps_torch_speed(benchmark, points) -> None:
+    pos = points[0]
+    m = int(np.ceil(0.2 * pos.shape[1]))
+    benchmark.group = f"fps B={B} m={m}"
+    idx = benchmark.pedantic(farthest_point_sample, args=(pos, m), rounds=3, warmup_rounds=1)
+    assert idx.shape == (B, m)
+
+
+def test_fps_fpsample_speed(benchmark, points) -> None:
+    fpsample = pytest.importorskip("fpsample")
+    pos = points[0].numpy()
+    m = int(np.ceil(0.2 * pos.shape[1]))
+    benchmark.group = f"fps B={B} m={m}"
+
+    def run() -> list[np.ndarray]:
+        return [fpsample.fps_sampling(pos[b], m, start_idx=0) for b in range(B)]
+
+    out = benchmark.pedantic(run, rounds=3, warmup_rounds=1)
+    ref = farthest_point_sample(points[0][:2], m)
+    assert all((out[b].astype(np.int64) == ref[b].numpy()).all() for b in range(2))
+
+
+def test_ball_query_speed(benchmark, points) -> None:
+    pos = points[0]
+    centres = pos[:, :566]
+    benchmark.group = f"ball query B={B}"
+    idx = benchmark.pedantic(ball_query, args=(pos, centres, 0.1, 64), rounds=3, warmup_rounds=1)
+    assert idx.shape == (B, 566, 64)

@@ -1,0 +1,34 @@
+"""Project pytest options: ``pytest --benchmark`` runs the speed suite and saves its JSON.
+
+pytest-benchmark has no ``--benchmark`` flag of its own; this one selects the benchmarks
+(``--benchmark-only``) and writes ``results/benchmarks/benchmarks.json``. A plain ``pytest`` skips
+the benchmarks (they take minutes at batch 64); ``pytest --benchmark-only`` works as usual.
+"""
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+BENCHMARK_JSON = Path(__file__).resolve().parent.parent / "results" / "benchmarks" / "benchmarks.json"
+
+
+def pytest_addoption(parser: pytest.Parser) -> None:
+    parser.addoption(
+        "--benchmark",
+        action="store_true",
+        default=False,
+        help=f"run only the benchmark suite (tests/benchmarks) and save its JSON to {BENCHMARK_JSON}",
+    )
+
+
+@pytest.hookimpl(tryfirst=True)
+def pytest_configure(config: pytest.Config) -> None:
+    opt = config.option
+    if opt.benchmark:
+        opt.benchmark_only = True
+        if opt.benchmark_json is None:
+            BENCHMARK_JSON.parent.mkdir(parents=True, exist_ok=True)
+            opt.benchmark_json = BENCHMARK_JSON
+    elif not (opt.benchmark_only or opt.benchmark_enable):
+        opt.benchmark_skip = True
