@@ -6,7 +6,8 @@ it is in the reference set):
 - ``brute``: exact pairwise distances (`torch.cdist` without the matrix-multiply shortcut) and one
   `topk` over the whole (B, M, N) matrix. The tested reference; memory O(B·M·N).
 - ``tiled``: squared distances as ``|r|² − 2 q·r`` by `baddbmm` over query tiles of at most
-  `tile_bytes`, `topk` per tile. Memory O(B·M·K) plus one tile; CPU and CUDA.
+  `tile_bytes`, `topk` per tile, then the k chosen distances recomputed exactly from the points.
+  Memory O(B·M·K) plus one tile; CPU and CUDA.
 - ``kdtree``: SciPy's `cKDTree` per sample on CPU, queries on all cores. Fastest for 3-D positions
   on CPU (see `tests/benchmarks/test_knn.py`), poor in high dimensions.
 - ``auto``: ``kdtree`` for concrete CPU tensors of dimension <= 3, ``tiled`` otherwise.
@@ -20,6 +21,7 @@ import torch
 from scipy.spatial import cKDTree
 
 from ._checks import is_concrete
+from .gather import gather_points
 
 KNNMethod = Literal["auto", "brute", "tiled", "kdtree"]
 KNN_METHODS: tuple[str, ...] = ("auto", "brute", "tiled", "kdtree")
@@ -63,10 +65,13 @@ def _tiled(
     for s in range(0, M, rows):
         q = query[:, s : s + rows]
         part = torch.baddbmm(ref_sq, q, ref_t, alpha=-2.0)  # |r|² − 2 q·r, (B, T, N)
-        v, i = part.topk(k, dim=-1, largest=False, sorted=True)
-        dist[:, s : s + rows] = v + q.square().sum(-1, keepdim=True)
-        idx[:, s : s + rows] = i
-    return dist.clamp_min_(0.0), idx
+        i = part.topk(k, dim=-1, largest=False, sorted=False).indices
+        # exact distances of the chosen k (the expansion above cancels badly near 0), re-sorted
+        v = (gather_points(ref, i) - q.unsqueeze(2)).square_().sum(-1)
+        v, order = v.sort(dim=-1, stable=True)
+        dist[:, s : s + rows] = v
+        idx[:, s : s + rows] = i.gather(-1, order)
+    return dist, idx
 
 
 def _kdtree(query: torch.Tensor, ref: torch.Tensor, k: int) -> tuple[torch.Tensor, torch.Tensor]:

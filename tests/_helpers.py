@@ -1,0 +1,88 @@
+"""Shared test helpers: seeded random inputs and naive (loop / float64) reference implementations.
+
+The references are deliberately written the slow, obvious way so that they test the vectorised
+ops in `backbones.ops` rather than repeat them.
+"""
+from __future__ import annotations
+
+import numpy as np
+import torch
+
+BACKBONES: tuple[str, ...] = ("pointnet", "pointnet2", "dgcnn", "gcn_contact", "gcn_contact_combined")
+IN_FEATURES = 25
+
+
+def generator(seed: int) -> torch.Generator:
+    return torch.Generator().manual_seed(seed)
+
+
+def random_points(
+    B: int, N: int, C: int = 3, seed: int = 0, dtype: torch.dtype = torch.float32
+) -> torch.Tensor:
+    """(B, N, C) points uniform in the unit cube, from a private generator."""
+    return torch.rand(B, N, C, generator=generator(seed), dtype=dtype)
+
+
+def random_cloud(
+    B: int = 2, N: int = 300, F: int = IN_FEATURES, seed: int = 0, dtype: torch.dtype = torch.float32
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """(pos (B, N, 3) uniform in a 1 m cube, feat (B, N, F) standard normal), seeded."""
+    g = generator(seed)
+    pos = torch.rand(B, N, 3, generator=g, dtype=dtype)
+    feat = torch.randn(B, N, F, generator=g, dtype=dtype)
+    return pos, feat
+
+
+def sq_dists(query: torch.Tensor, ref: torch.Tensor) -> np.ndarray:
+    """Exact (B, M, N) squared distances in float64 by broadcasting (no |a|²−2ab+|b|² shortcut)."""
+    q = query.detach().double().numpy()
+    r = ref.detach().double().numpy()
+    return ((q[:, :, None, :] - r[:, None, :, :]) ** 2).sum(-1)
+
+
+def naive_knn(query: torch.Tensor, ref: torch.Tensor, k: int) -> tuple[np.ndarray, np.ndarray]:
+    """k nearest by a stable float64 argsort: (squared distances, indices), nearest first."""
+    d2 = sq_dists(query, ref)
+    idx = np.argsort(d2, axis=-1, kind="stable")[..., :k]
+    return np.take_along_axis(d2, idx, -1), idx
+
+
+def naive_fps(pos: torch.Tensor, m: int, start: list[int]) -> np.ndarray:
+    """Farthest-point sampling, one sample at a time in plain Python over float64 points."""
+    p = pos.detach().double().numpy()
+    out = np.empty((p.shape[0], m), dtype=np.int64)
+    for b in range(p.shape[0]):
+        chosen = [start[b]]
+        while len(chosen) < m:
+            best, best_d = -1, -1.0
+            for j in range(p.shape[1]):
+                d = min(float(((p[b, j] - p[b, c]) ** 2).sum()) for c in chosen)
+                if d > best_d:  # strict: ties keep the lowest index
+                    best, best_d = j, d
+            chosen.append(best)
+        out[b] = chosen
+    return out
+
+
+def naive_ball_query(pos: torch.Tensor, centres: torch.Tensor, radius: float, nsample: int) -> np.ndarray:
+    """First `nsample` indices (in index order) within `radius` of each centre, padded with the first."""
+    d2 = sq_dists(centres, pos)
+    B, M, _ = d2.shape
+    out = np.empty((B, M, nsample), dtype=np.int64)
+    for b in range(B):
+        for i in range(M):
+            inside = [j for j in range(d2.shape[2]) if d2[b, i, j] <= radius * radius][:nsample]
+            out[b, i] = inside + [inside[0]] * (nsample - len(inside))
+    return out
+
+
+def naive_edge_slice_sets(idx: torch.Tensor, d: int) -> list[list[set[int]]]:
+    """For each (b, i): the set of idx values whose flat edge position (b·N+i)·K+j is a multiple of d."""
+    B, N, K = idx.shape
+    flat = idx.reshape(-1).tolist()
+    kept: list[list[set[int]]] = [[set() for _ in range(N)] for _ in range(B)]
+    for pos_, value in enumerate(flat):
+        if pos_ % d == 0:
+            row = pos_ // K
+            kept[row // N][row % N].add(value)
+    return kept
