@@ -9,7 +9,7 @@ from torch import nn
 from .base import PointBackbone
 from .head import ContactHeadConfig
 from .layers import MLP, EdgeConv
-from .ops import KNN_METHODS, KNNMethod, knn
+from .ops import KNN_METHODS, KNNMethod, knn_graph
 from .registry import register_backbone
 
 
@@ -51,7 +51,7 @@ class DGCNN(PointBackbone):
         x = torch.cat([feat, pos], dim=-1)
         outs = []
         for conv in self.convs:
-            _, idx = knn(x, x, self.cfg.k, self.cfg.knn)
+            idx = knn_graph(x, self.cfg.k, self.cfg.knn)
             x = conv(x, idx)
             outs.append(x)
         return self.embed(torch.cat(outs, dim=-1))

@@ -16,7 +16,7 @@ import torch
 from .base import PointBackbone
 from .head import ContactHeadConfig
 from .layers import MLP, EdgeConv
-from .ops import DILATION_MODES, KNN_METHODS, KNNMethod, edge_slice, knn
+from .ops import DILATION_MODES, KNN_METHODS, KNNMethod, edge_slice, knn_graph
 from .registry import register_backbone
 
 
@@ -80,9 +80,9 @@ class GCNContact(PointBackbone):
         """From one K-NN of `x` (B, N, C): a (dense, dilated) index pair (B, N, K') per dilation."""
         k = self.cfg.k
         if self.cfg.dilation == "paper":
-            _, idx = knn(x, x, k * max(dilations), self.cfg.knn)
+            idx = knn_graph(x, k * max(dilations), self.cfg.knn)
             return [(idx[..., :k], idx[..., ::d][..., :k]) for d in dilations]
-        _, idx = knn(x, x, k, self.cfg.knn)
+        idx = knn_graph(x, k, self.cfg.knn)
         return [(idx, edge_slice(idx, d)) for d in dilations]
 
     def forward_features(self, pos: torch.Tensor, feat: torch.Tensor) -> torch.Tensor:

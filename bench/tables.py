@@ -40,7 +40,7 @@ def booktabs(
     lines = [
         r"\begin{table}[t]",
         r"\centering",
-        rf"\caption{{{caption}}}",
+        rf"\caption{{{latex_escape(caption)}}}",
         rf"\label{{{label}}}",
         r"\begin{tabular}{l" + "r" * (len(df.columns) - 1) + "}",
         r"\toprule",

@@ -36,22 +36,21 @@ def _eval_model(name: str, pos: torch.Tensor, feat: torch.Tensor, **cfg: Any) ->
 
 
 class KnnRecorder:
-    """Wraps `knn`, recording (k, C) of each call, then running the real op."""
+    """Wraps `knn_graph`, recording (k, C) of each call, then running the real op."""
 
     def __init__(self, real: Callable[..., Any]):
         self.real = real
         self.calls: list[tuple[int, int]] = []
 
-    def __call__(self, query: torch.Tensor, ref: torch.Tensor, k: int, *args: Any, **kw: Any) -> Any:
-        assert query is ref, "graph K-NN must be a self-query"
-        self.calls.append((k, query.shape[-1]))
-        return self.real(query, ref, k, *args, **kw)
+    def __call__(self, x: torch.Tensor, k: int, *args: Any, **kw: Any) -> Any:
+        self.calls.append((k, x.shape[-1]))
+        return self.real(x, k, *args, **kw)
 
 
 @pytest.fixture
 def gcn_knn(monkeypatch: pytest.MonkeyPatch) -> Iterator[KnnRecorder]:
-    rec = KnnRecorder(gcn_mod.knn)
-    monkeypatch.setattr(gcn_mod, "knn", rec)
+    rec = KnnRecorder(gcn_mod.knn_graph)
+    monkeypatch.setattr(gcn_mod, "knn_graph", rec)
     yield rec
 
 
@@ -363,8 +362,8 @@ def test_gcn_contact_graphs_are_dense_and_dilated(graph: str) -> None:
 
 def test_dgcnn_recomputes_graph_per_layer(monkeypatch: pytest.MonkeyPatch) -> None:
     """DGCNN builds a fresh K-NN in each EdgeConv's input space: 3 calls with C = 28, 64, 64."""
-    rec = KnnRecorder(dgcnn_mod.knn)
-    monkeypatch.setattr(dgcnn_mod, "knn", rec)
+    rec = KnnRecorder(dgcnn_mod.knn_graph)
+    monkeypatch.setattr(dgcnn_mod, "knn_graph", rec)
     pos, feat = random_cloud(B, 80, seed=12)
     with torch.no_grad():
         build_backbone("dgcnn").eval()(pos, feat)

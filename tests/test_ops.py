@@ -26,6 +26,7 @@ from backbones.ops import (
     farthest_point_sample,
     gather_points,
     knn,
+    knn_graph,
     knn_interpolate,
     resolve_knn_method,
 )
@@ -113,6 +114,13 @@ def test_knn_self_is_nearest(method: str) -> None:
     d, i = knn(x, x, 4, method)
     torch.testing.assert_close(i[..., 0], torch.arange(250).expand(2, 250))
     torch.testing.assert_close(d[..., 0], torch.zeros(2, 250), rtol=0, atol=0)
+
+
+@pytest.mark.parametrize("method", ["brute", "tiled", "kdtree"])
+def test_knn_graph_matches_knn(method: str) -> None:
+    """knn_graph(x, k) gives knn(x, x, k)'s neighbours (it only skips the exact distances)."""
+    x = random_points(2, 200, 3, seed=21, dtype=torch.float64)
+    torch.testing.assert_close(knn_graph(x, 7, method), knn(x, x, 7, method)[1])
 
 
 def test_resolve_auto() -> None:

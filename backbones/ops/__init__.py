@@ -10,6 +10,7 @@ from .knn import (
     dilated_knn,
     edge_slice,
     knn,
+    knn_graph,
     resolve_knn_method,
 )
 from .sampling import ball_query, farthest_point_sample
@@ -26,6 +27,7 @@ __all__ = [
     "gather_points",
     "is_concrete",
     "knn",
+    "knn_graph",
     "knn_interpolate",
     "resolve_knn_method",
 ]

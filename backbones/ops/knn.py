@@ -53,7 +53,7 @@ def _brute(query: torch.Tensor, ref: torch.Tensor, k: int) -> tuple[torch.Tensor
 
 
 def _tiled(
-    query: torch.Tensor, ref: torch.Tensor, k: int, tile_bytes: int
+    query: torch.Tensor, ref: torch.Tensor, k: int, tile_bytes: int, exact: bool = True
 ) -> tuple[torch.Tensor, torch.Tensor]:
     B, M, _ = query.shape
     N = ref.shape[1]
@@ -65,12 +65,15 @@ def _tiled(
     for s in range(0, M, rows):
         q = query[:, s : s + rows]
         part = torch.baddbmm(ref_sq, q, ref_t, alpha=-2.0)  # |r|² − 2 q·r, (B, T, N)
-        i = part.topk(k, dim=-1, largest=False, sorted=False).indices
-        # exact distances of the chosen k (the expansion above cancels badly near 0), re-sorted
-        v = (gather_points(ref, i) - q.unsqueeze(2)).square_().sum(-1)
-        v, order = v.sort(dim=-1, stable=True)
+        v, i = part.topk(k, dim=-1, largest=False, sorted=True)
+        if exact:  # the expansion above cancels badly near 0: recompute the k chosen, re-sort
+            v = (gather_points(ref, i) - q.unsqueeze(2)).square_().sum(-1)
+            v, order = v.sort(dim=-1, stable=True)
+            i = i.gather(-1, order)
+        else:
+            v = v + q.square().sum(-1, keepdim=True)
         dist[:, s : s + rows] = v
-        idx[:, s : s + rows] = i.gather(-1, order)
+        idx[:, s : s + rows] = i
     return dist, idx
 
 
@@ -110,6 +113,22 @@ def knn(
     Returns squared distances (B, M, k) and indices into `ref` (B, M, k), nearest first. Not
     differentiable (indices are discrete); callers recompute what they need from gathered points.
     """
+    return _knn(query, ref, k, method, tile_bytes, exact=True)
+
+
+def knn_graph(x: torch.Tensor, k: int, method: KNNMethod = "auto", tile_bytes: int = DEFAULT_TILE_BYTES) -> torch.Tensor:
+    """Indices (B, N, k) of the K-NN graph of `x` (B, N, C), self included, nearest first.
+
+    The same neighbours as `knn(x, x, k)`; the tiled path skips recomputing exact distances that
+    graph builders never read (order among near-ties may differ, as between any two paths).
+    """
+    return _knn(x, x, k, method, tile_bytes, exact=False)[1]
+
+
+@torch.no_grad()
+def _knn(
+    query: torch.Tensor, ref: torch.Tensor, k: int, method: KNNMethod, tile_bytes: int, exact: bool
+) -> tuple[torch.Tensor, torch.Tensor]:
     _check(query, ref, k, method)
     path = resolve_knn_method(query, method)
     if path == "kdtree":
@@ -118,7 +137,7 @@ def knn(
         return _kdtree(query, ref, k)
     if path == "brute":
         return _brute(query, ref, k)
-    return _tiled(query, ref, k, tile_bytes)
+    return _tiled(query, ref, k, tile_bytes, exact)
 
 
 def dilated_knn(

@@ -13,6 +13,7 @@ from backbones import build_contact_model, list_backbones
 from bench.counting import Workload, contact_loss
 
 ROUNDS = {8: 5, 64: 2}
+WARMUP = {8: 1, 64: 0}  # at batch 64 one step is seconds: first-call overhead is noise
 
 
 @pytest.mark.parametrize("batch", sorted(ROUNDS))
@@ -35,5 +36,5 @@ def test_backbone_speed(benchmark, name: str, batch: int, step: str) -> None:
         loss.backward()
         return loss
 
-    out = benchmark.pedantic(forward if step == "forward" else train, rounds=ROUNDS[batch], warmup_rounds=1)
+    out = benchmark.pedantic(forward if step == "forward" else train, rounds=ROUNDS[batch], warmup_rounds=WARMUP[batch])
     assert torch.isfinite(out).all()

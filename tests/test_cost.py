@@ -1,0 +1,137 @@
+"""bench.cost and bench.counting: counting conventions on analytic cases, the CLI's outputs, claims."""
+from __future__ import annotations
+
+from pathlib import Path
+
+import pandas as pd
+import pytest
+import torch
+from torch import nn
+
+from backbones import build_contact_model
+from bench import cost
+from bench.counting import MemoryAccessCounter, Workload, count_flops, count_memory_access, peak_memory
+from bench.io import write_text_atomic
+from bench.tables import booktabs
+from s2contact.device import resolve_device
+
+SMALL = Workload(batch=2, hand_points=50, object_points=100)
+
+
+class _OpsModel(nn.Module):
+    """Uses each op fvcore skips by default, with sizes whose counts are known in closed form."""
+
+    def forward(self, pos: torch.Tensor, feat: torch.Tensor) -> torch.Tensor:
+        d = torch.baddbmm(pos.new_zeros(1), pos, pos.transpose(1, 2))  # B·N·N·3 multiply-adds
+        idx = d.topk(4, dim=-1).indices  # B·N·N compared
+        g = feat.reshape(-1, feat.shape[-1]).index_select(0, idx.reshape(-1))  # B·N·4·F gathered
+        return g.amax(dim=0)  # B·N·4·F compared
+
+
+def test_flop_handlers_count_the_skipped_ops() -> None:
+    B, N, F = 2, 30, 5
+    total, by_op = count_flops(_OpsModel(), torch.rand(B, N, 3), torch.rand(B, N, F))
+    assert by_op["baddbmm"] == B * N * N * 3
+    assert by_op["topk"] == B * N * N
+    assert by_op["index_select"] == B * N * 4 * F
+    assert by_op["amax"] == B * N * 4 * F
+    assert total == sum(by_op.values())
+
+
+def test_flops_are_linear_in_batch() -> None:
+    """`measure` counts at batch 1 and scales: valid only if every counted op is per sample."""
+    model = build_contact_model("gcn_contact")
+    one, _ = count_flops(model, *SMALL.inputs(batch=1))
+    three, _ = count_flops(model, *SMALL.inputs(batch=3))
+    assert three == 3 * one
+
+
+def test_memory_access_of_a_linear_layer() -> None:
+    """y = x Wᵀ + b reads x, W, b and writes y; the reshape views around it cost nothing."""
+    lin = nn.Linear(8, 16)
+    x = torch.rand(4, 3, 8)
+    with torch.no_grad(), MemoryAccessCounter() as counter:
+        lin(x.view(12, 8)).view(4, 3, 16)
+    expected = 4 * (12 * 8 + 16 * 8 + 16 + 12 * 16)
+    assert counter.total == expected
+
+
+def test_memory_access_grows_with_batch_and_is_deterministic() -> None:
+    a = count_memory_access("dgcnn", {}, SMALL)
+    assert a == count_memory_access("dgcnn", {}, SMALL)
+    assert count_memory_access("dgcnn", {}, Workload(batch=4, hand_points=50, object_points=100)) > 1.9 * a
+
+
+def test_peak_memory_orders_and_includes_parameters() -> None:
+    params = sum(p.numel() for p in build_contact_model("gcn_contact").parameters()) * 4
+    fwd = peak_memory("gcn_contact", {}, SMALL, train=False)
+    train = peak_memory("gcn_contact", {}, SMALL, train=True)
+    assert params < fwd < train
+    big = peak_memory("gcn_contact", {}, Workload(batch=8, hand_points=50, object_points=100), train=True)
+    assert big - params > 3 * (train - params)  # activations scale with the batch
+
+
+def test_cli_writes_tables(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    argv = ["--backbones", "pointnet2,gcn_contact,dgcnn", "--batch", "2", "--hand-points", "50",
+            "--object-points", "100", "--repeats", "0", "--out", str(tmp_path)]
+    assert cost.main(argv) == 0
+    df = pd.read_csv(tmp_path / "cost.csv")
+    assert list(df["model"]) == ["pointnet2", "gcn_contact", "dgcnn"]
+    assert list(df["params"]) == [1_424_138, 587_658, 530_442]
+    assert df.loc[df["model"] == "pointnet2", "params_x"].item() == 1.0
+    tex = (tmp_path / "cost.tex").read_text()
+    assert r"\toprule" in tex and r"\bottomrule" in tex and r"gcn\_contact" in tex
+    claims = pd.read_csv(tmp_path / "cost_claims.csv")
+    assert len(claims) == 4 and set(claims["status"]) <= {"holds", "does not hold"}
+    assert "Paper cost claims" in capsys.readouterr().out
+
+
+def test_cli_sweep_d(tmp_path: Path) -> None:
+    argv = ["--sweep", "d", "--batch", "1", "--hand-points", "50", "--object-points", "100",
+            "--repeats", "0", "--out", str(tmp_path)]
+    assert cost.main(argv) == 0
+    df = pd.read_csv(tmp_path / "cost_sweep_d.csv")
+    assert list(df["config"]) == [f"d={d}" for d in cost.SWEEP_VALUES["d"]]
+    assert df["params"].nunique() == 1
+
+
+def test_cli_rejects_unknown_backbone(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    assert cost.main(["--backbones", "nope", "--repeats", "0", "--out", str(tmp_path)]) == 2
+    assert "unknown backbone(s) nope" in capsys.readouterr().err
+    assert not (tmp_path / "cost.csv").exists()
+
+
+def test_claims_do_not_hold_on_constructed_rows() -> None:
+    df = pd.DataFrame(
+        {"model": ["pointnet2", "gcn_contact", "dgcnn"], "params": [1000, 500, 400], "batch": 64,
+         "peak_train_mib": [10.0, 9.0, 10.0], "peak_forward_mib": [5.0, 2.0, 5.0]}
+    )
+    d_sweep = pd.DataFrame({"d": [1, 2], "mac_gb": [10.0, 12.0]})
+    status = cost.claims(df, d_sweep).set_index("claim")["status"]
+    assert list(status) == ["does not hold", "does not hold", "holds", "does not hold"]
+
+
+def test_booktabs_bolds_best_and_escapes() -> None:
+    df = pd.DataFrame({"model": ["a_b", "c"], "ms": [2.0, 1.0]})
+    tex = booktabs(df, "cap 5%", "tab:x", {"ms": ".1f"}, bold_min=["ms"])
+    assert r"a\_b & 2.0 \\" in tex and r"c & \textbf{1.0} \\" in tex and r"cap 5\%" in tex
+
+
+def test_write_text_atomic_leaves_no_partial_file(tmp_path: Path) -> None:
+    target = tmp_path / "t.csv"
+    write_text_atomic(target, "old")
+
+    with pytest.raises(TypeError):
+        write_text_atomic(target, 123)  # type: ignore[arg-type]
+    assert target.read_text() == "old"
+    assert [p.name for p in tmp_path.iterdir()] == ["t.csv"]
+
+
+def test_resolve_device() -> None:
+    assert resolve_device("cpu").type == "cpu"
+    assert resolve_device("auto").type == ("cuda" if torch.cuda.is_available() else "cpu")
+    with pytest.raises(ValueError, match="device must be one of"):
+        resolve_device("tpu")
+    if not torch.cuda.is_available():
+        with pytest.raises(RuntimeError, match="no CUDA device"):
+            resolve_device("cuda")
