@@ -100,7 +100,6 @@ def resolve_knn_method(x: torch.Tensor, method: KNNMethod) -> str:
     return "tiled"
 
 
-@torch.no_grad()
 def knn(
     query: torch.Tensor,
     ref: torch.Tensor,
