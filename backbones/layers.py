@@ -25,7 +25,12 @@ class LinearBlock(nn.Module):
         self.bn = nn.BatchNorm1d(out_channels) if norm else None
 
     def post(self, x: torch.Tensor) -> torch.Tensor:
-        """The ReLU and BatchNorm applied after the linear map, for callers that form it themselves."""
+        """The ReLU and BatchNorm applied after the linear map, for callers that form it themselves.
+
+        The ReLU runs in place, so `x` must be a fresh tensor, not a view: autograd answers an
+        in-place op on a view by cloning the whole base in backward (measured: a sixth of a
+        GCN-Contact training step at batch 16).
+        """
         if self.act:
             x = F.relu(x, inplace=True)
         if self.bn is not None:
@@ -33,7 +38,8 @@ class LinearBlock(nn.Module):
         return x
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
-        return self.post(self.linear(x))
+        flat = self.linear(x.reshape(-1, x.shape[-1]))  # a 2-D GEMM output: a base, not a view
+        return self.post(flat).view(*x.shape[:-1], flat.shape[-1])
 
 
 class MLP(nn.Sequential):
@@ -63,5 +69,5 @@ class EdgeConv(nn.Module):
         weight = torch.cat([w_centre - w_diff, w_diff], dim=0)
         bias = torch.cat([self.first.linear.bias, torch.zeros_like(self.first.linear.bias)])
         centre, nbr = F.linear(x, weight, bias).chunk(2, dim=-1)  # (B, N, C1) each
-        h = self.first.post(centre.unsqueeze(2) + gather_points(nbr.contiguous(), idx))
-        return self.rest(h).amax(dim=2)
+        h = self.first.post(gather_points(nbr.contiguous(), idx) + centre.unsqueeze(2))
+        return self.rest(h).max(dim=2).values

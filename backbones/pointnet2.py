@@ -75,7 +75,7 @@ class SetAbstraction(nn.Module):
         w_pos = self.first.linear.weight[:, self.in_features :]
         src = self.first.linear(torch.cat([x, pos], dim=-1))  # (B, N, C1)
         h = gather_points(src, group) - F.linear(centres, w_pos).unsqueeze(2)
-        return centres, self.rest(self.first.post(h)).amax(dim=2)
+        return centres, self.rest(self.first.post(h)).max(dim=2).values
 
 
 class PointNet2(PointBackbone):

@@ -20,6 +20,7 @@ from tqdm import tqdm
 
 from backbones import build_contact_model, list_backbones
 from s2contact.device import DEVICE_CHOICES, resolve_device
+from s2contact.runtime import tune_allocator
 
 from .counting import (
     Workload,
@@ -177,10 +178,11 @@ def run_specs(specs: list[RunSpec], work: Workload, device: torch.device, repeat
 
 def main(argv: Sequence[str] | None = None) -> int:
     args = parse_args(argv)
+    allocator = tune_allocator()
     device = resolve_device(args.device)
     work = Workload(batch=args.batch, hand_points=args.hand_points, object_points=args.object_points)
     gemm = gemm_gflops(device) if args.repeats > 0 else None
-    header = f"# batch {work.batch}, N = {work.hand_points} + {work.object_points}, device {device}"
+    header = f"# batch {work.batch}, N = {work.hand_points} + {work.object_points}, device {device}, allocator {allocator}"
     if gemm:
         header += f", fp32 GEMM {gemm:.1f} GFLOP/s"
     print(header)

@@ -3,6 +3,8 @@
 pytest-benchmark has no ``--benchmark`` flag of its own; this one selects the benchmarks
 (``--benchmark-only``) and writes ``results/benchmarks/benchmarks.json``. A plain ``pytest`` skips
 the benchmarks (they take minutes at batch 64); ``pytest --benchmark-only`` works as usual.
+Benchmark runs use the allocator setting of the harness's commands (`s2contact.runtime`), recorded
+in the JSON's machine_info.
 """
 from __future__ import annotations
 
@@ -10,7 +12,16 @@ from pathlib import Path
 
 import pytest
 
+from s2contact.runtime import tune_allocator
+
 BENCHMARK_JSON = Path(__file__).resolve().parent.parent / "results" / "benchmarks" / "benchmarks.json"
+
+
+ALLOCATOR = pytest.StashKey[str]()
+
+
+def pytest_benchmark_update_machine_info(config: pytest.Config, machine_info: dict) -> None:
+    machine_info["allocator"] = config.stash.get(ALLOCATOR, "glibc default")
 
 
 def pytest_addoption(parser: pytest.Parser) -> None:
@@ -25,6 +36,9 @@ def pytest_addoption(parser: pytest.Parser) -> None:
 @pytest.hookimpl(tryfirst=True)
 def pytest_configure(config: pytest.Config) -> None:
     opt = config.option
+    if opt.benchmark or opt.benchmark_only or opt.benchmark_enable:
+        # time what the harness's commands run with (see s2contact.runtime)
+        config.stash[ALLOCATOR] = tune_allocator()
     if opt.benchmark:
         opt.benchmark_only = True
         if opt.benchmark_json is None:

@@ -125,6 +125,7 @@ def test_write_text_atomic_leaves_no_partial_file(tmp_path: Path) -> None:
         write_text_atomic(target, 123)  # type: ignore[arg-type]
     assert target.read_text() == "old"
     assert [p.name for p in tmp_path.iterdir()] == ["t.csv"]
+    assert target.stat().st_mode & 0o044 == 0o044  # readable by group and others, unlike mkstemp's 0600
 
 
 def test_resolve_device() -> None:

@@ -26,7 +26,7 @@ from .gather import gather_points
 KNNMethod = Literal["auto", "brute", "tiled", "kdtree"]
 KNN_METHODS: tuple[str, ...] = ("auto", "brute", "tiled", "kdtree")
 DILATION_MODES: tuple[str, ...] = ("paper", "edge_slice")
-DEFAULT_TILE_BYTES = 64 * 2**20
+DEFAULT_TILE_BYTES = 16 * 2**20  # fastest of 1-256 MiB for B=16, N=2826 on 2 cores (10-25 % over 64 MiB)
 KDTREE_MAX_DIM = 3
 
 

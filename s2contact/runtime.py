@@ -1,0 +1,58 @@
+"""Process-level CPU settings for the harness's long runs (cost, benchmarks, sweeps).
+
+glibc serves every allocation above 32 MiB with a fresh `mmap` and unmaps it on free, so each large
+activation tensor is page-faulted in again on every forward pass. On this project's 2-core machine
+that cost more time than the arithmetic: a DGCNN training step at batch 16 took 8.4 s with the
+default allocator, 3.7 s with glibc told to keep freed memory (and 3.8 s with tcmalloc preloaded).
+`tune_allocator` does that for the current process; the price is a higher resident high-water mark
+(5.6 GB instead of 3.7 GB in that run). It is never applied on import, only by the commands.
+"""
+from __future__ import annotations
+
+import ctypes
+import os
+import platform
+from pathlib import Path
+
+ENV_OPT_OUT = "S2CONTACT_MALLOC"  # set to "default" to leave the allocator alone
+_M_TRIM_THRESHOLD, _M_TOP_PAD, _M_MMAP_MAX = -1, -2, -4
+_state: str | None = None
+
+
+def preloaded_allocator() -> str | None:
+    """Name of a tcmalloc / jemalloc / mimalloc mapped into this process, if any."""
+    try:
+        maps = Path("/proc/self/maps").read_text()
+    except OSError:
+        return None
+    for name in ("tcmalloc", "jemalloc", "mimalloc"):
+        if name in maps:
+            return name
+    return None
+
+
+def tune_allocator() -> str:
+    """Keep freed tensor memory in this process (glibc only); returns what the allocator now is.
+
+    Sets ``M_MMAP_MAX=0`` (no per-allocation mmap), ``M_TRIM_THRESHOLD`` to 2 GiB and ``M_TOP_PAD``
+    to 1 GiB. Leaves a preloaded tcmalloc/jemalloc alone, and does nothing when the environment
+    variable ``S2CONTACT_MALLOC=default`` is set. Idempotent.
+    """
+    global _state
+    if _state is not None:
+        return _state
+    other = preloaded_allocator()
+    if other:
+        _state = f"{other} (preloaded)"
+    elif os.environ.get(ENV_OPT_OUT) == "default":
+        _state = f"glibc default ({ENV_OPT_OUT}=default)"
+    elif platform.system() == "Linux" and platform.libc_ver()[0] == "glibc":
+        libc = ctypes.CDLL("libc.so.6")
+        ok = all(
+            libc.mallopt(opt, value)
+            for opt, value in ((_M_MMAP_MAX, 0), (_M_TRIM_THRESHOLD, 2**31 - 1), (_M_TOP_PAD, 2**30))
+        )
+        _state = "glibc, freed memory kept (mallopt)" if ok else "glibc default (mallopt refused)"
+    else:
+        _state = "system default"
+    return _state
