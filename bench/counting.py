@@ -246,8 +246,12 @@ def measure_latency(
     return Latency(seconds[0], seconds[1], peaks[0], peaks[1])
 
 
-def gemm_gflops(device: torch.device, n: int = 2048, repeats: int = 5) -> float:
-    """fp32 GFLOP/s (2 per multiply-add) of an n x n x n matrix multiply: the machine's ceiling."""
+def gemm_gflops(device: torch.device, n: int = 2048, repeats: int = 10) -> float:
+    """fp32 GFLOP/s (2 per multiply-add) of an n x n x n matrix multiply: the machine's ceiling.
+
+    The fastest of `repeats` runs: a ceiling is the best the machine reached, and on a shared
+    virtual machine the median of a few runs swung between 138 and 337 GFLOP/s from run to run.
+    """
     a = torch.randn(n, n, device=device)
     b = torch.randn(n, n, device=device)
-    return 2 * n**3 / median_seconds(lambda: a @ b, device, repeats, warmup=2) / 1e9
+    return max(2 * n**3 / median_seconds(lambda: a @ b, device, 1, warmup=1 if i == 0 else 0) / 1e9 for i in range(repeats))
