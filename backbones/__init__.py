@@ -3,7 +3,8 @@
 >>> from backbones import list_backbones, build_contact_model
 >>> model = build_contact_model("gcn_contact", k=10, d=4)   # logits = model(pos, feat)
 """
-from . import dgcnn, gcn_contact, pointnet, pointnet2  # noqa: F401  (registers the factories)
+# registration order is listing order: the baselines first, then the graph networks
+from . import pointnet, pointnet2, dgcnn, gcn_contact  # noqa: F401, I001
 from .base import PointBackbone, check_points
 from .head import CONTACT_BINS, ContactHead, ContactHeadConfig
 from .model import ContactModel, build_contact_model

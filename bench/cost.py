@@ -75,6 +75,8 @@ def measure(spec: RunSpec, work: Workload, device: torch.device, repeats: int, g
         achieved = 2 * macs / lat.forward_s / 1e9
         row |= {
             "device": str(device),
+            "allocator": tune_allocator(),
+            "gemm_gflops_ceiling": gemm,
             "forward_ms": lat.forward_s * 1e3,
             "train_ms": lat.train_s * 1e3,
             "gflops": achieved,
