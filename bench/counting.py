@@ -82,7 +82,9 @@ def _per_output(inputs: list[Any], outputs: list[Any]) -> int:
 
 
 def _per_source(inputs: list[Any], outputs: list[Any]) -> int:
-    return _numel(get_shape(inputs[-1])) if len(inputs) >= 4 else _numel(get_shape(outputs[0]))
+    """(self, dim, index, src, ...): one per source element; the index's size for a scalar src."""
+    src = get_shape(inputs[3])
+    return _numel(src) if src else _numel(get_shape(inputs[2]))
 
 
 FLOP_HANDLERS: dict[str, Callable[[list[Any], list[Any]], int]] = {

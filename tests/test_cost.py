@@ -25,7 +25,8 @@ class _OpsModel(nn.Module):
         d = torch.baddbmm(pos.new_zeros(1), pos, pos.transpose(1, 2))  # B·N·N·3 multiply-adds
         idx = d.topk(4, dim=-1).indices  # B·N·N compared
         g = feat.reshape(-1, feat.shape[-1]).index_select(0, idx.reshape(-1))  # B·N·4·F gathered
-        return g.amax(dim=0)  # B·N·4·F compared
+        acc = g.new_zeros(feat.shape[1], feat.shape[-1]).index_add(0, idx.reshape(-1) % feat.shape[1], g)
+        return g.amax(dim=0) + acc.sum(0)  # amax: B·N·4·F compared; index_add: B·N·4·F sources
 
 
 def test_flop_handlers_count_the_skipped_ops() -> None:
@@ -35,6 +36,7 @@ def test_flop_handlers_count_the_skipped_ops() -> None:
     assert by_op["topk"] == B * N * N
     assert by_op["index_select"] == B * N * 4 * F
     assert by_op["amax"] == B * N * 4 * F
+    assert by_op["index_add"] == B * N * 4 * F
     assert total == sum(by_op.values())
 
 
