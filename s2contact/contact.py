@@ -1,0 +1,98 @@
+"""Contact values, their 10 bins, class weights, and the capsule contact model (ContactOpt).
+
+Contact is a value in [0, 1] per point. Networks predict one of `CONTACT_BINS` classes,
+``class = clamp(floor(10 v), 0, 9)``, read back as the bin centre ``(class + 0.5) / 10``.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import torch
+
+from backbones import CONTACT_BINS
+from backbones.ops import gather_points, knn
+
+# ContactOpt's bin histogram over the ContactPose training set (REFERENCE.md)
+CONTACTPOSE_HISTOGRAM = (
+    36265350, 14278068, 3364023, 1697927, 1196913, 1070915, 1032953, 1181615, 1708205, 2139535,
+)
+
+
+def contact_to_class(value: torch.Tensor, bins: int = CONTACT_BINS) -> torch.Tensor:
+    """Contact values in [0, 1] -> class indices (long), ``clamp(floor(bins·v), 0, bins − 1)``."""
+    return (value * bins).floor().clamp(0, bins - 1).long()
+
+
+def class_to_contact(cls: torch.Tensor, bins: int = CONTACT_BINS) -> torch.Tensor:
+    """Class indices -> bin-centre contact values ``(class + 0.5) / bins``."""
+    return (cls.float() + 0.5) / bins
+
+
+def class_weights(histogram: torch.Tensor | tuple[int, ...]) -> torch.Tensor:
+    """Inverse-frequency loss weights from a bin histogram h: ``w = 1/p`` scaled so ``Σ w·p = 1``.
+
+    With ContactOpt's ContactPose histogram this gives w ≈ [0.1763, 0.4478, ..., 2.9883]. A bin
+    that never occurs makes the weights undefined and raises.
+    """
+    h = torch.as_tensor(histogram, dtype=torch.float64)
+    if h.dim() != 1 or bool((h <= 0).any()):
+        raise ValueError(f"class_weights needs a 1-D histogram of positive counts, got {h.tolist()}")
+    p = h / h.sum()
+    w = 1.0 / p
+    return (w / (w * p).sum()).float()
+
+
+def histogram(values: torch.Tensor, bins: int = CONTACT_BINS) -> torch.Tensor:
+    """Counts of each contact class among `values` (any shape): the input of `class_weights`."""
+    return torch.bincount(contact_to_class(values, bins).reshape(-1), minlength=bins)
+
+
+def normalize_thermal(red: torch.Tensor, low: float = 0.05, high: float = 0.95) -> torch.Tensor:
+    """ContactPose's thermal contact (vertex red channel) -> [0, 1] contact.
+
+    The smallest non-zero value maps to `low`, the largest to `high`, linearly; zeros stay zero.
+    """
+    red = red.float()
+    nz = red > 0
+    if not bool(nz.any()):
+        return torch.zeros_like(red)
+    lo, hi = red[nz].min(), red[nz].max()
+    scaled = low + (red - lo) * ((high - low) / (hi - lo)) if hi > lo else torch.full_like(red, high)
+    return torch.where(nz, scaled, torch.zeros_like(red))
+
+
+@dataclass(frozen=True)
+class Capsule:
+    """A capsule along each anchor's normal, from ``top`` above to ``bottom`` below the surface (m).
+
+    Defaults are the ground-truth labelling model; `REFINE_CAPSULE` is DiffContact's.
+    """
+
+    top: float = 0.0005
+    bottom: float = 0.0015
+    radius: float = 0.001
+
+
+REFINE_CAPSULE = Capsule(top=0.0005, bottom=0.0010, radius=0.001)
+
+
+def capsule_contact(
+    points: torch.Tensor, anchors: torch.Tensor, normals: torch.Tensor, capsule: Capsule = Capsule()
+) -> torch.Tensor:
+    """Contact (B, M) of `points` (B, M, 3) against the capsule of their nearest anchor.
+
+    `anchors` (B, N, 3) carry unit `normals` (B, N, 3); the capsule axis runs from
+    ``anchor + top·n`` to ``anchor − bottom·n``, and contact is
+    ``clamp(1 / (d_axis / radius + 1e-4), 0, 1)`` with d_axis the distance to that segment:
+    1 within one radius, 0.5 at two, falling off smoothly. Differentiable in `points`, `anchors`
+    and `normals` (the nearest-anchor choice is not), as pose refinement needs.
+    """
+    _, idx = knn(points, anchors, 1)
+    a = gather_points(anchors, idx[..., 0])
+    n = gather_points(normals, idx[..., 0])
+    start = a + capsule.top * n
+    axis = -(capsule.top + capsule.bottom) * n  # start -> end
+    t = ((points - start) * axis).sum(-1) / axis.square().sum(-1)
+    closest = start + t.clamp(0.0, 1.0).unsqueeze(-1) * axis
+    d_axis = (points - closest).norm(dim=-1)
+    return (1.0 / (d_axis / capsule.radius + 1e-4)).clamp(0.0, 1.0)
