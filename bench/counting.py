@@ -256,4 +256,6 @@ def gemm_gflops(device: torch.device, n: int = 2048, repeats: int = 10) -> float
     """
     a = torch.randn(n, n, device=device)
     b = torch.randn(n, n, device=device)
-    return max(2 * n**3 / median_seconds(lambda: a @ b, device, 1, warmup=1 if i == 0 else 0) / 1e9 for i in range(repeats))
+    median_seconds(lambda: a @ b, device, repeats=1, warmup=1)  # warm up once
+    fastest = min(median_seconds(lambda: a @ b, device, repeats=1, warmup=0) for _ in range(repeats))
+    return 2 * n**3 / fastest / 1e9

@@ -9,7 +9,7 @@ it is in the reference set):
   `tile_bytes`, `topk` per tile, then the k chosen distances recomputed exactly from the points.
   Memory O(B·M·K) plus one tile; CPU and CUDA.
 - ``kdtree``: SciPy's `cKDTree` per sample on CPU, queries on all cores. Fastest for 3-D positions
-  on CPU (see `tests/benchmarks/test_knn.py`), poor in high dimensions.
+  on CPU (see `tests/benchmarks/test_speed_ops.py`), poor in high dimensions.
 - ``auto``: ``kdtree`` for concrete CPU tensors of dimension <= 3, ``tiled`` otherwise.
 """
 from __future__ import annotations

@@ -61,10 +61,10 @@ def contact_frame(
 def _side(points: torch.Tensor, normals: torch.Tensor, other: torch.Tensor) -> torch.Tensor:
     """Features 2–4 of `points` (B, N, 3) with unit `normals` against the `other` entity's points."""
     to_centroid = ((points - other.mean(1, keepdim=True)) * normals).sum(-1)
-    dist2, idx = knn(points, other, 1)
-    nearest = gather_points(other, idx[..., 0])
-    along = ((nearest - points) * normals).sum(-1)
-    return torch.stack([to_centroid, dist2[..., 0].sqrt(), along], -1)
+    _, idx = knn(points, other, 1)
+    to_nearest = gather_points(other, idx[..., 0]) - points  # differentiable, unlike knn's distances
+    along = (to_nearest * normals).sum(-1)
+    return torch.stack([to_centroid, to_nearest.norm(dim=-1), along], -1)
 
 
 def build_features(
