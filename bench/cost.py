@@ -30,7 +30,7 @@ from .counting import (
     measure_latency,
     peak_memory,
 )
-from .io import write_text_atomic
+from s2contact.io import write_text_atomic
 from .tables import booktabs, write_table
 
 BASELINE = "pointnet2"

@@ -6,7 +6,7 @@ from pathlib import Path
 
 import pandas as pd
 
-from .io import write_text_atomic
+from s2contact.io import write_text_atomic
 
 _LATEX_ESCAPES = {"&": r"\&", "%": r"\%", "_": r"\_", "#": r"\#", "$": r"\$", "×": r"$\times$", "±": r"$\pm$"}
 

@@ -48,17 +48,22 @@ def histogram(values: torch.Tensor, bins: int = CONTACT_BINS) -> torch.Tensor:
 
 
 def normalize_thermal(red: torch.Tensor, low: float = 0.05, high: float = 0.95) -> torch.Tensor:
-    """ContactPose's thermal contact (vertex red channel) -> [0, 1] contact.
+    """ContactPose's thermal contact (vertex red channel) -> [0, 1] contact, as ContactPose does it.
 
-    The smallest non-zero value maps to `low`, the largest to `high`, linearly; zeros stay zero.
+    The non-zero values go through the logistic curve that takes the smallest to `low` and the
+    largest to `high` (``1 / (1 + exp(-k (x − mu)))``, mu the midpoint); zeros stay zero.
     """
     red = red.float()
     nz = red > 0
     if not bool(nz.any()):
         return torch.zeros_like(red)
     lo, hi = red[nz].min(), red[nz].max()
-    scaled = low + (red - lo) * ((high - low) / (hi - lo)) if hi > lo else torch.full_like(red, high)
-    return torch.where(nz, scaled, torch.zeros_like(red))
+    if hi <= lo:
+        return torch.where(nz, torch.full_like(red, high), torch.zeros_like(red))
+    logit = lambda p: torch.log(torch.tensor(p / (1 - p)))  # noqa: E731
+    k = (logit(high) - logit(low)) / (hi - lo)
+    mu = (lo * logit(high) - hi * logit(low)) / (logit(high) - logit(low))
+    return torch.where(nz, torch.sigmoid(k * (red - mu)), torch.zeros_like(red))
 
 
 @dataclass(frozen=True)

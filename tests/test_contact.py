@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import pytest
+import numpy as np
 import torch
 
 from s2contact.contact import (
@@ -47,6 +48,10 @@ def test_class_weights_from_values_and_errors() -> None:
 def test_normalize_thermal() -> None:
     red = torch.tensor([0.0, 10.0, 55.0, 100.0, 0.0])
     torch.testing.assert_close(normalize_thermal(red), torch.tensor([0.0, 0.05, 0.5, 0.95, 0.0]))
+    # ContactPose's logistic mapping, not a straight line: a quarter of the way up is 0.1866, not 0.275
+    k, mu = 2 * np.log(19) / 90, 55.0
+    torch.testing.assert_close(normalize_thermal(torch.tensor([10.0, 32.5, 100.0]))[1], torch.tensor(1 / (1 + np.exp(-k * (32.5 - mu))), dtype=torch.float32))
+    assert abs(float(normalize_thermal(torch.tensor([10.0, 32.5, 100.0]))[1]) - 0.1866) < 1e-3
     assert normalize_thermal(torch.zeros(3)).tolist() == [0.0, 0.0, 0.0]
     torch.testing.assert_close(normalize_thermal(torch.tensor([0.0, 7.0, 7.0])), torch.tensor([0.0, 0.95, 0.95]))
 

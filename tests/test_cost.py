@@ -11,7 +11,7 @@ from torch import nn
 from backbones import build_contact_model
 from bench import cost
 from bench.counting import MemoryAccessCounter, Workload, count_flops, count_memory_access, peak_memory
-from bench.io import write_text_atomic
+from s2contact.io import write_bytes_atomic, write_text_atomic
 from bench.tables import booktabs
 from s2contact.device import resolve_device
 
@@ -124,7 +124,7 @@ def test_write_text_atomic_leaves_no_partial_file(tmp_path: Path) -> None:
     write_text_atomic(target, "old")
 
     with pytest.raises(TypeError):
-        write_text_atomic(target, 123)  # type: ignore[arg-type]
+        write_bytes_atomic(target, 123)  # type: ignore[arg-type]  (fails inside the write)
     assert target.read_text() == "old"
     assert [p.name for p in tmp_path.iterdir()] == ["t.csv"]
     assert target.stat().st_mode & 0o044 == 0o044  # readable by group and others, unlike mkstemp's 0600

@@ -1,13 +1,32 @@
-"""Data: the 25-d network input, the Perturbed ContactPose protocol; datasets to come."""
+"""Data: one sample type, one way to get a dataset (`build_dataset`), the 25-d network input.
+
+Registered datasets (`list_datasets()`): the embedded synthetic world (`synth_*`, sized by profile,
+cached on disk) and readers of the real datasets and of grasp folders (`root=` required).
+"""
+from . import grasp_folder, real, synthetic  # noqa: F401  (register datasets)
 from .features import NUM_FEATURES, FeatureConfig, build_features, contact_frame, vertex_normals
 from .perturb import PerturbConfig, perturb_hand
+from .registry import PROFILES, SampleDataset, build_dataset, get_dataset_spec, list_datasets, register_dataset
+from .sample import BACKGROUND, HAND, OBJECT, Camera, HandParams, Sample
 
 __all__ = [
+    "BACKGROUND",
+    "HAND",
     "NUM_FEATURES",
+    "OBJECT",
+    "PROFILES",
+    "Camera",
     "FeatureConfig",
+    "HandParams",
     "PerturbConfig",
+    "Sample",
+    "SampleDataset",
+    "build_dataset",
     "build_features",
     "contact_frame",
+    "get_dataset_spec",
+    "list_datasets",
     "perturb_hand",
+    "register_dataset",
     "vertex_normals",
 ]

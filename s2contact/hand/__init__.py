@@ -1,6 +1,29 @@
-"""Hand models behind one contract (`HandModel`): MANO from the user's file, more to come."""
+"""Hand models behind one contract (`HandModel`): the embedded synthetic hand (default) and MANO
+from the user's file. `build_hand_model(name, **cfg)` makes either."""
+from __future__ import annotations
+
+from collections.abc import Callable
+
 from .base import HAND_FACES, HAND_VERTICES, MANO_TO_OPENPOSE, HandModel, HandOutput, cap_boundary
 from .mano import MANO, MANO_ENV, load_mano_file
+from .synthetic import PARTS, SyntheticHand
+
+_HANDS: dict[str, Callable[..., HandModel]] = {"synthetic": SyntheticHand, "mano": MANO}
+
+
+def list_hand_models() -> list[str]:
+    return list(_HANDS)
+
+
+def build_hand_model(name: str = "synthetic", **cfg: object) -> HandModel:
+    """`synthetic` (ncomps=15, flat_hand_mean=False) or `mano` (path=None -> $S2CONTACT_MANO_DIR,
+    ncomps=15, flat_hand_mean=False)."""
+    try:
+        factory = _HANDS[name]
+    except KeyError:
+        raise KeyError(f"unknown hand model {name!r}; available: {', '.join(_HANDS)}") from None
+    return factory(**cfg)
+
 
 __all__ = [
     "HAND_FACES",
@@ -8,8 +31,12 @@ __all__ = [
     "MANO",
     "MANO_ENV",
     "MANO_TO_OPENPOSE",
+    "PARTS",
     "HandModel",
     "HandOutput",
+    "SyntheticHand",
+    "build_hand_model",
     "cap_boundary",
+    "list_hand_models",
     "load_mano_file",
 ]

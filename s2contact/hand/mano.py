@@ -21,10 +21,8 @@ try:  # NumPy 2 moved the pickled array constructors to numpy._core
     from numpy._core import multiarray as _multiarray
 except ImportError:  # pragma: no cover - NumPy 1
     from numpy.core import multiarray as _multiarray
-import torch
-import torch.nn.functional as F
-
-from .base import HAND_FACES, HAND_VERTICES, MANO_TO_OPENPOSE, HandModel, HandOutput, cap_boundary
+from .base import HAND_FACES, HAND_VERTICES
+from .lbs import SkinnedHand
 
 MANO_ENV = "S2CONTACT_MANO_DIR"
 MANO_URL = "https://mano.is.tue.mpg.de"
@@ -123,19 +121,7 @@ def load_mano_file(path: str | Path | None = None) -> dict[str, np.ndarray]:
     return out
 
 
-def _rodrigues(aa: torch.Tensor) -> torch.Tensor:
-    """Axis-angle (..., 3) -> rotation matrices (..., 3, 3), smooth at zero."""
-    angle = aa.norm(dim=-1, keepdim=True).clamp_min(1e-8)
-    axis = aa / angle
-    x, y, z = axis.unbind(-1)
-    zero = torch.zeros_like(x)
-    K = torch.stack([zero, -z, y, z, zero, -x, -y, x, zero], -1).view(*aa.shape[:-1], 3, 3)
-    s, c = angle.sin().unsqueeze(-1), angle.cos().unsqueeze(-1)
-    eye = torch.eye(3, dtype=aa.dtype, device=aa.device)
-    return eye + s * K + (1 - c) * (K @ K)
-
-
-class MANO(HandModel):
+class MANO(SkinnedHand):
     """Differentiable MANO layer: linear blend skinning with shape and pose blend shapes.
 
     `ncomps` PCA coefficients (15, as ContactOpt) or None for 45 axis-angle values;
@@ -143,54 +129,21 @@ class MANO(HandModel):
     """
 
     def __init__(self, path: str | Path | None = None, ncomps: int | None = 15, flat_hand_mean: bool = False):
-        super().__init__()
         data = load_mano_file(path)
-        if ncomps is not None and not 1 <= ncomps <= 45:
-            raise ValueError(f"ncomps must be between 1 and 45 (or None for axis-angle), got {ncomps}")
-        self.ncomps = ncomps
-        f32 = lambda a: torch.as_tensor(np.asarray(a, dtype=np.float32))  # noqa: E731
-        self.register_buffer("v_template", f32(data["v_template"]))
-        self.register_buffer("shapedirs", f32(data["shapedirs"]))
-        self.register_buffer("posedirs", f32(data["posedirs"]).reshape(HAND_VERTICES * 3, 135).T.contiguous())
-        self.register_buffer("J_regressor", f32(data["J_regressor"]))
-        self.register_buffer("weights", f32(data["weights"]))
-        self.register_buffer("components", f32(data["hands_components"])[: ncomps or 45])
-        mean = np.zeros(45) if flat_hand_mean else data["hands_mean"]
-        self.register_buffer("pose_mean", f32(mean))
-        faces = data["f"].astype(np.int64)
-        self.register_buffer("faces", torch.as_tensor(faces))
-        self.register_buffer("closed_faces", torch.as_tensor(np.concatenate([faces, cap_boundary(faces)])))
+        v, S, Jreg = data["v_template"], data["shapedirs"], data["J_regressor"]
         parents = data["kintree_table"][0].astype(np.int64)
         parents[0] = -1  # stored as 4294967295
-        self.parents = parents.tolist()
-
-    def forward(
-        self, global_orient: torch.Tensor, pose: torch.Tensor, betas: torch.Tensor, transl: torch.Tensor
-    ) -> HandOutput:
-        B = pose.shape[0]
-        width = self.ncomps or 45
-        if pose.shape != (B, width) or global_orient.shape != (B, 3) or betas.shape != (B, 10) or transl.shape != (B, 3):
-            raise ValueError(
-                f"MANO expects global_orient (B, 3), pose (B, {width}), betas (B, 10), transl (B, 3); got "
-                f"{tuple(global_orient.shape)}, {tuple(pose.shape)}, {tuple(betas.shape)}, {tuple(transl.shape)}"
-            )
-        articulation = (pose @ self.components if self.ncomps else pose) + self.pose_mean
-        rot = _rodrigues(torch.cat([global_orient, articulation], -1).view(B, 16, 3))  # (B, 16, 3, 3)
-        v_shaped = self.v_template + torch.einsum("vck,bk->bvc", self.shapedirs, betas)
-        joints = torch.einsum("jv,bvc->bjc", self.J_regressor, v_shaped)  # (B, 16, 3)
-        eye = torch.eye(3, dtype=rot.dtype, device=rot.device)
-        pose_feature = (rot[:, 1:] - eye).reshape(B, 135)
-        v_posed = v_shaped + (pose_feature @ self.posedirs).view(B, HAND_VERTICES, 3)
-        world: list[torch.Tensor] = []
-        for j, parent in enumerate(self.parents):
-            offset = joints[:, j] - (joints[:, parent] if parent >= 0 else 0)
-            local = torch.cat([F.pad(rot[:, j], (0, 0, 0, 1)), F.pad(offset, (0, 1), value=1.0).unsqueeze(-1)], -1)
-            world.append(local if parent < 0 else world[parent] @ local)
-        G = torch.stack(world, 1)  # (B, 16, 4, 4)
-        rest = torch.einsum("bjrc,bjc->bjr", G[..., :3, :3], joints)
-        G = torch.cat([G[..., :3, :3], (G[..., :3, 3] - rest).unsqueeze(-1)], -1)  # remove rest joints
-        T = torch.einsum("vj,bjrc->bvrc", self.weights, G)  # (B, 778, 3, 4)
-        verts = (T[..., :3] @ v_posed.unsqueeze(-1)).squeeze(-1) + T[..., 3] + transl.unsqueeze(1)
-        posed_joints = torch.stack([w[:, :3, 3] for w in world], 1) + transl.unsqueeze(1)
-        all_joints = torch.cat([posed_joints, verts[:, list(FINGERTIPS)]], 1)
-        return HandOutput(verts, all_joints[:, list(MANO_TO_OPENPOSE)])
+        super().__init__(
+            v_template=v,
+            shapedirs=S,
+            joint_template=Jreg @ v,
+            joint_shapedirs=np.einsum("jv,vck->jck", Jreg, S),
+            weights=data["weights"],
+            parents=parents.tolist(),
+            faces=data["f"],
+            tips=FINGERTIPS,
+            components=data["hands_components"],
+            pose_mean=np.zeros(45) if flat_hand_mean else data["hands_mean"],
+            ncomps=ncomps,
+            posedirs=data["posedirs"].reshape(HAND_VERTICES * 3, 135).T,
+        )

@@ -1,0 +1,282 @@
+"""The on-disk format of labelled grasps, shared by the synthetic ContactPose-like world (in the
+cache) and users' own objects (`python -m s2contact.data.grasp`): ``build_dataset("folder", root=DIR)``.
+
+Layout of DIR (``format: s2contact-grasps/1``); every array is a plain ``.npy`` (no pickle), opened
+memory-mapped so that memory stays bounded however many grasps there are::
+
+    index.json          objects {name: {mesh, diameter}}, hand {model, ncomps, flat_hand_mean},
+                        grasps [{object, participant, intent}], splits {train: [ids], test: [ids]},
+                        stats (grasp synthesis), config (what generated it)
+    objects/<name>.ply  object mesh in its canonical frame (metres), the sample frame
+    hand_params.npy     (G, 31) float32: global_orient 3 | pose (ncomps) | betas 10 | transl 3
+    hand_verts.npy      (G, 778, 3)     hand_joints.npy (G, 21, 3)     hand_contact.npy (G, 778)
+    obj_contact.npy     (ΣV,) per-vertex object contact of every grasp, concatenated
+    obj_offsets.npy     (G + 1,) where grasp g's object contact starts and ends
+    perturbed_<split>/  grasp.npy (N,) source grasp ids, params.npy (N, 31), verts.npy (N, 778, 3),
+                        joints.npy (N, 21, 3): the Perturbed ContactPose protocol's inputs
+
+A folder is written complete or not at all (built in a temporary sibling, then renamed).
+"""
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import tempfile
+from dataclasses import dataclass
+from functools import cached_property
+from pathlib import Path
+
+import numpy as np
+import torch
+import trimesh
+
+from s2contact.hand import build_hand_model
+from s2contact.objects import ObjectMesh
+
+from .perturb import PerturbConfig, perturb_hand
+from .registry import SampleDataset, register_dataset
+from .sample import HandParams, Sample
+
+FORMAT = "s2contact-grasps/1"
+ARRAYS = ("hand_params", "hand_verts", "hand_joints", "hand_contact", "obj_contact", "obj_offsets")
+
+
+@dataclass
+class GraspRecords:
+    """Labelled grasps in memory, in the order of `meta` (one dict per grasp)."""
+
+    meta: list[dict[str, str | int]]
+    hand_params: np.ndarray  # (G, 31)
+    hand_verts: np.ndarray
+    hand_joints: np.ndarray
+    hand_contact: np.ndarray
+    obj_contact: list[np.ndarray]  # G arrays (V_object,)
+
+
+def split_params(params: np.ndarray, ncomps: int) -> tuple[np.ndarray, ...]:
+    """(N, 31)-style rows -> (global_orient, pose, betas, transl)."""
+    c = np.cumsum([3, ncomps, 10, 3])
+    return params[:, : c[0]], params[:, c[0] : c[1]], params[:, c[1] : c[2]], params[:, c[2] : c[3]]
+
+
+def write_grasp_folder(
+    root: str | Path,
+    records: GraspRecords,
+    objects: dict[str, ObjectMesh],
+    splits: dict[str, list[int]],
+    hand: dict[str, object],
+    stats: dict[str, object],
+    config: dict[str, object],
+) -> Path:
+    """Write `records` as a grasp folder at `root` (atomically: complete or absent)."""
+    root = Path(root)
+    root.parent.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(dir=root.parent, prefix=f".{root.name}."))
+    try:
+        (tmp / "objects").mkdir()
+        for name, obj in objects.items():
+            obj.mesh.export(tmp / "objects" / f"{name}.ply")
+        sizes = [len(c) for c in records.obj_contact]
+        arrays = {
+            "hand_params": records.hand_params,
+            "hand_verts": records.hand_verts,
+            "hand_joints": records.hand_joints,
+            "hand_contact": records.hand_contact,
+            "obj_contact": np.concatenate(records.obj_contact) if sizes else np.zeros(0),
+            "obj_offsets": np.concatenate([[0], np.cumsum(sizes)]),
+        }
+        for name, arr in arrays.items():
+            np.save(tmp / f"{name}.npy", np.asarray(arr, dtype=np.int64 if name == "obj_offsets" else np.float32))
+        index = {
+            "format": FORMAT,
+            "objects": {n: {"mesh": f"objects/{n}.ply", "diameter": o.diameter} for n, o in objects.items()},
+            "hand": hand,
+            "grasps": records.meta,
+            "splits": splits,
+            "stats": stats,
+            "config": config,
+        }
+        (tmp / "index.json").write_text(json.dumps(index, indent=1, default=str))
+        if root.exists():
+            shutil.rmtree(root)
+        os.replace(tmp, root)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+    return root
+
+
+class GraspFolder:
+    """Read access to a grasp folder: the index, memory-mapped arrays, object meshes."""
+
+    def __init__(self, root: str | Path):
+        self.root = Path(root)
+        index_file = self.root / "index.json"
+        if not index_file.is_file():
+            raise FileNotFoundError(f"{index_file}: not a grasp folder (no index.json); write one with `python -m s2contact.data.grasp`")
+        try:
+            self.index = json.loads(index_file.read_text())
+        except json.JSONDecodeError as err:
+            raise ValueError(f"{index_file}: not valid JSON ({err})") from err
+        for key in ("format", "objects", "hand", "grasps", "splits"):
+            if key not in self.index:
+                raise ValueError(f"{index_file}: missing field {key!r}")
+        if self.index["format"] != FORMAT:
+            raise ValueError(f"{index_file}: format {self.index['format']!r}, expected {FORMAT!r}")
+        self.arrays = {name: self._load(name) for name in ARRAYS}
+        G = len(self.index["grasps"])
+        hand = self.index["hand"]
+        width = 3 + (hand["ncomps"] or 45) + 10 + 3
+        for name, shape in (("hand_params", (G, width)), ("hand_verts", (G, 778, 3)), ("hand_joints", (G, 21, 3)), ("hand_contact", (G, 778)), ("obj_offsets", (G + 1,))):
+            if self.arrays[name].shape != shape:
+                raise ValueError(f"{self.root / (name + '.npy')}: shape {self.arrays[name].shape}, expected {shape}")
+        if self.arrays["obj_offsets"][-1] != len(self.arrays["obj_contact"]):
+            raise ValueError(f"{self.root / 'obj_offsets.npy'}: offsets end at {self.arrays['obj_offsets'][-1]}, obj_contact has {len(self.arrays['obj_contact'])} values")
+
+    def _load(self, name: str, folder: Path | None = None) -> np.ndarray:
+        path = (folder or self.root) / f"{name}.npy"
+        if not path.is_file():
+            raise FileNotFoundError(f"{path}: missing array of the grasp folder")
+        try:
+            return np.load(path, mmap_mode="r", allow_pickle=False)
+        except (ValueError, OSError) as err:
+            raise ValueError(f"{path}: unreadable or truncated array ({err})") from err
+
+    @cached_property
+    def hand_model(self) -> torch.nn.Module:
+        h = self.index["hand"]
+        return build_hand_model(h["model"], ncomps=h["ncomps"], flat_hand_mean=h["flat_hand_mean"])
+
+    def object(self, name: str) -> ObjectMesh:
+        return self._objects[name]
+
+    @cached_property
+    def _objects(self) -> dict[str, ObjectMesh]:
+        out = {}
+        for name, info in self.index["objects"].items():
+            mesh = trimesh.load(self.root / info["mesh"], process=False, force="mesh")
+            out[name] = ObjectMesh(name, mesh, float(info["diameter"]))
+        return out
+
+    def split(self, split: str) -> list[int]:
+        try:
+            return list(self.index["splits"][split])
+        except KeyError:
+            raise ValueError(f"{self.root}: no split {split!r}; it has {', '.join(self.index['splits'])}") from None
+
+    def hand_params(self, g: int) -> HandParams:
+        h = self.index["hand"]
+        go, pose, betas, transl = (a[0] for a in split_params(np.asarray(self.arrays["hand_params"][g : g + 1]), h["ncomps"] or 45))
+        return HandParams(go, pose, betas, transl, h["model"], h["ncomps"], h["flat_hand_mean"])
+
+    def sample(self, g: int, **extra: object) -> Sample:
+        meta = self.index["grasps"][g]
+        obj = self.object(meta["object"])
+        a, b = self.arrays["obj_offsets"][g], self.arrays["obj_offsets"][g + 1]
+        verts = np.asarray(self.arrays["hand_verts"][g])
+        if not np.isfinite(verts).all():
+            raise ValueError(f"{self.root / 'hand_verts.npy'}: grasp {g} has NaN or infinite vertices")
+        return Sample(
+            object_name=obj.name,
+            obj_verts=np.asarray(obj.mesh.vertices, dtype=np.float32),
+            obj_faces=np.asarray(obj.mesh.faces, dtype=np.int64),
+            obj_diameter=obj.diameter,
+            obj_pose=np.eye(4, dtype=np.float32),
+            hand_verts=verts,
+            hand_joints=np.asarray(self.arrays["hand_joints"][g]),
+            hand_params=self.hand_params(g),
+            obj_contact=np.asarray(self.arrays["obj_contact"][a:b]),
+            hand_contact=np.asarray(self.arrays["hand_contact"][g]),
+            meta={**meta, "id": f"grasp{g}"},
+            **extra,
+        )
+
+    def perturbed(self, split: str, cfg: PerturbConfig, seed: int) -> dict[str, np.ndarray]:
+        """The split's perturbed inputs (written once into the folder, then memory-mapped)."""
+        folder = self.root / f"perturbed_{split}_{cfg.per_train}x{cfg.per_test}_seed{seed}"
+        if not (folder / "joints.npy").is_file():
+            self._write_perturbed(folder, split, cfg, seed)
+        return {name: self._load(name, folder) for name in ("grasp", "params", "verts", "joints")}
+
+    def _write_perturbed(self, folder: Path, split: str, cfg: PerturbConfig, seed: int) -> None:
+        ids = np.array(self.split(split), dtype=np.int64)
+        h = self.index["hand"]
+        width = h["ncomps"] or 45
+        params = np.asarray(self.arrays["hand_params"][ids])
+        go, pose, betas, transl = (torch.as_tensor(np.ascontiguousarray(a)) for a in split_params(params, width))
+        g = torch.Generator().manual_seed(seed)
+        protocol = "train" if split == "train" else "test"
+        go_p, pose_p, transl_p = perturb_hand(go, pose, transl, protocol, cfg, g)
+        n = cfg.per_train if protocol == "train" else cfg.per_test
+        betas_p = betas.repeat_interleave(n, 0)
+        verts, joints = [], []
+        with torch.no_grad():
+            for s in range(0, len(go_p), 1024):
+                out = self.hand_model(go_p[s : s + 1024], pose_p[s : s + 1024], betas_p[s : s + 1024], transl_p[s : s + 1024])
+                verts.append(out.vertices)
+                joints.append(out.joints)
+        arrays = {
+            "grasp": np.repeat(ids, n),
+            "params": torch.cat([go_p, pose_p, betas_p, transl_p], 1).numpy(),
+            "verts": torch.cat(verts).numpy() if verts else np.zeros((0, 778, 3)),
+            "joints": torch.cat(joints).numpy() if joints else np.zeros((0, 21, 3)),
+        }
+        tmp = Path(tempfile.mkdtemp(dir=self.root, prefix=f".{folder.name}."))
+        try:
+            for name, arr in arrays.items():
+                np.save(tmp / f"{name}.npy", arr.astype(np.int64 if name == "grasp" else np.float32))
+            shutil.rmtree(folder, ignore_errors=True)
+            os.replace(tmp, folder)
+        except BaseException:
+            shutil.rmtree(tmp, ignore_errors=True)
+            raise
+
+
+class GraspDataset(SampleDataset):
+    """Grasps of a folder's split, unperturbed (the network sees the true hand)."""
+
+    def __init__(self, folder: GraspFolder, split: str, name: str = "folder"):
+        self.folder, self.split, self.name = folder, split, name
+        self.ids = folder.split(split)
+
+    def __len__(self) -> int:
+        return len(self.ids)
+
+    def __getitem__(self, index: int) -> Sample:
+        return self.folder.sample(self.ids[index])
+
+
+class PerturbedGraspDataset(SampleDataset):
+    """Perturbed ContactPose protocol on a folder's split: each grasp `per_train` (train) or
+    `per_test` (test) times, the network's input hand perturbed (`init_hand_*`)."""
+
+    def __init__(self, folder: GraspFolder, split: str, cfg: PerturbConfig = PerturbConfig(), seed: int = 0, name: str = "folder"):
+        self.folder, self.split, self.name = folder, split, name
+        self.cfg = cfg
+        self.data = folder.perturbed(split, cfg, seed)
+
+    def __len__(self) -> int:
+        return len(self.data["grasp"])
+
+    def __getitem__(self, index: int) -> Sample:
+        g = int(self.data["grasp"][index])
+        h = self.folder.index["hand"]
+        go, pose, betas, transl = (a[0] for a in split_params(np.asarray(self.data["params"][index : index + 1]), h["ncomps"] or 45))
+        sample = self.folder.sample(
+            g,
+            init_hand_verts=np.asarray(self.data["verts"][index]),
+            init_hand_joints=np.asarray(self.data["joints"][index]),
+            init_hand_params=HandParams(go, pose, betas, transl, h["model"], h["ncomps"], h["flat_hand_mean"]),
+        )
+        return sample.replace(meta={**sample.meta, "id": f"grasp{g}-p{index}"})
+
+
+@register_dataset("folder", splits=("train", "test"), kind="real", summary="labelled grasps written by `python -m s2contact.data.grasp` (or any grasp folder)")
+def _build_folder(split: str, profile: str, root: Path, perturbed: bool = False, seed: int = 0, **cfg: object) -> SampleDataset:
+    folder = GraspFolder(root)
+    if perturbed:
+        return PerturbedGraspDataset(folder, split, PerturbConfig(**cfg), seed)
+    if cfg:
+        raise TypeError(f"unexpected options for an unperturbed folder dataset: {', '.join(cfg)}")
+    return GraspDataset(folder, split)

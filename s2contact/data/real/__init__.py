@@ -1,0 +1,23 @@
+"""Loaders for the real datasets, each registered with `s2contact.data.registry` on import:
+``contactpose``, ``perturbed_contactpose`` (ContactOpt's pickles), ``ho3d`` (v2) and ``dexycb``."""
+from . import contactpose, dexycb, ho3d, perturbed_contactpose
+from .contactpose import ContactPoseConfig, ContactPoseDataset
+from .dexycb import DexYCBConfig, DexYCBDataset, s0_split
+from .ho3d import HO3DConfig, HO3DDataset
+from .perturbed_contactpose import PerturbedContactPoseConfig, PerturbedContactPoseDataset
+
+__all__ = [
+    "ContactPoseConfig",
+    "ContactPoseDataset",
+    "DexYCBConfig",
+    "DexYCBDataset",
+    "HO3DConfig",
+    "HO3DDataset",
+    "PerturbedContactPoseConfig",
+    "PerturbedContactPoseDataset",
+    "contactpose",
+    "dexycb",
+    "ho3d",
+    "perturbed_contactpose",
+    "s0_split",
+]

@@ -1,0 +1,327 @@
+"""What the real-dataset loaders share: checked file reading, restricted unpickling, poses, MANO.
+
+Every reader raises an error that names the file (and the field) it could not use, so a broken
+copy of a dataset is found by path rather than by a stack trace deep inside NumPy or trimesh.
+"""
+from __future__ import annotations
+
+import codecs
+import copyreg
+import json
+import pickle
+import zipfile
+import zlib
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import cv2
+import numpy as np
+import torch
+import trimesh
+import yaml
+
+try:  # NumPy 2 moved the pickled array constructors to numpy._core
+    from numpy._core import multiarray as _multiarray
+    from numpy._core import numeric as _numeric
+except ImportError:  # pragma: no cover - NumPy 1
+    from numpy.core import multiarray as _multiarray
+    from numpy.core import numeric as _numeric
+
+from ...hand.mano import MANO, resolve_mano_path
+from ...objects import MAX_EXTENT_M, diameter
+from ..sample import HandParams
+
+OPENGL_TO_OPENCV = np.diag([1.0, -1.0, -1.0, 1.0])
+"""Flips y and z: OpenGL camera coordinates (z < 0 in front) -> OpenCV (z > 0 in front)."""
+
+
+# ------------------------------------------------------------------ files
+def require_dir(path: Path, what: str) -> Path:
+    if not path.is_dir():
+        raise FileNotFoundError(f"{path}: no such folder ({what})")
+    return path
+
+
+def require_file(path: Path, what: str) -> Path:
+    if not path.is_file():
+        raise FileNotFoundError(f"{path}: no such file ({what})")
+    return path
+
+
+def read_json(path: Path, what: str) -> Any:
+    require_file(path, what)
+    try:
+        return json.loads(path.read_text())
+    except (json.JSONDecodeError, UnicodeDecodeError) as err:
+        raise ValueError(f"{path}: not valid JSON, truncated or corrupt? ({err})") from err
+
+
+def read_yaml(path: Path, what: str) -> Any:
+    require_file(path, what)
+    try:
+        return yaml.safe_load(path.read_text())
+    except (yaml.YAMLError, UnicodeDecodeError) as err:
+        raise ValueError(f"{path}: not valid YAML, truncated or corrupt? ({err})") from err
+
+
+def read_npz(path: Path, keys: Sequence[str], what: str) -> dict[str, np.ndarray]:
+    """The arrays `keys` of an ``.npz`` (no pickled objects allowed)."""
+    require_file(path, what)
+    try:
+        with np.load(path, allow_pickle=False) as data:
+            arrays = {k: data[k] for k in keys if k in data.files}
+    except (zipfile.BadZipFile, zlib.error, EOFError, OSError, ValueError) as err:
+        raise ValueError(f"{path}: not a readable .npz, truncated or corrupt? ({err})") from err
+    missing = [k for k in keys if k not in arrays]
+    if missing:
+        raise ValueError(f"{path}: field(s) {', '.join(map(repr, missing))} missing ({what})")
+    return arrays
+
+
+def read_image(path: Path, what: str, flags: int = cv2.IMREAD_COLOR) -> np.ndarray:
+    """`cv2.imread` with an error naming the file; colour images come back in OpenCV's BGR order."""
+    require_file(path, what)
+    image = cv2.imread(str(path), flags)
+    if image is None:
+        raise ValueError(f"{path}: could not be decoded as an image ({what})")
+    return image
+
+
+def read_rgb(path: Path, what: str) -> np.ndarray:
+    return np.ascontiguousarray(read_image(path, what)[:, :, ::-1])
+
+
+# ------------------------------------------------------------------ restricted unpickling
+NUMPY_GLOBALS: dict[tuple[str, str], Any] = {
+    ("numpy.core.multiarray", "_reconstruct"): _multiarray._reconstruct,
+    ("numpy._core.multiarray", "_reconstruct"): _multiarray._reconstruct,
+    ("numpy.core.multiarray", "scalar"): _multiarray.scalar,
+    ("numpy._core.multiarray", "scalar"): _multiarray.scalar,
+    ("numpy.core.numeric", "_frombuffer"): _numeric._frombuffer,  # protocol 5
+    ("numpy._core.numeric", "_frombuffer"): _numeric._frombuffer,
+    ("numpy", "ndarray"): np.ndarray,
+    ("numpy", "dtype"): np.dtype,
+    ("copyreg", "_reconstructor"): copyreg._reconstructor,
+    ("builtins", "object"): object,
+    ("_codecs", "encode"): codecs.encode,  # bytes in protocol-2 pickles written by Python 3
+}
+"""The globals a pickle of plain NumPy arrays, scalars and Python containers refers to."""
+
+_PY2_MODULES = {"__builtin__": "builtins", "copy_reg": "copyreg"}
+
+
+class DisallowedGlobal(pickle.UnpicklingError):
+    """A pickle refers to a class or function outside the allow-list."""
+
+
+class _Unpickler(pickle.Unpickler):
+    def __init__(self, file: Any, source: Path, allowed: Mapping[tuple[str, str], Any]):
+        super().__init__(file, encoding="latin1")  # latin1: Python 2 pickles (HO-3D) hold NumPy bytes
+        self.source, self.allowed = source, allowed
+
+    def find_class(self, module: str, name: str) -> Any:
+        try:
+            return self.allowed[(_PY2_MODULES.get(module, module), name)]
+        except KeyError:
+            raise DisallowedGlobal(
+                f"{self.source}: the pickle refers to {module}.{name}, which is not allowed "
+                "(only NumPy arrays and the dataset's own record classes are read)"
+            ) from None
+
+
+def load_pickle(path: Path, what: str, classes: Mapping[tuple[str, str], type] | None = None) -> Any:
+    """Unpickle `path` allowing only NumPy reconstruction and the stand-in `classes`
+    ((module, name) -> class); anything else raises `DisallowedGlobal` naming it. The file is read
+    as a stream, not into one bytes object."""
+    require_file(path, what)
+    allowed = {**NUMPY_GLOBALS, **(classes or {})}
+    try:
+        with path.open("rb") as f:
+            return _Unpickler(f, path, allowed).load()
+    except DisallowedGlobal:
+        raise
+    except (pickle.UnpicklingError, EOFError, ValueError, TypeError, AttributeError, IndexError) as err:
+        raise ValueError(f"{path}: not a readable pickle, truncated or corrupt? ({type(err).__name__}: {err})") from err
+
+
+# ------------------------------------------------------------------ fields
+def get_field(record: Any, key: str, source: str | Path) -> Any:
+    """`record[key]` with an error naming the file and field when `record` is not a mapping or
+    lacks the field (or holds None there)."""
+    if not isinstance(record, Mapping):
+        raise ValueError(f"{source}: expected a mapping with field {key!r}, got {type(record).__name__}")
+    if key not in record:
+        raise ValueError(f"{source}: field {key!r} is missing")
+    if record[key] is None:
+        raise ValueError(f"{source}: field {key!r} is None (not annotated)")
+    return record[key]
+
+
+def as_array(value: Any, source: str | Path, name: str, shape: tuple[int | None, ...]) -> np.ndarray:
+    """`value` as float64 of `shape` (None: any length), finite. Singleton axes are squeezed or added
+    when the values fit (HO-3D stores some vectors as (3, 1))."""
+    try:
+        arr = np.asarray(value, dtype=np.float64)
+    except (TypeError, ValueError) as err:
+        raise ValueError(f"{source}: field {name!r} is not numeric ({err})") from err
+    core = tuple(s for s in shape if s != 1)
+    if not _fits(arr.shape, shape) and _fits(np.squeeze(arr).shape, core) and None not in shape:
+        arr = arr.reshape(shape)
+    if not _fits(arr.shape, shape):
+        want = "(" + ", ".join("N" if s is None else str(s) for s in shape) + ")"
+        raise ValueError(f"{source}: field {name!r} must have shape {want}, got {arr.shape}")
+    if not np.isfinite(arr).all():
+        raise ValueError(f"{source}: field {name!r} has NaN or infinite values")
+    return arr
+
+
+def array_field(record: Any, key: str, source: str | Path, shape: tuple[int | None, ...]) -> np.ndarray:
+    return as_array(get_field(record, key, source), source, key, shape)
+
+
+def _fits(got: tuple[int, ...], want: tuple[int | None, ...]) -> bool:
+    return len(got) == len(want) and all(w is None or g == w for g, w in zip(got, want))
+
+
+# ------------------------------------------------------------------ poses
+def quat_to_matrix(q: np.ndarray) -> np.ndarray:
+    """Unit quaternion (w, x, y, z) -> rotation matrix (3, 3); `q` is normalised first."""
+    w, x, y, z = np.asarray(q, dtype=np.float64) / np.linalg.norm(q)
+    return np.array([
+        [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+        [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+        [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
+    ])
+
+
+def rt_matrix(R: np.ndarray, t: np.ndarray) -> np.ndarray:
+    T = np.eye(4)
+    T[:3, :3], T[:3, 3] = R, np.ravel(t)
+    return T
+
+
+def pose_matrix(pose: Any, source: str | Path, name: str) -> np.ndarray:
+    """A ``{rotation: quaternion (w, x, y, z), translation: [3]}`` dict -> 4x4 matrix."""
+    if not isinstance(pose, Mapping):
+        raise ValueError(f"{source}: field {name!r} must be a dict {{rotation, translation}}, got {type(pose).__name__}")
+    q = array_field(pose, "rotation", f"{source} ({name})", (4,))
+    if np.linalg.norm(q) < 1e-8:
+        raise ValueError(f"{source}: field {name!r} has a zero rotation quaternion")
+    return rt_matrix(quat_to_matrix(q), array_field(pose, "translation", f"{source} ({name})", (3,)))
+
+
+def rodrigues(rvec: np.ndarray) -> np.ndarray:
+    """Axis-angle (3,) -> rotation matrix (3, 3), OpenCV's Rodrigues."""
+    return cv2.Rodrigues(np.asarray(rvec, dtype=np.float64).reshape(3, 1))[0]
+
+
+def transform_points(T: np.ndarray, points: np.ndarray) -> np.ndarray:
+    return points @ T[:3, :3].T + T[:3, 3]
+
+
+# ------------------------------------------------------------------ hands
+def reframe_hand(params: HandParams, T: np.ndarray, wrist: np.ndarray) -> HandParams:
+    """The MANO parameters of the same hand after the rigid motion `T` (4, 4).
+
+    MANO rotates about its rest root joint j0, which shape alone fixes: the hand is
+    ``R_g (A(v) − j0) + j0 + t``, and `wrist` (its posed root joint, ``j0 + t``) gives j0. Moving it
+    by T gives global rotation ``R_T R_g`` and translation ``T(wrist) − j0``.
+    """
+    rest_root = np.asarray(wrist, dtype=np.float64) - params.transl
+    orient = cv2.Rodrigues(T[:3, :3] @ rodrigues(params.global_orient))[0].ravel()
+    transl = transform_points(T, np.asarray(wrist, dtype=np.float64)) - rest_root
+    return HandParams(orient, params.pose, params.betas, transl, params.model, params.ncomps, params.flat_hand_mean)
+
+
+@dataclass
+class LazyMano:
+    """A dataset's MANO layer: the file is found (or a clear error raised) when the dataset is
+    built; the layer itself is built once, on first use."""
+
+    dataset: str
+    path: str | Path | None
+    ncomps: int | None
+    flat_hand_mean: bool
+
+    def __post_init__(self) -> None:
+        try:
+            self.path = resolve_mano_path(self.path)
+        except FileNotFoundError as err:
+            raise FileNotFoundError(
+                f"dataset {self.dataset!r} needs MANO to turn its hand parameters into vertices. {err}"
+            ) from None
+        self._layer: MANO | None = None
+
+    def params(self, global_orient: np.ndarray, pose: np.ndarray, betas: np.ndarray, transl: np.ndarray) -> HandParams:
+        return HandParams(global_orient, pose, betas, transl, "mano", self.ncomps, self.flat_hand_mean)
+
+    def __call__(self, params: HandParams) -> tuple[np.ndarray, np.ndarray]:
+        """Vertices (778, 3) and joints (21, 3, OpenPose order) of `params`, float32 metres."""
+        if self._layer is None:
+            self._layer = MANO(self.path, ncomps=self.ncomps, flat_hand_mean=self.flat_hand_mean)
+        args = (params.global_orient, params.pose, params.betas, params.transl)
+        with torch.no_grad():
+            out = self._layer(*(torch.as_tensor(a).unsqueeze(0) for a in args))
+        return out.vertices[0].numpy(), out.joints[0].numpy()
+
+    def posed(self, params: HandParams, T: np.ndarray) -> tuple[np.ndarray, np.ndarray, HandParams]:
+        """The hand of `params` moved by `T` (4, 4): vertices, joints, and the parameters that give
+        that hand directly (so `Sample.hand_params` rebuilds the sample's hand)."""
+        verts, joints = self(params)
+        moved = reframe_hand(params, T, joints[0].astype(np.float64))
+        return transform_points(T, verts).astype(np.float32), transform_points(T, joints).astype(np.float32), moved
+
+
+# ------------------------------------------------------------------ object models
+@dataclass(frozen=True)
+class ObjectModel:
+    """A canonical object mesh as the dataset gives it (vertices in file order, not re-centred)."""
+
+    name: str
+    verts: np.ndarray  # (V, 3) float32 metres
+    faces: np.ndarray  # (F, 3) int64
+    diameter: float
+    watertight: bool
+
+
+def check_mesh(
+    verts: Any, faces: Any, source: str | Path, names: tuple[str, str] = ("vertices", "faces")
+) -> tuple[np.ndarray, np.ndarray]:
+    """Float32 vertices (V, 3), finite, and int64 faces (F ≥ 1, 3) that index them; `names` are the
+    fields as the file calls them, for the errors."""
+    v = as_array(verts, source, names[0], (None, 3)).astype(np.float32)
+    f = np.asarray(faces)
+    if f.ndim != 2 or f.shape[1] != 3 or len(f) == 0 or f.dtype.kind not in "iu":
+        raise ValueError(f"{source}: field {names[1]!r} must be a non-empty (F, 3) integer array, got {f.shape} {f.dtype}")
+    f = f.astype(np.int64)
+    if f.min() < 0 or f.max() >= len(v):
+        raise ValueError(f"{source}: field {names[1]!r} indexes outside the {len(v)} {names[0]}")
+    return v, f
+
+
+def load_trimesh(path: Path, what: str, **kwargs: Any) -> trimesh.Trimesh:
+    """`trimesh.load` without processing (vertex order kept), with errors naming the file."""
+    require_file(path, what)
+    try:
+        mesh = trimesh.load(path, force="mesh", process=False, **kwargs)
+    except Exception as err:  # trimesh raises many types for malformed files
+        raise ValueError(f"{path}: could not be read as a mesh ({err})") from err
+    if not isinstance(mesh, trimesh.Trimesh) or len(mesh.faces) == 0:
+        raise ValueError(f"{path}: the mesh is empty (no faces)")
+    return mesh
+
+
+def load_object_model(path: Path, name: str) -> ObjectModel:
+    """A YCB ``textured_simple.obj`` (metres) with the file's vertices, textures skipped.
+
+    Some YCB models are not watertight; they are kept as they are (not repaired, not re-centred,
+    since the datasets' object poses refer to the file's coordinates) and `watertight` says so:
+    the intersection-volume metric then uses the mesh as is.
+    """
+    mesh = load_trimesh(path, f"model of object {name!r}", skip_materials=True, maintain_order=True)
+    verts, faces = check_mesh(mesh.vertices, mesh.faces, path)
+    if np.ptp(verts, axis=0).max() > MAX_EXTENT_M:
+        raise ValueError(f"{path}: largest extent {np.ptp(verts, axis=0).max():.3g} m is implausible; is it in millimetres?")
+    return ObjectModel(name, verts, faces, diameter(mesh), bool(mesh.is_watertight))

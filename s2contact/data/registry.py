@@ -1,0 +1,90 @@
+"""One way to get a dataset: `build_dataset(name, split, profile, root, **cfg)`.
+
+Each dataset registers a builder ``fn(split, profile, root, **cfg) -> SampleDataset`` with the
+splits it has. Synthetic datasets need no `root` and are sized by `profile`; real datasets read
+the user's copy at `root` and ignore `profile`.
+"""
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Literal
+
+from torch.utils.data import Dataset
+
+from .sample import Sample
+
+PROFILES = ("smoke", "quick", "paper")
+
+
+class SampleDataset(Dataset):
+    """A map-style dataset of `Sample`s; `name` and `split` say what it is."""
+
+    name: str
+    split: str
+
+    def __getitem__(self, index: int) -> Sample:  # pragma: no cover - interface
+        raise NotImplementedError
+
+    def __len__(self) -> int:  # pragma: no cover - interface
+        raise NotImplementedError
+
+    def __repr__(self) -> str:
+        return f"{type(self).__name__}(name={self.name!r}, split={self.split!r}, samples={len(self)})"
+
+
+Builder = Callable[..., SampleDataset]
+
+
+@dataclass(frozen=True)
+class DatasetSpec:
+    name: str
+    build: Builder
+    splits: tuple[str, ...]
+    kind: Literal["synthetic", "real"]
+    summary: str
+
+
+_DATASETS: dict[str, DatasetSpec] = {}
+
+
+def register_dataset(
+    name: str, splits: tuple[str, ...], kind: Literal["synthetic", "real"], summary: str
+) -> Callable[[Builder], Builder]:
+    """Register a dataset builder under `name` (decorator)."""
+
+    def decorate(fn: Builder) -> Builder:
+        if name in _DATASETS:
+            raise ValueError(f"dataset {name!r} is already registered")
+        _DATASETS[name] = DatasetSpec(name, fn, splits, kind, summary)
+        return fn
+
+    return decorate
+
+
+def list_datasets(kind: Literal["synthetic", "real"] | None = None) -> list[str]:
+    """Registered dataset names, optionally only the synthetic or the real ones."""
+    return [n for n, s in _DATASETS.items() if kind is None or s.kind == kind]
+
+
+def get_dataset_spec(name: str) -> DatasetSpec:
+    try:
+        return _DATASETS[name]
+    except KeyError:
+        raise KeyError(f"unknown dataset {name!r}; available: {', '.join(_DATASETS)}") from None
+
+
+def build_dataset(
+    name: str, split: str, profile: str = "quick", root: str | Path | None = None, **cfg: object
+) -> SampleDataset:
+    """Build dataset `name`'s `split`. Synthetic ones are sized by `profile` (smoke | quick | paper)
+    and cached on disk; real ones read `root` (required)."""
+    spec = get_dataset_spec(name)
+    if split not in spec.splits:
+        raise ValueError(f"dataset {name!r} has no split {split!r}; its splits are {', '.join(spec.splits)}")
+    if profile not in PROFILES:
+        raise ValueError(f"unknown profile {profile!r}; use one of {', '.join(PROFILES)}")
+    if spec.kind == "real" and root is None:
+        raise ValueError(f"dataset {name!r} reads your copy of the data: pass root=<folder>")
+    return spec.build(split=split, profile=profile, root=None if root is None else Path(root), **cfg)
