@@ -194,6 +194,16 @@ def hammer() -> trimesh.Trimesh:
     return _union(handle, head)
 
 
+def load_object(name_or_path: str | Path) -> ObjectMesh:
+    """A procedural object by name, or a user's mesh file (.ply, .obj, .stl) by path."""
+    if isinstance(name_or_path, str) and name_or_path in _OBJECTS:
+        return make_object(name_or_path)
+    path = Path(name_or_path)
+    if path.suffix.lower() in MESH_SUFFIXES:
+        return load_mesh(path)
+    raise KeyError(f"unknown object {str(name_or_path)!r}: neither a procedural object ({', '.join(_OBJECTS)}) nor a mesh file ({', '.join(MESH_SUFFIXES)})")
+
+
 # ------------------------------------------------------------------ users' meshes
 def load_mesh(path: str | Path, scale: float = 1.0, name: str | None = None) -> ObjectMesh:
     """Load a user's object mesh (.ply, .obj, .stl) in metres, checked and repaired where possible.

@@ -16,12 +16,23 @@ import trimesh
 
 
 def signed_distance(points: np.ndarray, mesh: trimesh.Trimesh) -> np.ndarray:
-    """Exact signed distance (N,) of `points` (N, 3) to `mesh`, negative inside (metres)."""
+    """Exact signed distance (N,) of `points` (N, 3) to `mesh`, negative inside (metres).
+
+    The magnitude is the distance to the closest point on the mesh (`closest_points_on_mesh`,
+    exact); the sign comes from `signed_distance_to_mesh`, whose magnitude is only approximate.
+    """
     points = np.ascontiguousarray(points, dtype=np.float64)
     if points.ndim != 2 or points.shape[1] != 3:
         raise ValueError(f"points must be (N, 3), got {points.shape}")
-    sd, _, _ = pcu.signed_distance_to_mesh(points, np.asarray(mesh.vertices, dtype=np.float64), np.asarray(mesh.faces, dtype=np.int32))
-    return sd
+    n = len(points)
+    if n == 0:
+        return np.zeros(0)
+    if n == 1:  # point-cloud-utils mishandles a single query: ask twice, keep one
+        points = np.repeat(points, 2, axis=0)
+    v, f = np.asarray(mesh.vertices, dtype=np.float64), np.asarray(mesh.faces, dtype=np.int32)
+    sign, _, _ = pcu.signed_distance_to_mesh(points, v, f)
+    dist, _, _ = pcu.closest_points_on_mesh(points, v, f)
+    return np.where(np.asarray(sign) < 0, -np.asarray(dist), np.asarray(dist))[:n]
 
 
 @dataclass

@@ -12,18 +12,19 @@ memory-mapped so that memory stays bounded however many grasps there are::
     hand_verts.npy      (G, 778, 3)     hand_joints.npy (G, 21, 3)     hand_contact.npy (G, 778)
     obj_contact.npy     (ΣV,) per-vertex object contact of every grasp, concatenated
     obj_offsets.npy     (G + 1,) where grasp g's object contact starts and ends
-    perturbed_<split>/  grasp.npy (N,) source grasp ids, params.npy (N, 31), verts.npy (N, 778, 3),
+    perturbed_<split>_<config hash>_seed<S>/  grasp.npy (N,) source grasp ids, params.npy (N, 31), verts.npy (N, 778, 3),
                         joints.npy (N, 21, 3): the Perturbed ContactPose protocol's inputs
 
 A folder is written complete or not at all (built in a temporary sibling, then renamed).
 """
 from __future__ import annotations
 
+import hashlib
 import json
 import os
 import shutil
 import tempfile
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass
 from functools import cached_property
 from pathlib import Path
 
@@ -194,7 +195,8 @@ class GraspFolder:
 
     def perturbed(self, split: str, cfg: PerturbConfig, seed: int) -> dict[str, np.ndarray]:
         """The split's perturbed inputs (written once into the folder, then memory-mapped)."""
-        folder = self.root / f"perturbed_{split}_{cfg.per_train}x{cfg.per_test}_seed{seed}"
+        key = hashlib.sha1(json.dumps(asdict(cfg), sort_keys=True).encode()).hexdigest()[:10]
+        folder = self.root / f"perturbed_{split}_{key}_seed{seed}"
         if not (folder / "joints.npy").is_file():
             self._write_perturbed(folder, split, cfg, seed)
         return {name: self._load(name, folder) for name in ("grasp", "params", "verts", "joints")}

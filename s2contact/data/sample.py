@@ -144,7 +144,7 @@ class _Checker:
         if value.ndim != len(shape) or any(s is not None and s != v for s, v in zip(shape, value.shape)):
             want = "(" + ", ".join("N" if s is None else str(s) for s in shape) + ")"
             raise ValueError(f"{self.where}: field {name!r} must have shape {want}, got {value.shape}")
-        value = value.astype(dtype, copy=False)
+        value = np.array(value, dtype=dtype)  # an own, writable copy (datasets hand out memory-mapped views)
         if value.dtype.kind == "f" and not np.isfinite(value).all():
             raise ValueError(f"{self.where}: field {name!r} has NaN or infinite values")
         if unit and value.size and (value.min() < 0 or value.max() > 1):

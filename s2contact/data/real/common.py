@@ -32,6 +32,7 @@ except ImportError:  # pragma: no cover - NumPy 1
 from ...hand.mano import MANO, resolve_mano_path
 from ...objects import MAX_EXTENT_M, diameter
 from ..sample import HandParams
+from ..transforms import reframe_hand, rt_matrix, transform_points
 
 OPENGL_TO_OPENCV = np.diag([1.0, -1.0, -1.0, 1.0])
 """Flips y and z: OpenGL camera coordinates (z < 0 in front) -> OpenCV (z > 0 in front)."""
@@ -196,12 +197,6 @@ def quat_to_matrix(q: np.ndarray) -> np.ndarray:
     ])
 
 
-def rt_matrix(R: np.ndarray, t: np.ndarray) -> np.ndarray:
-    T = np.eye(4)
-    T[:3, :3], T[:3, 3] = R, np.ravel(t)
-    return T
-
-
 def pose_matrix(pose: Any, source: str | Path, name: str) -> np.ndarray:
     """A ``{rotation: quaternion (w, x, y, z), translation: [3]}`` dict -> 4x4 matrix."""
     if not isinstance(pose, Mapping):
@@ -212,29 +207,7 @@ def pose_matrix(pose: Any, source: str | Path, name: str) -> np.ndarray:
     return rt_matrix(quat_to_matrix(q), array_field(pose, "translation", f"{source} ({name})", (3,)))
 
 
-def rodrigues(rvec: np.ndarray) -> np.ndarray:
-    """Axis-angle (3,) -> rotation matrix (3, 3), OpenCV's Rodrigues."""
-    return cv2.Rodrigues(np.asarray(rvec, dtype=np.float64).reshape(3, 1))[0]
-
-
-def transform_points(T: np.ndarray, points: np.ndarray) -> np.ndarray:
-    return points @ T[:3, :3].T + T[:3, 3]
-
-
 # ------------------------------------------------------------------ hands
-def reframe_hand(params: HandParams, T: np.ndarray, wrist: np.ndarray) -> HandParams:
-    """The MANO parameters of the same hand after the rigid motion `T` (4, 4).
-
-    MANO rotates about its rest root joint j0, which shape alone fixes: the hand is
-    ``R_g (A(v) − j0) + j0 + t``, and `wrist` (its posed root joint, ``j0 + t``) gives j0. Moving it
-    by T gives global rotation ``R_T R_g`` and translation ``T(wrist) − j0``.
-    """
-    rest_root = np.asarray(wrist, dtype=np.float64) - params.transl
-    orient = cv2.Rodrigues(T[:3, :3] @ rodrigues(params.global_orient))[0].ravel()
-    transl = transform_points(T, np.asarray(wrist, dtype=np.float64)) - rest_root
-    return HandParams(orient, params.pose, params.betas, transl, params.model, params.ncomps, params.flat_hand_mean)
-
-
 @dataclass
 class LazyMano:
     """A dataset's MANO layer: the file is found (or a clear error raised) when the dataset is

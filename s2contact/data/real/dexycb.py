@@ -33,8 +33,9 @@ from ..registry import SampleDataset, register_dataset
 from ..sample import BACKGROUND, HAND, OBJECT, Camera, Sample
 from .common import (
     LazyMano, ObjectModel, array_field, as_array, get_field, load_object_model, read_image, read_npz, read_rgb,
-    read_yaml, require_dir, rt_matrix, transform_points,
+    read_yaml, require_dir,
 )
+from ..transforms import rt_matrix, transform_points
 
 log = logging.getLogger(__name__)
 

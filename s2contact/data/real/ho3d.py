@@ -25,9 +25,10 @@ import numpy as np
 
 from ..registry import SampleDataset, register_dataset
 from ..sample import BACKGROUND, HAND, OBJECT, Camera, Sample
+from ..transforms import rodrigues, rt_matrix, transform_points
 from .common import (
     OPENGL_TO_OPENCV, LazyMano, ObjectModel, array_field, get_field, load_object_model, load_pickle, read_image,
-    read_rgb, require_dir, require_file, rodrigues, rt_matrix, transform_points,
+    read_rgb, require_dir, require_file,
 )
 
 SPLITS = ("train", "evaluation")

@@ -33,7 +33,8 @@ import trimesh
 from ...objects import diameter
 from ..registry import SampleDataset, register_dataset
 from ..sample import HAND_JOINTS, HAND_VERTICES, HandParams, Sample
-from .common import as_array, check_mesh, get_field, load_pickle, reframe_hand, require_dir, transform_points
+from ..transforms import reframe_hand, transform_points
+from .common import as_array, check_mesh, get_field, load_pickle, require_dir
 
 SPLITS = ("train", "test")
 FILES = {"train": "perturbed_contactpose_train.pkl", "test": "perturbed_contactpose_test.pkl"}

@@ -25,7 +25,7 @@ from s2contact.hand.synthetic import PARTS, SyntheticHand, pose_limits
 from s2contact.objects import ObjectMesh
 from s2contact.sdf import SDFGrid, signed_distance
 
-from . import labels
+from .. import labels
 
 INTENTS = ("use", "handoff")
 _THUMB, _DIGITS = 1, (1, 2, 3, 4, 5)  # part ids (PARTS)
@@ -247,4 +247,5 @@ class GraspSynthesizer:
                         return grasps, stats
         stats.failed.append(f"{self.obj.name}/{intent}: {len(grasps)} of {n} grasps after {stats.tried} candidates")
         return grasps, stats
+
 

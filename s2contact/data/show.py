@@ -1,0 +1,188 @@
+"""Pictures of samples, to check by eye that hands, grasps and contacts look right.
+
+``python -m s2contact.data.show NAME --index I --out FILE.png [--split S] [--profile P] [--root R]``
+(``--hand`` instead of NAME draws the synthetic hand itself).
+
+Panels: the object and the hand coloured by contact (grey = lowest bin, then a heat scale, as in
+ContactPose's figures) and the two together; for samples with frames also the image, the mask and
+the initial hand estimate projected over the image (its silhouette outline and joints).
+"""
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+from mpl_toolkits.mplot3d.art3d import Poly3DCollection  # noqa: E402
+
+from s2contact.hand import build_hand_model  # noqa: E402
+
+from .registry import build_dataset  # noqa: E402
+from .sample import Sample  # noqa: E402
+
+_GREY = np.array([0.78, 0.78, 0.8])
+_LIGHT = np.array([0.3, -0.5, 0.8]) / np.linalg.norm([0.3, -0.5, 0.8])
+
+
+def contact_colors(contact: np.ndarray, base: np.ndarray = _GREY) -> np.ndarray:
+    """(V, 3) colours: grey in the lowest contact bin (< 0.1), then a heat scale up to 1."""
+    heat = plt.get_cmap("inferno_r")(0.15 + 0.85 * np.clip(contact, 0, 1))[:, :3]
+    return np.where(contact[:, None] >= 0.1, heat, base)
+
+
+def _mesh(ax, verts: np.ndarray, faces: np.ndarray, colors: np.ndarray) -> None:
+    tri = verts[faces]
+    n = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+    n /= np.linalg.norm(n, axis=1, keepdims=True) + 1e-12
+    shade = 0.35 + 0.65 * np.abs(n @ _LIGHT)
+    face = colors[faces].mean(1) if colors.shape[0] == len(verts) else np.broadcast_to(colors, (len(faces), 3))
+    ax.add_collection3d(Poly3DCollection(tri, facecolors=np.clip(face * shade[:, None], 0, 1), linewidths=0))
+
+
+def _frame3d(ax, points: np.ndarray, title: str) -> None:
+    lo, hi = points.min(0), points.max(0)
+    c, r = (lo + hi) / 2, (hi - lo).max() / 2
+    ax.set_xlim(c[0] - r, c[0] + r)
+    ax.set_ylim(c[1] - r, c[1] + r)
+    ax.set_zlim(c[2] - r, c[2] + r)
+    ax.set_box_aspect((1, 1, 1))
+    ax.view_init(elev=25, azim=-60)
+    ax.set_axis_off()
+    ax.set_title(title, fontsize=9)
+
+
+def _faces(sample: Sample) -> np.ndarray:
+    model = sample.hand_params.model if sample.hand_params is not None else "synthetic"
+    if model == "mano":
+        return build_hand_model("mano").faces.numpy()
+    return build_hand_model("synthetic", ncomps=None, flat_hand_mean=True).faces.numpy()
+
+
+def show_sample(sample: Sample, out: str | Path) -> Path:
+    """Write a picture of `sample` to `out` (PNG)."""
+    hand_verts = sample.hand_verts if sample.hand_verts is not None else sample.input_hand[0]
+    hand_faces = _faces(sample)
+    frames = sample.image is not None
+    fig = plt.figure(figsize=(12 if not frames else 16, 4 if not frames else 8))
+    cols = 3 if not frames else 4
+    both = np.concatenate([hand_verts, sample.obj_verts])
+    ax = fig.add_subplot(1 + frames, cols, 1, projection="3d")
+    _mesh(ax, sample.obj_verts, sample.obj_faces, contact_colors(sample.obj_contact) if sample.obj_contact is not None else _GREY)
+    _frame3d(ax, sample.obj_verts, f"{sample.object_name}: object contact")
+    ax = fig.add_subplot(1 + frames, cols, 2, projection="3d")
+    _mesh(ax, hand_verts, hand_faces, contact_colors(sample.hand_contact) if sample.hand_contact is not None else _GREY)
+    _frame3d(ax, hand_verts, "hand contact")
+    ax = fig.add_subplot(1 + frames, cols, 3, projection="3d")
+    _mesh(ax, sample.obj_verts, sample.obj_faces, np.array([0.55, 0.65, 0.85]))
+    _mesh(ax, hand_verts, hand_faces, np.array([0.9, 0.72, 0.6]))
+    if sample.init_hand_verts is not None and not frames:
+        _mesh(ax, sample.init_hand_verts, hand_faces, np.array([0.5, 0.85, 0.5]))
+    _frame3d(ax, both, "hand and object" + (" (green: perturbed input)" if sample.init_hand_verts is not None and not frames else ""))
+    if frames:
+        _image_panels(fig, sample, hand_faces, cols)
+    return _save(fig, str(sample.meta.get("id", "")), out)
+
+
+def _save(fig: plt.Figure, title: str, out: str | Path) -> Path:
+    fig.suptitle(title, fontsize=9)
+    fig.tight_layout()
+    out = Path(out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(out, dpi=90)
+    plt.close(fig)
+    return out
+
+
+def show_hand(out: str | Path) -> Path:
+    """Picture of the synthetic hand: rest pose from the palm, back and side, and a closed grasp
+    pose (`closing_pose` at curl 0.7), coloured by part."""
+    import torch
+
+    from s2contact.hand.synthetic import PARTS
+    from .grasp import closing_pose
+
+    hand = build_hand_model("synthetic", ncomps=None, flat_hand_mean=True)
+    zero = torch.zeros(1, 3)
+    curl = torch.full((1, 5), 0.7)
+    style = {k: torch.tensor([v]) for k, v in (("spread", 0.3), ("ratio", 0.6), ("opposition", 0.7))}
+    poses = {"rest": torch.zeros(1, 45), "closed": closing_pose(curl, **style)}
+    palette = plt.get_cmap("tab10")(np.arange(len(PARTS)))[:, :3] * 0.5 + 0.45
+    colors = palette[hand.parts.numpy()]
+    faces = hand.faces.numpy()
+    views = (("rest", 90, -90, "palm"), ("rest", -90, 90, "back"), ("rest", 0, 0, "side (thumb)"), ("closed", 20, -60, "closed"))
+    fig = plt.figure(figsize=(16, 4.5))
+    for k, (pose, elev, azim, title) in enumerate(views):
+        with torch.no_grad():
+            v = hand(zero, poses[pose], torch.zeros(1, 10), zero).vertices[0].numpy()
+        ax = fig.add_subplot(1, len(views), k + 1, projection="3d")
+        _mesh(ax, v, faces, colors)
+        _frame3d(ax, v, title)
+        ax.view_init(elev=elev, azim=azim)
+    return _save(fig, "synthetic hand: 778 vertices, 1538 faces, 16 joints + 5 tips; colours = parts " + ", ".join(PARTS), out)
+
+
+def _project(points: np.ndarray, K: np.ndarray) -> np.ndarray:
+    uv = points @ K.T
+    return uv[:, :2] / uv[:, 2:3]
+
+
+def _image_panels(fig, sample: Sample, hand_faces: np.ndarray, cols: int) -> None:
+    ax = fig.add_subplot(2, cols, cols + 1)
+    ax.imshow(sample.image)
+    ax.set_title("image", fontsize=9)
+    ax = fig.add_subplot(2, cols, cols + 2)
+    ax.imshow(sample.mask, cmap="viridis", vmin=0, vmax=2, interpolation="nearest")
+    ax.set_title("mask (hand 1, object 2)", fontsize=9)
+    if sample.depth is not None:
+        ax = fig.add_subplot(2, cols, cols + 3)
+        ax.imshow(np.where(sample.depth > 0, sample.depth, np.nan), cmap="magma")
+        ax.set_title("depth (m)", fontsize=9)
+    ax = fig.add_subplot(2, cols, cols + 4)
+    ax.imshow(sample.image)
+    K = sample.camera.K
+    for verts, joints, color, label in (
+        (sample.hand_verts, sample.hand_joints, "white", "truth"),
+        (sample.init_hand_verts, sample.init_hand_joints, "lime", "initial estimate"),
+    ):
+        if verts is None:
+            continue
+        uv = _project(verts, K)
+        ax.triplot(uv[:, 0], uv[:, 1], hand_faces, color=color, linewidth=0.15, alpha=0.5)
+        j = _project(joints, K)
+        ax.scatter(j[:, 0], j[:, 1], s=6, c=color, label=label)
+    ax.set_xlim(0, sample.camera.width)
+    ax.set_ylim(sample.camera.height, 0)
+    ax.legend(fontsize=7, loc="lower right")
+    ax.set_title("hand: truth and initial estimate", fontsize=9)
+
+
+def main(argv: list[str] | None = None) -> None:
+    ap = argparse.ArgumentParser(prog="python -m s2contact.data.show", description="Write a picture of one sample.")
+    ap.add_argument("name", nargs="?", help="dataset name (see s2contact.data.list_datasets())")
+    ap.add_argument("--hand", action="store_true", help="draw the synthetic hand itself instead of a sample")
+    ap.add_argument("--index", type=int, default=0)
+    ap.add_argument("--split", default=None, help="default: the dataset's first split")
+    ap.add_argument("--profile", default="quick")
+    ap.add_argument("--root", default=None, help="dataset folder (real datasets and grasp folders)")
+    ap.add_argument("--out", type=Path, required=True)
+    args = ap.parse_args(argv)
+    if args.hand:
+        print(f"wrote {show_hand(args.out)}")
+        return
+    if args.name is None:
+        ap.error("give a dataset NAME or --hand")
+    from .registry import get_dataset_spec
+
+    split = args.split or get_dataset_spec(args.name).splits[0]
+    ds = build_dataset(args.name, split, profile=args.profile, root=args.root)
+    if not 0 <= args.index < len(ds):
+        raise SystemExit(f"--index {args.index} is outside {ds!r}")
+    print(f"wrote {show_sample(ds[args.index], args.out)}")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,134 @@
+"""The video worlds (synth_ho3d, synth_dexycb), the network batch, pictures and the grasp command."""
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+import trimesh
+from scipy.ndimage import binary_dilation
+
+from s2contact.data import BACKGROUND, HAND, OBJECT, build_dataset
+from s2contact.data.batch import BatchConfig, make_batch
+from s2contact.data.grasp.__main__ import main as grasp_main
+from s2contact.data.show import main as show_main
+from s2contact.data.video import _ar1
+from s2contact.hand import build_hand_model
+from s2contact.objects import load_object, make_object
+
+
+@pytest.fixture(scope="module")
+def cache(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    return tmp_path_factory.mktemp("cache")
+
+
+@pytest.fixture(scope="module")
+def ho3d(cache: Path):
+    return {split: build_dataset("synth_ho3d", split, profile="smoke", root=cache, workers=1) for split in ("train", "evaluation")}
+
+
+def test_ho3d_frames_are_consistent(ho3d) -> None:
+    train, evaluation = ho3d["train"], ho3d["evaluation"]
+    assert len(train) == 2 * 2 and len(evaluation) == 3 * 2  # smoke: sequences x frames
+    assert all(train[i].obj_contact is None and train[i].hand_contact is None for i in range(len(train)))
+    assert {evaluation[i].object_name for i in range(len(evaluation))} == {"mustard_bottle", "potted_meat_can", "bleach_cleanser"}
+    hand = build_hand_model("synthetic", ncomps=15)
+    for i in range(len(evaluation)):
+        s = evaluation[i]
+        assert s.obj_contact is not None and s.image.shape == (48, 64, 3) and s.mask.dtype == np.uint8
+        assert set(np.unique(s.mask)) <= {BACKGROUND, HAND, OBJECT} and (s.mask == HAND).any() and (s.mask == OBJECT).any()
+        assert (s.depth[s.mask > 0] > 0.3).all() and (s.depth[s.mask == 0] == 0).all()
+        # the canonical object moved by obj_pose is obj_verts; everything is in front of the camera
+        canon = make_object(s.object_name).mesh.vertices
+        np.testing.assert_allclose(canon @ s.obj_pose[:3, :3].T.astype(np.float64) + s.obj_pose[:3, 3], s.obj_verts, atol=1e-5)
+        assert (s.hand_verts[:, 2] > 0).all() and (s.obj_verts[:, 2] > 0).all()
+        # hand parameters in the camera frame rebuild the hand, truth and estimate
+        for params, verts in ((s.hand_params, s.hand_verts), (s.init_hand_params, s.init_hand_verts)):
+            t = lambda a: torch.as_tensor(np.array(a))[None]  # noqa: E731
+            out = hand(t(params.global_orient), t(params.pose), t(params.betas), t(params.transl))
+            np.testing.assert_allclose(out.vertices[0].numpy(), verts, atol=2e-5)
+        # the rendered hand is where the truth projects: its vertices land on hand or object pixels
+        # (the object hides some), up to one pixel at the silhouette (a pixel is ~8 mm here)
+        def on_mask(verts: np.ndarray) -> float:
+            uv = verts @ s.camera.K.T.astype(np.float64)
+            col, row = np.floor(uv[:, :2] / uv[:, 2:]).astype(int).T
+            inside = (col >= 0) & (col < 64) & (row >= 0) & (row < 48)
+            grown = binary_dilation(s.mask > 0)
+            return float(np.mean(inside & grown[row.clip(0, 47), col.clip(0, 63)]))
+
+        assert on_mask(s.hand_verts) > 0.98
+        assert on_mask(s.hand_verts + np.array([0.0, 0.0, -0.25], dtype=np.float32)) < 0.9  # a wrong depth would not
+        assert not np.allclose(s.init_hand_verts, s.hand_verts) and not np.allclose(s.init_obj_pose, s.obj_pose)
+
+
+def test_estimator_noise_is_temporally_correlated_with_its_std() -> None:
+    rng = np.random.default_rng(0)
+    std = np.array([0.005, 0.005, 0.02])
+    e = _ar1(rng, 20000, std, 0.9)
+    np.testing.assert_allclose(e.std(0), std, rtol=0.08)  # stationary std, largest along z
+    lag1 = [np.corrcoef(e[1:, k], e[:-1, k])[0, 1] for k in range(3)]
+    np.testing.assert_allclose(lag1, 0.9, atol=0.02)
+
+
+def test_dexycb_uses_other_cameras(cache: Path, ho3d) -> None:
+    dex = build_dataset("synth_dexycb", "s0_test", profile="smoke", root=cache, workers=1)
+    s, h = dex[0], ho3d["evaluation"][0]
+    assert s.camera.K[0, 0] != h.camera.K[0, 0]  # another focal length
+    assert s.obj_verts[:, 2].mean() > 0.55  # further away (0.6-0.9 m)
+    assert s.obj_contact is not None and s.meta["id"].startswith("synth_dexycb/s0_test/")
+
+
+def test_make_batch(ho3d) -> None:
+    samples = [ho3d["evaluation"][i] for i in range(3)]
+    a = make_batch(samples, BatchConfig(obj_points=256), torch.Generator().manual_seed(0))
+    b = make_batch(samples, BatchConfig(obj_points=256), torch.Generator().manual_seed(0))
+    assert a.pos.shape == (3, 778 + 256, 3) and a.feat.shape == (3, 778 + 256, 25)
+    torch.testing.assert_close(a.feat, b.feat)
+    torch.testing.assert_close(a.obj_index, b.obj_index)
+    # input hand is the estimate; targets are the sampled vertices' contact
+    torch.testing.assert_close(a.hand_verts[0], torch.as_tensor(samples[0].init_hand_verts))
+    torch.testing.assert_close(a.obj_contact[1], torch.as_tensor(samples[1].obj_contact)[a.obj_index[1]])
+    assert a.feat[:, :778, 0].eq(1).all() and a.feat[:, 778:, 0].eq(0).all()
+    # hand normals point out of the closed hand: moving along them leaves the mesh
+    closed = build_hand_model("synthetic", ncomps=None, flat_hand_mean=True).closed_faces.numpy()
+    mesh = trimesh.Trimesh(a.hand_verts[0].numpy(), closed, process=False)
+    probe = (a.hand_verts[0] + 0.002 * a.hand_normals[0]).numpy()
+    assert mesh.contains(probe).mean() < 0.05
+    unlabelled = make_batch([ho3d["train"][0]], BatchConfig(obj_points=64))
+    assert unlabelled.obj_contact is None and unlabelled.hand_contact is None
+
+
+def test_show_writes_pictures(tmp_path: Path, cache: Path, ho3d) -> None:
+    show_main(["--hand", "--out", str(tmp_path / "hand.png")])
+    show_main(["synth_ho3d", "--split", "evaluation", "--profile", "smoke", "--root", str(cache), "--index", "1", "--out", str(tmp_path / "frame.png")])
+    for name in ("hand.png", "frame.png"):
+        data = (tmp_path / name).read_bytes()
+        assert data[:8] == b"\x89PNG\r\n\x1a\n" and len(data) > 20_000
+    with pytest.raises(SystemExit):
+        show_main(["synth_ho3d", "--split", "evaluation", "--profile", "smoke", "--root", str(cache), "--index", "99", "--out", str(tmp_path / "x.png")])
+
+
+def test_grasp_command_on_a_user_mesh(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    mesh = tmp_path / "capsule.stl"
+    trimesh.creation.capsule(height=0.12, radius=0.025).export(mesh)
+    out = tmp_path / "grasps"
+    grasp_main([str(mesh), "--n", "2", "--out", str(out), "--workers", "1"])
+    printed = capsys.readouterr().out
+    assert '"acceptance_rate"' in printed and "penetration_max_mm" in printed
+    assert (out / "grasp0.png").is_file()
+    ds = build_dataset("folder", "train", root=out)
+    s = ds[0]
+    assert s.object_name == "capsule" and s.obj_contact.max() == pytest.approx(0.95)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["capsule.stl", "grasps"]  # nothing left beside it
+    with pytest.raises(FileNotFoundError, match="no such mesh file"):
+        grasp_main([str(tmp_path / "missing.ply"), "--n", "1", "--out", str(tmp_path / "g2")])
+
+
+def test_load_object(tmp_path: Path) -> None:
+    assert load_object("apple").name == "apple"
+    path = tmp_path / "box.obj"
+    trimesh.creation.box(extents=(0.05, 0.06, 0.07)).export(path)
+    assert load_object(path).diameter == pytest.approx(np.sqrt(0.05**2 + 0.06**2 + 0.07**2))
+    with pytest.raises(KeyError, match="neither a procedural object"):
+        load_object("teapot")
