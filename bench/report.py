@@ -1,0 +1,125 @@
+"""Tables from run records alone: measured mean ± std over seeds, the paper's numbers beside them.
+
+CSV (full precision): one row per table row with ``<column>`` (mean), ``<column>_std``,
+``<column>_seeds`` and ``<column>_paper``; LaTeX (booktabs): "mean ± std" cells, the best measured
+value of each column in bold, the published value in a "(paper)" column, "not run" for columns of a
+stage that has not run yet. Reference rows (the input before refinement) come from the runs'
+``before_*`` metrics.
+"""
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from .experiments import Column, Experiment, SweepProfile
+from .published import cite, published
+from .store import RunStore
+from .tables import latex_escape, write_table
+
+NOT_RUN = "not run"
+
+
+def _values(records: list[dict], metric: str) -> np.ndarray:
+    return np.array([r["metrics"].get(metric, np.nan) for r in records], dtype=np.float64)
+
+
+def _cell(values: np.ndarray) -> tuple[float, float, int]:
+    values = values[np.isfinite(values)]
+    if not len(values):
+        return np.nan, np.nan, 0
+    return float(values.mean()), float(values.std(ddof=1)) if len(values) > 1 else np.nan, len(values)
+
+
+def build_table(exp: Experiment, profile: SweepProfile, seeds: int, store: RunStore) -> pd.DataFrame:
+    """The experiment's table from the store's records of exactly this grid (profile, seeds)."""
+    paper = published(exp.published_table)
+    by_row: dict[str, list[dict]] = {}
+    for spec in exp.specs(profile, seeds):
+        if store.has(spec):
+            by_row.setdefault(spec.name, []).append(store.read(spec))
+    rows = []
+    for v in exp.variants:
+        rows.append(_row(v.name, by_row.get(v.name, []), exp.columns, "", paper, v.published_row))
+    everything = [r for recs in by_row.values() for r in recs]
+    for ref in exp.reference_rows:
+        rows.append(_row(ref, everything, exp.columns, "before_", paper, None))
+    return pd.DataFrame(rows)
+
+
+def _row(name: str, records: list[dict], columns: tuple[Column, ...], prefix: str, paper: pd.DataFrame, paper_row: str | None) -> dict:
+    out: dict[str, object] = {"row": name, "runs": len(records)}
+    for c in columns:
+        metric = c.metric if not prefix else _before(c.metric)
+        mean, std, n = _cell(_values(records, metric)) if c.stage is None else (np.nan, np.nan, 0)
+        out[c.metric], out[f"{c.metric}_std"], out[f"{c.metric}_seeds"] = mean, std, n
+        has_paper = paper_row is not None and c.published is not None and paper_row in paper.index
+        out[f"{c.metric}_paper"] = float(paper.loc[paper_row, c.published]) if has_paper else np.nan
+    return out
+
+
+def _before(metric: str) -> str:
+    """``perturbed_joint_mm`` -> ``perturbed_before_joint_mm``."""
+    eval_set, rest = metric.split("_", 1)
+    return f"{eval_set}_before_{rest}"
+
+
+def latex(exp: Experiment, df: pd.DataFrame, profile: SweepProfile, seeds: int) -> str:
+    """booktabs LaTeX of a `build_table` frame."""
+    headers = ["model"]
+    for c in exp.columns:
+        headers += [c.header, f"{c.header} (paper)"]
+    measured_rows = df["row"].isin([v.name for v in exp.variants if v.trained])  # references are not ranked
+    ranked = df[measured_rows]
+    best = {c.metric: (ranked[c.metric].min() if c.better == "min" else ranked[c.metric].max()) for c in exp.columns}
+    lines = [
+        r"\begin{table}[t]",
+        r"\centering",
+        rf"\caption{{{latex_escape(exp.caption)} Measured: profile {latex_escape(profile.name)}, {seeds} seed(s), mean $\pm$ std; (paper): {latex_escape(cite(exp.published_table))}.}}",
+        rf"\label{{tab:{exp.name}}}",
+        r"\begin{tabular}{l" + "rr" * len(exp.columns) + "}",
+        r"\toprule",
+        " & ".join(latex_escape(h) for h in headers) + r" \\",
+        r"\midrule",
+    ]
+    for i, row in df.iterrows():
+        cells = [latex_escape(str(row["row"]))]
+        for c in exp.columns:
+            cells += [_measured(row, c, best[c.metric] if measured_rows[i] else None), _number(row[f"{c.metric}_paper"])]
+        lines.append(" & ".join(cells) + r" \\")
+    lines += [r"\bottomrule", r"\end{tabular}", r"\end{table}", ""]
+    return "\n".join(lines)
+
+
+def _number(value: float, digits: int = 2) -> str:
+    return "--" if not np.isfinite(value) else f"{value:.{digits}f}"
+
+
+def _measured(row: pd.Series, c: Column, best: float | None) -> str:
+    if c.stage is not None:
+        return NOT_RUN
+    mean, std = row[c.metric], row[f"{c.metric}_std"]
+    if not np.isfinite(mean):
+        return NOT_RUN
+    text = _number(mean) + (rf" $\pm$ {_number(std)}" if np.isfinite(std) else "")
+    return rf"\textbf{{{text}}}" if best is not None and mean == best else text
+
+
+def write_experiment_table(exp: Experiment, profile: SweepProfile, seeds: int, store: RunStore, out: Path) -> tuple[pd.DataFrame, Path, Path]:
+    df = build_table(exp, profile, seeds, store)
+    csv, tex = write_table(df, out, exp.table, latex(exp, df, profile, seeds))
+    return df, csv, tex
+
+
+def text_table(exp: Experiment, df: pd.DataFrame) -> str:
+    """A plain-text view for the terminal: measured (mean ± std) and paper per column."""
+    show = pd.DataFrame({"model": df["row"]})
+    for c in exp.columns:
+        if c.stage is not None:
+            show[c.header] = NOT_RUN
+            continue
+        mean, std = df[c.metric], df[f"{c.metric}_std"]
+        show[c.header] = [NOT_RUN if not np.isfinite(m) else f"{m:.2f}" + (f" ± {s:.2f}" if np.isfinite(s) else "") for m, s in zip(mean, std)]
+        show[f"{c.header} (paper)"] = [_number(p) for p in df[f"{c.metric}_paper"]]
+    return show.to_string(index=False)

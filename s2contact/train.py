@@ -1,0 +1,261 @@
+"""One trainer for every backbone: supervised contact estimation now, the semi-supervised stage
+plugs in as another `Objective` of the same loop.
+
+Loss: negative log-likelihood over the 10 contact bins with class weights from the training set's
+bin histogram (`s2contact.contact.class_weights`), hand and object terms summed (weight 1 each).
+Adam; the paper's settings by default (lr 1e-3, 100 epochs at paper scale), ContactOpt's as the
+named preset ``"contactopt"`` (lr 0.01, × 0.1 after epoch 10). Augmentation: the random rotation
+about X of the contact frame and the 0.5 mm object jitter (`s2contact.data.features`).
+
+Every epoch ends with a validation pass and an atomic checkpoint (model, optimiser, epoch, config,
+history) loaded back with ``torch.load(weights_only=True)``; a killed training resumes from its last
+checkpoint and, because every epoch's shuffling, point draws and dropout are seeded from (seed,
+epoch), ends exactly where an uninterrupted one would.
+"""
+from __future__ import annotations
+
+import io
+import math
+import time
+from collections.abc import Iterator
+from dataclasses import asdict, dataclass, field, replace
+from pathlib import Path
+from typing import Protocol
+
+import torch
+import torch.nn.functional as F
+from tqdm import tqdm
+
+from backbones import CONTACT_BINS
+
+from .contact import class_weights, contact_to_class, histogram
+from .data.batch import BatchConfig, ContactBatch, make_batch
+from .data.features import FeatureConfig
+from .data.grasp import seed_for
+from .data.registry import SampleDataset
+from .io import write_bytes_atomic
+
+CHECKPOINT = "checkpoint.pt"
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    """Optimisation and data options; defaults are the S2Contact paper's (Adam, lr 1e-3, 100 epochs)."""
+
+    epochs: int = 100
+    batch_size: int = 32
+    lr: float = 1e-3
+    lr_decay_epoch: int | None = None  # multiply the lr by `lr_decay` from this epoch on
+    lr_decay: float = 0.1
+    obj_points: int = 2048
+    random_rotation: bool = True
+    object_jitter: float = 0.0005  # m, training only
+    hand_weight: float = 1.0
+    obj_weight: float = 1.0
+    max_steps_per_epoch: int | None = None  # cap for small profiles; None = the whole set
+
+    def batch_config(self, train: bool) -> BatchConfig:
+        jitter = self.object_jitter if train else 0.0
+        return BatchConfig(self.obj_points, FeatureConfig(random_rotation=self.random_rotation, object_jitter=jitter))
+
+
+TRAIN_PRESETS = {
+    "s2contact": TrainConfig(),
+    "contactopt": TrainConfig(lr=0.01, lr_decay_epoch=10),
+}
+
+
+def training_histogram(dataset: SampleDataset, obj_points: int = 2048) -> torch.Tensor:
+    """Expected bin counts over a training set's network inputs: 778 hand vertices plus
+    `obj_points` object vertices drawn uniformly per sample (float64, (10,))."""
+    h = torch.zeros(CONTACT_BINS, dtype=torch.float64)
+    for i in tqdm(range(len(dataset)), desc="class weights", leave=False):
+        s = dataset[i]
+        if s.hand_contact is None or s.obj_contact is None:
+            raise ValueError(f"{dataset!r}: sample {i} has no contact labels; class weights need a labelled set")
+        h += histogram(torch.as_tensor(s.hand_contact)).double()
+        h += histogram(torch.as_tensor(s.obj_contact)).double() * (obj_points / len(s.obj_contact))
+    return h
+
+
+def contact_nll(logits: torch.Tensor, target: torch.Tensor, weights: torch.Tensor) -> torch.Tensor:
+    """Class-weighted NLL of `logits` (B, N, 10) against contact values `target` (B, N) in [0, 1]."""
+    return F.nll_loss(F.log_softmax(logits, -1).reshape(-1, CONTACT_BINS), contact_to_class(target).reshape(-1), weight=weights)
+
+
+class Objective(Protocol):
+    """What a training stage optimises: the loss terms of one batch, hooks around steps/epochs."""
+
+    def losses(self, model: torch.nn.Module, batch: ContactBatch) -> dict[str, torch.Tensor]: ...
+
+    def start_epoch(self, model: torch.nn.Module, epoch: int) -> None: ...
+
+    def after_step(self, model: torch.nn.Module) -> None: ...
+
+
+@dataclass
+class SupervisedObjective:
+    """Weighted NLL on hand and object points (the supervised stage)."""
+
+    weights: torch.Tensor
+    hand_weight: float = 1.0
+    obj_weight: float = 1.0
+
+    def losses(self, model: torch.nn.Module, batch: ContactBatch) -> dict[str, torch.Tensor]:
+        return self.terms(model(batch.pos, batch.feat), batch)
+
+    def terms(self, logits: torch.Tensor, batch: ContactBatch) -> dict[str, torch.Tensor]:
+        """The loss terms of given `logits` (B, 778 + M, 10)."""
+        if batch.hand_contact is None or batch.obj_contact is None:
+            raise ValueError("supervised training needs contact labels in every sample")
+        w = self.weights.to(logits.device)
+        hand = contact_nll(logits[:, :778], batch.hand_contact, w)
+        obj = contact_nll(logits[:, 778:], batch.obj_contact, w)
+        return {"hand_nll": self.hand_weight * hand, "obj_nll": self.obj_weight * obj}
+
+    def start_epoch(self, model: torch.nn.Module, epoch: int) -> None:
+        return None
+
+    def after_step(self, model: torch.nn.Module) -> None:
+        return None
+
+
+@dataclass
+class EpochLog:
+    epoch: int
+    train: dict[str, float]
+    val: dict[str, float]
+    seconds: float
+
+
+@dataclass
+class TrainResult:
+    history: list[EpochLog] = field(default_factory=list)
+    resumed_from: int = 0  # epochs loaded from a checkpoint
+
+
+def _batches(dataset: SampleDataset, cfg: TrainConfig, seed: int, epoch: int, train: bool, device: torch.device) -> Iterator[ContactBatch]:
+    g = torch.Generator().manual_seed(seed_for("order", seed, epoch) if train else seed_for("val", seed))
+    order = torch.randperm(len(dataset), generator=g) if train else torch.arange(len(dataset))
+    steps = math.ceil(len(dataset) / cfg.batch_size)
+    if train and cfg.max_steps_per_epoch is not None:
+        steps = min(steps, cfg.max_steps_per_epoch)
+    for k in range(steps):
+        idx = order[k * cfg.batch_size : (k + 1) * cfg.batch_size].tolist()
+        if not idx:
+            break
+        yield make_batch([dataset[i] for i in idx], cfg.batch_config(train), g).to(device)
+
+
+class Trainer:
+    """Trains `model` on a dataset with an `Objective`, validating and checkpointing each epoch."""
+
+    def __init__(self, model: torch.nn.Module, cfg: TrainConfig, device: torch.device, seed: int = 0, checkpoint_dir: Path | None = None):
+        self.model, self.cfg, self.device, self.seed = model.to(device), cfg, device, seed
+        self.checkpoint_dir = checkpoint_dir
+        self.optimizer = torch.optim.Adam(self.model.parameters(), lr=cfg.lr)
+
+    def _lr(self, epoch: int) -> float:
+        decayed = self.cfg.lr_decay_epoch is not None and epoch >= self.cfg.lr_decay_epoch
+        return self.cfg.lr * (self.cfg.lr_decay if decayed else 1.0)
+
+    def fit(
+        self, train: SampleDataset, objective: Objective, val: SampleDataset | None = None, val_objective: SupervisedObjective | None = None
+    ) -> TrainResult:
+        """Train for the configured epochs (resuming from a checkpoint), validating on `val` with
+        `val_objective` (default: `objective`, which must then be supervised)."""
+        if val is not None and val_objective is None:
+            if not isinstance(objective, SupervisedObjective):
+                raise ValueError("validation needs a SupervisedObjective: pass val_objective")
+            val_objective = objective
+        result = TrainResult()
+        start = self._resume(result)
+        for epoch in range(start, self.cfg.epochs):
+            t0 = time.perf_counter()
+            for group in self.optimizer.param_groups:
+                group["lr"] = self._lr(epoch)
+            objective.start_epoch(self.model, epoch)
+            torch.manual_seed(seed_for("dropout", self.seed, epoch))
+            self.model.train()
+            sums: dict[str, float] = {}
+            steps = 0
+            bar = tqdm(_batches(train, self.cfg, self.seed, epoch, True, self.device), desc=f"epoch {epoch + 1}/{self.cfg.epochs}", leave=False,
+                       total=self._steps(train))
+            for batch in bar:
+                terms = objective.losses(self.model, batch)
+                loss = sum(terms.values())
+                self.optimizer.zero_grad(set_to_none=True)
+                loss.backward()
+                self.optimizer.step()
+                objective.after_step(self.model)
+                for k, v in {"loss": loss, **terms}.items():
+                    sums[k] = sums.get(k, 0.0) + float(v.detach())
+                steps += 1
+                bar.set_postfix(loss=f"{loss.item():.4f}")
+            log = EpochLog(epoch, {k: v / max(steps, 1) for k, v in sums.items()}, self.validate(val, val_objective) if val is not None else {},
+                           time.perf_counter() - t0)
+            result.history.append(log)
+            self._save(epoch, result.history)
+        return result
+
+    def _steps(self, dataset: SampleDataset) -> int:
+        steps = math.ceil(len(dataset) / self.cfg.batch_size)
+        return min(steps, self.cfg.max_steps_per_epoch) if self.cfg.max_steps_per_epoch else steps
+
+    @torch.no_grad()
+    def validate(self, dataset: SampleDataset, objective: SupervisedObjective) -> dict[str, float]:
+        """Mean loss terms and contact-bin accuracy on `dataset` (fixed draws: comparable epochs)."""
+        self.model.eval()
+        sums: dict[str, float] = {}
+        n = 0
+        for batch in _batches(dataset, replace(self.cfg, max_steps_per_epoch=None), self.seed, 0, False, self.device):
+            logits = self.model(batch.pos, batch.feat)
+            terms = objective.terms(logits, batch)
+            pred = logits.argmax(-1)
+            target = torch.cat([contact_to_class(batch.hand_contact), contact_to_class(batch.obj_contact)], 1)
+            values = {"loss": float(sum(terms.values())), **{k: float(v) for k, v in terms.items()}, "bin_accuracy": float((pred == target).float().mean())}
+            for k, v in values.items():
+                sums[k] = sums.get(k, 0.0) + v * len(batch.samples)
+            n += len(batch.samples)
+        return {k: v / max(n, 1) for k, v in sums.items()}
+
+    # ---------------------------------------------------------------- checkpoints
+    def _save(self, epoch: int, history: list[EpochLog]) -> None:
+        if self.checkpoint_dir is None:
+            return
+        state = {
+            "model": self.model.state_dict(),
+            "optimizer": self.optimizer.state_dict(),
+            "epoch": epoch,
+            "config": asdict(self.cfg),
+            "history": [asdict(h) for h in history],
+        }
+        buf = io.BytesIO()
+        torch.save(state, buf)
+        write_bytes_atomic(Path(self.checkpoint_dir) / CHECKPOINT, buf.getvalue())
+
+    def _resume(self, result: TrainResult) -> int:
+        path = None if self.checkpoint_dir is None else Path(self.checkpoint_dir) / CHECKPOINT
+        if path is None or not path.is_file():
+            return 0
+        state = load_checkpoint(path)
+        if state["config"] != asdict(self.cfg):
+            raise ValueError(f"{path}: the checkpoint was made with another training config; remove it or use its config")
+        self.model.load_state_dict(state["model"])
+        self.optimizer.load_state_dict(state["optimizer"])
+        result.history = [EpochLog(**h) for h in state["history"]]
+        result.resumed_from = state["epoch"] + 1
+        return result.resumed_from
+
+
+def load_checkpoint(path: str | Path) -> dict:
+    """A checkpoint's dict, read with ``weights_only=True`` (no code in the file can run)."""
+    path = Path(path)
+    try:
+        state = torch.load(path, map_location="cpu", weights_only=True)
+    except Exception as err:  # torch raises several types for truncated or foreign files
+        raise ValueError(f"{path}: not a readable checkpoint ({err})") from err
+    missing = {"model", "optimizer", "epoch", "config", "history"} - set(state)
+    if missing:
+        raise ValueError(f"{path}: checkpoint misses {', '.join(sorted(missing))}")
+    return state

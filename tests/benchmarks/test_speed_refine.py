@@ -1,0 +1,69 @@
+"""Speed of DiffContact refinement: one batched `refine` call against the per-sample loop.
+
+A fixed-iteration comparison: B = 16 smoke samples x 8 restarts, 20 Adam iterations (not the 250 of
+a full refinement), the same inputs and restart noise for both. `batched` is one (B·R)-row program
+per iteration; `per-sample loop` calls `refine` with B = 1 sixteen times (`refine_loop`, the
+reference). The loop's benchmark records the speed-up (loop min / batched min) in its extra_info.
+Run with ``pytest tests/benchmarks/test_speed_refine.py --benchmark-only``.
+"""
+from __future__ import annotations
+
+from dataclasses import fields
+
+import numpy as np
+import pytest
+import torch
+
+from s2contact.data import build_dataset
+from s2contact.data.batch import make_batch
+from s2contact.hand import build_hand_model
+from s2contact.hand.lbs import SkinnedHand
+from s2contact.refine import RefineConfig, RefineResult, refine
+
+B, CFG = 16, RefineConfig(iterations=20, restarts=8)
+GROUP = f"refine B={B} R={CFG.restarts} {CFG.iterations} iterations"
+_MIN_TIME: dict[str, float] = {}
+
+
+def refine_loop(hand: SkinnedHand, *args: torch.Tensor, cfg: RefineConfig, generator: torch.Generator) -> RefineResult:
+    """The per-sample reference: `refine` on one sample at a time (same noise as one batched call
+    with this generator, since restart noise is drawn sample by sample), results concatenated."""
+    parts = [refine(hand, *[a[b : b + 1] for a in args], cfg, generator=generator) for b in range(args[0].shape[0])]
+    return RefineResult(**{f.name: torch.cat([getattr(p, f.name) for p in parts]) for f in fields(RefineResult)})
+
+
+@pytest.fixture(scope="module")
+def problem(tmp_path_factory: pytest.TempPathFactory) -> tuple[SkinnedHand, list[torch.Tensor]]:
+    """16 perturbed smoke hands with their true contact as targets, and the hand model."""
+    ds = build_dataset("synth_perturbed_contactpose", "train", profile="smoke", root=tmp_path_factory.mktemp("cache"))
+    batch = make_batch([ds[i % len(ds)] for i in range(B)], generator=torch.Generator().manual_seed(0))
+    params = [
+        torch.stack([torch.as_tensor(np.array(getattr(s.init_hand_params, k))) for s in batch.samples])
+        for k in ("global_orient", "pose", "betas", "transl")
+    ]
+    hand = build_hand_model("synthetic", ncomps=15)
+    args = params + [batch.obj_points, batch.obj_normals, batch.hand_contact, batch.obj_contact]
+    refine(hand, *[a[:1] for a in args], RefineConfig(iterations=2, restarts=1))  # warm-up
+    return hand, args
+
+
+def test_refine_batched_speed(benchmark, problem) -> None:
+    hand, args = problem
+    benchmark.group = GROUP
+    benchmark.extra_info.update(mode="batched", rows=B * CFG.restarts, iterations=CFG.iterations)
+    result = benchmark.pedantic(lambda: refine(hand, *args, CFG, generator=torch.Generator().manual_seed(0)), rounds=2)
+    _MIN_TIME["batched"] = benchmark.stats.stats.min
+    loop = refine_loop(hand, *args, cfg=CFG, generator=torch.Generator().manual_seed(0))
+    torch.testing.assert_close(result.loss, loop.loss, atol=1e-5, rtol=1e-4)  # the same refinement
+
+
+def test_refine_per_sample_loop_speed(benchmark, problem) -> None:
+    hand, args = problem
+    benchmark.group = GROUP
+    benchmark.extra_info.update(mode="per-sample loop", rows=CFG.restarts, iterations=CFG.iterations)
+    benchmark.pedantic(lambda: refine_loop(hand, *args, cfg=CFG, generator=torch.Generator().manual_seed(0)), rounds=2)
+    if "batched" in _MIN_TIME:
+        speedup = benchmark.stats.stats.min / _MIN_TIME["batched"]
+        benchmark.extra_info["speedup_vs_batched"] = round(speedup, 2)
+        loop = benchmark.stats.stats.min
+        print(f"\n{GROUP}: batched {_MIN_TIME['batched']:.2f} s, per-sample loop {loop:.2f} s, speed-up {speedup:.2f}x")

@@ -1,0 +1,221 @@
+"""DiffContact pose refinement (`s2contact.refine`): the loss terms, restarts, batching, recovery of
+a known perturbation on smoke samples, target decoding and input errors."""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+import torch
+import trimesh
+
+from s2contact.contact import capsule_contact, class_to_contact
+from s2contact.data import build_dataset, vertex_normals
+from s2contact.data.batch import ContactBatch, make_batch
+from s2contact.hand import build_hand_model
+from s2contact.hand.lbs import SkinnedHand, rodrigues
+from s2contact.refine import (
+    IMAGE_REFINE,
+    REFINE_CONFIGS,
+    RefineConfig,
+    contact_cost,
+    refine,
+    refine_loss,
+    restart_noise,
+    target_from_logits,
+)
+
+PARAMS = ("global_orient", "pose", "betas", "transl")
+
+
+@pytest.fixture(scope="module")
+def hand() -> SkinnedHand:
+    return build_hand_model("synthetic", ncomps=15)
+
+
+@pytest.fixture(scope="module")
+def smoke(tmp_path_factory: pytest.TempPathFactory) -> ContactBatch:
+    """The 2 smoke test samples with 2048 object points each; targets are the true contact."""
+    ds = build_dataset("synth_perturbed_contactpose", "test", profile="smoke", root=tmp_path_factory.mktemp("cache"))
+    return make_batch([ds[i] for i in range(len(ds))], generator=torch.Generator().manual_seed(0))
+
+
+def _params(batch: ContactBatch, which: str = "init_hand_params") -> list[torch.Tensor]:
+    return [torch.stack([torch.as_tensor(np.array(getattr(getattr(s, which), k))) for s in batch.samples]) for k in PARAMS]
+
+
+def _scene(batch: ContactBatch) -> list[torch.Tensor]:
+    return [batch.obj_points, batch.obj_normals, batch.hand_contact, batch.obj_contact]
+
+
+def test_configs() -> None:
+    assert REFINE_CONFIGS["contactpose"] == RefineConfig()
+    image = IMAGE_REFINE
+    assert (image.hand_weight, image.penetration_weight, image.restart_transl, image.restarts) == (2.5, 320.0, 0.02, 1)
+    with pytest.raises(ValueError, match="restarts >= 1"):
+        RefineConfig(restarts=0)
+
+
+# ------------------------------------------------------------------ loss terms
+def test_contact_cost_is_asymmetric() -> None:
+    target, current = torch.tensor([[1.0, 0.0, 0.4]]), torch.tensor([[0.0, 1.0, 0.4]])
+    assert contact_cost(target, current).item() == pytest.approx((3.0 + 1.0 + 0.0) / 3)  # missing 3x, extra 1x
+
+
+def test_loss_terms(hand: SkinnedHand) -> None:
+    """Against a 4 cm sphere: no penetration (and no contact) far away, the exact depth for one
+    vertex moved to the centre, and zero contact loss when the target is the current contact."""
+    sphere = trimesh.creation.icosphere(subdivisions=3, radius=0.04)
+    ball = torch.as_tensor(sphere.vertices, dtype=torch.float32)[None]
+    nrm = torch.as_tensor(np.array(sphere.vertex_normals), dtype=torch.float32)[None]
+    with torch.no_grad():
+        verts = hand(torch.zeros(1, 3), torch.zeros(1, 15), torch.zeros(1, 10), torch.zeros(1, 3)).vertices
+    cfg = RefineConfig()
+    zero_h, zero_o = torch.zeros(1, 778), torch.zeros(1, ball.shape[1])
+    far = ball + torch.tensor([1.0, 0.0, 0.0])
+    contact, pen = refine_loss(verts, hand.closed_faces, far, nrm, zero_h, zero_o, cfg)
+    assert pen.item() == 0.0 and 0 < contact.item() < 0.01  # capsule contact ~ radius / distance, never exactly 0
+    inside = verts.clone()
+    inside[0, 100] = far[0].mean(0)  # the centre: depth = radius along the nearest point's normal
+    _, pen = refine_loss(inside, hand.closed_faces, far, nrm, zero_h, zero_o, cfg)
+    assert pen.item() == pytest.approx(cfg.penetration_weight * (0.04 - cfg.penetration_margin) / 778, rel=1e-3)
+
+    tip = hand.tips[1]  # the sphere touching the index fingertip from outside
+    v, n = verts[0, tip], vertex_normals(verts, hand.closed_faces)[0, tip]
+    touching = ball + v + 0.0399 * n
+    hand_c = capsule_contact(verts, touching, nrm, cfg.capsule)
+    obj_c = capsule_contact(touching, verts, vertex_normals(verts, hand.closed_faces), cfg.capsule)
+    assert hand_c.max() > 0.5 and obj_c.max() > 0.5
+    contact, _ = refine_loss(verts, hand.closed_faces, touching, nrm, hand_c, obj_c, cfg)
+    assert contact.item() == pytest.approx(0.0, abs=1e-7)
+    contact, _ = refine_loss(verts, hand.closed_faces, touching, nrm, zero_h, zero_o, cfg)
+    assert contact.item() == pytest.approx((obj_c.mean() + cfg.hand_weight * hand_c.mean()).item(), rel=1e-5)
+
+
+# ------------------------------------------------------------------ restarts and batching
+def test_start_is_the_perturbed_input(hand: SkinnedHand, smoke: ContactBatch) -> None:
+    """With 0 iterations every restart is its start: rotation R_euler(XYZ) @ R_init, translation
+    + restart_transl · noise; without perturbation of restart 0 and one restart, the input."""
+    params = _params(smoke)
+    cfg = RefineConfig(iterations=0, restarts=3)
+    noise = restart_noise(2, 3, torch.Generator().manual_seed(3))
+    res = refine(hand, *params, *_scene(smoke), cfg, noise=noise)
+    best = res.restart_loss.argmin(1)
+    n = noise[torch.arange(2), best]
+    ax, ay, az = (n[:, :3] * math.radians(cfg.restart_rot_deg)).unbind(-1)
+    e = torch.eye(3).expand(2, 3, 3)
+    turn = rodrigues(ax[:, None] * e[:, 0]) @ rodrigues(ay[:, None] * e[:, 1]) @ rodrigues(az[:, None] * e[:, 2])
+    torch.testing.assert_close(rodrigues(res.global_orient), turn @ rodrigues(params[0]), atol=1e-5, rtol=0)
+    torch.testing.assert_close(res.transl, params[3] + cfg.restart_transl * n[:, 3:])
+    torch.testing.assert_close(res.pose, params[1])
+    torch.testing.assert_close(res.loss, res.initial_loss)
+
+    plain = refine(hand, *params, *_scene(smoke), RefineConfig(iterations=0, restarts=1, perturb_first=False))
+    for got, want in zip((plain.global_orient, plain.pose, plain.transl), (params[0], params[1], params[3])):
+        torch.testing.assert_close(got, want)
+    with torch.no_grad():
+        torch.testing.assert_close(plain.vertices, hand(*params).vertices)
+
+
+def test_keeps_the_best_restart(hand: SkinnedHand, smoke: ContactBatch) -> None:
+    params = _params(smoke)
+    cfg = RefineConfig(iterations=5, restarts=4)
+    res = refine(hand, *params, *_scene(smoke), cfg, generator=torch.Generator().manual_seed(0))
+    assert res.restart_loss.shape == (2, 4)
+    assert (res.restart_loss.std(1) > 1e-3).all()  # the restarts really differ
+    torch.testing.assert_close(res.loss, res.restart_loss.min(1).values)
+    torch.testing.assert_close(res.loss, res.contact_loss + res.penetration_loss)
+    with torch.no_grad():  # the returned mesh is the returned parameters' hand
+        out = hand(res.global_orient, res.pose, params[2], res.transl)
+    torch.testing.assert_close(res.vertices, out.vertices)
+    torch.testing.assert_close(res.joints, out.joints)
+
+
+def test_batched_equals_per_sample(hand: SkinnedHand, smoke: ContactBatch) -> None:
+    """Sample b depends only on its inputs and noise[b]; restart noise is drawn per sample, so one
+    generator used in sample order reproduces the batched call."""
+    args = _params(smoke) + _scene(smoke)
+    cfg = RefineConfig(iterations=8, restarts=2)
+    batched = refine(hand, *args, cfg, generator=torch.Generator().manual_seed(7))
+    gen = torch.Generator().manual_seed(7)
+    alone = [refine(hand, *[a[b : b + 1] for a in args], cfg, generator=gen) for b in range(2)]
+    second = refine(hand, *[a[1:] for a in args], cfg, noise=restart_noise(2, 2, torch.Generator().manual_seed(7))[1:])
+    for name in ("loss", "restart_loss", "initial_loss", "global_orient", "pose", "transl", "vertices", "joints"):
+        want = getattr(batched, name)
+        torch.testing.assert_close(torch.cat([getattr(r, name) for r in alone]), want, atol=1e-5, rtol=1e-4)
+        torch.testing.assert_close(getattr(second, name), want[1:], atol=1e-5, rtol=1e-4)
+
+
+# ------------------------------------------------------------------ the optimisation
+def test_refinement_reduces_the_loss(hand: SkinnedHand, smoke: ContactBatch) -> None:
+    cfg = RefineConfig(iterations=30, restarts=2)
+    with torch.inference_mode():  # callers in no_grad / inference mode still get an optimisation
+        res = refine(hand, *_params(smoke), *_scene(smoke), cfg, generator=torch.Generator().manual_seed(0))
+    assert not res.vertices.requires_grad and res.vertices.shape == (2, 778, 3) and res.joints.shape == (2, 21, 3)
+    assert (res.loss <= res.initial_loss).all()
+    assert res.loss.mean() < 0.85 * res.initial_loss.mean()  # measured: 0.77 at 30 iterations
+
+
+def test_recovers_a_known_perturbation(hand: SkinnedHand, smoke: ContactBatch) -> None:
+    """True hands moved 1.5 cm along +X with PCA noise N(0, 0.1): refining towards the true contact,
+    without restart noise, brings the mean joint error from 17-19 mm to 3-5 mm (ratios 0.28 and
+    0.14 measured; 0.14-0.43 over shifts along ±X, ±Y, ±Z). The error does not reach 0: the loss
+    is not minimal at the truth, whose labels come from other contact models than the refinement's
+    capsule (refining from the truth itself ends 2-4 mm away)."""
+    go, pose, betas, transl = _params(smoke, "hand_params")
+    truth = torch.stack([torch.as_tensor(s.hand_joints) for s in smoke.samples])
+    noisy_pose = pose + 0.1 * torch.randn(pose.shape, generator=torch.Generator().manual_seed(1))
+    start = (go, noisy_pose, betas, transl + torch.tensor([0.015, 0, 0]))
+    with torch.no_grad():
+        before = (hand(*start).joints - truth).norm(dim=-1).mean(-1)
+    res = refine(hand, *start, *_scene(smoke), RefineConfig(iterations=150, restarts=1, perturb_first=False))
+    after = (res.joints - truth).norm(dim=-1).mean(-1)
+    assert (before > 0.014).all()
+    assert (after < 0.4 * before).all(), (before, after)
+
+
+# ------------------------------------------------------------------ targets and errors
+def test_target_from_logits() -> None:
+    logits = torch.zeros(2, 3, 10)
+    cls = torch.tensor([[0, 9, 4], [7, 2, 0]])
+    logits.scatter_(-1, cls.unsqueeze(-1), 5.0)
+    target = target_from_logits(logits)
+    torch.testing.assert_close(target, (cls.float() + 0.5) / 10)
+    torch.testing.assert_close(target, class_to_contact(cls))
+    for bad in (torch.zeros(3, 10), torch.zeros(2, 3, 9)):
+        with pytest.raises(ValueError, match=r"logits \(B, N, 10\)"):
+            target_from_logits(bad)
+
+
+def test_input_errors(hand: SkinnedHand, smoke: ContactBatch) -> None:
+    go, pose, betas, transl = _params(smoke)
+    pts, nrm, th, to = _scene(smoke)
+    cfg = RefineConfig(iterations=1, restarts=2)
+    cases = {
+        r"pose must have shape \(B, 15\) \(B=2 from global_orient\), got \(2, 45\)": dict(pose=torch.zeros(2, 45)),
+        r"global_orient must have shape \(B, 3\), got \(2, 4\)": dict(global_orient=torch.zeros(2, 4)),
+        r"betas must have shape \(B, 10\) \(B=2 from global_orient\), got \(1, 10\)": dict(betas=betas[:1]),
+        r"obj_normals must have shape \(B, M, 3\) \(B=2 from global_orient, M=2048 from obj_points\), got \(2, 100, 3\)":
+            dict(obj_normals=nrm[:, :100]),
+        r"target_hand must have shape \(B, 778\)": dict(target_hand=th[:, :10]),
+        r"target_obj must have shape \(B, M\) \(.*M=2048 from obj_points\), got \(2, 2047\)": dict(target_obj=to[:, 1:]),
+        r"noise must have shape \(B, 2, 6\) \(B=2 from global_orient\), got \(2, 1, 6\)": dict(noise=torch.zeros(2, 1, 6)),
+    }
+    base = dict(global_orient=go, pose=pose, betas=betas, transl=transl, obj_points=pts, obj_normals=nrm,
+                target_hand=th, target_obj=to)
+    for message, change in cases.items():
+        with pytest.raises(ValueError, match=message):
+            refine(hand, **{**base, **change}, cfg=cfg)
+
+
+@pytest.mark.cuda
+def test_refine_on_cuda(hand: SkinnedHand, smoke: ContactBatch) -> None:
+    if not torch.cuda.is_available():
+        pytest.skip("no CUDA device")
+    args = _params(smoke) + _scene(smoke)
+    cfg = RefineConfig(iterations=20, restarts=2)
+    noise = restart_noise(2, 2, torch.Generator().manual_seed(0))
+    cpu = refine(hand, *args, cfg, noise=noise)
+    gpu = refine(build_hand_model("synthetic", ncomps=15).to("cuda"), *[a.cuda() for a in args], cfg, noise=noise.cuda())
+    assert gpu.vertices.device.type == "cuda" and gpu.loss.device.type == "cuda"
+    torch.testing.assert_close(gpu.loss.cpu(), cpu.loss, atol=1e-3, rtol=1e-2)

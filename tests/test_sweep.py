@@ -1,0 +1,111 @@
+"""The sweep core: experiment registry, run store use, resume, determinism and tables."""
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from bench import sweep
+from bench.experiments import EXPERIMENTS, PROFILES, get_experiment
+from bench.report import build_table, latex
+from bench.store import RunStore
+
+
+@pytest.fixture(scope="module", autouse=True)
+def cache(tmp_path_factory: pytest.TempPathFactory):
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setenv("S2CONTACT_CACHE", str(tmp_path_factory.mktemp("cache")))
+        yield
+
+
+@pytest.fixture(scope="module")
+def smoke_run(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    out = tmp_path_factory.mktemp("results")
+    assert sweep.main(["ablation_k", "--profile", "smoke", "--out", str(out)]) == 0
+    return out
+
+
+def test_list(capsys: pytest.CaptureFixture[str]) -> None:
+    assert sweep.main(["--list"]) == 0
+    lines = capsys.readouterr().out.strip().splitlines()
+    assert [line.split()[0] for line in lines] == list(EXPERIMENTS)
+    assert {"contactpose", "ablation_k", "ablation_d", "ablation_combined"} <= set(EXPERIMENTS)
+
+
+def test_unknown_experiment_and_bad_seeds() -> None:
+    with pytest.raises(SystemExit):
+        sweep.main(["table99"])
+    with pytest.raises(KeyError, match="available: contactpose"):
+        get_experiment("table99")
+    with pytest.raises(SystemExit):
+        sweep.main(["ablation_k", "--seeds", "0"])
+
+
+def test_smoke_sweep_writes_records_and_tables(smoke_run: Path) -> None:
+    exp = get_experiment("ablation_k")
+    store = RunStore(smoke_run / "runs")
+    specs = exp.specs(PROFILES["smoke"], 1)
+    assert len(specs) == 4 and all(store.has(s) for s in specs)
+    record = store.read(specs[0])
+    assert {"contactpose_joint_mm", "contactpose_mesh_mm", "contactpose_before_joint_mm", "contactpose_contact_f1"} <= set(record["metrics"])
+    assert record["timings"]["train_s"] > 0 and record["config"]["model"] == {"k": 5, "d": 1}
+    csv = (smoke_run / "table4a_ablation_k.csv").read_text()
+    tex = (smoke_run / "table4a_ablation_k.tex").read_text()
+    assert "K=10" in csv and "contactpose_joint_mm_paper" in csv
+    assert r"\toprule" in tex and "not run" in tex and "6.69" in tex  # HO-3D not built yet; the paper's K=10
+    assert "untrained K=10" in tex
+
+
+def test_rerun_skips_and_force_reruns(smoke_run: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    tex = (smoke_run / "table4a_ablation_k.tex").read_bytes()
+    capsys.readouterr()
+    sweep.main(["ablation_k", "--profile", "smoke", "--out", str(smoke_run)])
+    assert capsys.readouterr().out.count("recorded, skipped") == 4
+    assert (smoke_run / "table4a_ablation_k.tex").read_bytes() == tex
+
+
+def test_same_seed_gives_byte_identical_tables(smoke_run: Path, tmp_path: Path) -> None:
+    assert sweep.main(["ablation_k", "--profile", "smoke", "--out", str(tmp_path)]) == 0
+    for name in ("table4a_ablation_k.csv", "table4a_ablation_k.tex"):
+        assert (tmp_path / name).read_bytes() == (smoke_run / name).read_bytes()
+
+
+def test_a_killed_sweep_loses_only_the_run_in_flight(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    calls = {"n": 0}
+    real = sweep.execute
+
+    def dies_on_second(spec, out, device):
+        calls["n"] += 1
+        if calls["n"] == 2:
+            raise KeyboardInterrupt
+        return real(spec, out, device)
+
+    monkeypatch.setattr(sweep, "execute", dies_on_second)
+    with pytest.raises(KeyboardInterrupt):
+        sweep.main(["ablation_d", "--profile", "smoke", "--out", str(tmp_path)])
+    store = RunStore(tmp_path / "runs")
+    specs = get_experiment("ablation_d").specs(PROFILES["smoke"], 1)
+    assert [store.has(s) for s in specs] == [True, False, False]
+    assert not list((tmp_path / "runs").rglob("*.tmp"))
+    monkeypatch.setattr(sweep, "execute", real)
+    sweep.main(["ablation_d", "--profile", "smoke", "--out", str(tmp_path)])
+    assert all(store.has(s) for s in specs)
+
+
+def test_table_mean_and_std_over_seeds(tmp_path: Path) -> None:
+    """Constructed records: the table is their mean ± sample std, best measured value in bold."""
+    exp, profile = get_experiment("ablation_d"), PROFILES["smoke"]
+    store = RunStore(tmp_path)
+    values = {"d=2": (6.0, 8.0), "d=4": (5.0, 5.5), "d=6": (7.0, 7.0)}
+    for spec in exp.specs(profile, 2):
+        v = values[spec.name][spec.seed]
+        store.write(spec, {"contactpose_joint_mm": v, "contactpose_mesh_mm": v + 1, "contactpose_before_joint_mm": 1.0,
+                           "contactpose_before_mesh_mm": 2.0}, {"total_s": 1.0})
+    df = build_table(exp, profile, 2, store).set_index("row")
+    assert df.loc["d=2", "contactpose_joint_mm"] == pytest.approx(7.0)
+    assert df.loc["d=2", "contactpose_joint_mm_std"] == pytest.approx(np.std([6.0, 8.0], ddof=1))
+    assert df.loc["d=4", "contactpose_joint_mm_paper"] == pytest.approx(5.878)
+    assert np.isnan(df.loc["d=4", "ho3d_joint_mm"])
+    tex = latex(exp, df.reset_index(), profile, 2)
+    assert r"\textbf{5.25 $\pm$ 0.35}" in tex and "7.00 $\\pm$ 1.41" in tex

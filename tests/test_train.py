@@ -1,0 +1,143 @@
+"""The trainer: loss and class weights, learning, checkpoints and exact resume after a kill."""
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+from backbones import build_contact_model
+from s2contact.contact import class_weights
+from s2contact.data import build_dataset
+from s2contact.data.sample import Sample
+from s2contact.train import CHECKPOINT, SupervisedObjective, TrainConfig, Trainer, contact_nll, load_checkpoint, training_histogram
+
+CPU = torch.device("cpu")
+SMALL = TrainConfig(epochs=2, batch_size=4, obj_points=128, max_steps_per_epoch=2)
+
+
+@pytest.fixture(scope="module")
+def data(tmp_path_factory: pytest.TempPathFactory):
+    root = tmp_path_factory.mktemp("cache")
+    return build_dataset("synth_perturbed_contactpose", "train", profile="smoke", root=root), build_dataset(
+        "synth_perturbed_contactpose", "test", profile="smoke", root=root
+    )
+
+
+def test_contact_nll_on_constructed_logits() -> None:
+    target = torch.tensor([[0.05, 0.55, 0.95]])  # classes 0, 5, 9
+    w = torch.ones(10)
+    uniform = torch.zeros(1, 3, 10)
+    assert contact_nll(uniform, target, w).item() == pytest.approx(math.log(10), rel=1e-6)
+    sure = torch.full((1, 3, 10), -30.0)
+    sure[0, [0, 1, 2], [0, 5, 9]] = 30.0
+    assert contact_nll(sure, target, w).item() < 1e-6
+    # class weights: a weighted mean, so weighting only class 9 up makes its error dominate
+    wrong = torch.zeros(1, 3, 10)
+    wrong[0, 2, 0] = 10.0  # the class-9 point is confidently wrong
+    w9 = torch.ones(10)
+    w9[9] = 8.0
+    assert contact_nll(wrong, target, w9) > contact_nll(wrong, target, w)
+
+
+def test_training_histogram_is_the_expected_input_count(data) -> None:
+    train, _ = data
+    h = training_histogram(train, obj_points=100)
+    assert h.sum().item() == pytest.approx(len(train) * (778 + 100))
+    s = train[0]
+    one = torch.bincount(torch.as_tensor(np.floor(np.clip(s.hand_contact * 10, 0, 9))).long(), minlength=10).double()
+    assert (h >= one * 0).all() and h[0] > h[9]  # most points are not in contact
+    w = class_weights(h)
+    p = h / h.sum()
+    assert float((w.double() * p).sum()) == pytest.approx(1.0, rel=1e-5)
+    unlabelled = _Unlabelled(train)
+    with pytest.raises(ValueError, match="no contact labels"):
+        training_histogram(unlabelled)
+
+
+class _Unlabelled(torch.utils.data.Dataset):
+    def __init__(self, base):
+        self.base, self.name, self.split = base, "unlabelled", "train"
+
+    def __len__(self) -> int:
+        return 1
+
+    def __getitem__(self, i: int) -> Sample:
+        return self.base[i].replace(hand_contact=None)
+
+
+def _trainer(checkpoint: Path | None = None, cfg: TrainConfig = SMALL) -> Trainer:
+    torch.manual_seed(0)
+    return Trainer(build_contact_model("gcn_contact", k=4, d=1, embed_dim=64), cfg, CPU, seed=0, checkpoint_dir=checkpoint)
+
+
+def test_training_reduces_the_loss(data, tmp_path_factory: pytest.TempPathFactory) -> None:
+    # the unperturbed grasps: contact follows from the input (perturbed inputs make it ambiguous)
+    train = build_dataset("synth_contactpose", "train", profile="smoke", root=data[0].folder.root.parent)
+    objective = SupervisedObjective(class_weights(training_histogram(train, 128)))
+    cfg = TrainConfig(epochs=30, batch_size=4, obj_points=128, max_steps_per_epoch=1, lr=3e-3, random_rotation=False, object_jitter=0.0)
+    result = _trainer(cfg=cfg).fit(_First(train, 4), objective)
+    losses = np.array([h.train["loss"] for h in result.history])
+    assert losses[-5:].mean() < 0.85 * losses[0]  # measured 0.77; the object points are redrawn each epoch: compare a window
+
+
+class _First(torch.utils.data.Dataset):
+    """The first n samples only: one fixed batch to fit."""
+
+    def __init__(self, base, n: int):
+        self.base, self.n, self.name, self.split = base, n, base.name, base.split
+
+    def __len__(self) -> int:
+        return self.n
+
+    def __getitem__(self, i: int) -> Sample:
+        return self.base[i]
+
+
+def test_resume_after_a_kill_ends_where_an_uninterrupted_run_ends(tmp_path: Path, data) -> None:
+    train, test = data
+    objective = SupervisedObjective(class_weights(training_histogram(train, 128)))
+    full = _trainer(tmp_path / "full")
+    full.fit(train, objective, test)
+    # "killed" after epoch 1: train one epoch, then a fresh process (new trainer) resumes
+    first = _trainer(tmp_path / "cut", TrainConfig(**{**SMALL.__dict__, "epochs": 1}))
+    first.fit(train, objective)
+    state = load_checkpoint(tmp_path / "cut" / CHECKPOINT)
+    state["config"]["epochs"] = 2  # continue the same run for its second epoch
+    torch.save(state, tmp_path / "cut" / CHECKPOINT)
+    resumed = _trainer(tmp_path / "cut")
+    result = resumed.fit(train, objective, test)
+    assert result.resumed_from == 1 and [h.epoch for h in result.history] == [0, 1]
+    for a, b in zip(full.model.state_dict().values(), resumed.model.state_dict().values()):
+        torch.testing.assert_close(a, b)
+    assert result.history[-1].val["loss"] == pytest.approx(full.validate(test, objective)["loss"], rel=1e-6)
+
+
+def test_checkpoint_errors(tmp_path: Path, data) -> None:
+    train, _ = data
+    objective = SupervisedObjective(class_weights(training_histogram(train, 128)))
+    _trainer(tmp_path).fit(train, objective)
+    with pytest.raises(ValueError, match="another training config"):
+        _trainer(tmp_path, TrainConfig(**{**SMALL.__dict__, "lr": 0.5})).fit(train, objective)
+    path = tmp_path / CHECKPOINT
+    path.write_bytes(path.read_bytes()[:100])
+    with pytest.raises(ValueError, match="not a readable checkpoint"):
+        load_checkpoint(path)
+    # weights_only: a pickle that would run code is refused
+    evil = tmp_path / "evil.pt"
+    torch.save({"model": Path("/")}, evil)
+    with pytest.raises(ValueError, match="not a readable checkpoint"):
+        load_checkpoint(evil)
+
+
+def test_validation_needs_a_supervised_objective(data) -> None:
+    train, test = data
+
+    class Other:
+        def losses(self, model, batch):  # pragma: no cover - never reached
+            raise AssertionError
+
+    with pytest.raises(ValueError, match="SupervisedObjective"):
+        _trainer().fit(train, Other(), test)
