@@ -34,7 +34,7 @@ PROFILES = {
     ),
     "quick": SweepProfile(
         "quick", "quick",
-        TrainConfig(epochs=2, batch_size=16, obj_points=512, max_steps_per_epoch=25),
+        TrainConfig(epochs=4, batch_size=16, obj_points=512, max_steps_per_epoch=28),
         EvalConfig(batch_size=32, obj_points=512, refine=replace(REFINE_CONFIGS["contactpose"], iterations=100, restarts=2)),
     ),
     "paper": SweepProfile("paper", "paper", TRAIN_PRESETS["s2contact"], EvalConfig()),
@@ -111,7 +111,8 @@ _HO3D_COLUMNS = (
     *_hand_columns("ho3d", "ho3d", "HO-3D", stage="semi-supervised (HO-3D)"),
     Column("ho3d_add_avg", "HO-3D ADD-0.1D", "ho3d_add_avg", better="max", stage="semi-supervised (HO-3D)"),
 )
-_ABLATION_COLUMNS = (*_hand_columns("contactpose", "contactpose", "ContactPose"), *_HO3D_COLUMNS)
+_CONTACT_F1 = Column("contactpose_contact_f1", "contact F1", None, better="max")  # measured only: the contact map itself
+_ABLATION_COLUMNS = (*_hand_columns("contactpose", "contactpose", "ContactPose"), _CONTACT_F1, *_HO3D_COLUMNS)
 
 
 def _ablation(name: str, letter: str, what: str, variants: tuple[Variant, ...]) -> Experiment:

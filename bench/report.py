@@ -69,7 +69,7 @@ def latex(exp: Experiment, df: pd.DataFrame, profile: SweepProfile, seeds: int) 
     """booktabs LaTeX of a `build_table` frame."""
     headers = ["model"]
     for c in exp.columns:
-        headers += [c.header, f"{c.header} (paper)"]
+        headers += [c.header] + ([f"{c.header} (paper)"] if c.published else [])
     measured_rows = df["row"].isin([v.name for v in exp.variants if v.trained])  # references are not ranked
     ranked = df[measured_rows]
     best = {c.metric: (ranked[c.metric].min() if c.better == "min" else ranked[c.metric].max()) for c in exp.columns}
@@ -78,7 +78,7 @@ def latex(exp: Experiment, df: pd.DataFrame, profile: SweepProfile, seeds: int) 
         r"\centering",
         rf"\caption{{{latex_escape(exp.caption)} Measured: profile {latex_escape(profile.name)}, {seeds} seed(s), mean $\pm$ std; (paper): {latex_escape(cite(exp.published_table))}.}}",
         rf"\label{{tab:{exp.name}}}",
-        r"\begin{tabular}{l" + "rr" * len(exp.columns) + "}",
+        r"\begin{tabular}{l" + "r" * (len(headers) - 1) + "}",
         r"\toprule",
         " & ".join(latex_escape(h) for h in headers) + r" \\",
         r"\midrule",
@@ -86,7 +86,9 @@ def latex(exp: Experiment, df: pd.DataFrame, profile: SweepProfile, seeds: int) 
     for i, row in df.iterrows():
         cells = [latex_escape(str(row["row"]))]
         for c in exp.columns:
-            cells += [_measured(row, c, best[c.metric] if measured_rows[i] else None), _number(row[f"{c.metric}_paper"])]
+            cells.append(_measured(row, c, best[c.metric] if measured_rows[i] else None, reference=row["row"] in exp.reference_rows))
+            if c.published:
+                cells.append(_number(row[f"{c.metric}_paper"]))
         lines.append(" & ".join(cells) + r" \\")
     lines += [r"\bottomrule", r"\end{tabular}", r"\end{table}", ""]
     return "\n".join(lines)
@@ -96,12 +98,12 @@ def _number(value: float, digits: int = 2) -> str:
     return "--" if not np.isfinite(value) else f"{value:.{digits}f}"
 
 
-def _measured(row: pd.Series, c: Column, best: float | None) -> str:
+def _measured(row: pd.Series, c: Column, best: float | None, reference: bool = False) -> str:
     if c.stage is not None:
         return NOT_RUN
     mean, std = row[c.metric], row[f"{c.metric}_std"]
     if not np.isfinite(mean):
-        return NOT_RUN
+        return "--" if reference else NOT_RUN  # a reference row lacks metrics that only runs have
     text = _number(mean) + (rf" $\pm$ {_number(std)}" if np.isfinite(std) else "")
     return rf"\textbf{{{text}}}" if best is not None and mean == best else text
 
@@ -121,5 +123,6 @@ def text_table(exp: Experiment, df: pd.DataFrame) -> str:
             continue
         mean, std = df[c.metric], df[f"{c.metric}_std"]
         show[c.header] = [NOT_RUN if not np.isfinite(m) else f"{m:.2f}" + (f" ± {s:.2f}" if np.isfinite(s) else "") for m, s in zip(mean, std)]
-        show[f"{c.header} (paper)"] = [_number(p) for p in df[f"{c.metric}_paper"]]
+        if c.published:
+            show[f"{c.header} (paper)"] = [_number(p) for p in df[f"{c.metric}_paper"]]
     return show.to_string(index=False)
