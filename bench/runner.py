@@ -23,6 +23,8 @@ from s2contact.train import SupervisedObjective, TrainConfig, Trainer, training_
 
 from .store import RunSpec
 
+VAL_SPLIT = "test"  # validated each epoch on the training set's test split, as ContactOpt does
+
 
 def _eval_config(d: dict) -> EvalConfig:
     """The evaluation config back from a run config's JSON (nested dataclasses rebuilt)."""
@@ -49,10 +51,11 @@ def execute(spec: RunSpec, out: Path, device: torch.device) -> tuple[dict[str, f
         train_cfg = TrainConfig(**cfg["train"])
         name, split = cfg["train_set"]
         train = build_dataset(name, split, profile=cfg["data_profile"])
+        val = build_dataset(name, VAL_SPLIT, profile=cfg["data_profile"])
         t0 = time.perf_counter()
         weights = class_weights(training_histogram(train, train_cfg.obj_points))
         trainer = Trainer(model, train_cfg, device, spec.seed, model_dir(out, spec))
-        result = trainer.fit(train, SupervisedObjective(weights, train_cfg.hand_weight, train_cfg.obj_weight))
+        result = trainer.fit(train, SupervisedObjective(weights, train_cfg.hand_weight, train_cfg.obj_weight), val)
         timings["train_s"] = time.perf_counter() - t0
         extra["history"] = [asdict(h) for h in result.history]
         extra["resumed_from_epoch"] = result.resumed_from
