@@ -82,7 +82,11 @@ REFINE_CAPSULE = Capsule(top=0.0005, bottom=0.0010, radius=0.001)
 
 
 def capsule_contact(
-    points: torch.Tensor, anchors: torch.Tensor, normals: torch.Tensor, capsule: Capsule = Capsule()
+    points: torch.Tensor,
+    anchors: torch.Tensor,
+    normals: torch.Tensor,
+    capsule: Capsule = Capsule(),
+    nearest: torch.Tensor | None = None,
 ) -> torch.Tensor:
     """Contact (B, M) of `points` (B, M, 3) against the capsule of their nearest anchor.
 
@@ -90,11 +94,13 @@ def capsule_contact(
     ``anchor + top·n`` to ``anchor − bottom·n``, and contact is
     ``clamp(1 / (d_axis / radius + 1e-4), 0, 1)`` with d_axis the distance to that segment:
     1 within one radius, 0.5 at two, falling off smoothly. Differentiable in `points`, `anchors`
-    and `normals` (the nearest-anchor choice is not), as pose refinement needs.
+    and `normals` (the nearest-anchor choice is not), as pose refinement needs. `nearest` (B, M)
+    passes the nearest-anchor indices when the caller has them already.
     """
-    _, idx = knn(points, anchors, 1)
-    a = gather_points(anchors, idx[..., 0])
-    n = gather_points(normals, idx[..., 0])
+    if nearest is None:
+        nearest = knn(points, anchors, 1)[1][..., 0]
+    a = gather_points(anchors, nearest)
+    n = gather_points(normals, nearest)
     start = a + capsule.top * n
     axis = -(capsule.top + capsule.bottom) * n  # start -> end
     t = ((points - start) * axis).sum(-1) / axis.square().sum(-1)

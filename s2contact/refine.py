@@ -106,11 +106,11 @@ def refine_loss(
     is ``w · mean relu(−(v − o)·n_o − margin)`` with o the nearest object point of each vertex.
     """
     hand_normals = vertex_normals(hand_verts, hand_faces)
-    hand_c = capsule_contact(hand_verts, obj_points, obj_normals, cfg.capsule)
+    to_obj = knn(hand_verts, obj_points, 1)[1][..., 0]  # one search for hand contact and penetration
+    hand_c = capsule_contact(hand_verts, obj_points, obj_normals, cfg.capsule, to_obj)
     obj_c = capsule_contact(obj_points, hand_verts, hand_normals, cfg.capsule)
     contact = contact_cost(target_obj, obj_c) + cfg.hand_weight * contact_cost(target_hand, hand_c)
-    _, idx = knn(hand_verts, obj_points, 1)
-    nearest, normal = gather_points(obj_points, idx[..., 0]), gather_points(obj_normals, idx[..., 0])
+    nearest, normal = gather_points(obj_points, to_obj), gather_points(obj_normals, to_obj)
     depth = -((hand_verts - nearest) * normal).sum(-1) - cfg.penetration_margin
     return contact, cfg.penetration_weight * depth.relu().mean(-1)
 
