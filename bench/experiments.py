@@ -10,7 +10,7 @@ from __future__ import annotations
 from dataclasses import asdict, dataclass, field, replace
 
 from s2contact.evaluate import EvalConfig
-from s2contact.refine import REFINE_CONFIGS, RefineConfig
+from s2contact.refine import REFINE_CONFIGS
 from s2contact.train import TRAIN_PRESETS, TrainConfig
 
 from .store import RunSpec
@@ -166,4 +166,4 @@ def get_experiment(name: str) -> Experiment:
         raise KeyError(f"unknown experiment {name!r}; available: {', '.join(EXPERIMENTS)} (python -m bench.sweep --list)") from None
 
 
-__all__ = ["EVAL_SETS", "EXPERIMENTS", "PROFILES", "Column", "Experiment", "RefineConfig", "SweepProfile", "Variant", "get_experiment"]
+__all__ = ["EVAL_SETS", "EXPERIMENTS", "PROFILES", "Column", "Experiment", "SweepProfile", "Variant", "get_experiment"]

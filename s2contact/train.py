@@ -28,7 +28,7 @@ from tqdm import tqdm
 
 from backbones import CONTACT_BINS
 
-from .contact import class_weights, contact_to_class, histogram
+from .contact import contact_to_class, histogram
 from .data.batch import BatchConfig, ContactBatch, make_batch
 from .data.features import FeatureConfig
 from .data.grasp import seed_for
