@@ -14,7 +14,7 @@ from pathlib import Path
 
 import torch
 
-from backbones import build_contact_model
+from backbones import build_contact_model, get_backbone_spec
 from s2contact.contact import Capsule, class_weights
 from s2contact.data import build_dataset
 from s2contact.evaluate import EvalConfig, evaluate
@@ -35,7 +35,8 @@ def _eval_config(d: dict) -> EvalConfig:
 def model_dir(out: Path, spec: RunSpec) -> Path:
     """Where the run's trained model lives: keyed by backbone, model config, data and training."""
     cfg = spec.config
-    key = {k: cfg[k] for k in ("backbone", "model", "data_profile", "train_set", "train")} | {"seed": spec.seed}
+    model = asdict(get_backbone_spec(cfg["backbone"]).make_config(**cfg["model"]))  # {} and the defaults spelled out agree
+    key = {k: cfg[k] for k in ("backbone", "data_profile", "train_set", "train")} | {"model": model, "seed": spec.seed}
     digest = hashlib.sha1(json.dumps(key, sort_keys=True).encode()).hexdigest()[:12]
     return out / "models" / f"{cfg['backbone']}-{digest}"
 

@@ -109,3 +109,14 @@ def test_table_mean_and_std_over_seeds(tmp_path: Path) -> None:
     assert np.isnan(df.loc["d=4", "ho3d_joint_mm"])
     tex = latex(exp, df.reset_index(), profile, 2)
     assert r"\textbf{5.25 $\pm$ 0.35}" in tex and "7.00 $\\pm$ 1.41" in tex
+
+
+def test_the_same_model_is_trained_once_across_experiments() -> None:
+    """Table 1's GCN-Contact (defaults) and Table 4b's d = 4 (spelled out) share one trained model."""
+    from bench.runner import model_dir
+
+    quick = PROFILES["quick"]
+    table1 = {s.name: s for s in get_experiment("contactpose").specs(quick, 1)}
+    table4b = {s.name: s for s in get_experiment("ablation_d").specs(quick, 1)}
+    assert model_dir(Path("r"), table1["GCN-Contact"]) == model_dir(Path("r"), table4b["d=4"])
+    assert model_dir(Path("r"), table4b["d=2"]) != model_dir(Path("r"), table4b["d=4"])
