@@ -42,9 +42,10 @@ def build_table(exp: Experiment, profile: SweepProfile, seeds: int, store: RunSt
     rows = []
     for v in exp.variants:
         rows.append(_row(v.name, by_row.get(v.name, []), exp.columns, "", paper, v.published_row))
-    everything = [r for recs in by_row.values() for r in recs]
+    # every variant refines the same inputs: one variant's records (one per seed) give the input row
+    inputs = next((by_row[v.name] for v in exp.variants if v.name in by_row), [])
     for ref in exp.reference_rows:
-        rows.append(_row(ref, everything, exp.columns, "before_", paper, None))
+        rows.append(_row(ref, inputs, exp.columns, "before_", paper, None))
     return pd.DataFrame(rows)
 
 
