@@ -24,7 +24,7 @@ from _dataset_fixtures import (
 from _mano_fixture import write_mano_fixture
 from s2contact.contact import capsule_contact
 from s2contact.data.real import s0_split
-from s2contact.data.real.common import DisallowedGlobal
+from s2contact.data.real.common import DisallowedGlobal, load_pickle
 from s2contact.data.registry import build_dataset
 from s2contact.data.sample import BACKGROUND, HAND, OBJECT
 from s2contact.hand import MANO, MANO_ENV
@@ -240,7 +240,7 @@ def test_ho3d_evaluation(ho3d, monkeypatch: pytest.MonkeyPatch) -> None:
 def test_ho3d_bad_inputs(ho3d, mano_path, tmp_path: Path) -> None:
     root = copy_tree(ho3d[0], tmp_path / "ho3d")
     meta_path = root / "train" / "MC1" / "meta" / "0000.pkl"
-    meta = pickle.loads(meta_path.read_bytes())
+    meta = load_pickle(meta_path, "HO-3D meta")  # the fixture we wrote, read the way the loader reads it
     ds = build_dataset("ho3d", "train", root=root, mano_path=mano_path)
     cases = [
         ({**meta, "objName": "999_unicorn"}, ValueError, r"0000\.pkl: field 'objName' names an unknown object '999_unicorn'"),
