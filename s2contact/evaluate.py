@@ -15,6 +15,7 @@ import numpy as np
 import torch
 from tqdm import tqdm
 
+from .contact import contact_to_class
 from .data.batch import BatchConfig, make_batch
 from .data.features import FeatureConfig
 from .data.grasp import seed_for
@@ -86,10 +87,10 @@ def evaluate(model: torch.nn.Module, dataset: SampleDataset, cfg: EvalConfig, de
                 add(f"before_joint{suffix}_mm", joint_error_mm(in_j, gt_j, aligned))
                 add(f"before_mesh{suffix}_mm", mesh_error_mm(in_v, gt_v, aligned))
         if batch.hand_contact is not None:
-            pred = torch.cat([target_hand, target_obj], 1).cpu().numpy()
-            true = torch.cat([batch.hand_contact, batch.obj_contact], 1).cpu().numpy()
-            add("contact_bin_accuracy", (np.floor(np.clip(pred * 10, 0, 9)) == np.floor(np.clip(true * 10, 0, 9))).mean(1))
-            for p, t in zip(pred, true):
+            pred = torch.cat([target_hand, target_obj], 1).cpu()
+            true = torch.cat([batch.hand_contact, batch.obj_contact], 1).cpu()
+            add("contact_bin_accuracy", (contact_to_class(pred) == contact_to_class(true)).double().mean(1).numpy())
+            for p, t in zip(pred.numpy(), true.numpy()):
                 precision, recall, f1 = contact_prf(p, t)
                 add("contact_precision", precision)
                 add("contact_recall", recall)

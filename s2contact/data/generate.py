@@ -66,7 +66,8 @@ def _synthesizer(name: str, cfg: GraspConfig) -> GraspSynthesizer:
 
 
 @functools.lru_cache(maxsize=1)
-def _pca_hand() -> SyntheticHand:
+def pca_hand() -> SyntheticHand:
+    """The synthetic hand in its 15-component pose space (one per process)."""
     return SyntheticHand(ncomps=15)
 
 
@@ -75,7 +76,7 @@ def label_grasps(task: tuple[str, int, list[dict[str, object]], int, GraspConfig
     space, re-checked against the penetration bound, labelled."""
     name, participant, requests, seed, cfg = task
     torch.set_num_threads(1)
-    syn, hand = _synthesizer(name, cfg), _pca_hand()
+    syn, hand = _synthesizer(name, cfg), pca_hand()
     betas = participant_betas(participant, seed)
     rows: dict[str, list[np.ndarray]] = {k: [] for k in ("hand_params", "hand_verts", "hand_joints", "hand_contact", "obj_contact", "index")}
     stats = GraspStats()

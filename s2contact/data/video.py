@@ -36,7 +36,7 @@ from tqdm import tqdm
 from s2contact.objects import ObjectMesh, list_objects, make_object
 from s2contact.render import RenderConfig, join_meshes, render
 
-from .generate import _pca_hand, cache_root, config_key, label_grasps
+from .generate import pca_hand, cache_root, config_key, label_grasps
 from .grasp import INTENTS, GraspConfig, seed_for
 from .grasp_folder import split_params
 from .registry import SampleDataset, register_dataset
@@ -162,7 +162,7 @@ def render_sequence(world: VideoWorld, profile: VideoProfile, split: str, index:
     if len(arrays["hand_params"]) == 0:
         return None
     rng = np.random.default_rng(seed_for(seed, world.name, split, index))
-    hand = _pca_hand()
+    hand = pca_hand()
     obj = make_object(name)
     F, rig, noise = profile.frames, world.rig, world.noise
     # trajectory: object (with the hand) in the camera frame
