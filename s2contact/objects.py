@@ -60,7 +60,9 @@ def diameter(mesh: trimesh.Trimesh) -> float:
 
 
 def _finish(name: str, mesh: trimesh.Trimesh, entry: _Entry | None = None) -> ObjectMesh:
-    mesh = mesh.copy()
+    """Centre `mesh` at its centre of mass and subdivide it to edges of at most `MAX_EDGE_M`."""
+    vertices, faces = trimesh.remesh.subdivide_to_size(mesh.vertices, mesh.faces, max_edge=MAX_EDGE_M)
+    mesh = trimesh.Trimesh(vertices, faces)
     mesh.apply_translation(-mesh.center_mass)
     return ObjectMesh(name, mesh, diameter(mesh), entry.split if entry else None, entry.shared if entry else False)
 
@@ -79,9 +81,7 @@ def make_object(name: str) -> ObjectMesh:
         entry = _OBJECTS[name]
     except KeyError:
         raise KeyError(f"unknown object {name!r}; available: {', '.join(_OBJECTS)}") from None
-    mesh = entry.build()
-    vertices, faces = trimesh.remesh.subdivide_to_size(mesh.vertices, mesh.faces, max_edge=MAX_EDGE_M)
-    return _finish(name, trimesh.Trimesh(vertices, faces), entry)
+    return _finish(name, entry.build(), entry)
 
 
 # ------------------------------------------------------------------ procedural shapes (metres)
@@ -206,7 +206,9 @@ def load_object(name_or_path: str | Path) -> ObjectMesh:
 
 # ------------------------------------------------------------------ users' meshes
 def load_mesh(path: str | Path, scale: float = 1.0, name: str | None = None) -> ObjectMesh:
-    """Load a user's object mesh (.ply, .obj, .stl) in metres, checked and repaired where possible.
+    """Load a user's object mesh (.ply, .obj, .stl) in metres, checked and repaired where possible,
+    and subdivided to edges of at most 1 cm like the procedural objects (per-vertex contact labels
+    need vertices where the hand touches: a CAD cylinder has none along its side).
 
     Degenerate and duplicate faces are dropped and vertices merged; holes are filled and normals
     made consistent when trimesh can. A file that is missing, not a mesh, empty, still open after

@@ -62,7 +62,10 @@ def test_load_scales_and_rejects_millimetres(tmp_path: Path) -> None:
     trimesh.creation.box(extents=(100.0, 50.0, 250.0)).export(path)
     with pytest.raises(ValueError, match="scale=0.001"):
         load_mesh(path)
-    assert load_mesh(path, scale=0.001).mesh.extents.max() == pytest.approx(0.25)
+    box = load_mesh(path, scale=0.001).mesh
+    assert box.extents.max() == pytest.approx(0.25)
+    assert box.edges_unique_length.max() <= MAX_EDGE_M  # 12 CAD triangles -> dense enough for per-vertex labels
+    assert box.volume == pytest.approx(0.1 * 0.05 * 0.25)
 
 
 def test_load_repairs_a_hole(tmp_path: Path) -> None:
