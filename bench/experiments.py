@@ -2,15 +2,20 @@
 
 A run is one (model variant, training, evaluation, seed); its config is plain JSON data (the run
 store hashes it). Sizes come from a sweep profile (`PROFILES`): `smoke` for CI (seconds), `quick`
-for the README's main job (minutes on 2 cores), `paper` for the paper's settings. Columns of a
-table that belong to a stage not built yet are declared with ``stage=...`` and shown as "not run".
+for the README's main job (minutes on 2 cores), `paper` for the paper's settings. A variant with
+`semi` set is pre-trained like the others, then trained semi-supervised (`s2contact.semi`) with the
+profile's `SemiConfig` plus the variant's overrides (e.g. a filter switched off) on the unlabelled
+HO-3D-like training frames. Image-based evaluation sets (HO-3D-, DexYCB-like) use the profile's
+`image_eval`: the image-based refinement of hand and object, and the hand–object metrics.
 """
 from __future__ import annotations
 
 from dataclasses import asdict, dataclass, field, replace
 
+from s2contact.configs import with_overrides
 from s2contact.evaluate import EvalConfig
 from s2contact.refine import REFINE_CONFIGS
+from s2contact.semi import SemiConfig
 from s2contact.train import TRAIN_PRESETS, TrainConfig
 
 from .store import RunSpec
@@ -18,12 +23,21 @@ from .store import RunSpec
 
 @dataclass(frozen=True)
 class SweepProfile:
-    """Dataset profile, training and evaluation settings of one sweep size."""
+    """Dataset profile, training and evaluation settings of one sweep size: `train`/`eval` for
+    the supervised stage and grasp sets, `semi_train`/`semi` for the semi-supervised stage,
+    `image_eval` for image-based sets."""
 
     name: str
     data: str
     train: TrainConfig
     eval: EvalConfig
+    semi_train: TrainConfig
+    semi: SemiConfig
+    image_eval: EvalConfig
+
+
+def _image(iterations: int) -> object:
+    return replace(REFINE_CONFIGS["image"], iterations=iterations)
 
 
 PROFILES = {
@@ -31,21 +45,42 @@ PROFILES = {
         "smoke", "smoke",
         TrainConfig(epochs=1, batch_size=4, obj_points=256, max_steps_per_epoch=2),
         EvalConfig(batch_size=8, obj_points=256, refine=replace(REFINE_CONFIGS["contactpose"], iterations=5, restarts=2)),
+        TrainConfig(epochs=1, batch_size=4, obj_points=256, max_steps_per_epoch=2),
+        SemiConfig(refine=_image(5), obj_points=256, label_batch_size=8),
+        EvalConfig(batch_size=8, obj_points=256, refine=_image(5), hand_object_metrics=True),
     ),
     "quick": SweepProfile(
         "quick", "quick",
         TrainConfig(epochs=4, batch_size=16, obj_points=512, max_steps_per_epoch=28),
         EvalConfig(batch_size=32, obj_points=512, refine=replace(REFINE_CONFIGS["contactpose"], iterations=100, restarts=2)),
+        TrainConfig(epochs=2, batch_size=16, obj_points=512, max_steps_per_epoch=20),
+        SemiConfig(refine=_image(100), obj_points=512),
+        EvalConfig(batch_size=32, obj_points=512, refine=_image(100), hand_object_metrics=True),
     ),
-    "paper": SweepProfile("paper", "paper", TRAIN_PRESETS["s2contact"], EvalConfig()),
+    "paper": SweepProfile(
+        "paper", "paper", TRAIN_PRESETS["s2contact"], EvalConfig(), TRAIN_PRESETS["s2contact"], SemiConfig(),
+        EvalConfig(refine=REFINE_CONFIGS["image"], hand_object_metrics=True),
+    ),
 }
 
-# evaluation sets: name -> (dataset, split)
+
+@dataclass(frozen=True)
+class EvalSet:
+    """A dataset split to evaluate on; `image` sets use the profile's image-based evaluation."""
+
+    dataset: str
+    split: str
+    image: bool = False
+
+
 EVAL_SETS = {
-    "perturbed": ("synth_perturbed_contactpose", "test"),
-    "contactpose": ("synth_contactpose", "test"),
+    "perturbed": EvalSet("synth_perturbed_contactpose", "test"),
+    "contactpose": EvalSet("synth_contactpose", "test"),
+    "ho3d": EvalSet("synth_ho3d", "evaluation", image=True),
+    "dexycb": EvalSet("synth_dexycb", "s0_test", image=True),
 }
 TRAIN_SET = ("synth_perturbed_contactpose", "train")
+UNLABELLED_SET = ("synth_ho3d", "train")  # the semi-supervised stage's frames (no contact labels)
 
 
 @dataclass(frozen=True)
@@ -57,6 +92,7 @@ class Variant:
     model: dict = field(default_factory=dict)
     trained: bool = True
     published_row: str | None = None  # the paper's row this variant reproduces
+    semi: dict | None = None  # semi-supervised stage: overrides of the profile's SemiConfig ({} = as is)
 
 
 @dataclass(frozen=True)
@@ -67,7 +103,6 @@ class Column:
     header: str
     published: str | None = None
     better: str = "min"
-    stage: str | None = None  # a stage not built yet: the column says "not run"
 
 
 @dataclass(frozen=True)
@@ -80,7 +115,8 @@ class Experiment:
     variants: tuple[Variant, ...]
     columns: tuple[Column, ...]
     eval_sets: tuple[str, ...]
-    reference_rows: tuple[str, ...] = ()  # rows computed from the runs' before-refinement metrics
+    reference_rows: tuple[tuple[str, str | None], ...] = ()  # (row, paper row): from the runs' before-refinement metrics
+    published_only: tuple[str, ...] = ()  # paper rows shown with their published numbers only (not reproduced here)
 
     def specs(self, profile: SweepProfile, seeds: int) -> list[RunSpec]:
         """The runs of this experiment at `profile`, for seeds 0 .. seeds − 1."""
@@ -88,29 +124,56 @@ class Experiment:
 
 
 def run_config(variant: Variant, profile: SweepProfile, eval_sets: tuple[str, ...]) -> dict:
-    """The full, JSON-able config of one run."""
-    return {
+    """The full, JSON-able config of one run (keys of stages a run does not use are left out)."""
+    sets = [EVAL_SETS[name] for name in eval_sets]
+    cfg = {
         "backbone": variant.backbone,
         "model": dict(variant.model),
         "data_profile": profile.data,
         "train_set": list(TRAIN_SET),
         "train": asdict(profile.train) if variant.trained else None,
         "eval": asdict(profile.eval),
-        "eval_sets": {name: list(EVAL_SETS[name]) for name in eval_sets},
+        "eval_sets": {name: [s.dataset, s.split] for name, s in zip(eval_sets, sets)},
     }
+    if any(s.image for s in sets):
+        cfg["image_eval"] = asdict(profile.image_eval)
+        cfg["image_eval_sets"] = [name for name, s in zip(eval_sets, sets) if s.image]
+    if variant.semi is not None:
+        cfg["semi"] = asdict(with_overrides(profile.semi, variant.semi))
+        cfg["semi_train"] = asdict(profile.semi_train)
+        cfg["unlabelled_set"] = list(UNLABELLED_SET)
+    return cfg
 
 
-def _hand_columns(prefix: str, paper_prefix: str, label: str, stage: str | None = None) -> tuple[Column, ...]:
+def _hand_columns(prefix: str, paper_prefix: str, label: str) -> tuple[Column, ...]:
+    sep = "_" if paper_prefix else ""
     return (
-        Column(f"{prefix}_joint_mm", f"{label} joint", f"{paper_prefix}_joint", stage=stage),
-        Column(f"{prefix}_mesh_mm", f"{label} mesh", f"{paper_prefix}_mesh", stage=stage),
+        Column(f"{prefix}_joint_mm", f"{label} joint".strip(), f"{paper_prefix}{sep}joint"),
+        Column(f"{prefix}_mesh_mm", f"{label} mesh".strip(), f"{paper_prefix}{sep}mesh"),
     )
 
 
-_HO3D_COLUMNS = (
-    *_hand_columns("ho3d", "ho3d", "HO-3D", stage="semi-supervised (HO-3D)"),
-    Column("ho3d_add_avg", "HO-3D ADD-0.1D", "ho3d_add_avg", better="max", stage="semi-supervised (HO-3D)"),
-)
+_HO3D_COLUMNS = (*_hand_columns("ho3d", "ho3d", "HO-3D"), Column("ho3d_add_avg", "HO-3D ADD-0.1D", "ho3d_add_avg", better="max"))
+# the objects of the paper's Tables 2 and 3 (procedural stand-ins of the YCB objects)
+_ADD_OBJECTS = (("mustard_bottle", "bottle"), ("potted_meat_can", "can"), ("bleach_cleanser", "bleach"))
+
+
+def _contact_columns(prefix: str) -> tuple[Column, ...]:
+    return (
+        Column(f"{prefix}_coverage", "cover", "coverage", better="max"),
+        Column(f"{prefix}_intersection_cm3", "inter", "intersection_mean"),
+        Column(f"{prefix}_intersection_cm3_sample_std", "inter std", "intersection_std"),
+    )
+
+
+def _image_columns(prefix: str) -> tuple[Column, ...]:
+    """Tables 2 and 3: hand error, ADD-0.1D per object and average, coverage, intersection."""
+    return (
+        *_hand_columns(prefix, "", ""),
+        *(Column(f"{prefix}_add_{name}", f"ADD {short}", f"add_{short}", better="max") for name, short in _ADD_OBJECTS),
+        Column(f"{prefix}_add_avg", "ADD avg", "add_avg", better="max"),
+        *_contact_columns(prefix),
+    )
 _CONTACT_F1 = Column("contactpose_contact_f1", "contact F1", None, better="max")  # measured only: the contact map itself
 _ABLATION_COLUMNS = (*_hand_columns("contactpose", "contactpose", "ContactPose"), _CONTACT_F1, *_HO3D_COLUMNS)
 
@@ -119,7 +182,7 @@ def _ablation(name: str, letter: str, what: str, variants: tuple[Variant, ...]) 
     return Experiment(
         name, f"Table 4{letter}: GCN-Contact {what}", f"table4{letter}_{name}", "table4_ablation",
         f"GCN-Contact design choices (Table 4{letter}): {what}. Hand errors in mm after Procrustes alignment.",
-        variants, _ABLATION_COLUMNS, ("contactpose",),
+        variants, _ABLATION_COLUMNS, ("contactpose", "ho3d"),
     )
 
 
@@ -145,7 +208,7 @@ register(Experiment(
     ),
     (*_hand_columns("perturbed", "perturbed", "Perturbed"), *_hand_columns("contactpose", "contactpose", "ContactPose")),
     ("perturbed", "contactpose"),
-    reference_rows=("before refinement",),
+    reference_rows=(("before refinement", None),),
 ))
 register(_ablation("ablation_k", "a", "number of neighbours K, no dilation", (
     *(Variant(f"K={k}", "gcn_contact", {"k": k, "d": 1}, published_row=f"K={k}") for k in (5, 10, 15)),
@@ -159,6 +222,49 @@ register(_ablation("ablation_combined", "c", "one combined K-NN (K*), d = 4", tu
 )))
 
 
+_GCN = {"k": 10, "d": 4}  # the paper's GCN-Contact (the defaults, spelled out)
+register(Experiment(
+    "ho3d", "Table 2: refining image-based estimates on HO-3D, with and without semi-supervision", "table2_ho3d", "table2_ho3d",
+    "Refining image-based hand-object estimates on HO-3D (Table 2): hand error (mm, Procrustes-aligned), object ADD-0.1D (%), "
+    "contact coverage (%), intersection volume (cm3, mean and spread over frames). Every row refines with the same image-based "
+    "DiffContact settings; Liu et al. is the paper's number only.",
+    (
+        Variant("ContactOpt", "pointnet2", published_row="ContactOpt"),
+        Variant("GCN-Contact w/o semi", "gcn_contact", _GCN),
+        Variant("S2Contact", "gcn_contact", _GCN, published_row="S2Contact", semi={}),
+    ),
+    _image_columns("ho3d"), ("ho3d",),
+    reference_rows=(("Initial Pose", "Initial Pose"),),
+    published_only=("Liu et al.",),
+))
+register(Experiment(
+    "dexycb", "Table 3: cross-dataset generalisation on DexYCB (the HO-3D models, three shared objects)", "table3_dexycb", "table3_dexycb",
+    "Cross-dataset generalisation on DexYCB (Table 3): the models of Table 2, with and without semi-supervision on HO-3D, "
+    "refining DexYCB-like image-based estimates of the three shared objects.",
+    (
+        Variant("w/o semi-supervised", "gcn_contact", _GCN, published_row="w/o semi-supervised"),
+        Variant("semi-supervised", "gcn_contact", _GCN, published_row="semi-supervised", semi={}),
+    ),
+    _image_columns("dexycb"), ("dexycb",),
+    reference_rows=(("Initial Pose", None),),
+))
+register(Experiment(
+    "ablation_ssl", "Table 5: pseudo-label filters and the consistency loss under semi-supervision on HO-3D", "table5_ablation_ssl",
+    "table5_ablation_ssl",
+    "Filtering constraints and the consistency loss of the semi-supervised stage on HO-3D (Table 5).",
+    (
+        Variant("w/o semi", "gcn_contact", _GCN, published_row="w/o semi"),
+        Variant("w/ semi", "gcn_contact", _GCN, published_row="w/ semi", semi={}),
+        Variant("w/o L_Cham", "gcn_contact", _GCN, published_row="w/o L_Cham", semi={"filters": {"chamfer": False}}),
+        Variant("w/o L_SDF", "gcn_contact", _GCN, published_row="w/o L_SDF", semi={"filters": {"penetration": False}}),
+        Variant("w/o L_cont", "gcn_contact", _GCN, published_row="w/o L_cont", semi={"consistency_weight": 0.0}),
+        Variant("w/o L_SSIM", "gcn_contact", _GCN, published_row="w/o L_SSIM", semi={"filters": {"ssim": False}}),
+    ),
+    (*_hand_columns("ho3d", "", ""), Column("ho3d_add_avg", "ADD-0.1D", "add_avg", better="max"), *_contact_columns("ho3d")),
+    ("ho3d",),
+))
+
+
 def get_experiment(name: str) -> Experiment:
     try:
         return EXPERIMENTS[name]
@@ -166,4 +272,4 @@ def get_experiment(name: str) -> Experiment:
         raise KeyError(f"unknown experiment {name!r}; available: {', '.join(EXPERIMENTS)} (python -m bench.sweep --list)") from None
 
 
-__all__ = ["EVAL_SETS", "EXPERIMENTS", "PROFILES", "Column", "Experiment", "SweepProfile", "Variant", "get_experiment"]
+__all__ = ["EVAL_SETS", "EXPERIMENTS", "PROFILES", "Column", "EvalSet", "Experiment", "SweepProfile", "Variant", "get_experiment"]

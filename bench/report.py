@@ -2,9 +2,10 @@
 
 CSV (full precision): one row per table row with ``<column>`` (mean), ``<column>_std``,
 ``<column>_seeds`` and ``<column>_paper``; LaTeX (booktabs): "mean ± std" cells, the best measured
-value of each column in bold, the published value in a "(paper)" column, "not run" for columns of a
-stage that has not run yet. Reference rows (the input before refinement) come from the runs'
-``before_*`` metrics.
+value of each column in bold, the published value in a "(paper)" column, "not run" where no run
+has recorded the metric. Reference rows (the input before refinement) come from the runs'
+``before_*`` metrics; published-only rows (methods not reproduced here) show the paper's numbers
+and "--" for measured cells.
 """
 from __future__ import annotations
 
@@ -44,8 +45,10 @@ def build_table(exp: Experiment, profile: SweepProfile, seeds: int, store: RunSt
         rows.append(_row(v.name, by_row.get(v.name, []), exp.columns, "", paper, v.published_row))
     # every variant refines the same inputs: one variant's records (one per seed) give the input row
     inputs = next((by_row[v.name] for v in exp.variants if v.name in by_row), [])
-    for ref in exp.reference_rows:
-        rows.append(_row(ref, inputs, exp.columns, "before_", paper, None))
+    for ref, paper_row in exp.reference_rows:
+        rows.append(_row(ref, inputs, exp.columns, "before_", paper, paper_row))
+    for paper_row in exp.published_only:
+        rows.append(_row(f"{paper_row} (published)", [], exp.columns, "", paper, paper_row))
     return pd.DataFrame(rows)
 
 
@@ -53,7 +56,7 @@ def _row(name: str, records: list[dict], columns: tuple[Column, ...], prefix: st
     out: dict[str, object] = {"row": name, "runs": len(records)}
     for c in columns:
         metric = c.metric if not prefix else _before(c.metric)
-        mean, std, n = _cell(_values(records, metric)) if c.stage is None else (np.nan, np.nan, 0)
+        mean, std, n = _cell(_values(records, metric))
         out[c.metric], out[f"{c.metric}_std"], out[f"{c.metric}_seeds"] = mean, std, n
         has_paper = paper_row is not None and c.published is not None and paper_row in paper.index
         out[f"{c.metric}_paper"] = float(paper.loc[paper_row, c.published]) if has_paper else np.nan
@@ -84,10 +87,11 @@ def latex(exp: Experiment, df: pd.DataFrame, profile: SweepProfile, seeds: int) 
         " & ".join(latex_escape(h) for h in headers) + r" \\",
         r"\midrule",
     ]
+    not_measured = {name for name, _ in exp.reference_rows} | {f"{r} (published)" for r in exp.published_only}
     for i, row in df.iterrows():
         cells = [latex_escape(str(row["row"]))]
         for c in exp.columns:
-            cells.append(_measured(row, c, best[c.metric] if measured_rows[i] else None, reference=row["row"] in exp.reference_rows))
+            cells.append(_measured(row, c, best[c.metric] if measured_rows[i] else None, reference=row["row"] in not_measured))
             if c.published:
                 cells.append(_number(row[f"{c.metric}_paper"]))
         lines.append(" & ".join(cells) + r" \\")
@@ -100,8 +104,6 @@ def _number(value: float, digits: int = 2) -> str:
 
 
 def _measured(row: pd.Series, c: Column, best: float | None, reference: bool = False) -> str:
-    if c.stage is not None:
-        return NOT_RUN
     mean, std = row[c.metric], row[f"{c.metric}_std"]
     if not np.isfinite(mean):
         return "--" if reference else NOT_RUN  # a reference row lacks metrics that only runs have
@@ -119,9 +121,6 @@ def text_table(exp: Experiment, df: pd.DataFrame) -> str:
     """A plain-text view for the terminal: measured (mean ± std) and paper per column."""
     show = pd.DataFrame({"model": df["row"]})
     for c in exp.columns:
-        if c.stage is not None:
-            show[c.header] = NOT_RUN
-            continue
         mean, std = df[c.metric], df[f"{c.metric}_std"]
         show[c.header] = [NOT_RUN if not np.isfinite(m) else f"{m:.2f}" + (f" ± {s:.2f}" if np.isfinite(s) else "") for m, s in zip(mean, std)]
         if c.published:

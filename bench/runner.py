@@ -1,8 +1,12 @@
-"""Execute one run of the sweep: train (or load) the contact model, evaluate it with refinement.
+"""Execute one run of the sweep: train (or load) the contact model, optionally train it further
+semi-supervised, evaluate it with refinement.
 
 Trained models live under ``<out>/models/<hash of everything that trains them>/`` with the
 trainer's checkpoint, so two experiments that train the same model (Table 1's GCN-Contact and
-Table 4's d = 4) train it once, and an interrupted training resumes.
+Table 4's d = 4) train it once, and an interrupted training resumes. A semi-supervised stage lives
+in ``semi-<hash of its config>/`` inside its pre-trained model's folder, with its own checkpoint
+(student, optimiser, EMA teacher) and the exported pseudo labels of its last epoch
+(``pseudo_labels/``, `s2contact.data.pseudo_folder`).
 """
 from __future__ import annotations
 
@@ -15,10 +19,11 @@ from pathlib import Path
 import torch
 
 from backbones import build_contact_model, get_backbone_spec
-from s2contact.contact import Capsule, class_weights
+from s2contact.configs import from_dict
+from s2contact.contact import class_weights
 from s2contact.data import build_dataset
 from s2contact.evaluate import EvalConfig, evaluate
-from s2contact.refine import RefineConfig
+from s2contact.semi import EMATeacher, SemiConfig, SemiSupervisedObjective
 from s2contact.train import SupervisedObjective, TrainConfig, Trainer, training_histogram
 
 from .store import RunSpec
@@ -26,10 +31,8 @@ from .store import RunSpec
 VAL_SPLIT = "test"  # validated each epoch on the training set's test split, as ContactOpt does
 
 
-def _eval_config(d: dict) -> EvalConfig:
-    """The evaluation config back from a run config's JSON (nested dataclasses rebuilt)."""
-    refine = d["refine"]
-    return EvalConfig(**{**d, "refine": RefineConfig(**{**refine, "capsule": Capsule(**refine["capsule"])})})
+def _digest(data: dict) -> str:
+    return hashlib.sha1(json.dumps(data, sort_keys=True).encode()).hexdigest()[:12]
 
 
 def model_dir(out: Path, spec: RunSpec) -> Path:
@@ -37,8 +40,13 @@ def model_dir(out: Path, spec: RunSpec) -> Path:
     cfg = spec.config
     model = asdict(get_backbone_spec(cfg["backbone"]).make_config(**cfg["model"]))  # {} and the defaults spelled out agree
     key = {k: cfg[k] for k in ("backbone", "data_profile", "train_set", "train")} | {"model": model, "seed": spec.seed}
-    digest = hashlib.sha1(json.dumps(key, sort_keys=True).encode()).hexdigest()[:12]
-    return out / "models" / f"{cfg['backbone']}-{digest}"
+    return out / "models" / f"{cfg['backbone']}-{_digest(key)}"
+
+
+def semi_dir(out: Path, spec: RunSpec) -> Path:
+    """Where the run's semi-supervised stage lives, inside its pre-trained model's folder."""
+    key = {k: spec.config[k] for k in ("semi", "semi_train", "unlabelled_set")}
+    return model_dir(out, spec) / f"semi-{_digest(key)}"
 
 
 def execute(spec: RunSpec, out: Path, device: torch.device) -> tuple[dict[str, float], dict[str, float], dict]:
@@ -55,17 +63,41 @@ def execute(spec: RunSpec, out: Path, device: torch.device) -> tuple[dict[str, f
         val = build_dataset(name, VAL_SPLIT, profile=cfg["data_profile"])
         t0 = time.perf_counter()
         weights = class_weights(training_histogram(train, train_cfg.obj_points))
-        trainer = Trainer(model, train_cfg, device, spec.seed, model_dir(out, spec))
-        result = trainer.fit(train, SupervisedObjective(weights, train_cfg.hand_weight, train_cfg.obj_weight), val)
+        supervised = SupervisedObjective(weights, train_cfg.hand_weight, train_cfg.obj_weight)
+        result = Trainer(model, train_cfg, device, spec.seed, model_dir(out, spec)).fit(train, supervised, val)
         timings["train_s"] = time.perf_counter() - t0
         extra["history"] = [asdict(h) for h in result.history]
         extra["resumed_from_epoch"] = result.resumed_from
+        if cfg.get("semi") is not None:
+            t0 = time.perf_counter()
+            extra |= _semi_stage(model, spec, out, device, train, val, supervised)
+            timings["semi_s"] = time.perf_counter() - t0
+    elif cfg.get("semi") is not None:
+        raise ValueError(f"run {spec.run_id}: a semi-supervised stage needs a pre-trained model (train is None)")
     metrics: dict[str, float] = {}
-    eval_cfg = _eval_config(cfg["eval"])
+    eval_cfgs = {"grasp": from_dict(EvalConfig, cfg["eval"])}
+    if "image_eval" in cfg:
+        eval_cfgs["image"] = from_dict(EvalConfig, cfg["image_eval"])
     for set_name, (name, split) in cfg["eval_sets"].items():
         ds = build_dataset(name, split, profile=cfg["data_profile"])
+        eval_cfg = eval_cfgs["image" if set_name in cfg.get("image_eval_sets", ()) else "grasp"]
         t0 = time.perf_counter()
         for k, v in evaluate(model, ds, eval_cfg, device, spec.seed).items():
             metrics[f"{set_name}_{k}"] = v
         timings[f"eval_{set_name}_s"] = time.perf_counter() - t0
     return metrics, timings, extra
+
+
+def _semi_stage(model: torch.nn.Module, spec: RunSpec, out: Path, device: torch.device, train, val, supervised: SupervisedObjective) -> dict:
+    """Train the pre-trained `model` further as S2Contact's student (in place); its record."""
+    cfg = spec.config
+    semi, semi_train = from_dict(SemiConfig, cfg["semi"]), TrainConfig(**cfg["semi_train"])
+    name, split = cfg["unlabelled_set"]
+    unlabelled = build_dataset(name, split, profile=cfg["data_profile"])
+    folder = semi_dir(out, spec)
+    source = {"dataset": name, "split": split, "profile": cfg["data_profile"], "run": spec.run_id}
+    objective = SemiSupervisedObjective(supervised, EMATeacher(model, semi.ema_decay), unlabelled, semi, semi_train, device, spec.seed,
+                                        export_dir=folder / "pseudo_labels", source=source)
+    result = Trainer(model, semi_train, device, spec.seed, folder).fit(train, objective, val, supervised)
+    return {"semi_history": [asdict(h) for h in result.history], "semi_resumed_from_epoch": result.resumed_from,
+            "pseudo_labels": str(folder / "pseudo_labels")}

@@ -5,6 +5,12 @@ Hand errors are reported after Procrustes alignment (the paper's convention, `jo
 `mesh_mm`) and without (ContactOpt's, `*_unaligned_mm`); the same for the input hand before
 refinement (`before_*`). The predicted contact itself is scored against the labels (bin accuracy,
 precision/recall/F1 at contact >= 0.5) where the dataset has labels.
+
+With `hand_object_metrics` (the image-based tables, where the object pose is an estimate and may
+be refined too) it adds, before and after refinement: object ADD-0.1D per object
+(``add_<object>``, %) and their mean over objects (``add_avg``, as the paper's "avg"), contact
+coverage (%) and the intersection volume of the closed hand with the object (cm³, mean and its
+spread over samples, ``intersection_cm3_sample_std``).
 """
 from __future__ import annotations
 
@@ -13,18 +19,19 @@ from dataclasses import dataclass, field
 
 import numpy as np
 import torch
+import trimesh
 from tqdm import tqdm
 
 from .contact import contact_to_class
-from .data.batch import BatchConfig, make_batch
+from .data.batch import BatchConfig, ContactBatch, make_batch
 from .data.features import FeatureConfig
 from .data.grasp import seed_for
 from .data.registry import SampleDataset
 from .data.sample import HandParams, Sample
 from .hand import build_hand_model
 from .hand.base import HandModel
-from .metrics import contact_prf, joint_error_mm, mesh_error_mm
-from .refine import RefineConfig, refine, target_from_logits
+from .metrics import add_01d, contact_coverage, contact_prf, intersection_volume, joint_error_mm, mesh_error_mm
+from .refine import RefineConfig, RefineResult, refine, target_from_logits
 
 
 @dataclass(frozen=True)
@@ -36,6 +43,7 @@ class EvalConfig:
     refine: RefineConfig = field(default_factory=RefineConfig)
     obj_points: int = 2048
     random_rotation: bool = True
+    hand_object_metrics: bool = False  # ADD-0.1D, coverage, intersection volume (slower: meshes)
 
 
 @functools.lru_cache(maxsize=4)
@@ -55,6 +63,36 @@ def _stack(params: list[HandParams], device: torch.device) -> list[torch.Tensor]
     return [torch.as_tensor(np.stack([getattr(p, k) for p in params]), device=device) for k in ("global_orient", "pose", "betas", "transl")]
 
 
+@dataclass
+class Refined:
+    """One batch predicted and refined: the network batch, its contact targets, the hand model
+    the samples' parameters belong to and the refinement result."""
+
+    batch: ContactBatch
+    target_hand: torch.Tensor  # (B, 778) argmax-bin contact
+    target_obj: torch.Tensor  # (B, M)
+    hand: HandModel
+    result: RefineResult
+
+
+@torch.no_grad()
+def predict_and_refine(
+    model: torch.nn.Module, samples: list[Sample], batch_cfg: BatchConfig, refine_cfg: RefineConfig, device: torch.device, generator: torch.Generator
+) -> Refined:
+    """Predict contact for `samples` and refine their input poses towards it (evaluation and
+    pseudo-labelling share this). `generator` (CPU) draws the points, frame and restarts."""
+    params = [_input_params(s) for s in samples]
+    kinds = {(p.model, p.ncomps, p.flat_hand_mean) for p in params}
+    if len(kinds) != 1:
+        raise ValueError(f"one batch mixes hand models {sorted(kinds)}")
+    hand = hand_model_for(*kinds.pop()).to(device)
+    batch = make_batch(samples, batch_cfg, generator).to(device)
+    logits = model(batch.pos, batch.feat)
+    target_hand, target_obj = target_from_logits(logits[:, :778]), target_from_logits(logits[:, 778:])
+    result = refine(hand, *_stack(params, device), batch.obj_points, batch.obj_normals, target_hand, target_obj, refine_cfg, generator)
+    return Refined(batch, target_hand, target_obj, hand, result)
+
+
 @torch.no_grad()
 def evaluate(model: torch.nn.Module, dataset: SampleDataset, cfg: EvalConfig, device: torch.device, seed: int = 0) -> dict[str, float]:
     """Mean metrics of `model` + refinement over `dataset` (deterministic in `seed`)."""
@@ -66,15 +104,9 @@ def evaluate(model: torch.nn.Module, dataset: SampleDataset, cfg: EvalConfig, de
     starts = range(0, len(dataset), cfg.batch_size)
     for start in tqdm(starts, desc=f"evaluating {dataset.name} {dataset.split}", leave=False):
         samples = [dataset[i] for i in range(start, min(start + cfg.batch_size, len(dataset)))]
-        params = [_input_params(s) for s in samples]
-        kinds = {(p.model, p.ncomps, p.flat_hand_mean) for p in params}
-        if len(kinds) != 1:
-            raise ValueError(f"{dataset!r}: one batch mixes hand models {sorted(kinds)}")
-        hand = hand_model_for(*kinds.pop()).to(device)
-        batch = make_batch(samples, batch_cfg, g).to(device)
-        logits = model(batch.pos, batch.feat)
-        target_hand, target_obj = target_from_logits(logits[:, :778]), target_from_logits(logits[:, 778:])
-        result = refine(hand, *_stack(params, device), batch.obj_points, batch.obj_normals, target_hand, target_obj, cfg.refine, g)
+        step = predict_and_refine(model, samples, batch_cfg, cfg.refine, device, g)
+        batch, hand, result = step.batch, step.hand, step.result
+        target_hand, target_obj = step.target_hand, step.target_obj
         if all(s.hand_joints is not None for s in samples):
             gt_j = np.stack([s.hand_joints for s in samples])
             gt_v = np.stack([s.hand_verts for s in samples])
@@ -96,4 +128,29 @@ def evaluate(model: torch.nn.Module, dataset: SampleDataset, cfg: EvalConfig, de
                 add("contact_recall", recall)
                 add("contact_f1", f1)
         add("refine_loss", result.loss.cpu().numpy())
-    return {k: float(np.concatenate(v).mean()) for k, v in rows.items()}
+        if cfg.hand_object_metrics:
+            faces = hand.closed_faces.cpu().numpy()
+            out_v, in_v = result.vertices.cpu().numpy(), np.stack([s.input_hand[0] for s in samples])
+            for b, s in enumerate(samples):
+                start_obj = torch.as_tensor(s.input_obj_verts, device=device)[None]
+                refined_obj = result.move_object(start_obj)[0].cpu().numpy()
+                for prefix, hand_v, obj_v in (("", out_v[b], refined_obj), ("before_", in_v[b], s.input_obj_verts)):
+                    for k, v in _hand_object_scores(s, hand_v, faces, obj_v).items():
+                        add(f"{prefix}{k}", v)
+    metrics = {k: float(np.concatenate(v).mean()) for k, v in rows.items()}
+    for prefix in ("", "before_") if cfg.hand_object_metrics else ():
+        per_object = [v for k, v in metrics.items() if k.startswith(f"{prefix}add_")]
+        metrics[f"{prefix}add_avg"] = float(np.mean(per_object))
+        metrics[f"{prefix}intersection_cm3_sample_std"] = float(np.concatenate(rows[f"{prefix}intersection_cm3"]).std())
+    return metrics
+
+
+def _hand_object_scores(s: Sample, hand_verts: np.ndarray, hand_faces: np.ndarray, obj_verts: np.ndarray) -> dict[str, float]:
+    """ADD-0.1D of the object (keyed by its name), coverage and intersection of one hand-object pair."""
+    obj = trimesh.Trimesh(obj_verts, s.obj_faces, process=False)
+    hand = trimesh.Trimesh(hand_verts, hand_faces, process=False)
+    return {
+        f"add_{s.object_name}": add_01d(obj_verts[None], s.obj_verts[None], s.obj_diameter),
+        "coverage": contact_coverage(hand_verts, obj),
+        "intersection_cm3": intersection_volume(hand, obj),
+    }

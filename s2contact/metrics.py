@@ -88,7 +88,7 @@ def _contains(mesh: trimesh.Trimesh, points: np.ndarray, chunk: int = 2048) -> n
     trimesh casts the rays with Embree: 62,500 points against a 5k-face sphere in 0.1 s. Its
     pure-NumPy fallback takes about 30 s for that and memory growing with rays × candidate
     triangles (24 GB was exhausted unchunked), hence the chunks."""
-    return np.concatenate([mesh.contains(points[i : i + chunk]) for i in range(0, len(points), chunk)])
+    return np.concatenate([np.zeros(0, bool)] + [mesh.contains(points[i : i + chunk]) for i in range(0, len(points), chunk)])
 
 
 def contact_coverage(hand_verts: np.ndarray, obj_mesh: trimesh.Trimesh, threshold: float = 0.002) -> float:

@@ -3,7 +3,9 @@
 Per sample and restart, zero-initialised offsets of the hand's global axis-angle (3), pose
 coefficients (P) and translation (3, scaled by `transl_scale`) are fitted with Adam (amsgrad) so
 that the hand's and the object's capsule contact match target contact maps, with a penetration
-penalty; hand shape and object stay fixed. Each restart starts from the initial hand turned
+penalty; hand shape stays fixed, and so does the object unless `refine_object` (the image-based
+setting, where the object pose is an estimate too: a rotation offset about the object points'
+centroid and a translation offset, scaled like the hand's, join the variables). Each restart starts from the initial hand turned
 about the wrist by intrinsic XYZ Euler angles ~ N(0, `restart_rot_deg`) (R_euler · R_init) and
 shifted by N(0, `restart_transl`); per sample the restart with the lowest final loss is kept.
 All B samples x R restarts run as one (B·R)-row program per iteration. See REFERENCE.md,
@@ -24,7 +26,7 @@ from backbones.ops import gather_points, knn
 from .contact import REFINE_CAPSULE, Capsule, capsule_contact, class_to_contact
 from .data.features import vertex_normals
 from .hand.base import HAND_VERTICES, HandOutput
-from .hand.lbs import SkinnedHand
+from .hand.lbs import SkinnedHand, rodrigues
 
 
 @dataclass(frozen=True)
@@ -42,13 +44,17 @@ class RefineConfig:
     restart_transl: float = 0.04  # m, std of the translation shift per restart
     perturb_first: bool = True  # restart 0 is perturbed too (ContactOpt)
     capsule: Capsule = REFINE_CAPSULE
+    refine_object: bool = False  # also fit the object's rigid pose (image-based estimates)
+    obj_scale: float = 0.1  # the object's rotation and translation offsets are scaled by this
 
     def __post_init__(self) -> None:
         if self.iterations < 0 or self.restarts < 1:
             raise ValueError(f"RefineConfig needs iterations >= 0 and restarts >= 1, got {self.iterations}, {self.restarts}")
 
 
-IMAGE_REFINE = RefineConfig(hand_weight=2.5, penetration_weight=320.0, restart_transl=0.02, restarts=1)
+# One restart (S2Contact's setting) starts from the estimate itself: perturbing the only restart
+# would only add error (measured with ground-truth contact on synth_ho3d: 10.5 vs 12.9 mm joint error).
+IMAGE_REFINE = RefineConfig(hand_weight=2.5, penetration_weight=320.0, restart_transl=0.02, restarts=1, perturb_first=False, refine_object=True)
 REFINE_CONFIGS = {"contactpose": RefineConfig(), "image": IMAGE_REFINE}
 
 
@@ -66,6 +72,12 @@ class RefineResult:
     penetration_loss: torch.Tensor  # (B,)
     initial_loss: torch.Tensor  # (B,) loss at the kept restart's (perturbed) start
     restart_loss: torch.Tensor  # (B, R) final loss of every restart
+    obj_transform: torch.Tensor  # (B, 4, 4) rigid motion of the object (identity unless refine_object)
+
+    def move_object(self, points: torch.Tensor) -> torch.Tensor:
+        """Points (B, V, 3) of the input objects moved by the refined object motion."""
+        T = self.obj_transform.to(points)
+        return points @ T[:, :3, :3].transpose(1, 2) + T[:, None, :3, 3]
 
 
 def target_from_logits(logits: torch.Tensor) -> torch.Tensor:
@@ -194,23 +206,35 @@ def refine(
         d_orient = torch.zeros_like(orient0, requires_grad=True)
         d_pose = torch.zeros_like(pose0, requires_grad=True)
         d_transl = torch.zeros_like(transl0, requires_grad=True)
-        optimizer = torch.optim.Adam([d_orient, d_pose, d_transl], lr=cfg.lr, amsgrad=True)
+        d_obj = torch.zeros(B * R, 6, dtype=pts.dtype, device=pts.device, requires_grad=cfg.refine_object)
+        centre = pts.mean(1, keepdim=True)
+        variables = [d_orient, d_pose, d_transl] + ([d_obj] if cfg.refine_object else [])
+        optimizer = torch.optim.Adam(variables, lr=cfg.lr, amsgrad=True)
 
-        def evaluate() -> tuple[torch.Tensor, torch.Tensor, HandOutput]:
+        def obj_motion() -> torch.Tensor:
+            """(B·R, 4, 4): x -> (x − c) Rᵀ + c + t for the current object offsets."""
+            rot = rodrigues(cfg.obj_scale * d_obj[:, :3])
+            shift = centre[:, 0] - (rot @ centre[:, 0, :, None])[..., 0] + cfg.obj_scale * d_obj[:, 3:]
+            bottom = torch.tensor([0.0, 0.0, 0.0, 1.0], dtype=pts.dtype, device=pts.device).expand(B * R, 1, 4)
+            return torch.cat([torch.cat([rot, shift[..., None]], 2), bottom], 1)
+
+        def evaluate() -> tuple[torch.Tensor, torch.Tensor, HandOutput, torch.Tensor]:
             out = hand(orient0 + d_orient, pose0 + d_pose, betas_r, transl0 + cfg.transl_scale * d_transl)
-            contact, pen = refine_loss(out.vertices, faces, pts, nrm, t_hand, t_obj, cfg)
-            return contact, pen, out
+            T = obj_motion()
+            moved, turned = pts @ T[:, :3, :3].transpose(1, 2) + T[:, None, :3, 3], nrm @ T[:, :3, :3].transpose(1, 2)
+            contact, pen = refine_loss(out.vertices, faces, moved, turned, t_hand, t_obj, cfg)
+            return contact, pen, out, T
 
         initial = None
         for _ in range(cfg.iterations):
-            contact, pen, _ = evaluate()
+            contact, pen, _, _ = evaluate()
             loss = contact + pen
             initial = loss.detach() if initial is None else initial
             optimizer.zero_grad(set_to_none=True)
             loss.sum().backward()  # rows are independent: each gets exactly its own gradient
             optimizer.step()
         with torch.no_grad():
-            contact, pen, out = evaluate()
+            contact, pen, out, T = evaluate()
             final = (contact + pen).view(B, R)
             best = final.argmin(1)
             pick = lambda x: x.view(B, R, *x.shape[1:])[torch.arange(B, device=best.device), best]  # noqa: E731
@@ -218,5 +242,5 @@ def refine(
                 global_orient=pick(orient0 + d_orient), pose=pick(pose0 + d_pose),
                 transl=pick(transl0 + cfg.transl_scale * d_transl), vertices=pick(out.vertices), joints=pick(out.joints),
                 loss=pick(final.view(-1)), contact_loss=pick(contact), penetration_loss=pick(pen),
-                initial_loss=pick(final.view(-1) if initial is None else initial), restart_loss=final,
+                initial_loss=pick(final.view(-1) if initial is None else initial), restart_loss=final, obj_transform=pick(T),
             )

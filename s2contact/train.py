@@ -1,5 +1,5 @@
-"""One trainer for every backbone: supervised contact estimation now, the semi-supervised stage
-plugs in as another `Objective` of the same loop.
+"""One trainer for every backbone: supervised contact estimation, and the semi-supervised stage
+(`s2contact.semi.SemiSupervisedObjective`) as another `Objective` of the same loop.
 
 Loss: negative log-likelihood over the 10 contact bins with class weights from the training set's
 bin histogram (`s2contact.contact.class_weights`), hand and object terms summed (weight 1 each).
@@ -8,8 +8,8 @@ named preset ``"contactopt"`` (lr 0.01, × 0.1 after epoch 10). Augmentation: th
 about X of the contact frame and the 0.5 mm object jitter (`s2contact.data.features`).
 
 Every epoch ends with a validation pass and an atomic checkpoint (model, optimiser, epoch, config,
-history) loaded back with ``torch.load(weights_only=True)``; a killed training resumes from its last
-checkpoint and, because every epoch's shuffling, point draws and dropout are seeded from (seed,
+history, the objective's state such as the semi-supervised stage's EMA teacher) loaded back with
+``torch.load(weights_only=True)``; a killed training resumes from its last checkpoint and, because every epoch's shuffling, point draws and dropout are seeded from (seed,
 epoch), ends exactly where an uninterrupted one would.
 """
 from __future__ import annotations
@@ -84,13 +84,19 @@ def contact_nll(logits: torch.Tensor, target: torch.Tensor, weights: torch.Tenso
 
 
 class Objective(Protocol):
-    """What a training stage optimises: the loss terms of one batch, hooks around steps/epochs."""
+    """What a training stage optimises: the loss terms of one batch, hooks around steps and
+    epochs (`start_epoch` returns the stage's record of the epoch, e.g. pseudo-label counts), and
+    the stage's own state for checkpoints (e.g. an EMA teacher)."""
 
     def losses(self, model: torch.nn.Module, batch: ContactBatch) -> dict[str, torch.Tensor]: ...
 
-    def start_epoch(self, model: torch.nn.Module, epoch: int) -> None: ...
+    def start_epoch(self, model: torch.nn.Module, epoch: int) -> dict[str, float]: ...
 
     def after_step(self, model: torch.nn.Module) -> None: ...
+
+    def state_dict(self) -> dict[str, dict[str, torch.Tensor]]: ...
+
+    def load_state_dict(self, state: dict[str, dict[str, torch.Tensor]]) -> None: ...
 
 
 @dataclass
@@ -105,18 +111,28 @@ class SupervisedObjective:
         return self.terms(model(batch.pos, batch.feat), batch)
 
     def terms(self, logits: torch.Tensor, batch: ContactBatch) -> dict[str, torch.Tensor]:
-        """The loss terms of given `logits` (B, 778 + M, 10)."""
+        """The loss terms of given `logits` (B, 778 + M, 10) against the batch's labels."""
         if batch.hand_contact is None or batch.obj_contact is None:
             raise ValueError("supervised training needs contact labels in every sample")
+        return self.contact_terms(logits, batch.hand_contact, batch.obj_contact)
+
+    def contact_terms(self, logits: torch.Tensor, hand_contact: torch.Tensor, obj_contact: torch.Tensor) -> dict[str, torch.Tensor]:
+        """Weighted hand and object NLL of `logits` (B, 778 + M, 10) against targets (B, 778), (B, M)."""
         w = self.weights.to(logits.device)
-        hand = contact_nll(logits[:, :778], batch.hand_contact, w)
-        obj = contact_nll(logits[:, 778:], batch.obj_contact, w)
+        hand = contact_nll(logits[:, :778], hand_contact, w)
+        obj = contact_nll(logits[:, 778:], obj_contact, w)
         return {"hand_nll": self.hand_weight * hand, "obj_nll": self.obj_weight * obj}
 
-    def start_epoch(self, model: torch.nn.Module, epoch: int) -> None:
-        return None
+    def start_epoch(self, model: torch.nn.Module, epoch: int) -> dict[str, float]:
+        return {}
 
     def after_step(self, model: torch.nn.Module) -> None:
+        return None
+
+    def state_dict(self) -> dict[str, dict[str, torch.Tensor]]:
+        return {}
+
+    def load_state_dict(self, state: dict[str, dict[str, torch.Tensor]]) -> None:
         return None
 
 
@@ -126,6 +142,7 @@ class EpochLog:
     train: dict[str, float]
     val: dict[str, float]
     seconds: float
+    stage: dict[str, float] = field(default_factory=dict)  # the objective's record (pseudo-label counts...)
 
 
 @dataclass
@@ -169,12 +186,12 @@ class Trainer:
                 raise ValueError("validation needs a SupervisedObjective: pass val_objective")
             val_objective = objective
         result = TrainResult()
-        start = self._resume(result)
+        start = self._resume(result, objective)
         for epoch in range(start, self.cfg.epochs):
             t0 = time.perf_counter()
             for group in self.optimizer.param_groups:
                 group["lr"] = self._lr(epoch)
-            objective.start_epoch(self.model, epoch)
+            stage = objective.start_epoch(self.model, epoch)
             torch.manual_seed(seed_for("dropout", self.seed, epoch))
             self.model.train()
             sums: dict[str, float] = {}
@@ -193,9 +210,9 @@ class Trainer:
                 steps += 1
                 bar.set_postfix(loss=f"{loss.item():.4f}")
             log = EpochLog(epoch, {k: v / max(steps, 1) for k, v in sums.items()}, self.validate(val, val_objective) if val is not None else {},
-                           time.perf_counter() - t0)
+                           time.perf_counter() - t0, stage)
             result.history.append(log)
-            self._save(epoch, result.history)
+            self._save(epoch, result.history, objective)
         return result
 
     def _steps(self, dataset: SampleDataset) -> int:
@@ -220,7 +237,7 @@ class Trainer:
         return {k: v / max(n, 1) for k, v in sums.items()}
 
     # ---------------------------------------------------------------- checkpoints
-    def _save(self, epoch: int, history: list[EpochLog]) -> None:
+    def _save(self, epoch: int, history: list[EpochLog], objective: Objective) -> None:
         if self.checkpoint_dir is None:
             return
         state = {
@@ -229,12 +246,13 @@ class Trainer:
             "epoch": epoch,
             "config": asdict(self.cfg),
             "history": [asdict(h) for h in history],
+            "objective": objective.state_dict(),
         }
         buf = io.BytesIO()
         torch.save(state, buf)
         write_bytes_atomic(Path(self.checkpoint_dir) / CHECKPOINT, buf.getvalue())
 
-    def _resume(self, result: TrainResult) -> int:
+    def _resume(self, result: TrainResult, objective: Objective) -> int:
         path = None if self.checkpoint_dir is None else Path(self.checkpoint_dir) / CHECKPOINT
         if path is None or not path.is_file():
             return 0
@@ -243,6 +261,7 @@ class Trainer:
             raise ValueError(f"{path}: the checkpoint was made with another training config; remove it or use its config")
         self.model.load_state_dict(state["model"])
         self.optimizer.load_state_dict(state["optimizer"])
+        objective.load_state_dict(state.get("objective", {}))  # checkpoints of supervised runs before the semi stage have none
         result.history = [EpochLog(**h) for h in state["history"]]
         result.resumed_from = state["epoch"] + 1
         return result.resumed_from

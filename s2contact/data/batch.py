@@ -1,7 +1,7 @@
 """Samples -> the network's batch: one function for training, evaluation and pseudo-labelling.
 
-Per sample, 2048 object vertices are drawn with replacement (ContactOpt), the input hand (the
-estimate when there is one, else the truth) gets normals from its closed mesh, and the 25-d
+Per sample, 2048 object vertices are drawn with replacement (ContactOpt), the input hand and
+object (the estimates when there are some, else the truth) get normals from their meshes, and the 25-d
 features are built in the ContactOpt frame (`s2contact.data.features`). Targets are the sampled
 vertices' object contact and the hand's contact, when the sample has them.
 """
@@ -37,7 +37,7 @@ class ContactBatch:
     feat: torch.Tensor  # (B, 778 + M, 25)
     hand_verts: torch.Tensor  # (B, 778, 3) input hand, sample frame
     hand_normals: torch.Tensor  # (B, 778, 3)
-    obj_points: torch.Tensor  # (B, M, 3) sampled object vertices, sample frame
+    obj_points: torch.Tensor  # (B, M, 3) sampled input object vertices, sample frame
     obj_normals: torch.Tensor  # (B, M, 3)
     obj_index: torch.Tensor  # (B, M) long: which object vertices were drawn
     hand_contact: torch.Tensor | None  # (B, 778) targets in [0, 1]
@@ -77,7 +77,7 @@ def make_batch(
         hand.append(verts)
         joints.append(j)
         hand_n.append(vertex_normals(verts[None], hand_faces(_hand_model_name(s)))[0])
-        ov = torch.as_tensor(s.obj_verts)
+        ov = torch.as_tensor(s.input_obj_verts)
         on = vertex_normals(ov[None], torch.as_tensor(s.obj_faces))[0]
         idx = torch.randint(len(ov), (cfg.obj_points,), generator=generator)
         pts.append(ov[idx])

@@ -122,6 +122,15 @@ class Sample:
             raise ValueError(f"sample {self.meta.get('id', self.object_name)!r} has no hand")
         return self.hand_verts, self.hand_joints
 
+    @property
+    def input_obj_verts(self) -> np.ndarray:
+        """(V, 3) object vertices the network sees: moved to the estimated pose `init_obj_pose` when
+        there is one (image-based estimates), else the true ones."""
+        if self.init_obj_pose is None:
+            return self.obj_verts
+        move = self.init_obj_pose.astype(np.float64) @ np.linalg.inv(self.obj_pose.astype(np.float64))
+        return (self.obj_verts @ move[:3, :3].T + move[:3, 3]).astype(np.float32)
+
     def replace(self, **changes: object) -> Sample:
         return replace(self, **changes)
 

@@ -54,7 +54,7 @@ class EstimatorNoise:
     rho: float = 0.9
     hand_transl: tuple[float, float, float] = (0.005, 0.005, 0.02)
     hand_rot: float = 0.08  # rad, per axis of the global rotation
-    hand_pca: float = 0.35  # per PCA coefficient
+    hand_pca: float = 0.22  # per PCA coefficient: ~11 mm aligned joint error, Table 2's "Initial Pose" (11.1 mm)
     obj_transl: tuple[float, float, float] = (0.004, 0.004, 0.015)
     obj_rot: float = 0.06  # rad
 

@@ -1,0 +1,141 @@
+"""Pseudo labels of S2Contact: the teacher's contact map for an unlabelled frame plus the pose it
+refines to, judged by the filters; exported to disk and loaded back as a dataset.
+
+A pseudo label is the *pre-filter* contact map C̃ the teacher predicts on the frame's input (the
+image-based estimates of hand and object) and the refined hand–object pose P̃_ref that
+DiffContact (image-based settings) reaches from it. The object's per-vertex map gives each object
+vertex the prediction of its nearest point among those the network saw. As a training `Sample`
+(`PseudoLabel.to_sample`) the input stays the estimate (``init_*``, what the network sees at test
+time), the contact maps are the targets, and the refined pose takes the place of the truth.
+
+The folder format is `s2contact.data.pseudo_folder`'s; ``build_dataset("pseudo_labels", "train",
+root=DIR)`` reads an export back.
+"""
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+from tqdm import tqdm
+
+from backbones.ops import knn
+
+from .data.batch import BatchConfig
+from .data.features import FeatureConfig
+from .data.grasp import seed_for
+from .data.pseudo_folder import pseudo_meta, write_pseudo_folder
+from .data.registry import SampleDataset
+from .data.sample import HandParams, Sample
+from .evaluate import predict_and_refine
+from .filters import FILTERS, FilterConfig, PoseCandidate, Verdict, judge
+from .refine import RefineConfig
+
+
+@dataclass(frozen=True)
+class PseudoLabel:
+    """The teacher's label of one unlabelled frame and the filters' verdict on it."""
+
+    source: Sample
+    hand_contact: np.ndarray  # (778,) pre-filter contact map, hand
+    obj_contact: np.ndarray  # (V,) pre-filter contact map, object vertices
+    hand_params: HandParams  # refined
+    hand_verts: np.ndarray  # (778, 3) refined
+    hand_joints: np.ndarray  # (21, 3) refined
+    obj_pose: np.ndarray  # (4, 4) refined object pose
+    obj_verts: np.ndarray  # (V, 3) refined object vertices
+    verdict: Verdict
+
+    def to_sample(self) -> Sample:
+        """The label as a training sample (see the module docstring)."""
+        s = self.source
+        init_params = s.init_hand_params or s.hand_params
+        in_verts, in_joints = s.input_hand
+        return Sample(
+            object_name=s.object_name, obj_verts=self.obj_verts, obj_faces=s.obj_faces, obj_diameter=s.obj_diameter,
+            obj_pose=self.obj_pose, hand_verts=self.hand_verts, hand_joints=self.hand_joints, hand_params=self.hand_params,
+            obj_contact=self.obj_contact, hand_contact=self.hand_contact, init_hand_verts=in_verts, init_hand_joints=in_joints,
+            init_hand_params=init_params, init_obj_pose=s.init_obj_pose if s.init_obj_pose is not None else s.obj_pose,
+            meta=pseudo_meta(str(s.meta.get("id", s.object_name)), self.verdict.scores),
+        )
+
+
+@dataclass
+class PseudoLabels:
+    """All candidates of one labelling pass, accepted or not."""
+
+    labels: list[PseudoLabel]
+    epoch: int
+    filters: FilterConfig
+
+    @property
+    def accepted(self) -> list[PseudoLabel]:
+        return [p for p in self.labels if p.verdict.accepted]
+
+    def stats(self) -> dict[str, float]:
+        """Candidates, accepted, acceptance rate and how many each enabled filter rejected."""
+        n, a = len(self.labels), len(self.accepted)
+        out: dict[str, float] = {"pseudo_candidates": n, "pseudo_accepted": a, "acceptance_rate": a / n if n else 0.0}
+        for f in FILTERS.values():
+            if getattr(self.filters, f.enabled):
+                out[f"rejected_{f.name}"] = sum(f.name in p.verdict.rejected_by for p in self.labels)
+        return out
+
+
+@torch.no_grad()
+def make_pseudo_labels(
+    teacher: torch.nn.Module, unlabelled: SampleDataset, refine_cfg: RefineConfig, filters: FilterConfig, obj_points: int,
+    batch_size: int, device: torch.device, seed: int, epoch: int,
+) -> PseudoLabels:
+    """Label every frame of `unlabelled` with `teacher` + refinement and judge each with the
+    filters; deterministic in (seed, epoch)."""
+    teacher.eval()
+    g = torch.Generator().manual_seed(seed_for("pseudo", seed, epoch))
+    batch_cfg = BatchConfig(obj_points, FeatureConfig(random_rotation=True, object_jitter=0.0))
+    labels: list[PseudoLabel] = []
+    for start in tqdm(range(0, len(unlabelled), batch_size), desc=f"pseudo labels {unlabelled.name} {unlabelled.split}", leave=False):
+        samples = [unlabelled[i] for i in range(start, min(start + batch_size, len(unlabelled)))]
+        step = predict_and_refine(teacher, samples, batch_cfg, refine_cfg, device, g)
+        r = step.result
+        faces = step.hand.closed_faces.cpu().numpy()
+        for b, s in enumerate(samples):
+            verts_in = torch.as_tensor(s.input_obj_verts, device=device)[None]
+            nearest = knn(verts_in, step.batch.obj_points[b : b + 1], 1)[1][0, :, 0]
+            obj_verts = r.move_object(verts_in)[0].cpu().numpy()
+            start_pose = s.init_obj_pose if s.init_obj_pose is not None else s.obj_pose
+            params = s.init_hand_params or s.hand_params
+            refined = HandParams(r.global_orient[b].cpu().numpy(), r.pose[b].cpu().numpy(), params.betas, r.transl[b].cpu().numpy(),
+                                 params.model, params.ncomps, params.flat_hand_mean)
+            hand_verts = r.vertices[b].cpu().numpy()
+            labels.append(PseudoLabel(
+                source=s,
+                hand_contact=step.target_hand[b].cpu().numpy().astype(np.float32),
+                obj_contact=step.target_obj[b, nearest].cpu().numpy().astype(np.float32),
+                hand_params=refined, hand_verts=hand_verts, hand_joints=r.joints[b].cpu().numpy(),
+                obj_pose=(r.obj_transform[b].cpu().double().numpy() @ start_pose.astype(np.float64)).astype(np.float32),
+                obj_verts=obj_verts,
+                verdict=judge(PoseCandidate(s, hand_verts, faces, obj_verts), filters),
+            ))
+    return PseudoLabels(labels, epoch, filters)
+
+
+def export_pseudo_labels(labels: PseudoLabels, root: str | Path, source: dict[str, str]) -> Path:
+    """Write the accepted labels of `labels` as a pseudo-label folder at `root` (atomically)."""
+    header = {"source": source, "epoch": labels.epoch, "filters": asdict(labels.filters), "stats": labels.stats()}
+    return write_pseudo_folder(root, [p.to_sample() for p in labels.accepted], header)
+
+
+class PseudoLabelSet(SampleDataset):
+    """Labels of one pass in memory as a dataset (the student's unlabelled stream)."""
+
+    def __init__(self, labels: PseudoLabels, source: SampleDataset):
+        self.labels, self.name, self.split = labels, f"pseudo:{source.name}", source.split
+        self.samples = [p.to_sample() for p in labels.labels]
+        self.accepted = torch.tensor([p.verdict.accepted for p in labels.labels], dtype=torch.bool)
+
+    def __len__(self) -> int:
+        return len(self.samples)
+
+    def __getitem__(self, i: int) -> Sample:
+        return self.samples[i]
