@@ -132,8 +132,7 @@ def evaluate(model: torch.nn.Module, dataset: SampleDataset, cfg: EvalConfig, de
             faces = hand.closed_faces.cpu().numpy()
             out_v, in_v = result.vertices.cpu().numpy(), np.stack([s.input_hand[0] for s in samples])
             for b, s in enumerate(samples):
-                start_obj = torch.as_tensor(s.input_obj_verts, device=device)[None]
-                refined_obj = result.move_object(start_obj)[0].cpu().numpy()
+                refined_obj = result.move_object(b, torch.as_tensor(s.input_obj_verts, device=device)).cpu().numpy()
                 for prefix, hand_v, obj_v in (("", out_v[b], refined_obj), ("before_", in_v[b], s.input_obj_verts)):
                     for k, v in _hand_object_scores(s, hand_v, faces, obj_v).items():
                         add(f"{prefix}{k}", v)

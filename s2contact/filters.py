@@ -14,14 +14,19 @@ geometrically and visually consistent. Each filter is switchable and has its own
 Units (the paper gives none for t_dist and t_pen; chosen so that the paper's numbers separate good
 from bad poses on this data, see the measurements in README "Pseudo-label filters"):
 
-- L_Cham in **cm²**. The object term averages over *all* object vertices, most of them far from the
-  hand (the far side of a bottle is ~6 cm away), so the distance is dominated by object size and
-  hand placement: ground-truth grasps of the HO-3D-like world lie around 0.3-0.6 dm², i.e. tens of
-  cm². In cm² the paper's 0.7 would reject every grasp; in **dm²** (0.7 dm² = 70 cm²) it rejects
-  the hands that float centimetres away from the object and keeps the grasps. We use dm².
-- L_SDF in **mm** summed over object vertices (objects are subdivided to 1 cm edges, so a vertex
-  stands for ~1 cm² of surface): 6 mm is, e.g., three vertices 2 mm deep, the depth DiffContact's
-  own penetration margin allows.
+- L_Cham in **dm²**. Its object term averages over *all* object vertices, most of them far from
+  the hand (the far side of a bottle is ~6 cm away), and its hand term over all hand vertices
+  (the back of the hand, the wrist), so even ground-truth grasps of the HO-3D-like world measure
+  0.30 / 0.63 / 0.95 dm² (10th / 50th / 90th percentile, 10-20 cm² per term). In cm² the paper's
+  0.7 would reject every grasp; in dm² (70 cm²) it rejects hands far from the object, but it
+  also rejects large objects' grasps: on this data it keeps about half of the ground-truth and
+  half of the estimated poses, a weak filter (the paper, too, finds the geometric filters matter
+  least, Table 5).
+- L_SDF in **cm**, summed over object vertices (objects are subdivided to 1 cm edges, so a vertex
+  stands for about 1 cm² of surface): 6 cm is, e.g., twenty vertices 3 mm deep, gross
+  interpenetration. Ground-truth grasps (which may press up to 4 mm into the object by
+  construction) sum to 0.03 cm at the median and 0.8 cm at the 90th percentile and all pass;
+  in mm the paper's 6 would already reject one ground-truth grasp in eight.
 
 The renderer colours each part with the mean colour of the input image's pixels of that part
 (under the ground-truth mask), so SSIM compares silhouettes and shading rather than albedo the
@@ -44,7 +49,7 @@ from .render import RenderConfig, join_meshes, render
 from .sdf import signed_distance
 
 M2_TO_DM2 = 100.0
-M_TO_MM = 1000.0
+M_TO_CM = 100.0
 SSIM_PAD = 4  # pixels around the masks' bounding box
 
 
@@ -55,7 +60,7 @@ class FilterConfig:
     chamfer: bool = True
     t_dist: float = 0.7  # dm²
     penetration: bool = True
-    t_pen: float = 6.0  # mm, summed over object vertices
+    t_pen: float = 6.0  # cm, summed over object vertices
     ssim: bool = True
     t_ssim: float = 0.25  # 1 − SSIM
 
@@ -93,7 +98,7 @@ def render_candidate(c: PoseCandidate) -> tuple[np.ndarray, np.ndarray]:
         (torch.as_tensor(c.hand_verts, dtype=torch.float32)[None], torch.as_tensor(c.hand_faces), HAND),
         (torch.as_tensor(c.obj_verts, dtype=torch.float32)[None], torch.as_tensor(s.obj_faces), OBJECT),
     ])
-    shot = render(verts, faces, torch.as_tensor(s.camera.K), s.camera.width, s.camera.height, labels,
+    shot = render(verts, faces, torch.tensor(s.camera.K), s.camera.width, s.camera.height, labels,
                   torch.as_tensor(np.stack(colors), dtype=torch.float32), RenderConfig())
     return shot.rgb[0].numpy(), shot.mask[0].numpy()
 
@@ -139,7 +144,7 @@ FILTERS: dict[str, Filter] = {
     f.name: f
     for f in (
         Filter("chamfer", lambda c: chamfer_distance(c.obj_verts, c.hand_verts) * M2_TO_DM2, "chamfer", "t_dist", "dm²"),
-        Filter("penetration", lambda c: object_penetration(c.obj_verts, c.hand_verts, c.hand_faces) * M_TO_MM, "penetration", "t_pen", "mm"),
+        Filter("penetration", lambda c: object_penetration(c.obj_verts, c.hand_verts, c.hand_faces) * M_TO_CM, "penetration", "t_pen", "cm"),
         Filter("ssim", ssim_loss, "ssim", "t_ssim", "1 − SSIM"),
     )
 }

@@ -100,9 +100,9 @@ def make_pseudo_labels(
         r = step.result
         faces = step.hand.closed_faces.cpu().numpy()
         for b, s in enumerate(samples):
-            verts_in = torch.as_tensor(s.input_obj_verts, device=device)[None]
-            nearest = knn(verts_in, step.batch.obj_points[b : b + 1], 1)[1][0, :, 0]
-            obj_verts = r.move_object(verts_in)[0].cpu().numpy()
+            verts_in = torch.as_tensor(s.input_obj_verts, device=device)
+            nearest = knn(verts_in[None], step.batch.obj_points[b : b + 1], 1)[1][0, :, 0]
+            obj_verts = r.move_object(b, verts_in).cpu().numpy()
             start_pose = s.init_obj_pose if s.init_obj_pose is not None else s.obj_pose
             params = s.init_hand_params or s.hand_params
             refined = HandParams(r.global_orient[b].cpu().numpy(), r.pose[b].cpu().numpy(), params.betas, r.transl[b].cpu().numpy(),

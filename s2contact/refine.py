@@ -74,10 +74,10 @@ class RefineResult:
     restart_loss: torch.Tensor  # (B, R) final loss of every restart
     obj_transform: torch.Tensor  # (B, 4, 4) rigid motion of the object (identity unless refine_object)
 
-    def move_object(self, points: torch.Tensor) -> torch.Tensor:
-        """Points (B, V, 3) of the input objects moved by the refined object motion."""
-        T = self.obj_transform.to(points)
-        return points @ T[:, :3, :3].transpose(1, 2) + T[:, None, :3, 3]
+    def move_object(self, b: int, points: torch.Tensor) -> torch.Tensor:
+        """Points (V, 3) of sample `b`'s input object moved by its refined object motion."""
+        T = self.obj_transform[b].to(points)
+        return points @ T[:3, :3].T + T[:3, 3]
 
 
 def target_from_logits(logits: torch.Tensor) -> torch.Tensor:
