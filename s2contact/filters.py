@@ -25,13 +25,14 @@ from bad poses on this data, see the measurements in README "Pseudo-label filter
 - L_SDF in **cm**, summed over object vertices (objects are subdivided to 1 cm edges, so a vertex
   stands for about 1 cm² of surface): 6 cm is, e.g., twenty vertices 3 mm deep, gross
   interpenetration. Ground-truth grasps (which may press up to 4 mm into the object by
-  construction) sum to 0.03 cm at the median and 0.8 cm at the 90th percentile and all pass;
-  in mm the paper's 6 would already reject one ground-truth grasp in eight.
+  construction) sum to 0.03 cm at the median and 1.1 cm at the 90th percentile and all pass;
+  in mm the paper's 6 would already reject more than one ground-truth grasp in ten.
 
 The renderer colours each part with the mean colour of the input image's pixels of that part
 (under the ground-truth mask), so SSIM compares silhouettes and shading rather than albedo the
 renderer cannot know; the comparison is on the bounding box of both masks (padded), since on the
-full frame the black background both images share would make every pose look similar.
+full frame (``ssim_crop=False``) the black background both images share makes every pose look
+similar (measured by ``python -m bench.filter_stats``).
 """
 from __future__ import annotations
 
@@ -63,6 +64,7 @@ class FilterConfig:
     t_pen: float = 6.0  # cm, summed over object vertices
     ssim: bool = True
     t_ssim: float = 0.25  # 1 − SSIM
+    ssim_crop: bool = True  # compare on both masks' bounding box (False: the whole frame, as the paper's formula reads)
 
 
 @dataclass(frozen=True)
@@ -85,7 +87,7 @@ def chamfer_distance(a: np.ndarray, b: np.ndarray) -> float:
 def object_penetration(obj_verts: np.ndarray, hand_verts: np.ndarray, hand_faces: np.ndarray) -> float:
     """L_SDF: Σ −min(SDF_hand(v), 0) over object vertices (m), SDF of the closed hand mesh."""
     sdf = signed_distance(obj_verts, trimesh.Trimesh(hand_verts, hand_faces, process=False))
-    return float(-np.minimum(sdf, 0.0).sum())
+    return float(np.maximum(-sdf, 0.0).sum())
 
 
 def render_candidate(c: PoseCandidate) -> tuple[np.ndarray, np.ndarray]:
@@ -103,14 +105,17 @@ def render_candidate(c: PoseCandidate) -> tuple[np.ndarray, np.ndarray]:
     return shot.rgb[0].numpy(), shot.mask[0].numpy()
 
 
-def ssim_loss(c: PoseCandidate) -> float:
-    """1 − SSIM between the masked input image and the rendering, on both masks' bounding box."""
+def ssim_loss(c: PoseCandidate, crop: bool = True) -> float:
+    """1 − SSIM between the masked input image and the rendering, on both masks' bounding box
+    (`crop`) or the whole frame."""
     s = c.sample
     if s.image is None or s.mask is None or s.camera is None:
         raise ValueError(f"sample {s.meta.get('id')!r}: the SSIM filter needs an image, a ground-truth mask and a camera")
     rgb, mask = render_candidate(c)
     masked = s.image.astype(np.float32) / 255.0 * (s.mask > 0)[..., None]
     rows, cols = np.nonzero((s.mask > 0) | (mask > 0))
+    if not crop:
+        rows, cols = np.array([0, mask.shape[0] - 1]), np.array([0, mask.shape[1] - 1])
     if len(rows) == 0:
         return 0.0  # nothing in either image: identical
     h, w = mask.shape
@@ -134,7 +139,7 @@ class Filter:
     """One filter: its score of a candidate (in the threshold's unit) and the config fields it uses."""
 
     name: str
-    score: Callable[[PoseCandidate], float]
+    score: Callable[[PoseCandidate, FilterConfig], float]
     enabled: str  # FilterConfig field switching it
     threshold: str  # FilterConfig field of its threshold
     unit: str
@@ -143,9 +148,9 @@ class Filter:
 FILTERS: dict[str, Filter] = {
     f.name: f
     for f in (
-        Filter("chamfer", lambda c: chamfer_distance(c.obj_verts, c.hand_verts) * M2_TO_DM2, "chamfer", "t_dist", "dm²"),
-        Filter("penetration", lambda c: object_penetration(c.obj_verts, c.hand_verts, c.hand_faces) * M_TO_CM, "penetration", "t_pen", "cm"),
-        Filter("ssim", ssim_loss, "ssim", "t_ssim", "1 − SSIM"),
+        Filter("chamfer", lambda c, cfg: chamfer_distance(c.obj_verts, c.hand_verts) * M2_TO_DM2, "chamfer", "t_dist", "dm²"),
+        Filter("penetration", lambda c, cfg: object_penetration(c.obj_verts, c.hand_verts, c.hand_faces) * M_TO_CM, "penetration", "t_pen", "cm"),
+        Filter("ssim", lambda c, cfg: ssim_loss(c, cfg.ssim_crop), "ssim", "t_ssim", "1 − SSIM"),
     )
 }
 
@@ -169,7 +174,7 @@ def judge(c: PoseCandidate, cfg: FilterConfig = FilterConfig()) -> Verdict:
     for f in FILTERS.values():
         if not getattr(cfg, f.enabled):
             continue
-        scores[f.name] = f.score(c)
+        scores[f.name] = f.score(c, cfg)
         if scores[f.name] > getattr(cfg, f.threshold):
             rejected.append(f.name)
     return Verdict(scores, tuple(rejected))

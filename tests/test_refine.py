@@ -3,6 +3,7 @@ a known perturbation on smoke samples, target decoding and input errors."""
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -52,6 +53,7 @@ def test_configs() -> None:
     assert REFINE_CONFIGS["contactpose"] == RefineConfig()
     image = IMAGE_REFINE
     assert (image.hand_weight, image.penetration_weight, image.restart_transl, image.restarts) == (2.5, 320.0, 0.02, 1)
+    assert image.refine_object and not image.perturb_first  # one restart: start from the estimate itself
     with pytest.raises(ValueError, match="restarts >= 1"):
         RefineConfig(restarts=0)
 
@@ -172,6 +174,24 @@ def test_recovers_a_known_perturbation(hand: SkinnedHand, smoke: ContactBatch) -
     after = (res.joints - truth).norm(dim=-1).mean(-1)
     assert (before > 0.014).all()
     assert (after < 0.4 * before).all(), (before, after)
+
+
+def test_object_refinement_moves_a_shifted_object_back(hand: SkinnedHand, smoke: ContactBatch) -> None:
+    """True hands, objects shifted 1 cm along +X: with `refine_object` the object's rigid motion
+    takes it back towards the hand (the hand moves too, so the two share the correction: measured
+    7.8 and 7.1 mm left of 10 at 150 iterations); without it the object stays put."""
+    shift = torch.tensor([0.01, 0.0, 0.0])
+    pts, nrm, t_hand, t_obj = _scene(smoke)
+    params = _params(smoke, "hand_params")
+    cfg = RefineConfig(iterations=150, restarts=1, perturb_first=False, refine_object=True, hand_weight=2.5, penetration_weight=320.0)
+    res = refine(hand, *params, pts + shift, nrm, t_hand, t_obj, cfg)
+    moved = torch.stack([res.move_object(b, pts[b] + shift) for b in range(2)])
+    before, after = shift.norm(), (moved - pts).mean(1).norm(dim=-1)
+    assert (after < 0.85 * before).all(), after
+    rot = res.obj_transform[:, :3, :3]
+    assert torch.allclose(rot @ rot.transpose(1, 2), torch.eye(3).expand(2, 3, 3), atol=1e-5)  # rigid
+    fixed = refine(hand, *params, pts + shift, nrm, t_hand, t_obj, replace(cfg, refine_object=False, iterations=5))
+    assert torch.equal(fixed.obj_transform, torch.eye(4).expand(2, 4, 4))
 
 
 # ------------------------------------------------------------------ targets and errors

@@ -94,7 +94,7 @@ def test_each_filter_accepts_and_rejects_on_the_right_side(data: dict) -> None:
     only = lambda **kw: replace(NO_FILTERS, **kw)  # noqa: E731
     t, m = judge(truth, only(ssim=True)), judge(moved, only(ssim=True))
     assert t.accepted and t.scores["ssim"] < 0.25 and not m.accepted and m.rejected_by == ("ssim",)
-    assert ssim_loss(truth) == pytest.approx(t.scores["ssim"])
+    assert ssim_loss(truth) == pytest.approx(t.scores["ssim"]) and ssim_loss(moved, crop=False) < m.scores["ssim"]
     # Chamfer: threshold on either side of the measured value (dm²)
     score = judge(truth, only(chamfer=True)).scores["chamfer"]
     assert judge(truth, only(chamfer=True, t_dist=score * 1.01)).accepted
@@ -232,3 +232,12 @@ def test_semi_stage_resumes_after_a_kill(data: dict, supervised: SupervisedObjec
     assert [h.stage["pseudo_accepted"] for h in whole_res.history] == [h.stage["pseudo_accepted"] for h in resumed_res.history]
     assert {"unsup_hand_nll", "unsup_obj_nll", "consistency"} <= set(whole_res.history[0].train)
     assert (tmp_path / "whole" / "pl" / "index.json").is_file()
+
+
+def test_filter_stats_separate_true_from_estimated_poses(data: dict) -> None:
+    from bench.filter_stats import filter_stats
+
+    df = filter_stats("synth_ho3d", "evaluation", "smoke", root=data["evaluation"].folder.parent).set_index(["filter", "pose"])
+    assert len(df) == 8 and (df["frames"] == len(data["evaluation"])).all() and df["kept_pct"].between(0, 100).all()
+    assert df.loc[("ssim", "ground truth"), "p50"] < 0.25 < df.loc[("ssim", "initial estimate"), "p50"]
+    assert df.loc[("ssim full frame", "initial estimate"), "p50"] < df.loc[("ssim", "initial estimate"), "p50"]

@@ -49,11 +49,12 @@ def test_smoke_sweep_writes_records_and_tables(smoke_run: Path) -> None:
     assert len(specs) == 4 and all(store.has(s) for s in specs)
     record = store.read(specs[0])
     assert {"contactpose_joint_mm", "contactpose_mesh_mm", "contactpose_before_joint_mm", "contactpose_contact_f1"} <= set(record["metrics"])
+    assert {"ho3d_joint_mm", "ho3d_add_avg", "ho3d_before_add_avg", "ho3d_coverage", "ho3d_intersection_cm3"} <= set(record["metrics"])
     assert record["timings"]["train_s"] > 0 and record["config"]["model"] == {"k": 5, "d": 1}
     csv = (smoke_run / "table4a_ablation_k.csv").read_text()
     tex = (smoke_run / "table4a_ablation_k.tex").read_text()
     assert "K=10" in csv and "contactpose_joint_mm_paper" in csv
-    assert r"\toprule" in tex and "not run" in tex and "6.69" in tex  # HO-3D not built yet; the paper's K=10
+    assert r"\toprule" in tex and "not run" not in tex and "6.69" in tex and "68.71" in tex  # the paper's K=10, both datasets
     assert "untrained K=10" in tex
 
 
@@ -120,3 +121,35 @@ def test_the_same_model_is_trained_once_across_experiments() -> None:
     table4b = {s.name: s for s in get_experiment("ablation_d").specs(quick, 1)}
     assert model_dir(Path("r"), table1["GCN-Contact"]) == model_dir(Path("r"), table4b["d=4"])
     assert model_dir(Path("r"), table4b["d=2"]) != model_dir(Path("r"), table4b["d=4"])
+
+
+def test_semi_supervised_sweep_end_to_end(tmp_path: Path) -> None:
+    """Table 2 at smoke size: three trained rows, the input row, Liu et al. as published only; the
+    S2Contact run records its pseudo-label counts per epoch and exports its accepted labels."""
+    from bench.runner import semi_dir
+    from s2contact.data import build_dataset
+
+    assert sweep.main(["ho3d", "--profile", "smoke", "--out", str(tmp_path)]) == 0
+    exp = get_experiment("ho3d")
+    store = RunStore(tmp_path / "runs")
+    specs = {s.name: s for s in exp.specs(PROFILES["smoke"], 1)}
+    record = store.read(specs["S2Contact"])
+    stage = record["extra"]["semi_history"][0]["stage"]
+    assert stage["pseudo_candidates"] == 4 and {"rejected_chamfer", "rejected_penetration", "rejected_ssim", "acceptance_rate"} <= set(stage)
+    labels = build_dataset("pseudo_labels", "train", root=record["extra"]["pseudo_labels"])
+    assert len(labels) == stage["pseudo_accepted"]
+    assert "semi_history" not in store.read(specs["GCN-Contact w/o semi"])["extra"]
+    df = build_table(exp, PROFILES["smoke"], 1, store).set_index("row")
+    assert list(df.index) == ["ContactOpt", "GCN-Contact w/o semi", "S2Contact", "Initial Pose", "Liu et al. (published)"]
+    assert df.loc["Initial Pose", "ho3d_add_avg_paper"] == pytest.approx(74.5) and np.isfinite(df.loc["Initial Pose", "ho3d_add_avg"])
+    assert np.isnan(df.loc["Liu et al. (published)", "ho3d_joint_mm"]) and df.loc["Liu et al. (published)", "ho3d_add_potted_meat_can_paper"] == pytest.approx(53.2)
+    mean = [df.loc["S2Contact", f"ho3d_add_{o}"] for o in ("mustard_bottle", "potted_meat_can", "bleach_cleanser")]
+    assert df.loc["S2Contact", "ho3d_add_avg"] == pytest.approx(np.mean(mean))
+    tex = (tmp_path / "table2_ho3d.tex").read_text()
+    assert "Liu et al. (published)" in tex and "69.90" in tex
+    # Table 3's semi-supervised row and Table 5's w/ semi reuse Table 2's semi-supervised model
+    quick = PROFILES["quick"]
+    s2 = {s.name: s for s in exp.specs(quick, 1)}["S2Contact"]
+    t3 = {s.name: s for s in get_experiment("dexycb").specs(quick, 1)}["semi-supervised"]
+    t5 = {s.name: s for s in get_experiment("ablation_ssl").specs(quick, 1)}
+    assert semi_dir(Path("r"), s2) == semi_dir(Path("r"), t3) == semi_dir(Path("r"), t5["w/ semi"]) != semi_dir(Path("r"), t5["w/o L_SSIM"])
