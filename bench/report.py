@@ -87,7 +87,7 @@ def latex(exp: Experiment, df: pd.DataFrame, profile: SweepProfile, seeds: int) 
         " & ".join(latex_escape(h) for h in headers) + r" \\",
         r"\midrule",
     ]
-    not_measured = {name for name, _ in exp.reference_rows} | {f"{r} (published)" for r in exp.published_only}
+    not_measured = _not_measured(exp)
     for i, row in df.iterrows():
         cells = [latex_escape(str(row["row"]))]
         for c in exp.columns:
@@ -97,6 +97,11 @@ def latex(exp: Experiment, df: pd.DataFrame, profile: SweepProfile, seeds: int) 
         lines.append(" & ".join(cells) + r" \\")
     lines += [r"\bottomrule", r"\end{tabular}", r"\end{table}", ""]
     return "\n".join(lines)
+
+
+def _not_measured(exp: Experiment) -> set[str]:
+    """Rows whose missing cells are "--" rather than "not run": references and published-only rows."""
+    return {name for name, _ in exp.reference_rows} | {f"{r} (published)" for r in exp.published_only}
 
 
 def _number(value: float, digits: int = 2) -> str:
@@ -120,9 +125,10 @@ def write_experiment_table(exp: Experiment, profile: SweepProfile, seeds: int, s
 def text_table(exp: Experiment, df: pd.DataFrame) -> str:
     """A plain-text view for the terminal: measured (mean ± std) and paper per column."""
     show = pd.DataFrame({"model": df["row"]})
+    missing = ["--" if r in _not_measured(exp) else NOT_RUN for r in df["row"]]
     for c in exp.columns:
         mean, std = df[c.metric], df[f"{c.metric}_std"]
-        show[c.header] = [NOT_RUN if not np.isfinite(m) else f"{m:.2f}" + (f" ± {s:.2f}" if np.isfinite(s) else "") for m, s in zip(mean, std)]
+        show[c.header] = [gap if not np.isfinite(m) else f"{m:.2f}" + (f" ± {s:.2f}" if np.isfinite(s) else "") for m, s, gap in zip(mean, std, missing)]
         if c.published:
             show[f"{c.header} (paper)"] = [_number(p) for p in df[f"{c.metric}_paper"]]
     return show.to_string(index=False)
