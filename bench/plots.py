@@ -1,0 +1,163 @@
+"""Figures from the run records alone, written next to the tables: ``python -m bench.plots``.
+
+- ``figures/ablation_k.png`` / ``ablation_d.png`` / ``ablation_combined.png``: hand error against K
+  or d (mean and sample-std error bars over seeds), the paper's values marked;
+- ``figures/cost.png``: parameters, GMACs, memory access and peak training memory per backbone
+  (from ``cost.csv`` of ``python -m bench.cost``);
+- ``figures/training_<experiment>.png``: training and validation loss per epoch of every run;
+- ``figures/pseudo_labels_<experiment>.png``: per semi-supervised run, accepted pseudo labels and
+  each filter's rejections over the epochs.
+"""
+from __future__ import annotations
+
+import argparse
+import io
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+import pandas as pd  # noqa: E402
+
+from s2contact.io import write_bytes_atomic  # noqa: E402
+
+from .experiments import PROFILES, SweepProfile, get_experiment  # noqa: E402
+from .published import published  # noqa: E402
+from .store import RunStore  # noqa: E402
+
+ABLATIONS = {"ablation_k": "k", "ablation_d": "d", "ablation_combined": "k"}
+
+
+def _save(fig: plt.Figure, path: Path) -> Path:
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=120, bbox_inches="tight")
+    plt.close(fig)
+    return write_bytes_atomic(path, buf.getvalue())
+
+
+def _records(store: RunStore, experiment: str, profile: SweepProfile, seeds: int) -> list[tuple[object, dict]]:
+    """(variant, record) of the experiment's grid that are recorded."""
+    exp = get_experiment(experiment)
+    variants = {v.name: v for v in exp.variants}
+    return [(variants[s.name], store.read(s)) for s in exp.specs(profile, seeds) if store.has(s)]
+
+
+def plot_ablation(store: RunStore, experiment: str, profile: SweepProfile, seeds: int, out: Path) -> Path | None:
+    """Hand joint / mesh error against the ablated parameter, one panel per evaluation set."""
+    exp, param = get_experiment(experiment), ABLATIONS[experiment]
+    pairs = [(v, r) for v, r in _records(store, experiment, profile, seeds) if v.trained]
+    if not pairs:
+        return None
+    paper = published(exp.published_table)
+    sets = [c.metric.split("_", 1)[0] for c in exp.columns if c.metric.endswith("_joint_mm")]
+    fig, axes = plt.subplots(1, len(sets), figsize=(4.5 * len(sets), 3.4), squeeze=False)
+    for ax, name in zip(axes[0], sets):
+        for kind, marker in (("joint", "o"), ("mesh", "s")):
+            metric = f"{name}_{kind}_mm"
+            col = next(c for c in exp.columns if c.metric == metric)
+            by_x: dict[float, list[float]] = {}
+            marks: dict[float, float] = {}
+            for v, r in pairs:
+                x = float(r["config"]["model"][param])
+                by_x.setdefault(x, []).append(r["metrics"].get(metric, np.nan))
+                if v.published_row in paper.index and col.published in paper.columns:
+                    marks[x] = float(paper.loc[v.published_row, col.published])
+            xs = sorted(by_x)
+            mean = [np.nanmean(by_x[x]) for x in xs]
+            std = [np.nanstd(by_x[x], ddof=1) if len(by_x[x]) > 1 else 0.0 for x in xs]
+            line = ax.errorbar(xs, mean, yerr=std, marker=marker, capsize=3, label=f"{kind} (measured)")
+            if marks:
+                mx = sorted(marks)
+                ax.plot(mx, [marks[x] for x in mx], marker=marker, ls="--", mfc="none", color=line[0].get_color(), label=f"{kind} (paper)")
+        ax.set(xlabel=param.upper() if param == "k" else param, ylabel="hand error (mm, aligned)", title=f"{exp.name}: {name}")
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=7)
+    fig.suptitle(f"profile {profile.name}, {seeds} seed(s)", fontsize=8)
+    return _save(fig, out / "figures" / f"{experiment}.png")
+
+
+def plot_cost(cost_csv: Path, out: Path) -> Path | None:
+    """Bars of parameters, GMACs, memory access (GB) and peak training memory (MiB) per backbone."""
+    if not cost_csv.is_file():
+        return None
+    df = pd.read_csv(cost_csv)
+    columns = [("params", "parameters"), ("gmacs", "GMACs"), ("mac_gb", "memory access (GB)"), ("peak_train_mib", "peak train memory (MiB)")]
+    fig, axes = plt.subplots(1, len(columns), figsize=(16, 3.6))
+    labels = [f"{m}\n{c}" if isinstance(c, str) else m for m, c in zip(df["model"], df["config"])]
+    for ax, (col, title) in zip(axes, columns):
+        ax.bar(range(len(df)), df[col])
+        ax.set_xticks(range(len(df)), labels, rotation=60, ha="right", fontsize=6)
+        ax.set_title(title, fontsize=9)
+    fig.suptitle(f"{cost_csv.name}: batch {df['batch'].iloc[0]}, {df['points'].iloc[0]} points, {df['device'].iloc[0]}", fontsize=8)
+    return _save(fig, out / "figures" / "cost.png")
+
+
+def plot_training(store: RunStore, experiment: str, profile: SweepProfile, seeds: int, out: Path) -> Path | None:
+    """Training and validation loss per epoch of every trained run (semi-supervised epochs after)."""
+    pairs = [(v, r) for v, r in _records(store, experiment, profile, seeds) if r["extra"].get("history")]
+    if not pairs:
+        return None
+    fig, (ax_t, ax_v) = plt.subplots(1, 2, figsize=(10, 3.6))
+    for v, r in pairs:
+        hist = r["extra"]["history"] + r["extra"].get("semi_history", [])
+        epochs = np.arange(1, len(hist) + 1)
+        label = f"{v.name} s{r['seed']}"
+        ax_t.plot(epochs, [h["train"]["loss"] for h in hist], marker=".", label=label)
+        ax_v.plot(epochs, [h["val"].get("loss", np.nan) for h in hist], marker=".", label=label)
+        if r["extra"].get("semi_history"):
+            ax_t.axvline(len(r["extra"]["history"]) + 0.5, color="grey", lw=0.5)
+    ax_t.set(xlabel="epoch", ylabel="training loss (sum of terms)", title=f"{experiment}: training")
+    ax_v.set(xlabel="epoch", ylabel="validation loss", title="validation (labelled test split)")
+    for ax in (ax_t, ax_v):
+        ax.grid(alpha=0.3)
+    ax_v.legend(fontsize=6)
+    return _save(fig, out / "figures" / f"training_{experiment}.png")
+
+
+def plot_pseudo_labels(store: RunStore, experiment: str, profile: SweepProfile, seeds: int, out: Path) -> Path | None:
+    """Accepted pseudo labels and each filter's rejections per epoch, one panel per semi run."""
+    pairs = [(v, r) for v, r in _records(store, experiment, profile, seeds) if r["extra"].get("semi_history")]
+    if not pairs:
+        return None
+    fig, axes = plt.subplots(1, len(pairs), figsize=(3.6 * len(pairs), 3.2), squeeze=False, sharey=True)
+    for ax, (v, r) in zip(axes[0], pairs):
+        stages = [h["stage"] for h in r["extra"]["semi_history"]]
+        epochs = np.arange(1, len(stages) + 1)
+        ax.plot(epochs, [s["pseudo_accepted"] for s in stages], marker="o", color="black", label="accepted")
+        for key in sorted({k for s in stages for k in s if k.startswith("rejected_")}):
+            ax.plot(epochs, [s.get(key, np.nan) for s in stages], marker=".", ls="--", label=key.replace("rejected_", "rejected by "))
+        ax.set(xlabel="semi-supervised epoch", title=f"{v.name} s{r['seed']} ({stages[0]['pseudo_candidates']:.0f} frames)")
+        ax.set_xticks(epochs)
+        ax.grid(alpha=0.3)
+    axes[0][0].set_ylabel("pseudo labels")
+    axes[0][-1].legend(fontsize=6)
+    return _save(fig, out / "figures" / f"pseudo_labels_{experiment}.png")
+
+
+def write_figures(out: Path, profile: SweepProfile, seeds: int) -> list[Path]:
+    """Every figure the records (and cost table) under `out` allow; those without data are skipped."""
+    store = RunStore(out / "runs")
+    paths = [plot_ablation(store, e, profile, seeds, out) for e in ABLATIONS]
+    paths.append(plot_cost(out / "cost.csv", out))
+    for e in ("contactpose", *ABLATIONS, "ho3d", "ablation_ssl"):
+        paths.append(plot_training(store, e, profile, seeds, out))
+    for e in ("ho3d", "ablation_ssl"):
+        paths.append(plot_pseudo_labels(store, e, profile, seeds, out))
+    return [p for p in paths if p is not None]
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m bench.plots", description="Figures from the run records.")
+    ap.add_argument("--profile", default="quick", choices=sorted(PROFILES))
+    ap.add_argument("--seeds", type=int, default=1)
+    ap.add_argument("--out", type=Path, default=Path("results"))
+    args = ap.parse_args(argv)
+    for path in write_figures(args.out, PROFILES[args.profile], args.seeds):
+        print(f"wrote {path}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
