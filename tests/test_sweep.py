@@ -29,7 +29,7 @@ def smoke_run(tmp_path_factory: pytest.TempPathFactory) -> Path:
 def test_list(capsys: pytest.CaptureFixture[str]) -> None:
     assert sweep.main(["--list"]) == 0
     lines = capsys.readouterr().out.strip().splitlines()
-    assert [line.split()[0] for line in lines] == list(EXPERIMENTS)
+    assert [line.split()[0] for line in lines] == [*EXPERIMENTS, "all"]
     assert {"contactpose", "ablation_k", "ablation_d", "ablation_combined"} <= set(EXPERIMENTS)
 
 
@@ -153,3 +153,12 @@ def test_semi_supervised_sweep_end_to_end(tmp_path: Path) -> None:
     t3 = {s.name: s for s in get_experiment("dexycb").specs(quick, 1)}["semi-supervised"]
     t5 = {s.name: s for s in get_experiment("ablation_ssl").specs(quick, 1)}
     assert semi_dir(Path("r"), s2) == semi_dir(Path("r"), t3) == semi_dir(Path("r"), t5["w/ semi"]) != semi_dir(Path("r"), t5["w/o L_SSIM"])
+
+
+def test_sweep_all_runs_every_experiment_then_cost_plots_and_claims(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    ran, cost_args = [], []
+    monkeypatch.setattr(sweep, "run_experiment", lambda exp, profile, seeds, out, device, force: ran.append(exp.name))
+    monkeypatch.setattr(sweep.cost, "main", lambda argv: cost_args.append(argv) or 0)
+    assert sweep.main(["all", "--profile", "smoke", "--out", str(tmp_path)]) == 0
+    assert ran == list(EXPERIMENTS) and cost_args == [["--out", str(tmp_path), "--device", "auto"]]
+    assert "not run" in (tmp_path / "claims.md").read_text()  # no records: every claim says so
