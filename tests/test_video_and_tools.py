@@ -90,11 +90,12 @@ def test_make_batch(ho3d) -> None:
     torch.testing.assert_close(a.hand_verts[0], torch.as_tensor(samples[0].init_hand_verts))
     torch.testing.assert_close(a.obj_contact[1], torch.as_tensor(samples[1].obj_contact)[a.obj_index[1]])
     assert a.feat[:, :778, 0].eq(1).all() and a.feat[:, 778:, 0].eq(0).all()
-    # hand normals point out of the closed hand: moving along them leaves the mesh
+    # hand normals point out of the closed hand: moving along them leaves the mesh, against them
+    # enters it (a few outward probes land in a neighbouring finger of a closed grasp)
     closed = build_hand_model("synthetic", ncomps=None, flat_hand_mean=True).closed_faces.numpy()
     mesh = trimesh.Trimesh(a.hand_verts[0].numpy(), closed, process=False)
-    probe = (a.hand_verts[0] + 0.002 * a.hand_normals[0]).numpy()
-    assert mesh.contains(probe).mean() < 0.05
+    outward, inward = (mesh.contains((a.hand_verts[0] + sign * 0.001 * a.hand_normals[0]).numpy()).mean() for sign in (1, -1))
+    assert outward < 0.05 and inward > 0.9, (outward, inward)
     unlabelled = make_batch([ho3d["train"][0]], BatchConfig(obj_points=64))
     assert unlabelled.obj_contact is None and unlabelled.hand_contact is None
 
