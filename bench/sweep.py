@@ -1,9 +1,9 @@
 """``python -m bench.sweep NAME [--profile smoke|quick|paper] [--seeds N] [--device auto|cpu|cuda]
-[--force] [--out results/]``, or ``--list``; ``NAME = all`` runs every experiment, then the cost
+[--force] [--out results/] [--executor local|process|ray|slurm ...]``, or ``--list``; ``NAME = all`` runs every experiment, then the cost
 table (`bench.cost`), the figures (`bench.plots`) and the claims report (`bench.claims`).
 
-Runs the experiment's grid, one run record per (variant, seed) in ``<out>/runs/`` written
-atomically; a rerun skips recorded runs and only rebuilds the table, ``--force`` reruns them. A
+Runs the experiment's grid with an executor (`bench.executors`), one run record per (variant,
+seed) in ``<out>/runs/`` written atomically by the worker that ran it; a rerun skips recorded runs and only rebuilds the table, ``--force`` reruns them. A
 sweep killed at any moment loses at most the run in flight. Then writes ``<out>/<table>.csv`` and
 ``.tex`` from the records alone and prints the table.
 """
@@ -11,16 +11,15 @@ from __future__ import annotations
 
 import argparse
 import sys
-import time
 from pathlib import Path
 
 from s2contact.device import resolve_device
 from s2contact.runtime import tune_allocator
 
 from . import claims, cost, plots
+from .executors import EXECUTORS, ExecutorConfig, run_specs
 from .experiments import EXPERIMENTS, PROFILES, Experiment, SweepProfile, get_experiment
 from .report import text_table, write_experiment_table
-from .runner import execute
 from .store import RunStore
 
 
@@ -33,6 +32,14 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--device", default="auto", help="auto | cpu | cuda")
     ap.add_argument("--force", action="store_true", help="rerun runs that are already recorded")
     ap.add_argument("--out", type=Path, default=Path("results"))
+    ap.add_argument("--executor", default="local", choices=list(EXECUTORS), help="where runs execute (bench.executors)")
+    ap.add_argument("--workers", type=int, default=2, help="process executor: worker processes")
+    ap.add_argument("--address", help="ray executor: address of an existing cluster (default: a local instance)")
+    ap.add_argument("--cluster", help="slurm executor: submitit cluster (default: SLURM; 'local' for local processes)")
+    ap.add_argument("--partition", help="slurm executor: partition")
+    ap.add_argument("--timeout-min", type=int, default=240, help="slurm executor: job time limit")
+    ap.add_argument("--cpus-per-run", type=int, default=2, help="ray / slurm executors: CPUs per run")
+    ap.add_argument("--gpus-per-run", type=int, default=0, help="ray / slurm executors: GPUs per run")
     args = ap.parse_args(argv)
     if args.list:
         for exp in EXPERIMENTS.values():
@@ -47,11 +54,14 @@ def main(argv: list[str] | None = None) -> int:
         ap.error(str(err.args[0]))
     if args.seeds < 1:
         ap.error("--seeds must be at least 1")
-    device = resolve_device(args.device)
-    print(f"allocator: {tune_allocator()}; device: {device}")
+    if args.workers < 1:
+        ap.error("--workers must be at least 1")
+    print(f"allocator: {tune_allocator()}; device: {resolve_device(args.device)}; executor: {args.executor}")
     profile = PROFILES[args.profile]
+    executor = (args.executor, ExecutorConfig(args.workers, args.address, args.cluster, args.partition, args.timeout_min,
+                                              args.cpus_per_run, args.gpus_per_run))
     for exp in experiments:
-        run_experiment(exp, profile, args.seeds, args.out, device, args.force)
+        run_experiment(exp, profile, args.seeds, args.out, args.device, args.force, executor)
     if args.name == "all":
         cost.main(["--out", str(args.out), "--device", args.device])
         for path in plots.write_figures(args.out, profile, args.seeds):
@@ -60,21 +70,20 @@ def main(argv: list[str] | None = None) -> int:
     return 0
 
 
-def run_experiment(exp: Experiment, profile: SweepProfile, seeds: int, out: Path, device: object, force: bool) -> None:
-    """Run `exp`'s missing runs (all with `force`), then write and print its table."""
+def run_experiment(exp: Experiment, profile: SweepProfile, seeds: int, out: Path, device: str, force: bool,
+                   executor: tuple[str, ExecutorConfig] = ("local", ExecutorConfig())) -> None:
+    """Run `exp`'s missing runs (all with `force`) with `executor`, then write and print its table."""
     store = RunStore(out / "runs")
     specs = exp.specs(profile, seeds)
+    pending = []
     for i, spec in enumerate(specs, 1):
         if force:
             store.remove(spec)
         if store.has(spec):
             print(f"[{i}/{len(specs)}] {spec.name} seed {spec.seed}: recorded, skipped")
-            continue
-        print(f"[{i}/{len(specs)}] {spec.name} seed {spec.seed}: running", flush=True)
-        t0 = time.perf_counter()
-        metrics, timings, extra = execute(spec, out, device)
-        timings["total_s"] = time.perf_counter() - t0
-        store.write(spec, metrics, timings, extra)
+        else:
+            pending.append(spec)
+    run_specs(executor[0], pending, out, device, executor[1], report=lambda line: print(line, flush=True))
     df, csv, tex = write_experiment_table(exp, profile, seeds, store, out)
     print(text_table(exp, df))
     print(f"wrote {csv} and {tex}")

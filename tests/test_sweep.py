@@ -74,7 +74,9 @@ def test_same_seed_gives_byte_identical_tables(smoke_run: Path, tmp_path: Path) 
 
 def test_a_killed_sweep_loses_only_the_run_in_flight(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     calls = {"n": 0}
-    real = sweep.execute
+    from bench import executors
+
+    real = executors.execute
 
     def dies_on_second(spec, out, device):
         calls["n"] += 1
@@ -82,14 +84,14 @@ def test_a_killed_sweep_loses_only_the_run_in_flight(tmp_path: Path, monkeypatch
             raise KeyboardInterrupt
         return real(spec, out, device)
 
-    monkeypatch.setattr(sweep, "execute", dies_on_second)
+    monkeypatch.setattr(executors, "execute", dies_on_second)
     with pytest.raises(KeyboardInterrupt):
         sweep.main(["ablation_d", "--profile", "smoke", "--out", str(tmp_path)])
     store = RunStore(tmp_path / "runs")
     specs = get_experiment("ablation_d").specs(PROFILES["smoke"], 1)
     assert [store.has(s) for s in specs] == [True, False, False]
     assert not list((tmp_path / "runs").rglob("*.tmp"))
-    monkeypatch.setattr(sweep, "execute", real)
+    monkeypatch.setattr(executors, "execute", real)
     sweep.main(["ablation_d", "--profile", "smoke", "--out", str(tmp_path)])
     assert all(store.has(s) for s in specs)
 
@@ -157,8 +159,30 @@ def test_semi_supervised_sweep_end_to_end(tmp_path: Path) -> None:
 
 def test_sweep_all_runs_every_experiment_then_cost_plots_and_claims(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     ran, cost_args = [], []
-    monkeypatch.setattr(sweep, "run_experiment", lambda exp, profile, seeds, out, device, force: ran.append(exp.name))
+    monkeypatch.setattr(sweep, "run_experiment", lambda exp, *args: ran.append(exp.name))
     monkeypatch.setattr(sweep.cost, "main", lambda argv: cost_args.append(argv) or 0)
     assert sweep.main(["all", "--profile", "smoke", "--out", str(tmp_path)]) == 0
     assert ran == list(EXPERIMENTS) and cost_args == [["--out", str(tmp_path), "--device", "auto"]]
     assert "not run" in (tmp_path / "claims.md").read_text()  # no records: every claim says so
+
+
+@pytest.mark.parametrize("executor", ["process", "ray", "slurm"])
+def test_executors_give_the_records_of_local(executor: str, smoke_d: Path, tmp_path: Path) -> None:
+    """A tiny sweep (Table 4b at smoke size) on each executor: the same metrics as `local` (to float
+    rounding: workers run with other thread counts, which reorders float reductions; measured
+    differences ~1e-8 relative)."""
+    pytest.importorskip({"process": "concurrent.futures", "ray": "ray", "slurm": "submitit"}[executor])
+    extra = {"process": ["--workers", "2"], "ray": ["--cpus-per-run", "1"], "slurm": ["--cluster", "local", "--cpus-per-run", "1"]}[executor]
+    assert sweep.main(["ablation_d", "--profile", "smoke", "--out", str(tmp_path), "--executor", executor, *extra]) == 0
+    specs = get_experiment("ablation_d").specs(PROFILES["smoke"], 1)
+    local, other = RunStore(smoke_d / "runs"), RunStore(tmp_path / "runs")
+    for spec in specs:
+        a, b = other.read(spec)["metrics"], local.read(spec)["metrics"]
+        assert a.keys() == b.keys() and all(a[k] == pytest.approx(b[k], rel=1e-5, abs=1e-9) for k in a), spec.name
+
+
+@pytest.fixture(scope="module")
+def smoke_d(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    out = tmp_path_factory.mktemp("local")
+    assert sweep.main(["ablation_d", "--profile", "smoke", "--out", str(out)]) == 0
+    return out
