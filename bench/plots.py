@@ -6,7 +6,11 @@
   (from ``cost.csv`` of ``python -m bench.cost``);
 - ``figures/training_<experiment>.png``: training and validation loss per epoch of every run;
 - ``figures/pseudo_labels_<experiment>.png``: per semi-supervised run, accepted pseudo labels and
-  each filter's rejections over the epochs.
+  each filter's rejections over the epochs;
+- ``figures/qualitative_<experiment>.png``: for a few evaluation frames, the object coloured by each
+  model's predicted contact and by the truth, and the hand before and after each model's
+  refinement beside the true hand (in the spirit of the paper's Figure 4); the models are the
+  runs' own checkpoints.
 """
 from __future__ import annotations
 
@@ -136,6 +140,67 @@ def plot_pseudo_labels(store: RunStore, experiment: str, profile: SweepProfile, 
     return _save(fig, out / "figures" / f"pseudo_labels_{experiment}.png")
 
 
+def plot_qualitative(out: Path, experiment: str, profile: SweepProfile, frames: int = 2) -> Path | None:
+    """Predicted vs true contact and refined vs true hands of the experiment's seed-0 trained runs."""
+    import torch
+
+    from s2contact.data import build_dataset
+    from s2contact.data.batch import BatchConfig, hand_faces
+    from s2contact.data.features import FeatureConfig
+    from s2contact.data.grasp import seed_for
+    from s2contact.data.show import contact_colors, draw_mesh, frame_axes
+    from s2contact.evaluate import predict_and_refine
+
+    from .runner import trained_model
+
+    exp, store = get_experiment(experiment), RunStore(out / "runs")
+    specs = [s for s in exp.specs(profile, 1) if s.config["train"] is not None and store.has(s)]
+    if not specs:
+        return None
+    set_name, (dataset, split) = next(iter(specs[0].config["eval_sets"].items()))
+    ds = build_dataset(dataset, split, profile=specs[0].config["data_profile"])
+    samples = [ds[i * (len(ds) // frames)] for i in range(frames)]
+    from s2contact.configs import from_dict
+    from s2contact.evaluate import EvalConfig
+
+    key = "image_eval" if set_name in specs[0].config.get("image_eval_sets", ()) else "eval"
+    cfg = from_dict(EvalConfig, specs[0].config[key])
+    faces = hand_faces((samples[0].init_hand_params or samples[0].hand_params).model).numpy()
+    cols = 2 * len(specs) + 2
+    fig = plt.figure(figsize=(2.6 * cols, 2.8 * frames))
+    results = []
+    for spec in specs:
+        g = torch.Generator().manual_seed(seed_for("qualitative", spec.seed))
+        batch_cfg = BatchConfig(cfg.obj_points, FeatureConfig(random_rotation=cfg.random_rotation))
+        results.append(predict_and_refine(trained_model(out, spec), samples, batch_cfg, cfg.refine, torch.device("cpu"), g))
+    for row, s in enumerate(samples):
+        obj = s.input_obj_verts
+        panels = []
+        for spec, r in zip(specs, results):
+            pts = r.batch.obj_points[row].numpy()
+            panels.append(("points", pts, r.target_obj[row].numpy(), f"{spec.name}\ncontact"))
+        if s.obj_contact is not None:
+            panels.append(("mesh", obj, s.obj_contact, "true contact"))
+        for spec, r in zip(specs, results):
+            panels.append(("hands", r.result.vertices[row].numpy(), s.input_hand[0], f"{spec.name}\nrefined (orange)"))
+        panels.append(("hands", s.hand_verts, s.input_hand[0], "truth (orange)\ninput (green)"))
+        for col, (kind, a, b, title) in enumerate(panels):
+            ax = fig.add_subplot(frames, cols, row * cols + col + 1, projection="3d")
+            if kind == "points":
+                ax.scatter(*a.T, c=contact_colors(b), s=2, depthshade=False)
+                frame_axes(ax, obj, title)
+            elif kind == "mesh":
+                draw_mesh(ax, a, s.obj_faces, contact_colors(b))
+                frame_axes(ax, obj, title)
+            else:
+                draw_mesh(ax, obj, s.obj_faces, np.array([0.55, 0.65, 0.85]))
+                draw_mesh(ax, b, faces, np.array([0.5, 0.85, 0.5]))
+                draw_mesh(ax, a, faces, np.array([0.95, 0.6, 0.35]))
+                frame_axes(ax, np.concatenate([a, s.hand_verts]), title)
+    fig.suptitle(f"{experiment}: {dataset} {split}, profile {profile.name}", fontsize=9)
+    return _save(fig, out / "figures" / f"qualitative_{experiment}.png")
+
+
 def write_figures(out: Path, profile: SweepProfile, seeds: int) -> list[Path]:
     """Every figure the records (and cost table) under `out` allow; those without data are skipped."""
     store = RunStore(out / "runs")
@@ -145,6 +210,8 @@ def write_figures(out: Path, profile: SweepProfile, seeds: int) -> list[Path]:
         paths.append(plot_training(store, e, profile, seeds, out))
     for e in ("ho3d", "ablation_ssl"):
         paths.append(plot_pseudo_labels(store, e, profile, seeds, out))
+    for e in ("contactpose", "ho3d"):
+        paths.append(plot_qualitative(out, e, profile))
     return [p for p in paths if p is not None]
 
 

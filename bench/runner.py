@@ -24,7 +24,7 @@ from s2contact.contact import class_weights
 from s2contact.data import build_dataset
 from s2contact.evaluate import EvalConfig, evaluate
 from s2contact.semi import EMATeacher, SemiConfig, SemiSupervisedObjective
-from s2contact.train import SupervisedObjective, TrainConfig, Trainer, training_histogram
+from s2contact.train import CHECKPOINT, SupervisedObjective, TrainConfig, Trainer, load_checkpoint, training_histogram
 
 from .store import RunSpec
 
@@ -47,6 +47,15 @@ def semi_dir(out: Path, spec: RunSpec) -> Path:
     """Where the run's semi-supervised stage lives, inside its pre-trained model's folder."""
     key = {k: spec.config[k] for k in ("semi", "semi_train", "unlabelled_set")}
     return model_dir(out, spec) / f"semi-{_digest(key)}"
+
+
+def trained_model(out: Path, spec: RunSpec) -> torch.nn.Module:
+    """The run's network as it was evaluated: its last stage's checkpoint (semi-supervised if any)."""
+    model = build_contact_model(spec.config["backbone"], **spec.config["model"])
+    if spec.config["train"] is not None:
+        folder = semi_dir(out, spec) if spec.config.get("semi") is not None else model_dir(out, spec)
+        model.load_state_dict(load_checkpoint(folder / CHECKPOINT)["model"])
+    return model.eval()
 
 
 def execute(spec: RunSpec, out: Path, device: torch.device) -> tuple[dict[str, float], dict[str, float], dict]:

@@ -149,6 +149,10 @@ def test_semi_supervised_sweep_end_to_end(tmp_path: Path) -> None:
     assert df.loc["S2Contact", "ho3d_add_avg"] == pytest.approx(np.mean(mean))
     tex = (tmp_path / "table2_ho3d.tex").read_text()
     assert "Liu et al. (published)" in tex and "69.90" in tex
+    from bench.plots import plot_qualitative
+
+    png = plot_qualitative(tmp_path, "ho3d", PROFILES["smoke"]).read_bytes()  # the runs' own checkpoints
+    assert png[:8] == b"\x89PNG\r\n\x1a\n" and len(png) > 20_000
     # Table 3's semi-supervised row and Table 5's w/ semi reuse Table 2's semi-supervised model
     quick = PROFILES["quick"]
     s2 = {s.name: s for s in exp.specs(quick, 1)}["S2Contact"]

@@ -34,7 +34,8 @@ def contact_colors(contact: np.ndarray, base: np.ndarray = _GREY) -> np.ndarray:
     return np.where(contact[:, None] >= 0.1, heat, base)
 
 
-def _mesh(ax, verts: np.ndarray, faces: np.ndarray, colors: np.ndarray) -> None:
+def draw_mesh(ax, verts: np.ndarray, faces: np.ndarray, colors: np.ndarray) -> None:
+    """Add a headlight-shaded mesh to 3-D axes; `colors` per vertex (V, 3) or one (3,)."""
     tri = verts[faces]
     n = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
     n /= np.linalg.norm(n, axis=1, keepdims=True) + 1e-12
@@ -43,7 +44,8 @@ def _mesh(ax, verts: np.ndarray, faces: np.ndarray, colors: np.ndarray) -> None:
     ax.add_collection3d(Poly3DCollection(tri, facecolors=np.clip(face * shade[:, None], 0, 1), linewidths=0))
 
 
-def _frame3d(ax, points: np.ndarray, title: str) -> None:
+def frame_axes(ax, points: np.ndarray, title: str) -> None:
+    """Equal-aspect 3-D axes around `points`, no box, a title."""
     lo, hi = points.min(0), points.max(0)
     c, r = (lo + hi) / 2, (hi - lo).max() / 2
     ax.set_xlim(c[0] - r, c[0] + r)
@@ -71,17 +73,17 @@ def show_sample(sample: Sample, out: str | Path) -> Path:
     cols = 3 if not frames else 4
     both = np.concatenate([hand_verts, sample.obj_verts])
     ax = fig.add_subplot(1 + frames, cols, 1, projection="3d")
-    _mesh(ax, sample.obj_verts, sample.obj_faces, contact_colors(sample.obj_contact) if sample.obj_contact is not None else _GREY)
-    _frame3d(ax, sample.obj_verts, f"{sample.object_name}: object contact")
+    draw_mesh(ax, sample.obj_verts, sample.obj_faces, contact_colors(sample.obj_contact) if sample.obj_contact is not None else _GREY)
+    frame_axes(ax, sample.obj_verts, f"{sample.object_name}: object contact")
     ax = fig.add_subplot(1 + frames, cols, 2, projection="3d")
-    _mesh(ax, hand_verts, hand_faces, contact_colors(sample.hand_contact) if sample.hand_contact is not None else _GREY)
-    _frame3d(ax, hand_verts, "hand contact")
+    draw_mesh(ax, hand_verts, hand_faces, contact_colors(sample.hand_contact) if sample.hand_contact is not None else _GREY)
+    frame_axes(ax, hand_verts, "hand contact")
     ax = fig.add_subplot(1 + frames, cols, 3, projection="3d")
-    _mesh(ax, sample.obj_verts, sample.obj_faces, np.array([0.55, 0.65, 0.85]))
-    _mesh(ax, hand_verts, hand_faces, np.array([0.9, 0.72, 0.6]))
+    draw_mesh(ax, sample.obj_verts, sample.obj_faces, np.array([0.55, 0.65, 0.85]))
+    draw_mesh(ax, hand_verts, hand_faces, np.array([0.9, 0.72, 0.6]))
     if sample.init_hand_verts is not None and not frames:
-        _mesh(ax, sample.init_hand_verts, hand_faces, np.array([0.5, 0.85, 0.5]))
-    _frame3d(ax, both, "hand and object" + (" (green: perturbed input)" if sample.init_hand_verts is not None and not frames else ""))
+        draw_mesh(ax, sample.init_hand_verts, hand_faces, np.array([0.5, 0.85, 0.5]))
+    frame_axes(ax, both, "hand and object" + (" (green: perturbed input)" if sample.init_hand_verts is not None and not frames else ""))
     if frames:
         _image_panels(fig, sample, hand_faces, cols)
     return _save(fig, str(sample.meta.get("id", "")), out)
@@ -119,8 +121,8 @@ def show_hand(out: str | Path) -> Path:
         with torch.no_grad():
             v = hand(zero, poses[pose], torch.zeros(1, 10), zero).vertices[0].numpy()
         ax = fig.add_subplot(1, len(views), k + 1, projection="3d")
-        _mesh(ax, v, faces, colors)
-        _frame3d(ax, v, title)
+        draw_mesh(ax, v, faces, colors)
+        frame_axes(ax, v, title)
         ax.view_init(elev=elev, azim=azim)
     return _save(fig, "synthetic hand: 778 vertices, 1538 faces, 16 joints + 5 tips; colours = parts " + ", ".join(PARTS), out)
 
