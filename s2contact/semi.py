@@ -172,6 +172,10 @@ class SemiSupervisedObjective:
         terms["consistency"] = self.cfg.consistency_weight * consistency_loss(student_logits, teacher_logits)
         return terms
 
+    def shard_losses(self, model: torch.nn.Module, batch: ContactBatch, rank: int, world: int) -> dict[str, torch.Tensor]:
+        raise ValueError("the semi-supervised stage trains in one process (its pseudo-labelling and EMA teacher are not "
+                         "sharded): run it without torchrun")
+
     def after_step(self, model: torch.nn.Module) -> None:
         self.teacher.update(model)
 

@@ -90,6 +90,8 @@ class Objective(Protocol):
 
     def losses(self, model: torch.nn.Module, batch: ContactBatch) -> dict[str, torch.Tensor]: ...
 
+    def shard_losses(self, model: torch.nn.Module, batch: ContactBatch, rank: int, world: int) -> dict[str, torch.Tensor]: ...
+
     def start_epoch(self, model: torch.nn.Module, epoch: int) -> dict[str, float]: ...
 
     def after_step(self, model: torch.nn.Module) -> None: ...
@@ -115,6 +117,24 @@ class SupervisedObjective:
         if batch.hand_contact is None or batch.obj_contact is None:
             raise ValueError("supervised training needs contact labels in every sample")
         return self.contact_terms(logits, batch.hand_contact, batch.obj_contact)
+
+    def shard_losses(self, model: torch.nn.Module, batch: ContactBatch, rank: int, world: int) -> dict[str, torch.Tensor]:
+        """This process's share of the loss of the whole `batch` under DistributedDataParallel: the
+        network sees rows ``rank·B/W .. (rank+1)·B/W``, and each term is W · Σ_shard w·nll / Σ_batch w,
+        so the gradient average over the W processes is exactly the whole batch's gradient."""
+        B = len(batch.samples)
+        if B % world:
+            raise ValueError(f"a batch of {B} does not split over {world} processes: use a batch size divisible by the world size")
+        rows = slice(rank * B // world, (rank + 1) * B // world)
+        logits = model(batch.pos[rows], batch.feat[rows])
+        w = self.weights.to(logits.device)
+        out = {}
+        for name, part, target, scale in (("hand_nll", logits[:, :778], batch.hand_contact, self.hand_weight),
+                                          ("obj_nll", logits[:, 778:], batch.obj_contact, self.obj_weight)):
+            cls = contact_to_class(target)
+            nll = -F.log_softmax(part, -1).gather(-1, cls[rows, :, None])[..., 0]
+            out[name] = scale * world * (w[cls[rows]] * nll).sum() / w[cls].sum()
+        return out
 
     def contact_terms(self, logits: torch.Tensor, hand_contact: torch.Tensor, obj_contact: torch.Tensor) -> dict[str, torch.Tensor]:
         """Weighted hand and object NLL of `logits` (B, 778 + M, 10) against targets (B, 778), (B, M)."""
@@ -164,12 +184,33 @@ def _batches(dataset: SampleDataset, cfg: TrainConfig, seed: int, epoch: int, tr
         yield make_batch([dataset[i] for i in idx], cfg.batch_config(train), g).to(device)
 
 
+def world() -> tuple[int, int]:
+    """(rank, world size) of the torch.distributed process group, (0, 1) without one."""
+    if torch.distributed.is_available() and torch.distributed.is_initialized():
+        return torch.distributed.get_rank(), torch.distributed.get_world_size()
+    return 0, 1
+
+
 class Trainer:
-    """Trains `model` on a dataset with an `Objective`, validating and checkpointing each epoch."""
+    """Trains `model` on a dataset with an `Objective`, validating and checkpointing each epoch.
+
+    Inside a torch.distributed process group (``torchrun``) it trains with DistributedDataParallel:
+    every process builds the same global batch and trains on its rows (`Objective.shard_losses`),
+    gradients are averaged, rank 0 writes the checkpoints. BatchNorm statistics are per process
+    (SyncBatchNorm on CUDA) and dropout masks differ from one process's, so only networks without
+    either match a single process exactly (tests/test_ddp.py).
+    """
 
     def __init__(self, model: torch.nn.Module, cfg: TrainConfig, device: torch.device, seed: int = 0, checkpoint_dir: Path | None = None):
         self.model, self.cfg, self.device, self.seed = model.to(device), cfg, device, seed
         self.checkpoint_dir = checkpoint_dir
+        self.rank, self.world = world()
+        if self.world > 1:
+            if device.type == "cuda":
+                self.model = torch.nn.SyncBatchNorm.convert_sync_batchnorm(self.model)
+            self.net = torch.nn.parallel.DistributedDataParallel(self.model, device_ids=[device.index] if device.type == "cuda" else None)
+        else:
+            self.net = self.model
         self.optimizer = torch.optim.Adam(self.model.parameters(), lr=cfg.lr)
 
     def _lr(self, epoch: int) -> float:
@@ -199,14 +240,14 @@ class Trainer:
             bar = tqdm(_batches(train, self.cfg, self.seed, epoch, True, self.device), desc=f"epoch {epoch + 1}/{self.cfg.epochs}", leave=False,
                        total=self._steps(train))
             for batch in bar:
-                terms = objective.losses(self.model, batch)
+                terms = objective.losses(self.net, batch) if self.world == 1 else objective.shard_losses(self.net, batch, self.rank, self.world)
                 loss = sum(terms.values())
                 self.optimizer.zero_grad(set_to_none=True)
                 loss.backward()
                 self.optimizer.step()
                 objective.after_step(self.model)
                 for k, v in {"loss": loss, **terms}.items():
-                    sums[k] = sums.get(k, 0.0) + float(v.detach())
+                    sums[k] = sums.get(k, 0.0) + self._mean_over_processes(v.detach())
                 steps += 1
                 bar.set_postfix(loss=f"{loss.item():.4f}")
             log = EpochLog(epoch, {k: v / max(steps, 1) for k, v in sums.items()}, self.validate(val, val_objective) if val is not None else {},
@@ -214,6 +255,13 @@ class Trainer:
             result.history.append(log)
             self._save(epoch, result.history, objective)
         return result
+
+    def _mean_over_processes(self, value: torch.Tensor) -> float:
+        if self.world > 1:
+            value = value.clone()
+            torch.distributed.all_reduce(value)
+            value /= self.world
+        return float(value)
 
     def _steps(self, dataset: SampleDataset) -> int:
         steps = math.ceil(len(dataset) / self.cfg.batch_size)
@@ -238,7 +286,7 @@ class Trainer:
 
     # ---------------------------------------------------------------- checkpoints
     def _save(self, epoch: int, history: list[EpochLog], objective: Objective) -> None:
-        if self.checkpoint_dir is None:
+        if self.checkpoint_dir is None or self.rank != 0:
             return
         state = {
             "model": self.model.state_dict(),

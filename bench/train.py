@@ -1,0 +1,70 @@
+"""Train one run's model, on one process or several: ``python -m bench.train EXPERIMENT VARIANT``.
+
+``torchrun --nproc_per_node N -m bench.train ablation_d d=4 --profile quick`` trains the run's
+supervised model with DistributedDataParallel (NCCL on GPUs, gloo on CPU; the batch is split over
+the N processes, the effective batch stays the profile's) into the same model folder the sweep
+uses, so a following ``python -m bench.sweep`` finds it trained and only evaluates.
+"""
+from __future__ import annotations
+
+import argparse
+import os
+from pathlib import Path
+
+import torch
+
+from backbones import build_contact_model
+from s2contact.contact import class_weights
+from s2contact.data import build_dataset
+from s2contact.device import resolve_device
+from s2contact.train import SupervisedObjective, TrainConfig, Trainer, training_histogram
+
+from .experiments import PROFILES, get_experiment
+from .runner import VAL_SPLIT, model_dir
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m bench.train", description=__doc__.splitlines()[0])
+    ap.add_argument("experiment")
+    ap.add_argument("variant", help="a row of the experiment (e.g. 'd=4')")
+    ap.add_argument("--profile", default="quick", choices=sorted(PROFILES))
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--device", default="auto")
+    ap.add_argument("--out", type=Path, default=Path("results"))
+    args = ap.parse_args(argv)
+    exp = get_experiment(args.experiment)
+    specs = {s.name: s for s in exp.specs(PROFILES[args.profile], args.seed + 1) if s.seed == args.seed}
+    if args.variant not in specs:
+        ap.error(f"{exp.name} has no variant {args.variant!r}; it has {', '.join(specs)}")
+    spec = specs[args.variant]
+    if spec.config["train"] is None:
+        ap.error(f"{args.variant!r} is not trained")
+    distributed = int(os.environ.get("WORLD_SIZE", "1")) > 1
+    device = resolve_device(args.device)
+    if distributed:
+        local = int(os.environ.get("LOCAL_RANK", "0"))
+        if device.type == "cuda":
+            device = torch.device("cuda", local)
+            torch.cuda.set_device(device)
+        torch.distributed.init_process_group("nccl" if device.type == "cuda" else "gloo")
+    try:
+        cfg = TrainConfig(**spec.config["train"])
+        name, split = spec.config["train_set"]
+        train = build_dataset(name, split, profile=spec.config["data_profile"])
+        val = build_dataset(name, VAL_SPLIT, profile=spec.config["data_profile"])
+        torch.manual_seed(spec.seed)
+        model = build_contact_model(spec.config["backbone"], **spec.config["model"])
+        objective = SupervisedObjective(class_weights(training_histogram(train, cfg.obj_points)), cfg.hand_weight, cfg.obj_weight)
+        folder = model_dir(args.out, spec)
+        result = Trainer(model, cfg, device, spec.seed, folder).fit(train, objective, val)
+        if not distributed or torch.distributed.get_rank() == 0:
+            last = result.history[-1] if result.history else None
+            print(f"{spec.name}: {len(result.history)} epochs in {folder}" + (f", last train loss {last.train['loss']:.4f}" if last else ""))
+    finally:
+        if distributed:
+            torch.distributed.destroy_process_group()
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
