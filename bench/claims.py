@@ -114,6 +114,7 @@ def check_claims(out: Path, profile: SweepProfile, seeds: int) -> pd.DataFrame:
         measured = df[df["row"].isin([v.name for v in exp.variants])]
         runs[name] = int(measured["runs"].min()) if len(measured) else 0
     rows = []
+    made = sorted({c for name in tables for c in " ".join(tables[name]["commits"]).split()})
     for c in CLAIMS:
         try:
             ok, numbers = c.check(tables)
@@ -131,11 +132,14 @@ def check_claims(out: Path, profile: SweepProfile, seeds: int) -> pd.DataFrame:
     else:
         rows.append({"claim": "cost claims (parameters, memory, memory access in d)", "status": NOT_RUN, "measured": f"{cost} missing",
                      "seeds": 0, "source": "python -m bench.cost"})
-    return pd.DataFrame(rows)
+    df = pd.DataFrame(rows)
+    df.attrs["commits"] = " ".join(made) or "none"
+    return df
 
 
 def markdown(df: pd.DataFrame, profile: SweepProfile, seeds: int) -> str:
     lines = [f"# Claims of the S2Contact paper, checked (profile {profile.name}, {seeds} seed(s))", "",
+             f"`python -m bench.claims --profile {profile.name} --seeds {seeds}`; runs from commit(s) {df.attrs.get('commits', 'none')}.", "",
              "| claim | status | measured | seeds | source |", "|---|---|---|---|---|"]
     lines += [f"| {r.claim} | **{r.status}** | {r.measured} | {r.seeds} | `{r.source}` |" for r in df.itertuples()]
     counts = df["status"].value_counts()

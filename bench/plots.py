@@ -36,7 +36,7 @@ ABLATIONS = {"ablation_k": "k", "ablation_d": "d", "ablation_combined": "k"}
 
 def _save(fig: plt.Figure, path: Path) -> Path:
     buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=120, bbox_inches="tight")
+    fig.savefig(buf, format="png", dpi=120, bbox_inches="tight", metadata={"Software": "s2contact-bench: python -m bench.plots"})
     plt.close(fig)
     return write_bytes_atomic(path, buf.getvalue())
 

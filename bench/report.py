@@ -53,7 +53,7 @@ def build_table(exp: Experiment, profile: SweepProfile, seeds: int, store: RunSt
 
 
 def _row(name: str, records: list[dict], columns: tuple[Column, ...], prefix: str, paper: pd.DataFrame, paper_row: str | None) -> dict:
-    out: dict[str, object] = {"row": name, "runs": len(records)}
+    out: dict[str, object] = {"row": name, "runs": len(records), "commits": commits(records)}
     for c in columns:
         metric = c.metric if not prefix else _before(c.metric)
         mean, std, n = _cell(_values(records, metric))
@@ -61,6 +61,15 @@ def _row(name: str, records: list[dict], columns: tuple[Column, ...], prefix: st
         has_paper = paper_row is not None and c.published is not None and paper_row in paper.index
         out[f"{c.metric}_paper"] = float(paper.loc[paper_row, c.published]) if has_paper else np.nan
     return out
+
+
+def commits(records: list[dict]) -> str:
+    """The git commits (12 characters, ``+dirty`` kept) that made `records`, sorted, space-separated."""
+    return " ".join(sorted({r.get("commit", "unknown")[:12] + ("+dirty" if r.get("commit", "").endswith("+dirty") else "") for r in records}))
+
+
+def command(exp: Experiment, profile: SweepProfile, seeds: int) -> str:
+    return f"python -m bench.sweep {exp.name} --profile {profile.name} --seeds {seeds}"
 
 
 def _before(metric: str) -> str:
@@ -77,7 +86,9 @@ def latex(exp: Experiment, df: pd.DataFrame, profile: SweepProfile, seeds: int) 
     measured_rows = df["row"].isin([v.name for v in exp.variants if v.trained])  # references are not ranked
     ranked = df[measured_rows]
     best = {c.metric: (ranked[c.metric].min() if c.better == "min" else ranked[c.metric].max()) for c in exp.columns}
+    made = " ".join(sorted(set(" ".join(df["commits"]).split())))
     lines = [
+        f"% {command(exp, profile, seeds)}; runs from commit(s) {made or 'none'}",
         r"\begin{table}[t]",
         r"\centering",
         rf"\caption{{{latex_escape(exp.caption)} Measured: profile {latex_escape(profile.name)}, {seeds} seed(s), mean $\pm$ std; (paper): {latex_escape(cite(exp.published_table))}.}}",
