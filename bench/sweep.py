@@ -31,6 +31,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--seeds", type=int, default=1, help="seeds 0 .. N-1 per variant")
     ap.add_argument("--device", default="auto", help="auto | cpu | cuda")
     ap.add_argument("--force", action="store_true", help="rerun runs that are already recorded")
+    ap.add_argument("--prune", action="store_true", help="delete the experiment's records at this profile that no longer match its grid (made with an older config)")
     ap.add_argument("--out", type=Path, default=Path("results"))
     ap.add_argument("--executor", default="local", choices=list(EXECUTORS), help="where runs execute (bench.executors)")
     ap.add_argument("--workers", type=int, default=2, help="process executor: worker processes")
@@ -61,6 +62,9 @@ def main(argv: list[str] | None = None) -> int:
     executor = (args.executor, ExecutorConfig(args.workers, args.address, args.cluster, args.partition, args.timeout_min,
                                               args.cpus_per_run, args.gpus_per_run))
     for exp in experiments:
+        if args.prune:
+            for run_id in prune(RunStore(args.out / "runs"), exp, profile, args.seeds):
+                print(f"pruned {run_id} (its config is no longer in the grid)")
         run_experiment(exp, profile, args.seeds, args.out, args.device, args.force, executor)
     if args.name == "all":
         cost.main(["--out", str(args.out), "--device", args.device])
@@ -68,6 +72,17 @@ def main(argv: list[str] | None = None) -> int:
             print(f"wrote {path}")
         claims.main(["--profile", args.profile, "--seeds", str(args.seeds), "--out", str(args.out)])
     return 0
+
+
+def prune(store: RunStore, exp: Experiment, profile: SweepProfile, seeds: int) -> list[str]:
+    """Delete `exp`'s records of this profile's data and seeds < `seeds` whose config is not in the
+    grid any more (a changed default); records of other profiles or more seeds stay."""
+    keep = {s.run_id for s in exp.specs(profile, seeds)}
+    stale = [r["run_id"] for r in store.records(exp.name)
+             if r["config"]["data_profile"] == profile.data and r["seed"] < seeds and r["run_id"] not in keep]
+    for run_id in stale:
+        store.remove(run_id)
+    return stale
 
 
 def run_experiment(exp: Experiment, profile: SweepProfile, seeds: int, out: Path, device: str, force: bool,

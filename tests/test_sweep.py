@@ -96,6 +96,23 @@ def test_a_killed_sweep_loses_only_the_run_in_flight(tmp_path: Path, monkeypatch
     assert all(store.has(s) for s in specs)
 
 
+def test_prune_deletes_only_stale_records_of_the_profile(tmp_path: Path) -> None:
+    from dataclasses import replace
+
+    from bench.store import RunSpec
+
+    exp, profile = get_experiment("ablation_d"), PROFILES["smoke"]
+    store = RunStore(tmp_path)
+    current = exp.specs(profile, 1)
+    old = RunSpec(exp.name, "d=2", {**current[0].config, "eval": {"an": "older config"}}, 0)
+    more_seeds = replace(current[0], seed=1)
+    other_profile = exp.specs(PROFILES["quick"], 1)[0]
+    for spec in (*current, old, more_seeds, other_profile):
+        store.write(spec, {"contactpose_joint_mm": 1.0}, {"total_s": 1.0})
+    assert sweep.prune(store, exp, profile, 1) == [old.run_id]
+    assert not store.has(old) and all(store.has(s) for s in (*current, more_seeds, other_profile))
+
+
 def test_table_mean_and_std_over_seeds(tmp_path: Path) -> None:
     """Constructed records: the table is their mean ± sample std, best measured value in bold."""
     exp, profile = get_experiment("ablation_d"), PROFILES["smoke"]
