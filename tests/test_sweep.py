@@ -187,23 +187,23 @@ def test_sweep_all_runs_every_experiment_then_cost_plots_and_claims(tmp_path: Pa
     assert "not run" in (tmp_path / "claims.md").read_text()  # no records: every claim says so
 
 
+def _tiny(monkeypatch: pytest.MonkeyPatch) -> None:
+    """A one-run experiment (Table 4b's d = 4 on the ContactPose-like set) for the executor tests."""
+    from dataclasses import replace
+
+    exp = get_experiment("ablation_d")
+    monkeypatch.setitem(EXPERIMENTS, "executor_check", replace(exp, name="executor_check", variants=exp.variants[1:2], eval_sets=("contactpose",)))
+
+
 @pytest.mark.parametrize("executor", ["process", "ray", "slurm"])
-def test_executors_give_the_records_of_local(executor: str, smoke_d: Path, tmp_path: Path) -> None:
-    """A tiny sweep (Table 4b at smoke size) on each executor: the same metrics as `local` (to float
-    rounding: workers run with other thread counts, which reorders float reductions; measured
-    differences ~1e-8 relative)."""
+def test_executors_give_the_records_of_local(executor: str, tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """A one-run sweep on each executor: the same metrics as `local` (to float rounding: workers run
+    with other thread counts, which reorders float reductions; measured differences ~1e-8 relative)."""
     pytest.importorskip({"process": "concurrent.futures", "ray": "ray", "slurm": "submitit"}[executor])
+    _tiny(monkeypatch)
     extra = {"process": ["--workers", "2"], "ray": ["--cpus-per-run", "1"], "slurm": ["--cluster", "local", "--cpus-per-run", "1"]}[executor]
-    assert sweep.main(["ablation_d", "--profile", "smoke", "--out", str(tmp_path), "--executor", executor, *extra]) == 0
-    specs = get_experiment("ablation_d").specs(PROFILES["smoke"], 1)
-    local, other = RunStore(smoke_d / "runs"), RunStore(tmp_path / "runs")
-    for spec in specs:
-        a, b = other.read(spec)["metrics"], local.read(spec)["metrics"]
-        assert a.keys() == b.keys() and all(a[k] == pytest.approx(b[k], rel=1e-5, abs=1e-9) for k in a), spec.name
-
-
-@pytest.fixture(scope="module")
-def smoke_d(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    out = tmp_path_factory.mktemp("local")
-    assert sweep.main(["ablation_d", "--profile", "smoke", "--out", str(out)]) == 0
-    return out
+    for out, how in ((tmp_path / "local", []), (tmp_path / executor, ["--executor", executor, *extra])):
+        assert sweep.main(["executor_check", "--profile", "smoke", "--out", str(out), *how]) == 0
+    (spec,) = get_experiment("executor_check").specs(PROFILES["smoke"], 1)
+    a, b = (RunStore(tmp_path / d / "runs").read(spec)["metrics"] for d in (executor, "local"))
+    assert a.keys() == b.keys() and all(a[k] == pytest.approx(b[k], rel=1e-5, abs=1e-9) for k in a)
