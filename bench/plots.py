@@ -29,16 +29,24 @@ from s2contact.io import write_bytes_atomic  # noqa: E402
 
 from .experiments import PROFILES, SweepProfile, get_experiment  # noqa: E402
 from .published import published  # noqa: E402
+from .report import commits  # noqa: E402
 from .store import RunStore  # noqa: E402
 
 ABLATIONS = {"ablation_k": "k", "ablation_d": "d", "ablation_combined": "k"}
 
 
-def _save(fig: plt.Figure, path: Path) -> Path:
+def _save(fig: plt.Figure, path: Path, provenance: str) -> Path:
+    """Write `fig` as PNG with its provenance (command, profile, seeds, commits) in a footer and the
+    PNG's Description."""
+    fig.text(0.0, -0.02, provenance, fontsize=6, color="grey", ha="left", va="top")
     buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=120, bbox_inches="tight", metadata={"Software": "s2contact-bench: python -m bench.plots"})
+    fig.savefig(buf, format="png", dpi=120, bbox_inches="tight", metadata={"Software": "s2contact-bench", "Description": provenance})
     plt.close(fig)
     return write_bytes_atomic(path, buf.getvalue())
+
+
+def _provenance(profile: SweepProfile, seeds: int, records: list[dict]) -> str:
+    return f"python -m bench.plots --profile {profile.name} --seeds {seeds}; runs from commit(s) {commits(records) or 'none'}"
 
 
 def _records(store: RunStore, experiment: str, profile: SweepProfile, seeds: int) -> list[tuple[object, dict]]:
@@ -79,7 +87,7 @@ def plot_ablation(store: RunStore, experiment: str, profile: SweepProfile, seeds
         ax.grid(alpha=0.3)
         ax.legend(fontsize=7)
     fig.suptitle(f"profile {profile.name}, {seeds} seed(s)", fontsize=8)
-    return _save(fig, out / "figures" / f"{experiment}.png")
+    return _save(fig, out / "figures" / f"{experiment}.png", _provenance(profile, seeds, [r for _, r in pairs]))
 
 
 def plot_cost(cost_csv: Path, out: Path) -> Path | None:
@@ -95,7 +103,7 @@ def plot_cost(cost_csv: Path, out: Path) -> Path | None:
         ax.set_xticks(range(len(df)), labels, rotation=60, ha="right", fontsize=6)
         ax.set_title(title, fontsize=9)
     fig.suptitle(f"{cost_csv.name}: batch {df['batch'].iloc[0]}, {df['points'].iloc[0]} points, {df['device'].iloc[0]}", fontsize=8)
-    return _save(fig, out / "figures" / "cost.png")
+    return _save(fig, out / "figures" / "cost.png", f"python -m bench.cost (read from {cost_csv.name})")
 
 
 def plot_training(store: RunStore, experiment: str, profile: SweepProfile, seeds: int, out: Path) -> Path | None:
@@ -117,7 +125,7 @@ def plot_training(store: RunStore, experiment: str, profile: SweepProfile, seeds
     for ax in (ax_t, ax_v):
         ax.grid(alpha=0.3)
     ax_v.legend(fontsize=6)
-    return _save(fig, out / "figures" / f"training_{experiment}.png")
+    return _save(fig, out / "figures" / f"training_{experiment}.png", _provenance(profile, seeds, [r for _, r in pairs]))
 
 
 def plot_pseudo_labels(store: RunStore, experiment: str, profile: SweepProfile, seeds: int, out: Path) -> Path | None:
@@ -137,7 +145,7 @@ def plot_pseudo_labels(store: RunStore, experiment: str, profile: SweepProfile, 
         ax.grid(alpha=0.3)
     axes[0][0].set_ylabel("pseudo labels")
     axes[0][-1].legend(fontsize=6)
-    return _save(fig, out / "figures" / f"pseudo_labels_{experiment}.png")
+    return _save(fig, out / "figures" / f"pseudo_labels_{experiment}.png", _provenance(profile, seeds, [r for _, r in pairs]))
 
 
 def plot_qualitative(out: Path, experiment: str, profile: SweepProfile, frames: int = 2) -> Path | None:
@@ -198,7 +206,7 @@ def plot_qualitative(out: Path, experiment: str, profile: SweepProfile, frames: 
                 draw_mesh(ax, a, faces, np.array([0.95, 0.6, 0.35]))
                 frame_axes(ax, np.concatenate([a, s.hand_verts]), title)
     fig.suptitle(f"{experiment}: {dataset} {split}, profile {profile.name}", fontsize=9)
-    return _save(fig, out / "figures" / f"qualitative_{experiment}.png")
+    return _save(fig, out / "figures" / f"qualitative_{experiment}.png", _provenance(profile, 1, [store.read(s) for s in specs]))
 
 
 def write_figures(out: Path, profile: SweepProfile, seeds: int) -> list[Path]:
