@@ -33,6 +33,7 @@ import torch
 import trimesh
 
 from s2contact.hand import build_hand_model
+from s2contact.io import write_dir_atomic
 from s2contact.objects import ObjectMesh
 
 from .perturb import PerturbConfig, perturb_hand
@@ -71,10 +72,7 @@ def write_grasp_folder(
     config: dict[str, object],
 ) -> Path:
     """Write `records` as a grasp folder at `root` (atomically: complete or absent)."""
-    root = Path(root)
-    root.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(dir=root.parent, prefix=f".{root.name}."))
-    try:
+    with write_dir_atomic(root) as tmp:
         (tmp / "objects").mkdir()
         for name, obj in objects.items():
             obj.mesh.export(tmp / "objects" / f"{name}.ply")
@@ -99,13 +97,7 @@ def write_grasp_folder(
             "config": config,
         }
         (tmp / "index.json").write_text(json.dumps(index, indent=1, default=str))
-        if root.exists():
-            shutil.rmtree(root)
-        os.replace(tmp, root)
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise
-    return root
+    return Path(root)
 
 
 class GraspFolder:

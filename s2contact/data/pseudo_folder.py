@@ -22,13 +22,12 @@ writes them).
 from __future__ import annotations
 
 import json
-import os
-import shutil
-import tempfile
 from functools import cached_property
 from pathlib import Path
 
 import numpy as np
+
+from s2contact.io import write_dir_atomic
 
 from .grasp_folder import split_params
 from .registry import SampleDataset, register_dataset
@@ -52,10 +51,7 @@ def _flat(p: HandParams) -> np.ndarray:
 def write_pseudo_folder(root: str | Path, samples: list[Sample], header: dict[str, object]) -> Path:
     """Write pseudo-labelled `samples` (`PseudoLabel.to_sample()`s) at `root`, atomically; `header`
     (source, epoch, filters, stats) goes into index.json."""
-    root = Path(root)
-    root.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(dir=root.parent, prefix=f".{root.name}."))
-    try:
+    with write_dir_atomic(root) as tmp:
         (tmp / "objects").mkdir()
         objects: dict[str, dict[str, object]] = {}
         for s in samples:
@@ -82,13 +78,7 @@ def write_pseudo_folder(root: str | Path, samples: list[Sample], header: dict[st
                         "scores": {k[len("score_"):]: v for k, v in s.meta.items() if k.startswith("score_")}} for s in samples],
         }
         (tmp / "index.json").write_text(json.dumps(index, indent=1))
-        if root.exists():
-            shutil.rmtree(root)
-        os.replace(tmp, root)
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise
-    return root
+    return Path(root)
 
 
 class PseudoLabelDataset(SampleDataset):
