@@ -152,12 +152,13 @@ def plot_qualitative(out: Path, experiment: str, profile: SweepProfile, frames: 
     """Predicted vs true contact and refined vs true hands of the experiment's seed-0 trained runs."""
     import torch
 
+    from s2contact.configs import from_dict
     from s2contact.data import build_dataset
     from s2contact.data.batch import BatchConfig, hand_faces
     from s2contact.data.features import FeatureConfig
     from s2contact.data.grasp import seed_for
     from s2contact.data.show import contact_colors, draw_mesh, frame_axes
-    from s2contact.evaluate import predict_and_refine
+    from s2contact.evaluate import EvalConfig, predict_and_refine
 
     from .runner import trained_model
 
@@ -168,9 +169,6 @@ def plot_qualitative(out: Path, experiment: str, profile: SweepProfile, frames: 
     set_name, (dataset, split) = next(iter(specs[0].config["eval_sets"].items()))
     ds = build_dataset(dataset, split, profile=specs[0].config["data_profile"])
     samples = [ds[i * (len(ds) // frames)] for i in range(frames)]
-    from s2contact.configs import from_dict
-    from s2contact.evaluate import EvalConfig
-
     key = "image_eval" if set_name in specs[0].config.get("image_eval_sets", ()) else "eval"
     cfg = from_dict(EvalConfig, specs[0].config[key])
     faces = hand_faces((samples[0].init_hand_params or samples[0].hand_params).model).numpy()

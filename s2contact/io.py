@@ -1,6 +1,7 @@
 """Atomic file output: a reader never sees a half-written table, record or shard."""
 from __future__ import annotations
 
+import json
 import os
 import shutil
 import tempfile
@@ -49,3 +50,15 @@ def write_dir_atomic(root: str | os.PathLike[str]) -> Iterator[Path]:
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
         raise
+
+
+def read_json_index(path: str | os.PathLike[str], missing: str) -> dict:
+    """The JSON object in `path`; a missing file raises FileNotFoundError with `missing` appended,
+    invalid JSON a ValueError naming the file."""
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"{path}: {missing}")
+    try:
+        return json.loads(path.read_text())
+    except json.JSONDecodeError as err:
+        raise ValueError(f"{path}: not valid JSON ({err})") from err

@@ -33,7 +33,7 @@ import torch
 import trimesh
 
 from s2contact.hand import build_hand_model
-from s2contact.io import write_dir_atomic
+from s2contact.io import read_json_index, write_dir_atomic
 from s2contact.objects import ObjectMesh
 
 from .perturb import PerturbConfig, perturb_hand
@@ -106,12 +106,7 @@ class GraspFolder:
     def __init__(self, root: str | Path):
         self.root = Path(root)
         index_file = self.root / "index.json"
-        if not index_file.is_file():
-            raise FileNotFoundError(f"{index_file}: not a grasp folder (no index.json); write one with `python -m s2contact.data.grasp`")
-        try:
-            self.index = json.loads(index_file.read_text())
-        except json.JSONDecodeError as err:
-            raise ValueError(f"{index_file}: not valid JSON ({err})") from err
+        self.index = read_json_index(index_file, "not a grasp folder (no index.json); write one with `python -m s2contact.data.grasp`")
         for key in ("format", "objects", "hand", "grasps", "splits"):
             if key not in self.index:
                 raise ValueError(f"{index_file}: missing field {key!r}")

@@ -27,7 +27,7 @@ from pathlib import Path
 
 import numpy as np
 
-from s2contact.io import write_dir_atomic
+from s2contact.io import read_json_index, write_dir_atomic
 
 from .grasp_folder import split_params
 from .registry import SampleDataset, register_dataset
@@ -87,12 +87,7 @@ class PseudoLabelDataset(SampleDataset):
     def __init__(self, root: str | Path):
         self.root, self.name, self.split = Path(root), "pseudo_labels", "train"
         index_file = self.root / "index.json"
-        if not index_file.is_file():
-            raise FileNotFoundError(f"{index_file}: not a pseudo-label folder (no index.json)")
-        try:
-            self.index = json.loads(index_file.read_text())
-        except json.JSONDecodeError as err:
-            raise ValueError(f"{index_file}: not valid JSON ({err})") from err
+        self.index = read_json_index(index_file, "not a pseudo-label folder (no index.json)")
         if self.index.get("format") != FORMAT:
             raise ValueError(f"{index_file}: format {self.index.get('format')!r}, expected {FORMAT!r}")
         self.arrays = {}
