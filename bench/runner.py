@@ -23,6 +23,7 @@ from s2contact.configs import from_dict
 from s2contact.contact import class_weights
 from s2contact.data import build_dataset
 from s2contact.evaluate import EvalConfig, evaluate
+from s2contact.io import generation_lock
 from s2contact.semi import EMATeacher, SemiConfig, SemiSupervisedObjective
 from s2contact.train import CHECKPOINT, SupervisedObjective, TrainConfig, Trainer, load_checkpoint, training_histogram
 
@@ -73,7 +74,8 @@ def execute(spec: RunSpec, out: Path, device: torch.device) -> tuple[dict[str, f
         t0 = time.perf_counter()
         weights = class_weights(training_histogram(train, train_cfg.obj_points))
         supervised = SupervisedObjective(weights, train_cfg.hand_weight, train_cfg.obj_weight)
-        result = Trainer(model, train_cfg, device, spec.seed, model_dir(out, spec)).fit(train, supervised, val)
+        with generation_lock(model_dir(out, spec)):  # runs sharing a model on other workers wait for it
+            result = Trainer(model, train_cfg, device, spec.seed, model_dir(out, spec)).fit(train, supervised, val)
         timings["train_s"] = time.perf_counter() - t0
         extra["history"] = [asdict(h) for h in result.history]
         extra["resumed_from_epoch"] = result.resumed_from
@@ -107,6 +109,7 @@ def _semi_stage(model: torch.nn.Module, spec: RunSpec, out: Path, device: torch.
     source = {"dataset": name, "split": split, "profile": cfg["data_profile"], "run": spec.run_id}
     objective = SemiSupervisedObjective(supervised, EMATeacher(model, semi.ema_decay), unlabelled, semi, semi_train, device, spec.seed,
                                         export_dir=folder / "pseudo_labels", source=source)
-    result = Trainer(model, semi_train, device, spec.seed, folder).fit(train, objective, val, supervised)
+    with generation_lock(folder):
+        result = Trainer(model, semi_train, device, spec.seed, folder).fit(train, objective, val, supervised)
     return {"semi_history": [asdict(h) for h in result.history], "semi_resumed_from_epoch": result.resumed_from,
             "pseudo_labels": str(folder / "pseudo_labels")}

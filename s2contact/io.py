@@ -1,4 +1,5 @@
-"""Atomic file output: a reader never sees a half-written table, record or shard."""
+"""Atomic file output and generation locks: a reader never sees a half-written table, record or
+shard, and two processes never generate the same folder at once."""
 from __future__ import annotations
 
 import json
@@ -8,6 +9,8 @@ import tempfile
 from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
+
+from filelock import FileLock, Timeout
 
 
 def write_text_atomic(path: str | os.PathLike[str], text: str) -> Path:
@@ -62,3 +65,24 @@ def read_json_index(path: str | os.PathLike[str], missing: str) -> dict:
         return json.loads(path.read_text())
     except json.JSONDecodeError as err:
         raise ValueError(f"{path}: not valid JSON ({err})") from err
+
+
+@contextmanager
+def generation_lock(folder: str | os.PathLike[str]) -> Iterator[None]:
+    """Hold `folder`'s generation lock, the hidden sibling file ``.<name>.lock`` (an ``flock``, so
+    across processes and hosts of a shared file system; the file stays, as deleting a lock file
+    races its next holder): a second process that wants the same generated folder (two torchrun
+    ranks, two sweep workers) waits here, says so, and then loads what the first one wrote instead
+    of racing it."""
+    folder = Path(folder)
+    folder.parent.mkdir(parents=True, exist_ok=True)
+    lock = FileLock(folder.with_name(f".{folder.name}.lock"))
+    try:
+        lock.acquire(timeout=0)
+    except Timeout:
+        print(f"waiting for another process that generates {folder}", flush=True)
+        lock.acquire()
+    try:
+        yield
+    finally:
+        lock.release()

@@ -5,8 +5,15 @@ ops in `backbones.ops` rather than repeat them.
 """
 from __future__ import annotations
 
+import subprocess
+import sys
+from pathlib import Path
+
 import numpy as np
 import torch
+
+from s2contact.data import Sample, build_dataset
+from s2contact.io import generation_lock
 
 BACKBONES: tuple[str, ...] = ("pointnet", "pointnet2", "dgcnn", "gcn_contact", "gcn_contact_combined")
 IN_FEATURES = 25
@@ -86,3 +93,21 @@ def naive_edge_slice_sets(idx: torch.Tensor, d: int) -> list[list[set[int]]]:
             row = pos_ // K
             kept[row // N][row % N].add(value)
     return kept
+
+
+def builds_after_the_lock(folder: Path, cache: Path, name: str, split: str) -> Sample:
+    """Build dataset `name`/`split` (smoke) in a subprocess while this process holds `folder`'s
+    generation lock: the subprocess must say it waits and write nothing until the lock is released,
+    then build the dataset. Returns its first sample, loaded here from `cache`."""
+    script = f"from s2contact.data import build_dataset; print(len(build_dataset({name!r}, {split!r}, profile='smoke', root={str(cache)!r}, workers=1)))"
+    with generation_lock(folder):
+        proc = subprocess.Popen([sys.executable, "-c", script], stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
+        assert proc.stdout is not None
+        line = proc.stdout.readline()
+        assert line.startswith("waiting for another process that generates") and str(folder) in line, line
+        assert not folder.exists() or not any(folder.iterdir())  # nothing written while the lock is held
+    out, _ = proc.communicate(timeout=600)
+    assert proc.returncode == 0
+    ds = build_dataset(name, split, profile="smoke", root=cache, workers=1)
+    assert out.strip() == str(len(ds))
+    return ds[0]

@@ -21,6 +21,7 @@ from s2contact.data import (
     list_datasets,
     perturb_hand,
 )
+from _helpers import builds_after_the_lock
 from s2contact.data.grasp_folder import GraspFolder, split_params
 from s2contact.data.synthetic import CONTACTPOSE_PROFILES
 from s2contact.hand import build_hand_model
@@ -332,3 +333,10 @@ def test_hand_params_and_camera_validate() -> None:
     assert Camera(np.eye(3), 640, 480).K.dtype == np.float32
     with pytest.raises(ValueError, match=r"Camera.K must be \(3, 3\), got \(3, 4\)"):
         Camera(np.zeros((3, 4)), 640, 480)
+
+
+def test_a_second_process_waits_for_the_generation_and_loads_it(world, tmp_path: Path) -> None:
+    """Two processes that want the same uncached world (two torchrun ranks) do not race: the second
+    waits for the first's lock, then generates the world once (here, after the lock is released)."""
+    first = builds_after_the_lock(tmp_path / world["root"].name, tmp_path, "synth_contactpose", "train")
+    _assert_same_samples([first], [world["train"][0]])

@@ -9,6 +9,7 @@ import torch
 import trimesh
 from scipy.ndimage import binary_dilation
 
+from _helpers import builds_after_the_lock
 from s2contact.data import BACKGROUND, HAND, OBJECT, build_dataset
 from s2contact.data.batch import BatchConfig, make_batch
 from s2contact.data.grasp.__main__ import main as grasp_main
@@ -121,7 +122,7 @@ def test_grasp_command_on_a_user_mesh(tmp_path: Path, capsys: pytest.CaptureFixt
     ds = build_dataset("folder", "train", root=out)
     s = ds[0]
     assert s.object_name == "capsule" and s.obj_contact.max() == pytest.approx(0.95)
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["capsule.stl", "grasps"]  # nothing left beside it
+    assert sorted(p.name for p in tmp_path.iterdir()) == [".grasps.lock", "capsule.stl", "grasps"]  # nothing left beside it but the lock
     with pytest.raises(FileNotFoundError, match="no such mesh file"):
         grasp_main([str(tmp_path / "missing.ply"), "--n", "1", "--out", str(tmp_path / "g2")])
 
@@ -133,3 +134,10 @@ def test_load_object(tmp_path: Path) -> None:
     assert load_object(path).diameter == pytest.approx(np.sqrt(0.05**2 + 0.06**2 + 0.07**2))
     with pytest.raises(KeyError, match="neither a procedural object"):
         load_object("teapot")
+
+
+def test_video_generation_waits_for_another_process(tmp_path: Path, ho3d) -> None:
+    """A second process that wants the same uncached video world waits for the first's lock."""
+    first = builds_after_the_lock(tmp_path / ho3d["train"].folder.name, tmp_path, "synth_ho3d", "train")
+    np.testing.assert_array_equal(first.hand_verts, ho3d["train"][0].hand_verts)
+    np.testing.assert_array_equal(first.image, ho3d["train"][0].image)

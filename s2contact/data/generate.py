@@ -24,7 +24,7 @@ import torch
 from tqdm import tqdm
 
 from s2contact.hand.synthetic import PCA_FILE, SyntheticHand
-from s2contact.io import write_bytes_atomic
+from s2contact.io import generation_lock, write_bytes_atomic
 from s2contact.objects import load_object
 from s2contact.sdf import signed_distance
 
@@ -121,9 +121,20 @@ def generate_grasp_folder(
     folder: Path, requests: list[dict[str, object]], objects: list[str], seed: int, cfg: GraspConfig,
     payload: dict[str, object], workers: int | None = None,
 ) -> GraspFolder:
-    """Label `requests` on `objects` (procedural names or mesh paths) into the grasp folder `folder`."""
+    """Label `requests` on `objects` (procedural names or mesh paths) into the grasp folder `folder`
+    (one process at a time: the others wait and load it)."""
     if (folder / "index.json").is_file():
         return GraspFolder(folder)
+    with generation_lock(folder):
+        if (folder / "index.json").is_file():
+            return GraspFolder(folder)
+        return _generate(folder, requests, objects, seed, cfg, payload, workers)
+
+
+def _generate(
+    folder: Path, requests: list[dict[str, object]], objects: list[str], seed: int, cfg: GraspConfig,
+    payload: dict[str, object], workers: int | None,
+) -> GraspFolder:
     groups: dict[tuple[str, int], list[int]] = {}
     for i, r in enumerate(requests):
         groups.setdefault((str(r["object"]), int(r["participant"])), []).append(i)

@@ -33,6 +33,7 @@ import torch
 from scipy.spatial.transform import Rotation
 from tqdm import tqdm
 
+from s2contact.io import generation_lock
 from s2contact.objects import ObjectMesh, list_objects, make_object
 from s2contact.render import RenderConfig, join_meshes, render
 
@@ -250,13 +251,15 @@ def generate_video(world: VideoWorld, split: str, profile: str, seed: int = 0, c
     prof = world.profiles[profile]
     payload = {"world": asdict(world) | {"profiles": None}, "profile": asdict(prof), "split": split, "seed": seed, "grasp": asdict(cfg)}
     folder = (root or cache_root()) / config_key(f"{world.name}-{split}", payload)
-    folder.mkdir(parents=True, exist_ok=True)
     count = prof.sequences[split]
-    todo = [i for i in range(count) if not (folder / f"{i:05d}").is_dir()]
-    if todo:
-        tasks = [(world, prof, split, i, seed, cfg, str(folder)) for i in todo]
-        workers = min(workers or os.cpu_count() or 1, len(tasks))
-        with tqdm(total=count, initial=count - len(todo), desc=f"rendering synth_{world.name} {split}", unit="seq") as bar:
+    missing = lambda: [i for i in range(count) if not (folder / f"{i:05d}").is_dir()]  # noqa: E731
+    if not missing():
+        return folder
+    with generation_lock(folder):  # one process renders; the others wait and load
+        folder.mkdir(parents=True, exist_ok=True)
+        tasks = [(world, prof, split, i, seed, cfg, str(folder)) for i in missing()]
+        workers = min(workers or os.cpu_count() or 1, max(len(tasks), 1))
+        with tqdm(total=count, initial=count - len(tasks), desc=f"rendering synth_{world.name} {split}", unit="seq") as bar:
             pool = ProcessPoolExecutor(workers) if workers > 1 else None
             try:
                 for _ in (pool.map(_task, tasks) if pool else map(_task, tasks)):
