@@ -8,6 +8,7 @@ See `bench.counting` for what each number counts.
 from __future__ import annotations
 
 import argparse
+import shlex
 import sys
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -31,6 +32,8 @@ from .counting import (
     peak_memory,
 )
 from s2contact.io import write_text_atomic
+
+from .store import git_commit, short_commit
 from .tables import booktabs, write_table
 
 BASELINE = "pointnet2"
@@ -180,6 +183,8 @@ def run_specs(specs: list[RunSpec], work: Workload, device: torch.device, repeat
 
 def main(argv: Sequence[str] | None = None) -> int:
     args = parse_args(argv)
+    commit = short_commit(git_commit())
+    made_by = f"% python -m bench.cost {shlex.join(sys.argv[1:] if argv is None else argv)}; commit {commit}\n"  # first line of each .tex
     allocator = tune_allocator()
     device = resolve_device(args.device)
     work = Workload(batch=args.batch, hand_points=args.hand_points, object_points=args.object_points)
@@ -192,9 +197,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     if args.sweep:
         key = args.sweep
         specs = [RunSpec(f"gcn_contact {key}={v}", "gcn_contact", {key: v}) for v in SWEEP_VALUES[key]]
-        df = run_specs(specs, work, device, args.repeats, gemm)
+        df = run_specs(specs, work, device, args.repeats, gemm).assign(commit=commit)
         view, formats = render(df)
-        tex = booktabs(view, f"GCN-Contact cost across {key.upper()} ({header[2:]}).", f"tab:cost_sweep_{key}", formats)
+        tex = made_by + booktabs(view, f"GCN-Contact cost across {key.upper()} ({header[2:]}).", f"tab:cost_sweep_{key}", formats)
         paths = write_table(df, args.out, f"cost_sweep_{key}", tex)
         print_table(df)
         print("wrote", *paths)
@@ -205,15 +210,15 @@ def main(argv: Sequence[str] | None = None) -> int:
     if unknown:
         print(f"error: unknown backbone(s) {', '.join(unknown)}; registered: {', '.join(list_backbones())}", file=sys.stderr)
         return 2
-    df = add_ratios(run_specs([RunSpec(n, n, {}) for n in names], work, device, args.repeats, gemm), BASELINE)
+    df = add_ratios(run_specs([RunSpec(n, n, {}) for n in names], work, device, args.repeats, gemm), BASELINE).assign(commit=commit)
     d_sweep = None
     if "gcn_contact" in names:
         d_sweep = pd.DataFrame(
             {"d": d, "mac_gb": count_memory_access("gcn_contact", {"d": d}, work) / 1e9} for d in SWEEP_VALUES["d"]
         )
-    claim_df = claims(df, d_sweep)
+    claim_df = claims(df, d_sweep).assign(commit=commit)
     view, formats = render(df)
-    tex = booktabs(
+    tex = made_by + booktabs(
         view,
         f"Cost per backbone ({header[2:]}). GMACs: fvcore multiply-adds; MAC: bytes read and written; "
         "peak: live tensors; ratios against PointNet++.",

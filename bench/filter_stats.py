@@ -19,6 +19,8 @@ from s2contact.data.batch import hand_faces
 from s2contact.filters import FILTERS, FilterConfig, PoseCandidate
 from s2contact.io import write_text_atomic
 
+from .store import git_commit, short_commit
+
 
 def filter_stats(dataset: str, split: str, profile: str, cfg: FilterConfig = FilterConfig(), root: Path | None = None) -> pd.DataFrame:
     """One row per (filter, pose): percentiles of the score and the share kept by its threshold
@@ -52,7 +54,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--profile", default="quick")
     ap.add_argument("--out", type=Path, default=Path("results"))
     args = ap.parse_args(argv)
-    df = filter_stats(args.dataset, args.split, args.profile)
+    df = filter_stats(args.dataset, args.split, args.profile).assign(commit=short_commit(git_commit()))
     path = write_text_atomic(args.out / "filter_stats.csv", df.to_csv(index=False))
     print(df.to_string(index=False, float_format=lambda x: f"{x:.3f}"))
     print(f"wrote {path}")

@@ -16,7 +16,7 @@ import pandas as pd
 
 from .experiments import Column, Experiment, SweepProfile
 from .published import cite, published
-from .store import RunStore
+from .store import RunStore, short_commit
 from .tables import latex_escape, write_table
 
 NOT_RUN = "not run"
@@ -65,7 +65,7 @@ def _row(name: str, records: list[dict], columns: tuple[Column, ...], prefix: st
 
 def commits(records: list[dict]) -> str:
     """The git commits (12 characters, ``+dirty`` kept) that made `records`, sorted, space-separated."""
-    return " ".join(sorted({r.get("commit", "unknown")[:12] + ("+dirty" if r.get("commit", "").endswith("+dirty") else "") for r in records}))
+    return " ".join(sorted({short_commit(r.get("commit", "unknown")) for r in records}))
 
 
 def command(exp: Experiment, profile: SweepProfile, seeds: int) -> str:

@@ -24,8 +24,9 @@ Record format ``s2contact-run/1``::
 
 ``versions["device"]`` is the CUDA device name when CUDA is available, else None; ``commit`` is
 ``git rev-parse HEAD`` of the checkout holding this package, with ``+dirty`` when ``git status
---porcelain`` lists anything (modified, staged or untracked-and-not-ignored files), and ``unknown``
-outside a git checkout or without git.
+--porcelain`` lists a change to the code that makes results (`CODE_PATHS`: modified, staged or
+untracked-and-not-ignored files there; results, tests and docs do not count, so a sweep's own new
+records do not mark its later runs dirty), and ``unknown`` outside a git checkout or without git.
 """
 from __future__ import annotations
 
@@ -200,9 +201,13 @@ def versions() -> dict[str, Any]:
     }
 
 
+CODE_PATHS = ("backbones", "s2contact", "bench", "pyproject.toml", "constraints.txt")
+
+
 def git_commit(where: str | os.PathLike[str] | None = None) -> str:
     """``git rev-parse HEAD`` of the checkout holding `where` (default: this package), with ``+dirty``
-    when ``git status --porcelain`` lists anything; ``unknown`` when that is not a git checkout."""
+    when ``git status --porcelain`` lists a change under `CODE_PATHS`; ``unknown`` when that is not
+    a git checkout."""
     cwd = Path(where) if where is not None else Path(__file__).resolve().parent
 
     def git(*args: str) -> str:
@@ -212,12 +217,17 @@ def git_commit(where: str | os.PathLike[str] | None = None) -> str:
 
     try:
         head = git("rev-parse", "HEAD")
-        dirty = git("status", "--porcelain") != ""
+        dirty = git("status", "--porcelain", "--", *(f":(top){p}" for p in CODE_PATHS)) != ""
     except (OSError, subprocess.SubprocessError):
         return "unknown"
     if not re.fullmatch(r"[0-9a-f]{40,64}", head):
         return "unknown"
     return head + ("+dirty" if dirty else "")
+
+
+def short_commit(commit: str) -> str:
+    """A record's commit as tables print it: 12 hex characters, ``+dirty`` kept."""
+    return commit[:12] + ("+dirty" if commit.endswith("+dirty") else "")
 
 
 class RunStore:

@@ -11,6 +11,7 @@ from torch import nn
 from backbones import build_contact_model
 from bench import cost
 from bench.counting import MemoryAccessCounter, Workload, count_flops, count_memory_access, peak_memory
+from bench.store import git_commit, short_commit
 from s2contact.io import write_bytes_atomic, write_text_atomic
 from bench.tables import booktabs
 from s2contact.device import resolve_device
@@ -81,7 +82,10 @@ def test_cli_writes_tables(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -
     assert list(df["model"]) == ["pointnet2", "gcn_contact", "dgcnn"]
     assert list(df["params"]) == [1_424_138, 587_658, 530_442]
     assert df.loc[df["model"] == "pointnet2", "params_x"].item() == 1.0
+    commit = short_commit(git_commit())
+    assert set(df["commit"]) == {commit}  # every file names the command and commit that made it
     tex = (tmp_path / "cost.tex").read_text()
+    assert tex.splitlines()[0] == f"% python -m bench.cost {' '.join(argv)}; commit {commit}"
     assert r"\toprule" in tex and r"\bottomrule" in tex and r"gcn\_contact" in tex
     claims = pd.read_csv(tmp_path / "cost_claims.csv")
     assert len(claims) == 4 and set(claims["status"]) <= {"holds", "does not hold"}

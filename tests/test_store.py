@@ -142,6 +142,28 @@ def test_versions_commit_finished(tmp_path: Path) -> None:
     assert git_commit(tmp_path) == "unknown"  # not a git checkout
 
 
+def test_commit_is_dirty_only_for_changes_to_the_code(tmp_path: Path) -> None:
+    """A sweep's own outputs (new records under results/) do not make its commit dirty; a change to
+    the package code, staged or not, does."""
+    git = lambda *a: subprocess.run(["git", "-c", "user.name=t", "-c", "user.email=t@t", *a], cwd=tmp_path, check=True, capture_output=True)  # noqa: E731
+    git("init", "-q")
+    (tmp_path / "s2contact").mkdir()
+    (tmp_path / "s2contact" / "a.py").write_text("x = 1\n")
+    git("add", "-A")
+    git("commit", "-qm", "code")
+    head = git_commit(tmp_path)
+    assert re.fullmatch(r"[0-9a-f]{40}", head)
+    (tmp_path / "results" / "runs").mkdir(parents=True)
+    (tmp_path / "results" / "runs" / "r.json").write_text("{}")
+    (tmp_path / "README.md").write_text("notes")
+    assert git_commit(tmp_path / "results") == head  # outputs and docs: clean, from any folder of the checkout
+    (tmp_path / "s2contact" / "new.py").write_text("y = 2\n")
+    assert git_commit(tmp_path) == head + "+dirty"  # untracked code
+    (tmp_path / "s2contact" / "new.py").unlink()
+    (tmp_path / "s2contact" / "a.py").write_text("x = 2\n")
+    assert git_commit(tmp_path / "results") == head + "+dirty"  # modified code
+
+
 def test_records_sorted_and_filtered(tmp_path: Path) -> None:
     store = RunStore(tmp_path)
     specs = [spec("K=5", 1), spec("K=15", 0), spec("K=5", 0), spec("d=4", 0, experiment="ablation_d")]
