@@ -15,6 +15,8 @@ spread over samples, ``intersection_cm3_sample_std``).
 from __future__ import annotations
 
 import functools
+from collections.abc import Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -75,6 +77,18 @@ class Refined:
     result: RefineResult
 
 
+@contextmanager
+def seeded_global_rng(seed: int, device: torch.device) -> Iterator[None]:
+    """Run the block with torch's global RNG (CPU, and `device` when it is CUDA) seeded to `seed`,
+    restored afterwards. Networks that draw from it in eval mode (PointNet++'s random FPS start, as
+    in PyG) then predict the same whatever the process ran before: a run evaluates to the same
+    numbers whether its model was trained in the process or loaded from its checkpoint."""
+    cuda = [device.index if device.index is not None else torch.cuda.current_device()] if device.type == "cuda" else []
+    with torch.random.fork_rng(devices=cuda):
+        torch.manual_seed(seed)
+        yield
+
+
 @torch.no_grad()
 def predict_and_refine(
     model: torch.nn.Module, samples: list[Sample], batch_cfg: BatchConfig, refine_cfg: RefineConfig, device: torch.device, generator: torch.Generator
@@ -104,7 +118,8 @@ def evaluate(model: torch.nn.Module, dataset: SampleDataset, cfg: EvalConfig, de
     starts = range(0, len(dataset), cfg.batch_size)
     for start in tqdm(starts, desc=f"evaluating {dataset.name} {dataset.split}", leave=False):
         samples = [dataset[i] for i in range(start, min(start + cfg.batch_size, len(dataset)))]
-        step = predict_and_refine(model, samples, batch_cfg, cfg.refine, device, g)
+        with seeded_global_rng(seed_for("eval-network", seed, start), device):
+            step = predict_and_refine(model, samples, batch_cfg, cfg.refine, device, g)
         batch, hand, result = step.batch, step.hand, step.result
         target_hand, target_obj = step.target_hand, step.target_obj
         if all(s.hand_joints is not None for s in samples):

@@ -11,7 +11,10 @@ import torch
 from backbones import build_contact_model
 from s2contact.contact import class_weights
 from s2contact.data import build_dataset
+from s2contact.data.batch import BatchConfig, make_batch
 from s2contact.data.sample import Sample
+from s2contact.evaluate import EvalConfig, evaluate
+from s2contact.refine import RefineConfig
 from s2contact.train import CHECKPOINT, SupervisedObjective, TrainConfig, Trainer, contact_nll, load_checkpoint, training_histogram
 
 CPU = torch.device("cpu")
@@ -141,3 +144,28 @@ def test_validation_needs_a_supervised_objective(data) -> None:
 
     with pytest.raises(ValueError, match="SupervisedObjective"):
         _trainer().fit(train, Other(), test)
+
+
+def test_evaluation_does_not_depend_on_the_global_rng(data) -> None:
+    """PointNet++ starts FPS at a random point from torch's global RNG (as PyG); `evaluate` seeds
+    that RNG itself and restores it, so a run's metrics are the same whether its model was trained
+    in the process (which moved the RNG) or loaded, and the caller's RNG stream is untouched."""
+    _, test = data
+    torch.manual_seed(0)
+    model = build_contact_model("pointnet2")
+    cfg = EvalConfig(batch_size=4, refine=RefineConfig(iterations=3, restarts=1), obj_points=128)
+    got = []
+    for state in (1, 2):
+        torch.manual_seed(state)
+        got.append(evaluate(model, test, cfg, torch.device("cpu"), seed=0))
+        after = torch.rand(3)
+        torch.manual_seed(state)
+        assert torch.equal(after, torch.rand(3))  # the caller's stream continues as if nothing ran
+    assert got[0] == got[1]
+    # the network does draw from the global RNG: two forwards differ without the seeding
+    batch = make_batch([test[i] for i in range(2)], BatchConfig(128), torch.Generator().manual_seed(0))
+    with torch.no_grad():
+        torch.manual_seed(1)
+        a = model.eval()(batch.pos, batch.feat)
+        torch.manual_seed(2)
+        assert not torch.equal(a, model(batch.pos, batch.feat))
