@@ -6,6 +6,7 @@ edge slicing, interpolation and gather against plain-Python loops in `_helpers`.
 from __future__ import annotations
 
 import math
+import multiprocessing
 
 import numpy as np
 import pytest
@@ -71,6 +72,47 @@ def test_knn_methods_match_brute(method: str, C: int, M: int) -> None:
     assert i_m.dtype == torch.long and d_m.dtype == query.dtype
     torch.testing.assert_close(i_m, i_b, rtol=0, atol=0)
     torch.testing.assert_close(d_m, d_b, rtol=1e-9, atol=1e-10)
+
+
+@pytest.mark.parametrize("threads", [1, 2])
+@pytest.mark.parametrize("B", [1, 5])
+def test_kdtree_threading_paths_match_brute(B: int, threads: int) -> None:
+    """The K-D tree path spreads samples over torch's threads (B > 1, threads > 1), or threads one
+    sample's query: every path gives brute's neighbours, and torch's thread count is left as it was."""
+    ref = random_points(B, 200, 3, seed=4, dtype=torch.float64)
+    query = random_points(B, 90, 3, seed=5, dtype=torch.float64)
+    before = torch.get_num_threads()
+    torch.set_num_threads(threads)
+    try:
+        d_m, i_m = _knn(query, ref, 4, "kdtree")
+        assert torch.get_num_threads() == threads
+    finally:
+        torch.set_num_threads(before)
+    d_b, i_b = knn(query, ref, 4, "brute")
+    torch.testing.assert_close(i_m, i_b, rtol=0, atol=0)
+    torch.testing.assert_close(d_m, d_b, rtol=1e-9, atol=1e-10)
+
+
+def test_kdtree_pool_works_in_a_forked_worker() -> None:
+    """The parent's thread pool has no threads in a forked child (ProcessPoolExecutor workers of
+    data generation): the child must make its own instead of waiting forever on the parent's."""
+    ref = random_points(4, 100, 3, seed=6)
+    expected = _knn(ref, ref, 3, "kdtree")[1]  # the parent's pool exists now
+    ctx = multiprocessing.get_context("fork")
+    out = ctx.Queue()
+    child = ctx.Process(target=_kdtree_in_child, args=(ref, out))
+    child.start()
+    child.join(120)
+    hung = child.is_alive()
+    if hung:
+        child.terminate()
+    assert not hung, "the K-D tree search hung in a forked child"
+    np.testing.assert_array_equal(out.get(timeout=10), expected.numpy())
+
+
+def _kdtree_in_child(ref: torch.Tensor, out: multiprocessing.Queue) -> None:
+    torch.set_num_threads(2)
+    out.put(_knn(ref, ref, 3, "kdtree")[1].numpy())
 
 
 @pytest.mark.parametrize("method", ["brute", "tiled", "kdtree"])

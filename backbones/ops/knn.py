@@ -8,12 +8,15 @@ it is in the reference set):
 - ``tiled``: squared distances as ``|r|² − 2 q·r`` by `baddbmm` over query tiles of at most
   `tile_bytes`, `topk` per tile, then the k chosen distances recomputed exactly from the points.
   Memory O(B·M·K) plus one tile; CPU and CUDA.
-- ``kdtree``: SciPy's `cKDTree` per sample on CPU, queries on all cores. Fastest for 3-D positions
+- ``kdtree``: SciPy's `cKDTree` per sample on CPU, samples spread over torch's threads. Fastest for 3-D positions
   on CPU (see `tests/benchmarks/test_speed_ops.py`), poor in high dimensions.
 - ``auto``: ``kdtree`` for concrete CPU tensors of dimension <= 3, ``tiled`` otherwise.
 """
 from __future__ import annotations
 
+import functools
+import os
+from concurrent.futures import ThreadPoolExecutor
 from typing import Literal
 
 import numpy as np
@@ -77,17 +80,35 @@ def _tiled(
     return dist, idx
 
 
+@functools.lru_cache(maxsize=4)
+def _pool(threads: int) -> ThreadPoolExecutor:
+    return ThreadPoolExecutor(threads, thread_name_prefix="knn-kdtree")
+
+
+os.register_at_fork(after_in_child=_pool.cache_clear)  # a forked worker has none of the parent's threads
+
+
 def _kdtree(query: torch.Tensor, ref: torch.Tensor, k: int) -> tuple[torch.Tensor, torch.Tensor]:
+    """One `cKDTree` per sample. Several samples are built and queried on torch's thread count,
+    one sample per thread (SciPy releases the GIL): at refinement's (128, 778) x (128, 2048) that
+    is 2.2x faster on 2 cores than threading each small query (``workers=-1``). A single sample
+    threads its query instead. The neighbours are the same either way."""
     q = query.detach().double().numpy()
     r = ref.detach().double().numpy()
     B, M, _ = q.shape
     dist = np.empty((B, M, k))
     idx = np.empty((B, M, k), dtype=np.int64)
-    for b in range(B):
-        tree = cKDTree(r[b], balanced_tree=False, compact_nodes=False)
-        d, i = tree.query(q[b], k=k, workers=-1)
-        dist[b] = d.reshape(M, k)
-        idx[b] = i.reshape(M, k)
+    threads = torch.get_num_threads()
+
+    def one(b: int, workers: int) -> None:
+        d, i = cKDTree(r[b], balanced_tree=False, compact_nodes=False).query(q[b], k=k, workers=workers)
+        dist[b], idx[b] = d.reshape(M, k), i.reshape(M, k)
+
+    if B > 1 and threads > 1:
+        list(_pool(min(threads, B)).map(functools.partial(one, workers=1), range(B)))
+    else:  # one sample (SciPy threads its query) or one thread
+        for b in range(B):
+            one(b, threads)
     return torch.from_numpy(dist).square_().to(query.dtype), torch.from_numpy(idx)
 
 
