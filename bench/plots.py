@@ -178,7 +178,8 @@ def plot_qualitative(out: Path, experiment: str, profile: SweepProfile, frames: 
     for spec in specs:
         g = torch.Generator().manual_seed(seed_for("qualitative", spec.seed))
         batch_cfg = BatchConfig(cfg.obj_points, FeatureConfig(random_rotation=cfg.random_rotation))
-        results.append(predict_and_refine(trained_model(out, spec), samples, batch_cfg, cfg.refine, torch.device("cpu"), g))
+        results.append(predict_and_refine(trained_model(out, spec), samples, batch_cfg, cfg.refine, torch.device("cpu"), g,
+                                          seed_for("qualitative-network", spec.seed)))
     for row, s in enumerate(samples):
         obj = s.input_obj_verts
         panels = []

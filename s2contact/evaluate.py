@@ -91,17 +91,20 @@ def seeded_global_rng(seed: int, device: torch.device) -> Iterator[None]:
 
 @torch.no_grad()
 def predict_and_refine(
-    model: torch.nn.Module, samples: list[Sample], batch_cfg: BatchConfig, refine_cfg: RefineConfig, device: torch.device, generator: torch.Generator
+    model: torch.nn.Module, samples: list[Sample], batch_cfg: BatchConfig, refine_cfg: RefineConfig, device: torch.device,
+    generator: torch.Generator, network_seed: int,
 ) -> Refined:
-    """Predict contact for `samples` and refine their input poses towards it (evaluation and
-    pseudo-labelling share this). `generator` (CPU) draws the points, frame and restarts."""
+    """Predict contact for `samples` and refine their input poses towards it (evaluation,
+    pseudo-labelling and the qualitative figures share this). `generator` (CPU) draws the points,
+    frame and restarts; the network runs with the global RNG seeded to `network_seed`."""
     params = [_input_params(s) for s in samples]
     kinds = {(p.model, p.ncomps, p.flat_hand_mean) for p in params}
     if len(kinds) != 1:
         raise ValueError(f"one batch mixes hand models {sorted(kinds)}")
     hand = hand_model_for(*kinds.pop()).to(device)
     batch = make_batch(samples, batch_cfg, generator).to(device)
-    logits = model(batch.pos, batch.feat)
+    with seeded_global_rng(network_seed, device):
+        logits = model(batch.pos, batch.feat)
     target_hand, target_obj = target_from_logits(logits[:, :778]), target_from_logits(logits[:, 778:])
     result = refine(hand, *_stack(params, device), batch.obj_points, batch.obj_normals, target_hand, target_obj, refine_cfg, generator)
     return Refined(batch, target_hand, target_obj, hand, result)
@@ -118,8 +121,7 @@ def evaluate(model: torch.nn.Module, dataset: SampleDataset, cfg: EvalConfig, de
     starts = range(0, len(dataset), cfg.batch_size)
     for start in tqdm(starts, desc=f"evaluating {dataset.name} {dataset.split}", leave=False):
         samples = [dataset[i] for i in range(start, min(start + cfg.batch_size, len(dataset)))]
-        with seeded_global_rng(seed_for("eval-network", seed, start), device):
-            step = predict_and_refine(model, samples, batch_cfg, cfg.refine, device, g)
+        step = predict_and_refine(model, samples, batch_cfg, cfg.refine, device, g, seed_for("eval-network", seed, start))
         batch, hand, result = step.batch, step.hand, step.result
         target_hand, target_obj = step.target_hand, step.target_obj
         if all(s.hand_joints is not None for s in samples):

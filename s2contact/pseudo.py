@@ -28,7 +28,7 @@ from .data.grasp import seed_for
 from .data.pseudo_folder import pseudo_meta, write_pseudo_folder
 from .data.registry import SampleDataset
 from .data.sample import HandParams, Sample
-from .evaluate import predict_and_refine, seeded_global_rng
+from .evaluate import predict_and_refine
 from .filters import FILTERS, FilterConfig, PoseCandidate, Verdict, judge
 from .refine import RefineConfig
 
@@ -96,8 +96,7 @@ def make_pseudo_labels(
     labels: list[PseudoLabel] = []
     for start in tqdm(range(0, len(unlabelled), batch_size), desc=f"pseudo labels {unlabelled.name} {unlabelled.split}", leave=False):
         samples = [unlabelled[i] for i in range(start, min(start + batch_size, len(unlabelled)))]
-        with seeded_global_rng(seed_for("pseudo-network", seed, epoch, start), device):
-            step = predict_and_refine(teacher, samples, batch_cfg, refine_cfg, device, g)
+        step = predict_and_refine(teacher, samples, batch_cfg, refine_cfg, device, g, seed_for("pseudo-network", seed, epoch, start))
         r = step.result
         faces = step.hand.closed_faces.cpu().numpy()
         for b, s in enumerate(samples):
