@@ -20,12 +20,11 @@ import torch
 
 from backbones import build_contact_model, get_backbone_spec
 from s2contact.configs import from_dict
-from s2contact.contact import class_weights
-from s2contact.data import build_dataset
+from s2contact.data import SampleDataset, build_dataset
 from s2contact.evaluate import EvalConfig, evaluate
 from s2contact.io import generation_lock
 from s2contact.semi import EMATeacher, SemiConfig, SemiSupervisedObjective
-from s2contact.train import CHECKPOINT, SupervisedObjective, TrainConfig, Trainer, load_checkpoint, training_histogram
+from s2contact.train import CHECKPOINT, SupervisedObjective, TrainConfig, Trainer, load_checkpoint
 
 from .store import RunSpec
 
@@ -59,6 +58,12 @@ def trained_model(out: Path, spec: RunSpec) -> torch.nn.Module:
     return model.eval()
 
 
+def training_sets(spec: RunSpec) -> tuple[SampleDataset, SampleDataset]:
+    """The run's labelled training set and its validation split."""
+    name, split = spec.config["train_set"]
+    return build_dataset(name, split, profile=spec.config["data_profile"]), build_dataset(name, VAL_SPLIT, profile=spec.config["data_profile"])
+
+
 def execute(spec: RunSpec, out: Path, device: torch.device) -> tuple[dict[str, float], dict[str, float], dict]:
     """Metrics, timings and extra info (training history) of one run."""
     cfg = spec.config
@@ -68,12 +73,9 @@ def execute(spec: RunSpec, out: Path, device: torch.device) -> tuple[dict[str, f
     extra: dict = {"params": sum(p.numel() for p in model.parameters())}
     if cfg["train"] is not None:
         train_cfg = TrainConfig(**cfg["train"])
-        name, split = cfg["train_set"]
-        train = build_dataset(name, split, profile=cfg["data_profile"])
-        val = build_dataset(name, VAL_SPLIT, profile=cfg["data_profile"])
+        train, val = training_sets(spec)
         t0 = time.perf_counter()
-        weights = class_weights(training_histogram(train, train_cfg.obj_points))
-        supervised = SupervisedObjective(weights, train_cfg.hand_weight, train_cfg.obj_weight)
+        supervised = SupervisedObjective.for_training_set(train, train_cfg)
         with generation_lock(model_dir(out, spec)):  # runs sharing a model on other workers wait for it
             result = Trainer(model, train_cfg, device, spec.seed, model_dir(out, spec)).fit(train, supervised, val)
         timings["train_s"] = time.perf_counter() - t0

@@ -14,13 +14,11 @@ from pathlib import Path
 import torch
 
 from backbones import build_contact_model
-from s2contact.contact import class_weights
-from s2contact.data import build_dataset
 from s2contact.device import resolve_device
-from s2contact.train import SupervisedObjective, TrainConfig, Trainer, training_histogram
+from s2contact.train import SupervisedObjective, TrainConfig, Trainer
 
 from .experiments import PROFILES, get_experiment
-from .runner import VAL_SPLIT, model_dir
+from .runner import model_dir, training_sets
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -49,12 +47,10 @@ def main(argv: list[str] | None = None) -> int:
         torch.distributed.init_process_group("nccl" if device.type == "cuda" else "gloo")
     try:
         cfg = TrainConfig(**spec.config["train"])
-        name, split = spec.config["train_set"]
-        train = build_dataset(name, split, profile=spec.config["data_profile"])
-        val = build_dataset(name, VAL_SPLIT, profile=spec.config["data_profile"])
+        train, val = training_sets(spec)
         torch.manual_seed(spec.seed)
         model = build_contact_model(spec.config["backbone"], **spec.config["model"])
-        objective = SupervisedObjective(class_weights(training_histogram(train, cfg.obj_points)), cfg.hand_weight, cfg.obj_weight)
+        objective = SupervisedObjective.for_training_set(train, cfg)
         folder = model_dir(args.out, spec)
         result = Trainer(model, cfg, device, spec.seed, folder).fit(train, objective, val)
         if not distributed or torch.distributed.get_rank() == 0:

@@ -28,7 +28,7 @@ from tqdm import tqdm
 
 from backbones import CONTACT_BINS
 
-from .contact import contact_to_class, histogram
+from .contact import class_weights, contact_to_class, histogram
 from .data.batch import BatchConfig, ContactBatch, make_batch
 from .data.features import FeatureConfig
 from .data.grasp import seed_for
@@ -83,6 +83,11 @@ def contact_nll(logits: torch.Tensor, target: torch.Tensor, weights: torch.Tenso
     return F.nll_loss(F.log_softmax(logits, -1).reshape(-1, CONTACT_BINS), contact_to_class(target).reshape(-1), weight=weights)
 
 
+def _require_labels(batch: ContactBatch) -> None:
+    if batch.hand_contact is None or batch.obj_contact is None:
+        raise ValueError("supervised training needs contact labels in every sample")
+
+
 class Objective(Protocol):
     """What a training stage optimises: the loss terms of one batch, hooks around steps and
     epochs (`start_epoch` returns the stage's record of the epoch, e.g. pseudo-label counts), and
@@ -109,13 +114,17 @@ class SupervisedObjective:
     hand_weight: float = 1.0
     obj_weight: float = 1.0
 
+    @classmethod
+    def for_training_set(cls, dataset: SampleDataset, cfg: TrainConfig) -> SupervisedObjective:
+        """The objective with class weights from `dataset`'s expected bin histogram (REFERENCE.md)."""
+        return cls(class_weights(training_histogram(dataset, cfg.obj_points)), cfg.hand_weight, cfg.obj_weight)
+
     def losses(self, model: torch.nn.Module, batch: ContactBatch) -> dict[str, torch.Tensor]:
         return self.terms(model(batch.pos, batch.feat), batch)
 
     def terms(self, logits: torch.Tensor, batch: ContactBatch) -> dict[str, torch.Tensor]:
         """The loss terms of given `logits` (B, 778 + M, 10) against the batch's labels."""
-        if batch.hand_contact is None or batch.obj_contact is None:
-            raise ValueError("supervised training needs contact labels in every sample")
+        _require_labels(batch)
         return self.contact_terms(logits, batch.hand_contact, batch.obj_contact)
 
     def shard_losses(self, model: torch.nn.Module, batch: ContactBatch, rank: int, world: int) -> dict[str, torch.Tensor]:
@@ -125,16 +134,13 @@ class SupervisedObjective:
         B = len(batch.samples)
         if B % world:
             raise ValueError(f"a batch of {B} does not split over {world} processes: use a batch size divisible by the world size")
+        _require_labels(batch)
         rows = slice(rank * B // world, (rank + 1) * B // world)
         logits = model(batch.pos[rows], batch.feat[rows])
+        local = self.contact_terms(logits, batch.hand_contact[rows], batch.obj_contact[rows])  # Σ_shard w·nll / Σ_shard w
         w = self.weights.to(logits.device)
-        out = {}
-        for name, part, target, scale in (("hand_nll", logits[:, :778], batch.hand_contact, self.hand_weight),
-                                          ("obj_nll", logits[:, 778:], batch.obj_contact, self.obj_weight)):
-            cls = contact_to_class(target)
-            nll = -F.log_softmax(part, -1).gather(-1, cls[rows, :, None])[..., 0]
-            out[name] = scale * world * (w[cls[rows]] * nll).sum() / w[cls].sum()
-        return out
+        share = lambda target: world * w[contact_to_class(target[rows])].sum() / w[contact_to_class(target)].sum()  # noqa: E731
+        return {"hand_nll": local["hand_nll"] * share(batch.hand_contact), "obj_nll": local["obj_nll"] * share(batch.obj_contact)}
 
     def contact_terms(self, logits: torch.Tensor, hand_contact: torch.Tensor, obj_contact: torch.Tensor) -> dict[str, torch.Tensor]:
         """Weighted hand and object NLL of `logits` (B, 778 + M, 10) against targets (B, 778), (B, M)."""
