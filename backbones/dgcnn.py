@@ -15,7 +15,7 @@ from .registry import register_backbone
 
 @dataclass(frozen=True)
 class DGCNNConfig:
-    """k = 15 and three EdgeConv layers of (64, 64), as compared in S2Contact (REFERENCE.md)."""
+    """k = 15 and three EdgeConv layers of (64, 64), as compared in S2Contact (docs/reference.md)."""
 
     in_features: int = 25
     k: int = 15

@@ -16,8 +16,13 @@ import torch
 from .base import PointBackbone
 from .head import ContactHeadConfig
 from .layers import MLP, EdgeConv
-from .ops import DILATION_MODES, KNN_METHODS, KNNMethod, edge_slice, knn_graph
+from .ops import KNN_METHODS, KNNMethod
+from .ops.dilation import EDGE_SLICE_DILATION, PAPER_DILATION, DilationRule, GraphPairs
 from .registry import register_backbone
+
+
+DILATIONS: dict[str, DilationRule] = {"paper": PAPER_DILATION, "edge_slice": EDGE_SLICE_DILATION}
+DilationMode = Literal["paper", "edge_slice"]
 
 
 @dataclass(frozen=True)
@@ -34,7 +39,7 @@ class GCNContactConfig:
     k: int = 10
     d: int = 4
     d_prime: int | None = None
-    dilation: Literal["paper", "edge_slice"] = "paper"
+    dilation: DilationMode = "paper"
     graph: Literal["separate", "combined"] = "separate"
     xyz_channels: tuple[int, ...] = (64, 64)
     feat_channels: tuple[int, ...] = (64, 64)
@@ -44,8 +49,8 @@ class GCNContactConfig:
     def __post_init__(self) -> None:
         if self.k < 1 or self.d < 1 or (self.d_prime is not None and self.d_prime < 1):
             raise ValueError(f"k, d and d_prime must be >= 1, got k={self.k}, d={self.d}, d_prime={self.d_prime}")
-        if self.dilation not in DILATION_MODES:
-            raise ValueError(f"dilation must be one of {DILATION_MODES}, got {self.dilation!r}")
+        if self.dilation not in DILATIONS:
+            raise ValueError(f"dilation must be one of {tuple(DILATIONS)}, got {self.dilation!r}")
         if self.graph not in ("separate", "combined"):
             raise ValueError(f"graph must be 'separate' or 'combined', got {self.graph!r}")
         if self.knn not in KNN_METHODS:
@@ -58,6 +63,11 @@ class GCNContactConfig:
         """(d for the xyz graph, d' for the feature graph)."""
         return self.d, self.d if self.d_prime is None else self.d_prime
 
+    @property
+    def rule(self) -> DilationRule:
+        """The dilation rule named by `dilation` (`backbones.ops.dilation`)."""
+        return DILATIONS[self.dilation]
+
 
 class GCNContact(PointBackbone):
     """(B, N, 3) xyz + (B, N, F) features -> (B, N, embed_dim) per-point features."""
@@ -67,8 +77,7 @@ class GCNContact(PointBackbone):
         self.cfg = cfg
         self.in_features = cfg.in_features
         self.out_channels = cfg.embed_dim
-        span = cfg.k * max(cfg.dilations) if cfg.dilation == "paper" else cfg.k
-        self.min_points = span
+        self.min_points = cfg.rule.span(cfg.k, cfg.dilations)
         self.xyz_dense = EdgeConv(3, cfg.xyz_channels)
         self.xyz_dilated = EdgeConv(3, cfg.xyz_channels)
         self.feat_dense = EdgeConv(cfg.in_features, cfg.feat_channels)
@@ -76,14 +85,9 @@ class GCNContact(PointBackbone):
         width = 2 * cfg.xyz_channels[-1] + 2 * cfg.feat_channels[-1]
         self.embed = MLP([width, cfg.embed_dim])
 
-    def graphs(self, x: torch.Tensor, dilations: tuple[int, ...]) -> list[tuple[torch.Tensor, torch.Tensor]]:
+    def graphs(self, x: torch.Tensor, dilations: tuple[int, ...]) -> GraphPairs:
         """From one K-NN of `x` (B, N, C): a (dense, dilated) index pair (B, N, K') per dilation."""
-        k = self.cfg.k
-        if self.cfg.dilation == "paper":
-            idx = knn_graph(x, k * max(dilations), self.cfg.knn)
-            return [(idx[..., :k], idx[..., ::d][..., :k]) for d in dilations]
-        idx = knn_graph(x, k, self.cfg.knn)
-        return [(idx, edge_slice(idx, d)) for d in dilations]
+        return self.cfg.rule.graphs(x, self.cfg.k, dilations, self.cfg.knn)
 
     def forward_features(self, pos: torch.Tensor, feat: torch.Tensor) -> torch.Tensor:
         d, d_prime = self.cfg.dilations

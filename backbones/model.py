@@ -27,7 +27,7 @@ class ContactModel(nn.Module):
 def build_contact_model(name: str, head: dict[str, Any] | None = None, **cfg: Any) -> ContactModel:
     """Backbone `name` (config `cfg`) + its registered head, with `head` overriding head fields.
 
-    With every default, the parameter count equals the reference network's (REFERENCE.md).
+    With every default, the parameter count equals the reference network's (docs/reference.md).
     """
     spec = get_backbone_spec(name)
     head_fields = {f.name for f in dataclasses.fields(spec.head)}

@@ -18,7 +18,7 @@ from .registry import register_backbone
 
 @dataclass(frozen=True)
 class PointNet2Config:
-    """ContactOpt's DeepContact settings (REFERENCE.md); radii in metres.
+    """ContactOpt's DeepContact settings (docs/reference.md); radii in metres.
 
     `fps_start="random"` starts each FPS at a random point as torch_cluster does by default (seeded by
     torch's generator); ``"first"`` starts at index 0, deterministic and used by the tests.

@@ -18,7 +18,7 @@ import pandas as pd
 
 from s2contact.io import write_text_atomic
 
-from .experiments import PROFILES, SweepProfile, get_experiment
+from .experiments import SWEEP_PROFILES, SweepProfile, get_experiment
 from .report import build_table
 from .store import RunStore
 from .tables import booktabs
@@ -149,11 +149,11 @@ def markdown(df: pd.DataFrame, profile: SweepProfile, seeds: int) -> str:
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="python -m bench.claims", description="Check the paper's claims against the run records.")
-    ap.add_argument("--profile", default="quick", choices=sorted(PROFILES))
+    ap.add_argument("--profile", default="quick", choices=sorted(SWEEP_PROFILES))
     ap.add_argument("--seeds", type=int, default=1)
     ap.add_argument("--out", type=Path, default=Path("results"))
     args = ap.parse_args(argv)
-    profile = PROFILES[args.profile]
+    profile = SWEEP_PROFILES[args.profile]
     df = check_claims(args.out, profile, args.seeds)
     md = write_text_atomic(args.out / "claims.md", markdown(df, profile, args.seeds))
     tex = write_text_atomic(args.out / "claims.tex", booktabs(df[["claim", "status", "measured", "seeds"]],

@@ -43,7 +43,7 @@ MiB = 2**20
 
 
 @dataclass(frozen=True)
-class RunSpec:
+class CostCase:
     """One row: a label, a registered backbone and its config overrides."""
 
     label: str
@@ -51,25 +51,25 @@ class RunSpec:
     cfg: dict[str, Any]
 
 
-def measure(spec: RunSpec, work: Workload, device: torch.device, repeats: int, gemm: float | None) -> dict[str, Any]:
+def measure(case: CostCase, work: Workload, device: torch.device, repeats: int, gemm: float | None) -> dict[str, Any]:
     """Every cost column for one configuration; latency columns only when `repeats` > 0."""
     torch.manual_seed(0)
-    model = build_contact_model(spec.backbone, **spec.cfg)
+    model = build_contact_model(case.backbone, **case.cfg)
     params = sum(p.numel() for p in model.parameters())
     pos1, feat1 = work.inputs(batch=1)
     macs_one, _ = count_flops(model, pos1, feat1)
     macs = macs_one * work.batch  # exact: every counted op is per sample
     row: dict[str, Any] = {
-        "model": spec.label,
-        "backbone": spec.backbone,
-        "config": ",".join(f"{k}={v}" for k, v in spec.cfg.items()),
+        "model": case.label,
+        "backbone": case.backbone,
+        "config": ",".join(f"{k}={v}" for k, v in case.cfg.items()),
         "batch": work.batch,
         "points": work.points,
         "params": params,
         "gmacs": macs / 1e9,
-        "mac_gb": count_memory_access(spec.backbone, spec.cfg, work) / 1e9,
-        "peak_forward_mib": peak_memory(spec.backbone, spec.cfg, work, train=False) / MiB,
-        "peak_train_mib": peak_memory(spec.backbone, spec.cfg, work, train=True) / MiB,
+        "mac_gb": count_memory_access(case.backbone, case.cfg, work) / 1e9,
+        "peak_forward_mib": peak_memory(case.backbone, case.cfg, work, train=False) / MiB,
+        "peak_train_mib": peak_memory(case.backbone, case.cfg, work, train=True) / MiB,
     }
     if repeats > 0:
         model = model.to(device)
@@ -176,8 +176,8 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
     return p.parse_args(argv)
 
 
-def run_specs(specs: list[RunSpec], work: Workload, device: torch.device, repeats: int, gemm: float | None) -> pd.DataFrame:
-    rows = [measure(s, work, device, repeats, gemm) for s in tqdm(specs, desc="cost", unit="model")]
+def measure_cases(cases: list[CostCase], work: Workload, device: torch.device, repeats: int, gemm: float | None) -> pd.DataFrame:
+    rows = [measure(c, work, device, repeats, gemm) for c in tqdm(cases, desc="cost", unit="model")]
     return pd.DataFrame(rows)
 
 
@@ -196,8 +196,8 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     if args.sweep:
         key = args.sweep
-        specs = [RunSpec(f"gcn_contact {key}={v}", "gcn_contact", {key: v}) for v in SWEEP_VALUES[key]]
-        df = run_specs(specs, work, device, args.repeats, gemm).assign(commit=commit)
+        cases = [CostCase(f"gcn_contact {key}={v}", "gcn_contact", {key: v}) for v in SWEEP_VALUES[key]]
+        df = measure_cases(cases, work, device, args.repeats, gemm).assign(commit=commit)
         view, formats = render(df)
         tex = made_by + booktabs(view, f"GCN-Contact cost across {key.upper()} ({header[2:]}).", f"tab:cost_sweep_{key}", formats)
         paths = write_table(df, args.out, f"cost_sweep_{key}", tex)
@@ -210,7 +210,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     if unknown:
         print(f"error: unknown backbone(s) {', '.join(unknown)}; registered: {', '.join(list_backbones())}", file=sys.stderr)
         return 2
-    df = add_ratios(run_specs([RunSpec(n, n, {}) for n in names], work, device, args.repeats, gemm), BASELINE).assign(commit=commit)
+    df = add_ratios(measure_cases([CostCase(n, n, {}) for n in names], work, device, args.repeats, gemm), BASELINE).assign(commit=commit)
     d_sweep = None
     if "gcn_contact" in names:
         d_sweep = pd.DataFrame(

@@ -1,7 +1,7 @@
 """The experiment registry: each experiment names its grid of runs and the table it makes.
 
 A run is one (model variant, training, evaluation, seed); its config is plain JSON data (the run
-store hashes it). Sizes come from a sweep profile (`PROFILES`): `smoke` for CI (seconds), `quick`
+store hashes it). Sizes come from a sweep profile (`SWEEP_PROFILES`): `smoke` for CI (seconds), `quick`
 for the README's main job (minutes on 2 cores), `paper` for the paper's settings. A variant with
 `semi` set is pre-trained like the others, then trained semi-supervised (`s2contact.semi`) with the
 profile's `SemiConfig` plus the variant's overrides (e.g. a filter switched off) on the unlabelled
@@ -16,7 +16,7 @@ from s2contact.configs import with_overrides
 from s2contact.evaluate import EvalConfig
 from s2contact.refine import REFINE_CONFIGS
 from s2contact.semi import SemiConfig
-from s2contact.train import TRAIN_PRESETS, TrainConfig
+from s2contact.trainer import TRAIN_PRESETS, TrainConfig
 
 from .store import RunSpec
 
@@ -40,7 +40,7 @@ def _image(iterations: int) -> object:
     return replace(REFINE_CONFIGS["image"], iterations=iterations)
 
 
-PROFILES = {
+SWEEP_PROFILES = {
     "smoke": SweepProfile(
         "smoke", "smoke",
         TrainConfig(epochs=1, batch_size=4, obj_points=256, max_steps_per_epoch=2),
@@ -272,4 +272,4 @@ def get_experiment(name: str) -> Experiment:
         raise KeyError(f"unknown experiment {name!r}; available: {', '.join(EXPERIMENTS)} (python -m bench.sweep --list)") from None
 
 
-__all__ = ["EVAL_SETS", "EXPERIMENTS", "PROFILES", "Column", "EvalSet", "Experiment", "SweepProfile", "Variant", "get_experiment"]
+__all__ = ["EVAL_SETS", "EXPERIMENTS", "SWEEP_PROFILES", "Column", "EvalSet", "Experiment", "SweepProfile", "Variant", "get_experiment"]

@@ -27,7 +27,7 @@ import pandas as pd  # noqa: E402
 
 from s2contact.io import write_bytes_atomic  # noqa: E402
 
-from .experiments import PROFILES, SweepProfile, get_experiment  # noqa: E402
+from .experiments import SWEEP_PROFILES, SweepProfile, get_experiment  # noqa: E402
 from .published import published  # noqa: E402
 from .report import commits  # noqa: E402
 from .store import RunStore  # noqa: E402
@@ -152,15 +152,13 @@ def plot_qualitative(out: Path, experiment: str, profile: SweepProfile, frames: 
     """Predicted vs true contact and refined vs true hands of the experiment's seed-0 trained runs."""
     import torch
 
-    from s2contact.configs import from_dict
     from s2contact.data import build_dataset
-    from s2contact.data.batch import BatchConfig, hand_faces
-    from s2contact.data.features import FeatureConfig
-    from s2contact.data.grasp import seed_for
+    from s2contact.data.batch import hand_faces
     from s2contact.data.show import contact_colors, draw_mesh, frame_axes
-    from s2contact.evaluate import EvalConfig, predict_and_refine
+    from s2contact.pipeline import predict_and_refine
+    from s2contact.seeding import seed_for
 
-    from .runner import trained_model
+    from .runner import eval_config, trained_model
 
     exp, store = get_experiment(experiment), RunStore(out / "runs")
     specs = [s for s in exp.specs(profile, 1) if s.config["train"] is not None and store.has(s)]
@@ -169,16 +167,14 @@ def plot_qualitative(out: Path, experiment: str, profile: SweepProfile, frames: 
     set_name, (dataset, split) = next(iter(specs[0].config["eval_sets"].items()))
     ds = build_dataset(dataset, split, profile=specs[0].config["data_profile"])
     samples = [ds[i * (len(ds) // frames)] for i in range(frames)]
-    key = "image_eval" if set_name in specs[0].config.get("image_eval_sets", ()) else "eval"
-    cfg = from_dict(EvalConfig, specs[0].config[key])
+    cfg = eval_config(specs[0].config, set_name)
     faces = hand_faces((samples[0].init_hand_params or samples[0].hand_params).model).numpy()
     cols = 2 * len(specs) + 2
     fig = plt.figure(figsize=(2.6 * cols, 2.8 * frames))
     results = []
     for spec in specs:
         g = torch.Generator().manual_seed(seed_for("qualitative", spec.seed))
-        batch_cfg = BatchConfig(cfg.obj_points, FeatureConfig(random_rotation=cfg.random_rotation))
-        results.append(predict_and_refine(trained_model(out, spec), samples, batch_cfg, cfg.refine, torch.device("cpu"), g,
+        results.append(predict_and_refine(trained_model(out, spec), samples, cfg.batch_config(), cfg.refine, torch.device("cpu"), g,
                                           seed_for("qualitative-network", spec.seed)))
     for row, s in enumerate(samples):
         obj = s.input_obj_verts
@@ -224,11 +220,11 @@ def write_figures(out: Path, profile: SweepProfile, seeds: int) -> list[Path]:
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="python -m bench.plots", description="Figures from the run records.")
-    ap.add_argument("--profile", default="quick", choices=sorted(PROFILES))
+    ap.add_argument("--profile", default="quick", choices=sorted(SWEEP_PROFILES))
     ap.add_argument("--seeds", type=int, default=1)
     ap.add_argument("--out", type=Path, default=Path("results"))
     args = ap.parse_args(argv)
-    for path in write_figures(args.out, PROFILES[args.profile], args.seeds):
+    for path in write_figures(args.out, SWEEP_PROFILES[args.profile], args.seeds):
         print(f"wrote {path}")
     return 0
 

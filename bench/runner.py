@@ -24,7 +24,7 @@ from s2contact.data import SampleDataset, build_dataset
 from s2contact.evaluate import EvalConfig, evaluate
 from s2contact.io import generation_lock
 from s2contact.semi import EMATeacher, SemiConfig, SemiSupervisedObjective
-from s2contact.train import CHECKPOINT, SupervisedObjective, TrainConfig, Trainer, load_checkpoint
+from s2contact.trainer import CHECKPOINT, SupervisedObjective, TrainConfig, Trainer, load_checkpoint
 
 from .store import RunSpec
 
@@ -58,6 +58,13 @@ def trained_model(out: Path, spec: RunSpec) -> torch.nn.Module:
     return model.eval()
 
 
+def eval_config(config: dict, set_name: str) -> EvalConfig:
+    """The evaluation settings of one of a run's evaluation sets: the image-based ones (refining hand
+    and object, hand-object metrics) for image sets, the grasp ones otherwise."""
+    key = "image_eval" if set_name in config.get("image_eval_sets", ()) else "eval"
+    return from_dict(EvalConfig, config[key])
+
+
 def training_sets(spec: RunSpec) -> tuple[SampleDataset, SampleDataset]:
     """The run's labelled training set and its validation split."""
     name, split = spec.config["train_set"]
@@ -88,14 +95,10 @@ def execute(spec: RunSpec, out: Path, device: torch.device) -> tuple[dict[str, f
     elif cfg.get("semi") is not None:
         raise ValueError(f"run {spec.run_id}: a semi-supervised stage needs a pre-trained model (train is None)")
     metrics: dict[str, float] = {}
-    eval_cfgs = {"grasp": from_dict(EvalConfig, cfg["eval"])}
-    if "image_eval" in cfg:
-        eval_cfgs["image"] = from_dict(EvalConfig, cfg["image_eval"])
     for set_name, (name, split) in cfg["eval_sets"].items():
         ds = build_dataset(name, split, profile=cfg["data_profile"])
-        eval_cfg = eval_cfgs["image" if set_name in cfg.get("image_eval_sets", ()) else "grasp"]
         t0 = time.perf_counter()
-        for k, v in evaluate(model, ds, eval_cfg, device, spec.seed).items():
+        for k, v in evaluate(model, ds, eval_config(cfg, set_name), device, spec.seed).items():
             metrics[f"{set_name}_{k}"] = v
         timings[f"eval_{set_name}_s"] = time.perf_counter() - t0
     return metrics, timings, extra

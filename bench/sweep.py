@@ -18,7 +18,7 @@ from s2contact.runtime import tune_allocator
 
 from . import claims, cost, plots
 from .executors import EXECUTORS, ExecutorConfig, run_specs
-from .experiments import EXPERIMENTS, PROFILES, Experiment, SweepProfile, get_experiment
+from .experiments import EXPERIMENTS, SWEEP_PROFILES, Experiment, SweepProfile, get_experiment
 from .report import text_table, write_experiment_table
 from .store import RunStore
 
@@ -27,7 +27,7 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="python -m bench.sweep", description="Run an experiment of the S2Contact paper and write its table.")
     ap.add_argument("name", nargs="?", help="experiment (see --list), or all")
     ap.add_argument("--list", action="store_true", help="list the experiments, one line each")
-    ap.add_argument("--profile", default="quick", choices=sorted(PROFILES))
+    ap.add_argument("--profile", default="quick", choices=sorted(SWEEP_PROFILES))
     ap.add_argument("--seeds", type=int, default=1, help="seeds 0 .. N-1 per variant")
     ap.add_argument("--device", default="auto", help="auto | cpu | cuda")
     ap.add_argument("--force", action="store_true", help="rerun runs that are already recorded")
@@ -58,7 +58,7 @@ def main(argv: list[str] | None = None) -> int:
     if args.workers < 1:
         ap.error("--workers must be at least 1")
     print(f"allocator: {tune_allocator()}; device: {resolve_device(args.device)}; executor: {args.executor}")
-    profile = PROFILES[args.profile]
+    profile = SWEEP_PROFILES[args.profile]
     executor = (args.executor, ExecutorConfig(args.workers, args.address, args.cluster, args.partition, args.timeout_min,
                                               args.cpus_per_run, args.gpus_per_run))
     for exp in experiments:

@@ -15,9 +15,9 @@ import torch
 
 from backbones import build_contact_model
 from s2contact.device import resolve_device
-from s2contact.train import SupervisedObjective, TrainConfig, Trainer
+from s2contact.trainer import SupervisedObjective, TrainConfig, Trainer
 
-from .experiments import PROFILES, get_experiment
+from .experiments import SWEEP_PROFILES, get_experiment
 from .runner import model_dir, training_sets
 
 
@@ -25,13 +25,13 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="python -m bench.train", description=__doc__.splitlines()[0])
     ap.add_argument("experiment")
     ap.add_argument("variant", help="a row of the experiment (e.g. 'd=4')")
-    ap.add_argument("--profile", default="quick", choices=sorted(PROFILES))
+    ap.add_argument("--profile", default="quick", choices=sorted(SWEEP_PROFILES))
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--device", default="auto")
     ap.add_argument("--out", type=Path, default=Path("results"))
     args = ap.parse_args(argv)
     exp = get_experiment(args.experiment)
-    specs = {s.name: s for s in exp.specs(PROFILES[args.profile], args.seed + 1) if s.seed == args.seed}
+    specs = {s.name: s for s in exp.specs(SWEEP_PROFILES[args.profile], args.seed + 1) if s.seed == args.seed}
     if args.variant not in specs:
         ap.error(f"{exp.name} has no variant {args.variant!r}; it has {', '.join(specs)}")
     spec = specs[args.variant]

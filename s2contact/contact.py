@@ -12,7 +12,7 @@ import torch
 from backbones import CONTACT_BINS
 from backbones.ops import gather_points, knn
 
-# ContactOpt's bin histogram over the ContactPose training set (REFERENCE.md)
+# ContactOpt's bin histogram over the ContactPose training set (docs/reference.md)
 CONTACTPOSE_HISTOGRAM = (
     36265350, 14278068, 3364023, 1697927, 1196913, 1070915, 1032953, 1181615, 1708205, 2139535,
 )

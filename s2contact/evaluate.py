@@ -14,9 +14,6 @@ spread over samples, ``intersection_cm3_sample_std``).
 """
 from __future__ import annotations
 
-import functools
-from collections.abc import Iterator
-from contextlib import contextmanager
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -25,15 +22,13 @@ import trimesh
 from tqdm import tqdm
 
 from .contact import contact_to_class
-from .data.batch import BatchConfig, ContactBatch, make_batch
-from .data.features import FeatureConfig
-from .data.grasp import seed_for
+from .data.batch import BatchConfig
 from .data.registry import SampleDataset
-from .data.sample import HandParams, Sample
-from .hand import build_hand_model
-from .hand.base import HandModel
+from .data.sample import Sample
 from .metrics import add_01d, contact_coverage, contact_prf, intersection_volume, joint_error_mm, mesh_error_mm
-from .refine import RefineConfig, RefineResult, refine, target_from_logits
+from .pipeline import predict_and_refine
+from .refine import RefineConfig
+from .seeding import seed_for
 
 
 @dataclass(frozen=True)
@@ -47,67 +42,9 @@ class EvalConfig:
     random_rotation: bool = True
     hand_object_metrics: bool = False  # ADD-0.1D, coverage, intersection volume (slower: meshes)
 
-
-@functools.lru_cache(maxsize=4)
-def hand_model_for(model: str, ncomps: int | None, flat_hand_mean: bool) -> HandModel:
-    """The hand model that rebuilds a dataset's parameters (cached: MANO loads a file)."""
-    return build_hand_model(model, ncomps=ncomps, flat_hand_mean=flat_hand_mean)
-
-
-def _input_params(s: Sample) -> HandParams:
-    params = s.init_hand_params or s.hand_params
-    if params is None:
-        raise ValueError(f"sample {s.meta.get('id')!r} has no hand parameters to refine")
-    return params
-
-
-def _stack(params: list[HandParams], device: torch.device) -> list[torch.Tensor]:
-    return [torch.as_tensor(np.stack([getattr(p, k) for p in params]), device=device) for k in ("global_orient", "pose", "betas", "transl")]
-
-
-@dataclass
-class Refined:
-    """One batch predicted and refined: the network batch, its contact targets, the hand model
-    the samples' parameters belong to and the refinement result."""
-
-    batch: ContactBatch
-    target_hand: torch.Tensor  # (B, 778) argmax-bin contact
-    target_obj: torch.Tensor  # (B, M)
-    hand: HandModel
-    result: RefineResult
-
-
-@contextmanager
-def seeded_global_rng(seed: int, device: torch.device) -> Iterator[None]:
-    """Run the block with torch's global RNG (CPU, and `device` when it is CUDA) seeded to `seed`,
-    restored afterwards. Networks that draw from it in eval mode (PointNet++'s random FPS start, as
-    in PyG) then predict the same whatever the process ran before: a run evaluates to the same
-    numbers whether its model was trained in the process or loaded from its checkpoint."""
-    cuda = [device.index if device.index is not None else torch.cuda.current_device()] if device.type == "cuda" else []
-    with torch.random.fork_rng(devices=cuda):
-        torch.manual_seed(seed)
-        yield
-
-
-@torch.no_grad()
-def predict_and_refine(
-    model: torch.nn.Module, samples: list[Sample], batch_cfg: BatchConfig, refine_cfg: RefineConfig, device: torch.device,
-    generator: torch.Generator, network_seed: int,
-) -> Refined:
-    """Predict contact for `samples` and refine their input poses towards it (evaluation,
-    pseudo-labelling and the qualitative figures share this). `generator` (CPU) draws the points,
-    frame and restarts; the network runs with the global RNG seeded to `network_seed`."""
-    params = [_input_params(s) for s in samples]
-    kinds = {(p.model, p.ncomps, p.flat_hand_mean) for p in params}
-    if len(kinds) != 1:
-        raise ValueError(f"one batch mixes hand models {sorted(kinds)}")
-    hand = hand_model_for(*kinds.pop()).to(device)
-    batch = make_batch(samples, batch_cfg, generator).to(device)
-    with seeded_global_rng(network_seed, device):
-        logits = model(batch.pos, batch.feat)
-    target_hand, target_obj = target_from_logits(logits[:, :778]), target_from_logits(logits[:, 778:])
-    result = refine(hand, *_stack(params, device), batch.obj_points, batch.obj_normals, target_hand, target_obj, refine_cfg, generator)
-    return Refined(batch, target_hand, target_obj, hand, result)
+    def batch_config(self) -> BatchConfig:
+        """The network input at test time: no object jitter."""
+        return BatchConfig.of(self.obj_points, self.random_rotation)
 
 
 @torch.no_grad()
@@ -115,7 +52,7 @@ def evaluate(model: torch.nn.Module, dataset: SampleDataset, cfg: EvalConfig, de
     """Mean metrics of `model` + refinement over `dataset` (deterministic in `seed`)."""
     model.eval().to(device)
     g = torch.Generator().manual_seed(seed_for("eval", seed))
-    batch_cfg = BatchConfig(cfg.obj_points, FeatureConfig(random_rotation=cfg.random_rotation, object_jitter=0.0))
+    batch_cfg = cfg.batch_config()
     rows: dict[str, list[np.ndarray]] = {}
     add = lambda k, v: rows.setdefault(k, []).append(np.atleast_1d(np.asarray(v, dtype=np.float64)))  # noqa: E731
     starts = range(0, len(dataset), cfg.batch_size)

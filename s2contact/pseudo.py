@@ -23,12 +23,11 @@ from tqdm import tqdm
 from backbones.ops import knn
 
 from .data.batch import BatchConfig
-from .data.features import FeatureConfig
-from .data.grasp import seed_for
+from .seeding import seed_for
 from .data.pseudo_folder import pseudo_meta, write_pseudo_folder
 from .data.registry import SampleDataset
 from .data.sample import HandParams, Sample
-from .evaluate import predict_and_refine
+from .pipeline import predict_and_refine
 from .filters import FILTERS, FilterConfig, PoseCandidate, Verdict, judge
 from .refine import RefineConfig
 
@@ -62,7 +61,7 @@ class PseudoLabel:
 
 
 @dataclass
-class PseudoLabels:
+class LabellingPass:
     """All candidates of one labelling pass, accepted or not."""
 
     labels: list[PseudoLabel]
@@ -85,14 +84,13 @@ class PseudoLabels:
 
 @torch.no_grad()
 def make_pseudo_labels(
-    teacher: torch.nn.Module, unlabelled: SampleDataset, refine_cfg: RefineConfig, filters: FilterConfig, obj_points: int,
+    teacher: torch.nn.Module, unlabelled: SampleDataset, refine_cfg: RefineConfig, filters: FilterConfig, batch_cfg: BatchConfig,
     batch_size: int, device: torch.device, seed: int, epoch: int,
-) -> PseudoLabels:
+) -> LabellingPass:
     """Label every frame of `unlabelled` with `teacher` + refinement and judge each with the
     filters; deterministic in (seed, epoch)."""
     teacher.eval()
     g = torch.Generator().manual_seed(seed_for("pseudo", seed, epoch))
-    batch_cfg = BatchConfig(obj_points, FeatureConfig(random_rotation=True, object_jitter=0.0))
     labels: list[PseudoLabel] = []
     for start in tqdm(range(0, len(unlabelled), batch_size), desc=f"pseudo labels {unlabelled.name} {unlabelled.split}", leave=False):
         samples = [unlabelled[i] for i in range(start, min(start + batch_size, len(unlabelled)))]
@@ -117,19 +115,19 @@ def make_pseudo_labels(
                 obj_verts=obj_verts,
                 verdict=judge(PoseCandidate(s, hand_verts, faces, obj_verts), filters),
             ))
-    return PseudoLabels(labels, epoch, filters)
+    return LabellingPass(labels, epoch, filters)
 
 
-def export_pseudo_labels(labels: PseudoLabels, root: str | Path, source: dict[str, str]) -> Path:
+def export_pseudo_labels(labels: LabellingPass, root: str | Path, source: dict[str, str]) -> Path:
     """Write the accepted labels of `labels` as a pseudo-label folder at `root` (atomically)."""
     header = {"source": source, "epoch": labels.epoch, "filters": asdict(labels.filters), "stats": labels.stats()}
     return write_pseudo_folder(root, [p.to_sample() for p in labels.accepted], header)
 
 
-class PseudoLabelSet(SampleDataset):
+class LabellingPassDataset(SampleDataset):
     """Labels of one pass in memory as a dataset (the student's unlabelled stream)."""
 
-    def __init__(self, labels: PseudoLabels, source: SampleDataset):
+    def __init__(self, labels: LabellingPass, source: SampleDataset):
         self.labels, self.name, self.split = labels, f"pseudo:{source.name}", source.split
         self.samples = [p.to_sample() for p in labels.labels]
         self.accepted = torch.tensor([p.verdict.accepted for p in labels.labels], dtype=torch.bool)

@@ -8,7 +8,7 @@ setting, where the object pose is an estimate too: a rotation offset about the o
 centroid and a translation offset, scaled like the hand's, join the variables). Each restart starts from the initial hand turned
 about the wrist by intrinsic XYZ Euler angles ~ N(0, `restart_rot_deg`) (R_euler · R_init) and
 shifted by N(0, `restart_transl`); per sample the restart with the lowest final loss is kept.
-All B samples x R restarts run as one (B·R)-row program per iteration. See REFERENCE.md,
+All B samples x R restarts run as one (B·R)-row program per iteration. See docs/reference.md,
 "Contact-driven pose refinement (DiffContact)".
 """
 from __future__ import annotations
@@ -31,7 +31,7 @@ from .hand.lbs import SkinnedHand, rodrigues
 
 @dataclass(frozen=True)
 class RefineConfig:
-    """DiffContact's settings on ContactPose (REFERENCE.md); `IMAGE_REFINE` is the HO-3D setting."""
+    """DiffContact's settings on ContactPose (docs/reference.md); `IMAGE_REFINE` is the HO-3D setting."""
 
     iterations: int = 250
     restarts: int = 8

@@ -1,5 +1,5 @@
 """The semi-supervised stage of S2Contact: an EMA teacher, pseudo labels, the contact-consistency
-loss, as one `Objective` of the trainer (`s2contact.train.Trainer`).
+loss, as one `Objective` of the trainer (`s2contact.trainer.Trainer`).
 
 After pre-training on the labelled set, the model is cloned: the trainer's model is the learnable
 student, `EMATeacher` holds the teacher (θ_t ← α θ_t + (1 − α) θ_s after every student step,
@@ -30,14 +30,14 @@ from pathlib import Path
 import torch
 import torch.nn.functional as F
 
-from .data.batch import ContactBatch, make_batch
-from .data.grasp import seed_for
+from .data.batch import BatchConfig, ContactBatch, make_batch
+from .seeding import seed_for
 from .data.registry import SampleDataset
 from .filters import FilterConfig
 from .hand.lbs import rodrigues
-from .pseudo import PseudoLabelSet, export_pseudo_labels, make_pseudo_labels
+from .pseudo import LabellingPassDataset, export_pseudo_labels, make_pseudo_labels
 from .refine import IMAGE_REFINE, RefineConfig
-from .train import SupervisedObjective, TrainConfig
+from .trainer import SupervisedObjective, TrainConfig
 
 
 @dataclass(frozen=True)
@@ -68,6 +68,10 @@ class SemiConfig:
     filters: FilterConfig = field(default_factory=FilterConfig)
     obj_points: int = 2048
     label_batch_size: int = 32
+
+    def batch_config(self) -> BatchConfig:
+        """The teacher's network input when it labels a frame (random frame, no jitter)."""
+        return BatchConfig.of(self.obj_points)
 
 
 class EMATeacher:
@@ -129,15 +133,15 @@ class SemiSupervisedObjective:
         self.device, self.seed, self.export_dir = device, seed, export_dir
         self.source = source or {"dataset": unlabelled.name, "split": unlabelled.split}
         self.teacher.model.to(device)
-        self.pseudo: PseudoLabelSet | None = None
+        self.pseudo: LabellingPassDataset | None = None
 
     # ------------------------------------------------------------------ per epoch
     def start_epoch(self, model: torch.nn.Module, epoch: int) -> dict[str, float]:
         """Relabel the unlabelled set with the teacher, export the accepted labels, reset the streams."""
         t0 = time.perf_counter()
-        labels = make_pseudo_labels(self.teacher.model, self.unlabelled, self.cfg.refine, self.cfg.filters, self.cfg.obj_points,
+        labels = make_pseudo_labels(self.teacher.model, self.unlabelled, self.cfg.refine, self.cfg.filters, self.cfg.batch_config(),
                                     self.cfg.label_batch_size, self.device, self.seed, epoch)
-        self.pseudo = PseudoLabelSet(labels, self.unlabelled)
+        self.pseudo = LabellingPassDataset(labels, self.unlabelled)
         if self.export_dir is not None:
             export_pseudo_labels(labels, self.export_dir, self.source)
         self._order = torch.randperm(len(self.pseudo), generator=torch.Generator().manual_seed(seed_for("unlabelled", self.seed, epoch)))

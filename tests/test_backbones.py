@@ -14,11 +14,11 @@ import torch.nn.functional as F
 from torch import nn
 
 import backbones.dgcnn as dgcnn_mod
-import backbones.gcn_contact as gcn_mod
 from _helpers import BACKBONES, IN_FEATURES, random_cloud, sq_dists
 from backbones import CONTACT_BINS, build_backbone, build_contact_model, list_backbones
 from backbones.layers import EdgeConv
-from backbones.ops import ball_query, dilated_knn, farthest_point_sample, knn
+from backbones.ops import ball_query, farthest_point_sample, knn
+from backbones.ops import dilation as dilation_mod
 from backbones.pointnet2 import SetAbstraction
 
 B, N = 2, 300
@@ -49,8 +49,8 @@ class KnnRecorder:
 
 @pytest.fixture
 def gcn_knn(monkeypatch: pytest.MonkeyPatch) -> Iterator[KnnRecorder]:
-    rec = KnnRecorder(gcn_mod.knn_graph)
-    monkeypatch.setattr(gcn_mod, "knn_graph", rec)
+    rec = KnnRecorder(dilation_mod.knn_graph)
+    monkeypatch.setattr(dilation_mod, "knn_graph", rec)
     yield rec
 
 
@@ -65,7 +65,7 @@ def test_list_backbones() -> None:
     assert list_backbones("nothing*") == []
 
 
-# PointNet (not in REFERENCE.md) by hand: Linear in*out + out, BatchNorm 2*out per layer.
+# PointNet (the published facts give its structure, no count) by hand: Linear in*out + out, BatchNorm 2*out per layer.
 #   local 28-64-64: 1984 + 4288;  global 64-64-128-1024: 4288 + 8576 + 134144;
 #   head 1088-512-256-128 (+BN) and 128-10: 558592 + 131840 + 33152 + 1290.
 @pytest.mark.parametrize(
@@ -336,8 +336,8 @@ def test_gcn_contact_knn_calls(gcn_knn: KnnRecorder, cfg: dict[str, Any], expect
 def test_gcn_contact_edge_slice_dilations(monkeypatch: pytest.MonkeyPatch) -> None:
     """edge_slice dilation slices the xyz graph by d and the feature graph by d'."""
     seen: list[tuple[int, int]] = []
-    real = gcn_mod.edge_slice
-    monkeypatch.setattr(gcn_mod, "edge_slice", lambda idx, d: (seen.append((idx.shape[-1], d)), real(idx, d))[1])
+    real = dilation_mod.edge_slice
+    monkeypatch.setattr(dilation_mod, "edge_slice", lambda idx, d: (seen.append((idx.shape[-1], d)), real(idx, d))[1])
     pos, feat = random_cloud(B, 60, seed=10)
     with torch.no_grad():
         build_backbone("gcn_contact", k=10, d=2, d_prime=5, dilation="edge_slice").eval()(pos, feat)
@@ -346,7 +346,7 @@ def test_gcn_contact_edge_slice_dilations(monkeypatch: pytest.MonkeyPatch) -> No
 
 @pytest.mark.parametrize("graph", ["separate", "combined"])
 def test_gcn_contact_graphs_are_dense_and_dilated(graph: str) -> None:
-    """With paper dilation each (dense, dilated) pair is (k nearest, dilated_knn(x, k, d)).
+    """With paper dilation each (dense, dilated) pair is (k nearest, every d-th of the k·d nearest).
 
     Checks the neighbour lists themselves, for two different dilations sharing one K-NN call.
     """
@@ -356,8 +356,8 @@ def test_gcn_contact_graphs_are_dense_and_dilated(graph: str) -> None:
     (dense2, dil2), (dense5, dil5) = model.graphs(x, (2, 5))
     torch.testing.assert_close(dense2, knn(x, x, 6)[1])
     torch.testing.assert_close(dense5, knn(x, x, 6)[1])
-    torch.testing.assert_close(dil2, dilated_knn(x, 6, 2)[1])
-    torch.testing.assert_close(dil5, dilated_knn(x, 6, 5)[1])
+    torch.testing.assert_close(dil2, knn(x, x, 12)[1][..., ::2])
+    torch.testing.assert_close(dil5, knn(x, x, 30)[1][..., ::5])
 
 
 def test_dgcnn_recomputes_graph_per_layer(monkeypatch: pytest.MonkeyPatch) -> None:

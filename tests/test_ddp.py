@@ -14,7 +14,7 @@ import torch.multiprocessing as mp
 
 from s2contact.contact import class_weights
 from s2contact.data import build_dataset
-from s2contact.train import SupervisedObjective, TrainConfig, Trainer, load_checkpoint, training_histogram
+from s2contact.trainer import SupervisedObjective, TrainConfig, Trainer, load_checkpoint, training_histogram
 
 CFG = TrainConfig(epochs=2, batch_size=4, obj_points=64, max_steps_per_epoch=2)
 

@@ -13,7 +13,8 @@ import torch
 import trimesh
 
 from s2contact.data import labels
-from s2contact.data.grasp import INTENTS, GraspConfig, GraspSynthesizer, seed_for
+from s2contact.data.grasp import INTENTS, GraspConfig, GraspSynthesizer
+from s2contact.seeding import seed_for
 from s2contact.hand.synthetic import PARTS, SyntheticHand
 from s2contact.objects import make_object
 from s2contact.sdf import SDFGrid, signed_distance

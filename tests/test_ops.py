@@ -22,8 +22,9 @@ from _helpers import (
 )
 from backbones.ops import (
     ball_query,
-    dilated_knn,
+    dilated_graphs,
     edge_slice,
+    edge_sliced_graphs,
     farthest_point_sample,
     gather_points,
     knn,
@@ -204,26 +205,40 @@ def test_knn_errors(query: tuple, ref: tuple, k: int, method: str, match: str) -
 # -------------------------------------------------------------------------------------- dilation
 
 
-@pytest.mark.parametrize(("k", "d"), [(5, 1), (5, 3), (10, 4), (4, 8)])
-def test_dilated_knn_definition(k: int, d: int) -> None:
-    """dilated_knn(x, k, d) is every d-th of the k·d nearest; d = 1 is plain knn; shape (B, N, k)."""
+@pytest.mark.parametrize(("k", "dilations"), [(5, (1,)), (5, (3,)), (10, (4,)), (4, (8,)), (4, (2, 5)), (6, (5, 1, 3))])
+def test_dilated_graphs_definition(k: int, dilations: tuple[int, ...]) -> None:
+    """Per d: (k nearest, every d-th of the k·d nearest), each (B, N, k), from one search; d = 1 is
+    the dense graph twice."""
     x = random_points(2, 200, 3, seed=7, dtype=torch.float64)
-    dist, idx = dilated_knn(x, k, d)
-    assert idx.shape == dist.shape == (2, 200, k)
-    ref_d, ref_i = naive_knn(x, x, k * d)
-    np.testing.assert_array_equal(idx.numpy(), ref_i[..., ::d])
-    np.testing.assert_allclose(dist.numpy(), ref_d[..., ::d], rtol=1e-9, atol=1e-12)
-    if d == 1:
-        torch.testing.assert_close(idx, knn(x, x, k)[1])
+    pairs = dilated_graphs(x, k, dilations)
+    assert len(pairs) == len(dilations)
+    for (dense, dilated), d in zip(pairs, dilations):
+        assert dense.shape == dilated.shape == (2, 200, k)
+        _, ref_i = naive_knn(x, x, k * d)
+        np.testing.assert_array_equal(dense.numpy(), ref_i[..., :k])
+        np.testing.assert_array_equal(dilated.numpy(), ref_i[..., ::d])
+        if d == 1:
+            torch.testing.assert_close(dilated, dense)
 
 
-def test_dilated_knn_errors() -> None:
+def test_dilated_graphs_errors() -> None:
     """d < 1 is rejected; k·d > N is rejected by knn's own range check."""
     x = torch.rand(1, 20, 3)
-    with pytest.raises(ValueError, match="dilation d must be >= 1"):
-        dilated_knn(x, 3, 0)
+    with pytest.raises(ValueError, match="dilations >= 1"):
+        dilated_graphs(x, 3, (0,))
     with pytest.raises(ValueError, match="k=21"):
-        dilated_knn(x, 7, 3)
+        dilated_graphs(x, 7, (3,))
+
+
+def test_edge_sliced_graphs_definition() -> None:
+    """Per d: (k nearest, edge_slice(k nearest, d)); d > k is rejected."""
+    x = random_points(2, 50, 3, seed=8, dtype=torch.float64)
+    (dense, sliced2), (_, sliced5) = edge_sliced_graphs(x, 6, (2, 5))
+    np.testing.assert_array_equal(dense.numpy(), naive_knn(x, x, 6)[1])
+    torch.testing.assert_close(sliced2, edge_slice(dense, 2))
+    torch.testing.assert_close(sliced5, edge_slice(dense, 5))
+    with pytest.raises(ValueError, match="needs d <= k"):
+        edge_sliced_graphs(x, 4, (5,))
 
 
 @pytest.mark.parametrize(("B", "N", "K", "d"), [(2, 7, 10, 4), (1, 5, 9, 2), (3, 4, 6, 6), (2, 3, 5, 1), (2, 6, 7, 3)])

@@ -3,7 +3,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from bench.experiments import PROFILES, get_experiment
+from bench.experiments import SWEEP_PROFILES, get_experiment
 from bench.plots import plot_ablation, plot_pseudo_labels, plot_training, write_figures
 from bench.store import RunStore
 
@@ -15,7 +15,7 @@ def _epoch(i: int, stage: dict | None = None) -> dict:
 
 
 def test_figures_from_constructed_records(tmp_path: Path) -> None:
-    profile = PROFILES["smoke"]
+    profile = SWEEP_PROFILES["smoke"]
     store = RunStore(tmp_path / "runs")
     assert write_figures(tmp_path, profile, 2) == []  # nothing recorded: nothing drawn
     for spec in get_experiment("ablation_d").specs(profile, 2):

@@ -20,7 +20,7 @@ from s2contact.refine import IMAGE_REFINE
 from s2contact.semi import (
     ConsistencyConfig, EMATeacher, SemiConfig, SemiSupervisedObjective, consistency_loss, random_transforms, transform_input,
 )
-from s2contact.train import SupervisedObjective, TrainConfig, Trainer, training_histogram
+from s2contact.trainer import SupervisedObjective, TrainConfig, Trainer, training_histogram
 
 CPU = torch.device("cpu")
 NO_FILTERS = FilterConfig(chamfer=False, penetration=False, ssim=False)
@@ -156,7 +156,7 @@ def test_consistency_loss_is_zero_for_equivariant_predictors_and_identical_input
 
 # ---------------------------------------------------------------------------- pseudo labels
 def test_pseudo_labels_export_and_load_back_identically(data: dict, tmp_path: Path) -> None:
-    labels = make_pseudo_labels(_model().eval(), data["unlabelled"], SEMI.refine, NO_FILTERS, 128, 4, CPU, seed=0, epoch=0)
+    labels = make_pseudo_labels(_model().eval(), data["unlabelled"], SEMI.refine, NO_FILTERS, SEMI.batch_config(), 4, CPU, seed=0, epoch=0)
     assert len(labels.labels) == len(data["unlabelled"]) and labels.stats()["acceptance_rate"] == 1.0
     for p in labels.labels:
         assert p.obj_contact.shape == (len(p.source.obj_verts),) and set(np.unique(p.hand_contact)) <= {(c + 0.5) / 10 for c in range(10)}

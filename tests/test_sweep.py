@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from bench import sweep
-from bench.experiments import EXPERIMENTS, PROFILES, get_experiment
+from bench.experiments import EXPERIMENTS, SWEEP_PROFILES, get_experiment
 from bench.report import build_table, latex
 from bench.store import RunStore
 
@@ -45,7 +45,7 @@ def test_unknown_experiment_and_bad_seeds() -> None:
 def test_smoke_sweep_writes_records_and_tables(smoke_run: Path) -> None:
     exp = get_experiment("ablation_k")
     store = RunStore(smoke_run / "runs")
-    specs = exp.specs(PROFILES["smoke"], 1)
+    specs = exp.specs(SWEEP_PROFILES["smoke"], 1)
     assert len(specs) == 4 and all(store.has(s) for s in specs)
     record = store.read(specs[0])
     assert {"contactpose_joint_mm", "contactpose_mesh_mm", "contactpose_before_joint_mm", "contactpose_contact_f1"} <= set(record["metrics"])
@@ -88,7 +88,7 @@ def test_a_killed_sweep_loses_only_the_run_in_flight(tmp_path: Path, monkeypatch
     with pytest.raises(KeyboardInterrupt):
         sweep.main(["ablation_d", "--profile", "smoke", "--out", str(tmp_path)])
     store = RunStore(tmp_path / "runs")
-    specs = get_experiment("ablation_d").specs(PROFILES["smoke"], 1)
+    specs = get_experiment("ablation_d").specs(SWEEP_PROFILES["smoke"], 1)
     assert [store.has(s) for s in specs] == [True, False, False]
     assert not list((tmp_path / "runs").rglob("*.tmp"))
     monkeypatch.setattr(executors, "execute", real)
@@ -101,12 +101,12 @@ def test_prune_deletes_only_stale_records_of_the_profile(tmp_path: Path) -> None
 
     from bench.store import RunSpec
 
-    exp, profile = get_experiment("ablation_d"), PROFILES["smoke"]
+    exp, profile = get_experiment("ablation_d"), SWEEP_PROFILES["smoke"]
     store = RunStore(tmp_path)
     current = exp.specs(profile, 1)
     old = RunSpec(exp.name, "d=2", {**current[0].config, "eval": {"an": "older config"}}, 0)
     more_seeds = replace(current[0], seed=1)
-    other_profile = exp.specs(PROFILES["quick"], 1)[0]
+    other_profile = exp.specs(SWEEP_PROFILES["quick"], 1)[0]
     for spec in (*current, old, more_seeds, other_profile):
         store.write(spec, {"contactpose_joint_mm": 1.0}, {"total_s": 1.0})
     assert sweep.prune(store, exp, profile, 1) == [old.run_id]
@@ -115,7 +115,7 @@ def test_prune_deletes_only_stale_records_of_the_profile(tmp_path: Path) -> None
 
 def test_table_mean_and_std_over_seeds(tmp_path: Path) -> None:
     """Constructed records: the table is their mean ± sample std, best measured value in bold."""
-    exp, profile = get_experiment("ablation_d"), PROFILES["smoke"]
+    exp, profile = get_experiment("ablation_d"), SWEEP_PROFILES["smoke"]
     store = RunStore(tmp_path)
     values = {"d=2": (6.0, 8.0), "d=4": (5.0, 5.5), "d=6": (7.0, 7.0)}
     for spec in exp.specs(profile, 2):
@@ -135,7 +135,7 @@ def test_the_same_model_is_trained_once_across_experiments() -> None:
     """Table 1's GCN-Contact (defaults) and Table 4b's d = 4 (spelled out) share one trained model."""
     from bench.runner import model_dir
 
-    quick = PROFILES["quick"]
+    quick = SWEEP_PROFILES["quick"]
     table1 = {s.name: s for s in get_experiment("contactpose").specs(quick, 1)}
     table4b = {s.name: s for s in get_experiment("ablation_d").specs(quick, 1)}
     assert model_dir(Path("r"), table1["GCN-Contact"]) == model_dir(Path("r"), table4b["d=4"])
@@ -151,14 +151,14 @@ def test_semi_supervised_sweep_end_to_end(tmp_path: Path) -> None:
     assert sweep.main(["ho3d", "--profile", "smoke", "--out", str(tmp_path)]) == 0
     exp = get_experiment("ho3d")
     store = RunStore(tmp_path / "runs")
-    specs = {s.name: s for s in exp.specs(PROFILES["smoke"], 1)}
+    specs = {s.name: s for s in exp.specs(SWEEP_PROFILES["smoke"], 1)}
     record = store.read(specs["S2Contact"])
     stage = record["extra"]["semi_history"][0]["stage"]
     assert stage["pseudo_candidates"] == 4 and {"rejected_chamfer", "rejected_penetration", "rejected_ssim", "acceptance_rate"} <= set(stage)
     labels = build_dataset("pseudo_labels", "train", root=record["extra"]["pseudo_labels"])
     assert len(labels) == stage["pseudo_accepted"]
     assert "semi_history" not in store.read(specs["GCN-Contact w/o semi"])["extra"]
-    df = build_table(exp, PROFILES["smoke"], 1, store).set_index("row")
+    df = build_table(exp, SWEEP_PROFILES["smoke"], 1, store).set_index("row")
     assert list(df.index) == ["ContactOpt", "GCN-Contact w/o semi", "S2Contact", "Initial Pose", "Liu et al. (published)"]
     assert df.loc["Initial Pose", "ho3d_add_avg_paper"] == pytest.approx(74.5) and np.isfinite(df.loc["Initial Pose", "ho3d_add_avg"])
     assert np.isnan(df.loc["Liu et al. (published)", "ho3d_joint_mm"]) and df.loc["Liu et al. (published)", "ho3d_add_potted_meat_can_paper"] == pytest.approx(53.2)
@@ -168,10 +168,10 @@ def test_semi_supervised_sweep_end_to_end(tmp_path: Path) -> None:
     assert "Liu et al. (published)" in tex and "69.90" in tex
     from bench.plots import plot_qualitative
 
-    png = plot_qualitative(tmp_path, "ho3d", PROFILES["smoke"]).read_bytes()  # the runs' own checkpoints
+    png = plot_qualitative(tmp_path, "ho3d", SWEEP_PROFILES["smoke"]).read_bytes()  # the runs' own checkpoints
     assert png[:8] == b"\x89PNG\r\n\x1a\n" and len(png) > 20_000
     # Table 3's semi-supervised row and Table 5's w/ semi reuse Table 2's semi-supervised model
-    quick = PROFILES["quick"]
+    quick = SWEEP_PROFILES["quick"]
     s2 = {s.name: s for s in exp.specs(quick, 1)}["S2Contact"]
     t3 = {s.name: s for s in get_experiment("dexycb").specs(quick, 1)}["semi-supervised"]
     t5 = {s.name: s for s in get_experiment("ablation_ssl").specs(quick, 1)}
@@ -204,6 +204,6 @@ def test_executors_give_the_records_of_local(executor: str, tmp_path: Path, monk
     extra = {"process": ["--workers", "2"], "ray": ["--cpus-per-run", "1"], "slurm": ["--cluster", "local", "--cpus-per-run", "1"]}[executor]
     for out, how in ((tmp_path / "local", []), (tmp_path / executor, ["--executor", executor, *extra])):
         assert sweep.main(["executor_check", "--profile", "smoke", "--out", str(out), *how]) == 0
-    (spec,) = get_experiment("executor_check").specs(PROFILES["smoke"], 1)
+    (spec,) = get_experiment("executor_check").specs(SWEEP_PROFILES["smoke"], 1)
     a, b = (RunStore(tmp_path / d / "runs").read(spec)["metrics"] for d in (executor, "local"))
     assert a.keys() == b.keys() and all(a[k] == pytest.approx(b[k], rel=1e-5, abs=1e-9) for k in a)

@@ -12,7 +12,7 @@ from scipy.spatial.transform import Rotation
 
 from s2contact.data.grasp import closing_pose
 from s2contact.hand import MANO_TO_OPENPOSE, build_hand_model, cap_boundary, list_hand_models
-from s2contact.hand.fit_pca import fit
+from s2contact.data.grasp.fit_pca import fit
 from s2contact.hand.lbs import rodrigues
 from s2contact.hand.synthetic import (
     PARTS,

@@ -15,7 +15,7 @@ from s2contact.data.batch import BatchConfig, make_batch
 from s2contact.data.sample import Sample
 from s2contact.evaluate import EvalConfig, evaluate
 from s2contact.refine import RefineConfig
-from s2contact.train import CHECKPOINT, SupervisedObjective, TrainConfig, Trainer, contact_nll, load_checkpoint, training_histogram
+from s2contact.trainer import CHECKPOINT, SupervisedObjective, TrainConfig, Trainer, contact_nll, load_checkpoint, training_histogram
 
 CPU = torch.device("cpu")
 SMALL = TrainConfig(epochs=2, batch_size=4, obj_points=128, max_steps_per_epoch=2)

@@ -1,14 +1,12 @@
 """Point-cloud ops shared by the backbones: K-NN, dilation, FPS, ball query, gather, interpolation."""
 from ._checks import is_concrete
 from .gather import gather_points
+from .dilation import DilationRule, dilated_graphs, edge_slice, edge_sliced_graphs
 from .interpolate import knn_interpolate
 from .knn import (
     DEFAULT_TILE_BYTES,
-    DILATION_MODES,
     KNN_METHODS,
     KNNMethod,
-    dilated_knn,
-    edge_slice,
     knn,
     knn_graph,
     resolve_knn_method,
@@ -17,12 +15,13 @@ from .sampling import ball_query, farthest_point_sample
 
 __all__ = [
     "DEFAULT_TILE_BYTES",
-    "DILATION_MODES",
     "KNN_METHODS",
     "KNNMethod",
     "ball_query",
-    "dilated_knn",
+    "DilationRule",
+    "dilated_graphs",
     "edge_slice",
+    "edge_sliced_graphs",
     "farthest_point_sample",
     "gather_points",
     "is_concrete",

@@ -1,4 +1,4 @@
-"""Exact K nearest neighbours without the full (B, N, N) distance matrix, and dilated neighbourhoods.
+"""Exact K nearest neighbours without the full (B, N, N) distance matrix (dilation: `ops.dilation`).
 
 Paths (all return the same neighbours up to ties, sorted by distance, the query itself included when
 it is in the reference set):
@@ -28,7 +28,6 @@ from .gather import gather_points
 
 KNNMethod = Literal["auto", "brute", "tiled", "kdtree"]
 KNN_METHODS: tuple[str, ...] = ("auto", "brute", "tiled", "kdtree")
-DILATION_MODES: tuple[str, ...] = ("paper", "edge_slice")
 DEFAULT_TILE_BYTES = 16 * 2**20  # fastest of 1-256 MiB for B=16, N=2826 on 2 cores (10-25 % over 64 MiB)
 KDTREE_MAX_DIM = 3
 
@@ -158,35 +157,3 @@ def _knn(
     if path == "brute":
         return _brute(query, ref, k)
     return _tiled(query, ref, k, tile_bytes, exact)
-
-
-def dilated_knn(
-    x: torch.Tensor, k: int, d: int, method: KNNMethod = "auto"
-) -> tuple[torch.Tensor, torch.Tensor]:
-    """Dilated K-NN graph of `x` (B, N, C) in the DeepGCNs sense used by the S2Contact paper.
-
-    The k·d nearest neighbours are found and every d-th is kept, so each point has exactly `k`
-    neighbours over a d-times larger neighbourhood. Returns (B, N, k) squared distances and indices.
-    """
-    if d < 1:
-        raise ValueError(f"dilation d must be >= 1, got {d}")
-    dist, idx = knn(x, x, k * d, method)
-    return dist[..., ::d], idx[..., ::d]
-
-
-def edge_slice(idx: torch.Tensor, d: int) -> torch.Tensor:
-    """The public S2Contact code's dilation: every d-th edge of the flattened K-NN edge list.
-
-    `idx` (B, N, K) is read as the edge list ``(b·N + i)·K + j``; edges whose position is a
-    multiple of `d` are kept, which leaves each point ``ceil`` or ``floor`` of K/d neighbours.
-    Points with fewer are padded with their own first kept neighbour, which leaves max
-    aggregation unchanged. Returns (B, N, ceil(K/d)).
-    """
-    B, N, K = idx.shape
-    if not 1 <= d <= K:
-        raise ValueError(f"edge_slice: d={d} must be between 1 and K={K}, or some points keep no edge")
-    rows = torch.arange(B * N, device=idx.device).view(B, N, 1)
-    first = (-(rows * K)) % d  # first kept slot of each point's neighbour list
-    slots = first + d * torch.arange(-(-K // d), device=idx.device)
-    slots = torch.where(slots < K, slots, first)
-    return idx.gather(-1, slots)

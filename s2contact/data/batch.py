@@ -14,6 +14,7 @@ import numpy as np
 import torch
 
 from s2contact.hand import build_hand_model
+from s2contact.hand.base import HAND_VERTICES
 
 from .features import FeatureConfig, build_features, vertex_normals
 from .sample import Sample
@@ -27,6 +28,11 @@ class BatchConfig:
 
     obj_points: int = OBJECT_POINTS
     features: FeatureConfig = field(default_factory=FeatureConfig)
+
+    @classmethod
+    def of(cls, obj_points: int, random_rotation: bool = True, object_jitter: float = 0.0) -> BatchConfig:
+        """The one constructor the stage configs use (`TrainConfig`, `EvalConfig`, `SemiConfig`)."""
+        return cls(obj_points, FeatureConfig(random_rotation=random_rotation, object_jitter=object_jitter))
 
 
 @dataclass
@@ -43,6 +49,11 @@ class ContactBatch:
     hand_contact: torch.Tensor | None  # (B, 778) targets in [0, 1]
     obj_contact: torch.Tensor | None  # (B, M)
     samples: list[Sample]
+
+    @staticmethod
+    def split(per_point: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """(hand part (B, 778, ...), object part (B, M, ...)) of a per-point tensor in this layout."""
+        return per_point[:, :HAND_VERTICES], per_point[:, HAND_VERTICES:]
 
     def to(self, device: torch.device | str) -> ContactBatch:
         move = lambda t: None if t is None else t.to(device)  # noqa: E731

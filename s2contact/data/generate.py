@@ -29,7 +29,8 @@ from s2contact.objects import load_object
 from s2contact.sdf import signed_distance
 
 from . import labels
-from .grasp import INTENTS, GraspConfig, GraspStats, GraspSynthesizer, seed_for
+from ..seeding import seed_for
+from .grasp import INTENTS, GraspConfig, GraspStats, GraspSynthesizer
 from .grasp_folder import GraspFolder, GraspRecords, write_grasp_folder
 
 GENERATOR_VERSION = 2  # bump when generation changes what it writes

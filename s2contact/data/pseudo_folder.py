@@ -81,7 +81,7 @@ def write_pseudo_folder(root: str | Path, samples: list[Sample], header: dict[st
     return Path(root)
 
 
-class PseudoLabelDataset(SampleDataset):
+class PseudoLabelFolder(SampleDataset):
     """The pseudo labels of a folder written by `write_pseudo_folder`, as the `Sample`s written."""
 
     def __init__(self, root: str | Path):
@@ -131,4 +131,4 @@ class PseudoLabelDataset(SampleDataset):
 
 @register_dataset("pseudo_labels", splits=("train",), kind="real", summary="accepted S2Contact pseudo labels exported by the semi-supervised stage")
 def _build_pseudo(split: str, profile: str, root: Path) -> SampleDataset:
-    return PseudoLabelDataset(root)
+    return PseudoLabelFolder(root)

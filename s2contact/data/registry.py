@@ -15,7 +15,7 @@ from torch.utils.data import Dataset
 
 from .sample import Sample
 
-PROFILES = ("smoke", "quick", "paper")
+DATA_PROFILES = ("smoke", "quick", "paper")
 
 
 class SampleDataset(Dataset):
@@ -83,8 +83,8 @@ def build_dataset(
     spec = get_dataset_spec(name)
     if split not in spec.splits:
         raise ValueError(f"dataset {name!r} has no split {split!r}; its splits are {', '.join(spec.splits)}")
-    if profile not in PROFILES:
-        raise ValueError(f"unknown profile {profile!r}; use one of {', '.join(PROFILES)}")
+    if profile not in DATA_PROFILES:
+        raise ValueError(f"unknown profile {profile!r}; use one of {', '.join(DATA_PROFILES)}")
     if spec.kind == "real" and root is None:
         raise ValueError(f"dataset {name!r} reads your copy of the data: pass root=<folder>")
     return spec.build(split=split, profile=profile, root=None if root is None else Path(root), **cfg)

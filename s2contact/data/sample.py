@@ -11,8 +11,7 @@ from dataclasses import dataclass, field, fields, replace
 
 import numpy as np
 
-HAND_VERTICES = 778
-HAND_JOINTS = 21
+from ..hand.base import HAND_JOINTS, HAND_VERTICES
 
 
 @dataclass(frozen=True)

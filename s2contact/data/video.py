@@ -38,7 +38,8 @@ from s2contact.objects import ObjectMesh, list_objects, make_object
 from s2contact.render import RenderConfig, join_meshes, render
 
 from .generate import pca_hand, cache_root, config_key, label_grasps
-from .grasp import INTENTS, GraspConfig, seed_for
+from ..seeding import seed_for
+from .grasp import INTENTS, GraspConfig
 from .grasp_folder import split_params
 from .registry import SampleDataset, register_dataset
 from .sample import HAND, OBJECT, Camera, HandParams, Sample

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 
-from .base import HAND_FACES, HAND_VERTICES, MANO_TO_OPENPOSE, HandModel, HandOutput, cap_boundary
+from .base import HAND_FACES, HAND_JOINTS, HAND_VERTICES, MANO_TO_OPENPOSE, HandModel, HandOutput, cap_boundary
 from .mano import MANO, MANO_ENV, load_mano_file
 from .synthetic import PARTS, SyntheticHand
 
@@ -27,6 +27,7 @@ def build_hand_model(name: str = "synthetic", **cfg: object) -> HandModel:
 
 __all__ = [
     "HAND_FACES",
+    "HAND_JOINTS",
     "HAND_VERTICES",
     "MANO",
     "MANO_ENV",

@@ -11,6 +11,7 @@ HAND_VERTICES = 778
 HAND_FACES = 1538
 # MANO's 16 joints + 5 fingertips (thumb, index, middle, ring, little) -> OpenPose order
 MANO_TO_OPENPOSE = (0, 13, 14, 15, 16, 1, 2, 3, 17, 4, 5, 6, 18, 10, 11, 12, 19, 7, 8, 9, 20)
+HAND_JOINTS = len(MANO_TO_OPENPOSE)  # 21
 
 
 @dataclass

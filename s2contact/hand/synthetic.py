@@ -421,7 +421,7 @@ def load_pose_pca(path: Path = PCA_FILE) -> tuple[np.ndarray, np.ndarray]:
     """(components (45, 45), mean (45,)) of the pose PCA fitted on the hand's grasps."""
     if not path.is_file():
         raise FileNotFoundError(
-            f"{path}: the synthetic hand's pose PCA is missing; regenerate it with `python -m s2contact.hand.fit_pca`"
+            f"{path}: the synthetic hand's pose PCA is missing; regenerate it with `python -m s2contact.data.grasp.fit_pca`"
         )
     with np.load(path, allow_pickle=False) as z:
         return z["components"], z["mean"]

@@ -14,7 +14,6 @@ the capsule model (`s2contact.data.labels`).
 """
 from __future__ import annotations
 
-import zlib
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -95,11 +94,6 @@ class GraspStats:
             "contact_area_cm2": float(area.mean()) if len(area) else float("nan"),
             "failed": len(self.failed),
         }
-
-
-def seed_for(*parts: object) -> int:
-    """A stable 31-bit seed from any values (crc32 of their text), independent of the process."""
-    return zlib.crc32("/".join(map(str, parts)).encode()) & 0x7FFFFFFF
 
 
 def closing_pose(curl: torch.Tensor, spread: torch.Tensor, ratio: torch.Tensor, opposition: torch.Tensor) -> torch.Tensor:

@@ -30,8 +30,7 @@ from backbones import CONTACT_BINS
 
 from .contact import class_weights, contact_to_class, histogram
 from .data.batch import BatchConfig, ContactBatch, make_batch
-from .data.features import FeatureConfig
-from .data.grasp import seed_for
+from .seeding import seed_for
 from .data.registry import SampleDataset
 from .io import write_bytes_atomic
 
@@ -56,7 +55,7 @@ class TrainConfig:
 
     def batch_config(self, train: bool) -> BatchConfig:
         jitter = self.object_jitter if train else 0.0
-        return BatchConfig(self.obj_points, FeatureConfig(random_rotation=self.random_rotation, object_jitter=jitter))
+        return BatchConfig.of(self.obj_points, self.random_rotation, jitter)
 
 
 TRAIN_PRESETS = {
@@ -116,7 +115,7 @@ class SupervisedObjective:
 
     @classmethod
     def for_training_set(cls, dataset: SampleDataset, cfg: TrainConfig) -> SupervisedObjective:
-        """The objective with class weights from `dataset`'s expected bin histogram (REFERENCE.md)."""
+        """The objective with class weights from `dataset`'s expected bin histogram (docs/reference.md)."""
         return cls(class_weights(training_histogram(dataset, cfg.obj_points)), cfg.hand_weight, cfg.obj_weight)
 
     def losses(self, model: torch.nn.Module, batch: ContactBatch) -> dict[str, torch.Tensor]:
@@ -145,8 +144,9 @@ class SupervisedObjective:
     def contact_terms(self, logits: torch.Tensor, hand_contact: torch.Tensor, obj_contact: torch.Tensor) -> dict[str, torch.Tensor]:
         """Weighted hand and object NLL of `logits` (B, 778 + M, 10) against targets (B, 778), (B, M)."""
         w = self.weights.to(logits.device)
-        hand = contact_nll(logits[:, :778], hand_contact, w)
-        obj = contact_nll(logits[:, 778:], obj_contact, w)
+        hand_logits, obj_logits = ContactBatch.split(logits)
+        hand = contact_nll(hand_logits, hand_contact, w)
+        obj = contact_nll(obj_logits, obj_contact, w)
         return {"hand_nll": self.hand_weight * hand, "obj_nll": self.obj_weight * obj}
 
     def start_epoch(self, model: torch.nn.Module, epoch: int) -> dict[str, float]:

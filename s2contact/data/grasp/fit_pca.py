@@ -1,4 +1,4 @@
-"""Fit the synthetic hand's PCA pose space on its own grasps: ``python -m s2contact.hand.fit_pca``.
+"""Fit the synthetic hand's PCA pose space on its own grasps: ``python -m s2contact.data.grasp.fit_pca``.
 
 Grasps are synthesised (45 axis-angle values, flat mean) on every procedural object for several
 random hand shapes and both intents; the PCA mean is their mean pose (the analogue of MANO's
@@ -19,7 +19,8 @@ from s2contact.io import write_bytes_atomic
 
 
 def _poses(task: tuple[str, int, int, int]) -> np.ndarray:
-    from s2contact.data.grasp import INTENTS, GraspSynthesizer, seed_for
+    from s2contact.data.grasp import INTENTS, GraspSynthesizer
+    from s2contact.seeding import seed_for
     from s2contact.objects import make_object
 
     name, shapes, per, seed = task

@@ -1,0 +1,82 @@
+"""The one inference path: samples -> network input -> contact -> DiffContact refinement.
+
+Evaluation (`s2contact.evaluate`), pseudo-labelling (`s2contact.pseudo`) and the qualitative figures
+(`bench.plots`) all call `predict_and_refine`, so a model predicts and refines the same way wherever
+it is used: the same network input (`BatchConfig`), the same argmax-bin targets, the same seeded
+network RNG.
+"""
+
+from __future__ import annotations
+
+import functools
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+
+from .data.batch import BatchConfig, ContactBatch, make_batch
+from .data.sample import HandParams, Sample
+from .hand import build_hand_model
+from .hand.base import HandModel
+from .refine import RefineConfig, RefineResult, refine, target_from_logits
+from .seeding import seeded_global_rng
+
+
+@functools.lru_cache(maxsize=4)
+def hand_model_for(model: str, ncomps: int | None, flat_hand_mean: bool) -> HandModel:
+    """The hand model that rebuilds a dataset's parameters (cached: MANO loads a file)."""
+    return build_hand_model(model, ncomps=ncomps, flat_hand_mean=flat_hand_mean)
+
+
+def input_params(s: Sample) -> HandParams:
+    """The hand parameters refinement starts from: the estimate if any, else the truth."""
+    params = s.init_hand_params or s.hand_params
+    if params is None:
+        raise ValueError(f"sample {s.meta.get('id')!r} has no hand parameters to refine")
+    return params
+
+
+def stack_params(params: list[HandParams], device: torch.device) -> list[torch.Tensor]:
+    """(global_orient (B, 3), pose (B, P), betas (B, 10), transl (B, 3)) of `params` on `device`."""
+    fields = ("global_orient", "pose", "betas", "transl")
+    return [torch.as_tensor(np.stack([getattr(p, k) for p in params]), device=device) for k in fields]
+
+
+@dataclass
+class Refined:
+    """One batch predicted and refined: the network batch, its contact targets, the hand model
+    the samples' parameters belong to and the refinement result."""
+
+    batch: ContactBatch
+    target_hand: torch.Tensor  # (B, 778) argmax-bin contact
+    target_obj: torch.Tensor  # (B, M)
+    hand: HandModel
+    result: RefineResult
+
+
+@torch.no_grad()
+def predict_and_refine(
+    model: torch.nn.Module,
+    samples: list[Sample],
+    batch_cfg: BatchConfig,
+    refine_cfg: RefineConfig,
+    device: torch.device,
+    generator: torch.Generator,
+    network_seed: int,
+) -> Refined:
+    """Predict contact for `samples` and refine their input poses towards it. `generator` (CPU)
+    draws the points, frame and restarts; the network runs with the global RNG seeded to
+    `network_seed`."""
+    params = [input_params(s) for s in samples]
+    kinds = {(p.model, p.ncomps, p.flat_hand_mean) for p in params}
+    if len(kinds) != 1:
+        raise ValueError(f"one batch mixes hand models {sorted(kinds)}")
+    hand = hand_model_for(*kinds.pop()).to(device)
+    batch = make_batch(samples, batch_cfg, generator).to(device)
+    with seeded_global_rng(network_seed, device):
+        logits = model(batch.pos, batch.feat)
+    target_hand, target_obj = (target_from_logits(part) for part in ContactBatch.split(logits))
+    result = refine(
+        hand, *stack_params(params, device), batch.obj_points, batch.obj_normals, target_hand, target_obj, refine_cfg, generator
+    )
+    return Refined(batch, target_hand, target_obj, hand, result)
