@@ -3,6 +3,7 @@
 >>> from backbones import list_backbones, build_contact_model
 >>> model = build_contact_model("gcn_contact", k=10, d=4)   # logits = model(pos, feat)
 """
+
 # registration order is listing order: the baselines first, then the graph networks
 from . import pointnet, pointnet2, dgcnn, gcn_contact  # noqa: F401, I001
 from .base import PointBackbone, check_points

@@ -1,4 +1,5 @@
 """The backbone contract: ``backbone(pos (B, N, 3), feat (B, N, F)) -> (B, N, out_channels)``."""
+
 from __future__ import annotations
 
 import torch
@@ -20,26 +21,15 @@ def check_points(pos: object, feat: object, in_features: int, min_points: int = 
     if feat.dim() != 3:
         raise ValueError(f"feat must have shape (B, N, F), got {tuple(feat.shape)}")
     if feat.shape[:2] != pos.shape[:2]:
-        raise ValueError(
-            f"feat (B, N) = {tuple(feat.shape[:2])} does not match pos (B, N) = {tuple(pos.shape[:2])}"
-        )
+        raise ValueError(f"feat (B, N) = {tuple(feat.shape[:2])} does not match pos (B, N) = {tuple(pos.shape[:2])}")
     if feat.shape[2] != in_features:
-        raise ValueError(
-            f"feat has F={feat.shape[2]} features per point, this backbone was built with "
-            f"in_features={in_features}"
-        )
+        raise ValueError(f"feat has F={feat.shape[2]} features per point, this backbone was built with in_features={in_features}")
     if pos.device != feat.device or pos.dtype != feat.dtype:
-        raise ValueError(
-            f"pos ({pos.dtype}, {pos.device}) and feat ({feat.dtype}, {feat.device}) must share "
-            "dtype and device"
-        )
+        raise ValueError(f"pos ({pos.dtype}, {pos.device}) and feat ({feat.dtype}, {feat.device}) must share dtype and device")
     if pos.shape[0] == 0:
         raise ValueError(f"empty batch: pos has shape {tuple(pos.shape)}")
     if pos.shape[1] < min_points:
-        raise ValueError(
-            f"pos has N={pos.shape[1]} points, this backbone needs at least {min_points} "
-            "(its K-NN neighbourhood size)"
-        )
+        raise ValueError(f"pos has N={pos.shape[1]} points, this backbone needs at least {min_points} (its K-NN neighbourhood size)")
     for name, t in (("pos", pos), ("feat", feat)):
         if is_concrete(t) and not bool(torch.isfinite(t).all()):
             raise ValueError(f"{name} {tuple(t.shape)} contains NaN or inf values")

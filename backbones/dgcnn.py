@@ -1,4 +1,5 @@
 """DGCNN (Wang et al. 2019) in the segmentation form compared in S2Contact: dynamic EdgeConv."""
+
 from __future__ import annotations
 
 from dataclasses import dataclass

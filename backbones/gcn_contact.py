@@ -6,6 +6,7 @@ multi-scale), the four outputs are concatenated and embedded per point. No globa
 The combined form (paper Table 4c, `gcn_contact_combined`) builds one K-NN on [xyz, features] and
 gives it to all four branches.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -19,7 +20,6 @@ from .layers import MLP, EdgeConv
 from .ops import KNN_METHODS, KNNMethod
 from .ops.dilation import EDGE_SLICE_DILATION, PAPER_DILATION, DilationRule, GraphPairs
 from .registry import register_backbone
-
 
 DILATIONS: dict[str, DilationRule] = {"paper": PAPER_DILATION, "edge_slice": EDGE_SLICE_DILATION}
 DilationMode = Literal["paper", "edge_slice"]

@@ -1,4 +1,5 @@
 """The contact head shared by every backbone: per-point features -> logits over the contact bins."""
+
 from __future__ import annotations
 
 from dataclasses import dataclass

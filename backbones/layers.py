@@ -4,6 +4,7 @@ Every "MLP" layer of the reference networks is Linear -> ReLU -> BatchNorm (PyG'
 ContactOpt and the S2Contact comparisons use); tensors stay (..., C) so each Linear is one GEMM over
 all points and neighbours.
 """
+
 from __future__ import annotations
 
 from collections.abc import Sequence

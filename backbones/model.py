@@ -1,4 +1,5 @@
 """A contact model: a registered backbone followed by the contact head."""
+
 from __future__ import annotations
 
 import dataclasses
@@ -33,9 +34,7 @@ def build_contact_model(name: str, head: dict[str, Any] | None = None, **cfg: An
     head_fields = {f.name for f in dataclasses.fields(spec.head)}
     unknown = sorted(set(head or {}) - head_fields)
     if unknown:
-        raise TypeError(
-            f"unknown head key(s) {', '.join(map(repr, unknown))}; valid keys: {', '.join(sorted(head_fields))}"
-        )
+        raise TypeError(f"unknown head key(s) {', '.join(map(repr, unknown))}; valid keys: {', '.join(sorted(head_fields))}")
     backbone = build_backbone(name, **cfg)
     head_cfg = dataclasses.replace(spec.head, **(head or {}))
     return ContactModel(backbone, ContactHead(backbone.out_channels, head_cfg))

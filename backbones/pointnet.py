@@ -1,4 +1,5 @@
 """Vanilla PointNet (Qi et al. 2017), segmentation form, with optional T-Nets."""
+
 from __future__ import annotations
 
 from dataclasses import dataclass

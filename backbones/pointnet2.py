@@ -1,4 +1,5 @@
 """PointNet++ (Qi et al. 2017) as ContactOpt's DeepContact network: 2 SA + global SA + 3 FP."""
+
 from __future__ import annotations
 
 import math
@@ -66,9 +67,7 @@ class SetAbstraction(nn.Module):
         self.first = LinearBlock(in_features + 3, channels[0])
         self.rest = MLP(channels)
 
-    def forward(
-        self, pos: torch.Tensor, x: torch.Tensor, start: torch.Tensor | None
-    ) -> tuple[torch.Tensor, torch.Tensor]:
+    def forward(self, pos: torch.Tensor, x: torch.Tensor, start: torch.Tensor | None) -> tuple[torch.Tensor, torch.Tensor]:
         m = math.ceil(self.ratio * pos.shape[1])
         centres = gather_points(pos, farthest_point_sample(pos, m, start))  # (B, m, 3)
         group = ball_query(pos, centres, self.radius, self.max_neighbors)  # (B, m, S)
@@ -111,9 +110,7 @@ class PointNet2(PointBackbone):
         return self.fp1(torch.cat([knn_interpolate(f2, pos1, pos, cfg.fp_k, cfg.knn), feat], dim=-1))
 
 
-@register_backbone(
-    PointNet2Config, head=ContactHeadConfig(hidden=(128, 128), norm=False, last_hidden_act=False)
-)
+@register_backbone(PointNet2Config, head=ContactHeadConfig(hidden=(128, 128), norm=False, last_hidden_act=False))
 def pointnet2(cfg: PointNet2Config) -> PointNet2:
     """PointNet++ as ContactOpt's DeepContact baseline: FPS + ball query SA, 3-NN feature propagation."""
     return PointNet2(cfg)

@@ -1,4 +1,5 @@
 """timm-style registry: one decorated factory per backbone name, dataclass configs, clear errors."""
+
 from __future__ import annotations
 
 import dataclasses
@@ -68,9 +69,7 @@ def get_backbone_spec(name: str) -> BackboneSpec:
     try:
         return _REGISTRY[name]
     except KeyError:
-        raise KeyError(
-            f"unknown backbone {name!r}; registered: {', '.join(list_backbones())}"
-        ) from None
+        raise KeyError(f"unknown backbone {name!r}; registered: {', '.join(list_backbones())}") from None
 
 
 def build_backbone(name: str, **cfg: Any) -> PointBackbone:

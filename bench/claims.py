@@ -6,6 +6,7 @@ the seeds, and "holds", "does not hold" or "not run" (some record or the cost ta
 Comparisons are strict on the measured means: a tie or a difference in the wrong direction, however
 small, is "does not hold".
 """
+
 from __future__ import annotations
 
 import argparse
@@ -74,31 +75,64 @@ def _d4_best(t: dict) -> tuple[bool, str]:
 
 def _semi_improves(exp: str, semi: str, base: str, prefix: str) -> Callable[[dict], tuple[bool, str]]:
     return _all(
-        _better(exp, semi, base, f"{prefix}_joint_mm"), _better(exp, semi, base, f"{prefix}_add_avg", higher=True),
-        _better(exp, semi, base, f"{prefix}_coverage", higher=True), _better(exp, semi, base, f"{prefix}_intersection_cm3"),
+        _better(exp, semi, base, f"{prefix}_joint_mm"),
+        _better(exp, semi, base, f"{prefix}_add_avg", higher=True),
+        _better(exp, semi, base, f"{prefix}_coverage", higher=True),
+        _better(exp, semi, base, f"{prefix}_intersection_cm3"),
     )
 
 
 def _helps(row: str) -> Callable[[dict], tuple[bool, str]]:
-    return _all(_better("ablation_ssl", "w/ semi", row, "ho3d_joint_mm"), _better("ablation_ssl", "w/ semi", row, "ho3d_add_avg", higher=True))
+    return _all(
+        _better("ablation_ssl", "w/ semi", row, "ho3d_joint_mm"), _better("ablation_ssl", "w/ semi", row, "ho3d_add_avg", higher=True)
+    )
 
 
 CLAIMS = (
     Claim("K saturates at 10 (Table 4a)", ("ablation_k",), _k_saturates),
     Claim("d = 4 is the best dilation (Table 4b)", ("ablation_d",), _d4_best),
-    Claim("separate K-NN beats one combined K-NN (Table 4b d=4 vs 4c K*=10)", ("ablation_d", "ablation_combined"),
-          lambda t: (lambda a, b: (a < b, f"contactpose_joint_mm: d=4 {a:.3f} vs K*=10 {b:.3f}"))(
-              _v(t, "ablation_d", "d=4", "contactpose_joint_mm"), _v(t, "ablation_combined", "K*=10", "contactpose_joint_mm"))),
-    Claim("GCN-Contact beats the Baseline and DGCNN on Table 1", ("contactpose",), _all(
-        *(_better("contactpose", "GCN-Contact", other, f"{s}_joint_mm") for other in ("Baseline", "DGCNN") for s in ("perturbed", "contactpose")))),
-    Claim("semi-supervision improves hand error, ADD-0.1D, coverage and intersection on HO-3D (Table 2)", ("ho3d",),
-          _semi_improves("ho3d", "S2Contact", "GCN-Contact w/o semi", "ho3d")),
-    Claim("semi-supervision improves them across datasets, on DexYCB (Table 3)", ("dexycb",),
-          _semi_improves("dexycb", "semi-supervised", "w/o semi-supervised", "dexycb")),
-    Claim("semi-supervision improves them in the ablation (Table 5)", ("ablation_ssl",), _semi_improves("ablation_ssl", "w/ semi", "w/o semi", "ho3d")),
-    *(Claim(f"{what} helps: w/ semi beats {row} on hand error and ADD-0.1D (Table 5)", ("ablation_ssl",), _helps(row))
-      for what, row in (("the Chamfer filter", "w/o L_Cham"), ("the penetration filter", "w/o L_SDF"),
-                        ("the consistency loss", "w/o L_cont"), ("the SSIM filter", "w/o L_SSIM"))),
+    Claim(
+        "separate K-NN beats one combined K-NN (Table 4b d=4 vs 4c K*=10)",
+        ("ablation_d", "ablation_combined"),
+        lambda t: (lambda a, b: (a < b, f"contactpose_joint_mm: d=4 {a:.3f} vs K*=10 {b:.3f}"))(
+            _v(t, "ablation_d", "d=4", "contactpose_joint_mm"), _v(t, "ablation_combined", "K*=10", "contactpose_joint_mm")
+        ),
+    ),
+    Claim(
+        "GCN-Contact beats the Baseline and DGCNN on Table 1",
+        ("contactpose",),
+        _all(
+            *(
+                _better("contactpose", "GCN-Contact", other, f"{s}_joint_mm")
+                for other in ("Baseline", "DGCNN")
+                for s in ("perturbed", "contactpose")
+            )
+        ),
+    ),
+    Claim(
+        "semi-supervision improves hand error, ADD-0.1D, coverage and intersection on HO-3D (Table 2)",
+        ("ho3d",),
+        _semi_improves("ho3d", "S2Contact", "GCN-Contact w/o semi", "ho3d"),
+    ),
+    Claim(
+        "semi-supervision improves them across datasets, on DexYCB (Table 3)",
+        ("dexycb",),
+        _semi_improves("dexycb", "semi-supervised", "w/o semi-supervised", "dexycb"),
+    ),
+    Claim(
+        "semi-supervision improves them in the ablation (Table 5)",
+        ("ablation_ssl",),
+        _semi_improves("ablation_ssl", "w/ semi", "w/o semi", "ho3d"),
+    ),
+    *(
+        Claim(f"{what} helps: w/ semi beats {row} on hand error and ADD-0.1D (Table 5)", ("ablation_ssl",), _helps(row))
+        for what, row in (
+            ("the Chamfer filter", "w/o L_Cham"),
+            ("the penetration filter", "w/o L_SDF"),
+            ("the consistency loss", "w/o L_cont"),
+            ("the SSIM filter", "w/o L_SSIM"),
+        )
+    ),
 )
 
 
@@ -122,25 +156,51 @@ def check_claims(out: Path, profile: SweepProfile, seeds: int) -> pd.DataFrame:
         except KeyError as err:
             status, numbers = NOT_RUN, f"missing: {err.args[0]}"
         seeds_behind = min(runs[e] for e in c.experiments)
-        rows.append({"claim": c.text, "status": status, "measured": numbers, "seeds": seeds_behind,
-                     "source": ", ".join(f"python -m bench.sweep {e} --profile {profile.name}" for e in c.experiments)})
+        rows.append(
+            {
+                "claim": c.text,
+                "status": status,
+                "measured": numbers,
+                "seeds": seeds_behind,
+                "source": ", ".join(f"python -m bench.sweep {e} --profile {profile.name}" for e in c.experiments),
+            }
+        )
     cost = out / "cost_claims.csv"
     if cost.is_file():
         for _, r in pd.read_csv(cost).iterrows():
-            rows.append({"claim": r["claim"], "status": r["status"], "measured": f"{r['measured']:.3f} (bound {r['bound']})", "seeds": 1,
-                         "source": "python -m bench.cost"})
+            rows.append(
+                {
+                    "claim": r["claim"],
+                    "status": r["status"],
+                    "measured": f"{r['measured']:.3f} (bound {r['bound']})",
+                    "seeds": 1,
+                    "source": "python -m bench.cost",
+                }
+            )
     else:
-        rows.append({"claim": "cost claims (parameters, memory, memory access in d)", "status": NOT_RUN, "measured": f"{cost} missing",
-                     "seeds": 0, "source": "python -m bench.cost"})
+        rows.append(
+            {
+                "claim": "cost claims (parameters, memory, memory access in d)",
+                "status": NOT_RUN,
+                "measured": f"{cost} missing",
+                "seeds": 0,
+                "source": "python -m bench.cost",
+            }
+        )
     df = pd.DataFrame(rows)
     df.attrs["commits"] = " ".join(made) or "none"
     return df
 
 
 def markdown(df: pd.DataFrame, profile: SweepProfile, seeds: int) -> str:
-    lines = [f"# Claims of the S2Contact paper, checked (profile {profile.name}, {seeds} seed(s))", "",
-             f"`python -m bench.claims --profile {profile.name} --seeds {seeds}`; runs from commit(s) {df.attrs.get('commits', 'none')}.", "",
-             "| claim | status | measured | seeds | source |", "|---|---|---|---|---|"]
+    lines = [
+        f"# Claims of the S2Contact paper, checked (profile {profile.name}, {seeds} seed(s))",
+        "",
+        f"`python -m bench.claims --profile {profile.name} --seeds {seeds}`; runs from commit(s) {df.attrs.get('commits', 'none')}.",
+        "",
+        "| claim | status | measured | seeds | source |",
+        "|---|---|---|---|---|",
+    ]
     lines += [f"| {r.claim} | **{r.status}** | {r.measured} | {r.seeds} | `{r.source}` |" for r in df.itertuples()]
     counts = df["status"].value_counts()
     lines += ["", ", ".join(f"{counts.get(s, 0)} {s}" for s in (HOLDS, FAILS, NOT_RUN)) + ".", ""]
@@ -156,8 +216,12 @@ def main(argv: list[str] | None = None) -> int:
     profile = SWEEP_PROFILES[args.profile]
     df = check_claims(args.out, profile, args.seeds)
     md = write_text_atomic(args.out / "claims.md", markdown(df, profile, args.seeds))
-    tex = write_text_atomic(args.out / "claims.tex", booktabs(df[["claim", "status", "measured", "seeds"]],
-                                                               f"Claims of the S2Contact paper checked at profile {profile.name}.", "tab:claims"))
+    tex = write_text_atomic(
+        args.out / "claims.tex",
+        booktabs(
+            df[["claim", "status", "measured", "seeds"]], f"Claims of the S2Contact paper checked at profile {profile.name}.", "tab:claims"
+        ),
+    )
     print(markdown(df, profile, args.seeds))
     print(f"wrote {md} and {tex}")
     return 0

@@ -5,6 +5,7 @@ ratios against the PointNet++ baseline, plus the paper's cost claims as measured
 ``--sweep k|d`` reports GCN-Contact across K or d instead (``cost_sweep_k.*`` / ``cost_sweep_d.*``).
 See `bench.counting` for what each number counts.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -21,6 +22,7 @@ from tqdm import tqdm
 
 from backbones import build_contact_model, list_backbones
 from s2contact.device import DEVICE_CHOICES, resolve_device
+from s2contact.io import write_text_atomic
 from s2contact.runtime import tune_allocator
 
 from .counting import (
@@ -31,8 +33,6 @@ from .counting import (
     measure_latency,
     peak_memory,
 )
-from s2contact.io import write_text_atomic
-
 from .store import git_commit, short_commit
 from .tables import booktabs, write_table
 
@@ -213,9 +213,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     df = add_ratios(measure_cases([CostCase(n, n, {}) for n in names], work, device, args.repeats, gemm), BASELINE).assign(commit=commit)
     d_sweep = None
     if "gcn_contact" in names:
-        d_sweep = pd.DataFrame(
-            {"d": d, "mac_gb": count_memory_access("gcn_contact", {"d": d}, work) / 1e9} for d in SWEEP_VALUES["d"]
-        )
+        d_sweep = pd.DataFrame({"d": d, "mac_gb": count_memory_access("gcn_contact", {"d": d}, work) / 1e9} for d in SWEEP_VALUES["d"])
     claim_df = claims(df, d_sweep).assign(commit=commit)
     view, formats = render(df)
     tex = made_by + booktabs(

@@ -13,6 +13,7 @@ Conventions
   during an eval forward and during a train forward + backward, counted by PyTorch's `MemTracker`
   on fake tensors: device-independent, and batch 64 needs no real memory.
 """
+
 from __future__ import annotations
 
 import math
@@ -220,9 +221,7 @@ class Latency:
     cuda_peak_train: int | None
 
 
-def measure_latency(
-    model: ContactModel, pos: torch.Tensor, feat: torch.Tensor, repeats: int = 3, warmup: int = 1
-) -> Latency:
+def measure_latency(model: ContactModel, pos: torch.Tensor, feat: torch.Tensor, repeats: int = 3, warmup: int = 1) -> Latency:
     """Median eval-forward and train forward + backward time of `model` on the inputs' device."""
     device = pos.device
     cuda = device.type == "cuda"

@@ -13,6 +13,7 @@ in flight. Runs are deterministic in their seed, so every executor gives the sam
   output folder must be on a file system the nodes share. ``cluster="local"`` runs the jobs as local
   processes with submitit's own local executor (tests, a workstation).
 """
+
 from __future__ import annotations
 
 import os
@@ -98,7 +99,9 @@ def _slurm(specs: list[RunSpec], out: Path, device: str, cfg: ExecutorConfig, re
     executor = submitit.AutoExecutor(folder=out / "slurm" / "%j", cluster=cfg.cluster)
     params: dict[str, object] = {"timeout_min": cfg.timeout_min, "cpus_per_task": cfg.cpus_per_run}
     if executor.cluster == "slurm":
-        params |= {"slurm_partition": cfg.partition, "gpus_per_node": cfg.gpus_per_run} if cfg.partition else {"gpus_per_node": cfg.gpus_per_run}
+        params |= (
+            {"slurm_partition": cfg.partition, "gpus_per_node": cfg.gpus_per_run} if cfg.partition else {"gpus_per_node": cfg.gpus_per_run}
+        )
     executor.update_parameters(**params)
     with executor.batch():
         jobs = [executor.submit(run_and_record, s, str(out.resolve()), device, cfg.cpus_per_run) for s in specs]
@@ -111,8 +114,9 @@ def _slurm(specs: list[RunSpec], out: Path, device: str, cfg: ExecutorConfig, re
 EXECUTORS: dict[str, Callable[..., None]] = {"local": _local, "process": _process, "ray": _ray, "slurm": _slurm}
 
 
-def run_specs(name: str, specs: list[RunSpec], out: Path, device: str, cfg: ExecutorConfig = ExecutorConfig(),
-              report: Callable[[str], None] = print) -> None:
+def run_specs(
+    name: str, specs: list[RunSpec], out: Path, device: str, cfg: ExecutorConfig = ExecutorConfig(), report: Callable[[str], None] = print
+) -> None:
     """Run `specs` with executor `name`, each record written to ``out/runs`` by its worker."""
     try:
         executor = EXECUTORS[name]

@@ -8,6 +8,7 @@ profile's `SemiConfig` plus the variant's overrides (e.g. a filter switched off)
 HO-3D-like training frames. Image-based evaluation sets (HO-3D-, DexYCB-like) use the profile's
 `image_eval`: the image-based refinement of hand and object, and the hand–object metrics.
 """
+
 from __future__ import annotations
 
 from dataclasses import asdict, dataclass, field, replace
@@ -42,7 +43,8 @@ def _image(iterations: int) -> object:
 
 SWEEP_PROFILES = {
     "smoke": SweepProfile(
-        "smoke", "smoke",
+        "smoke",
+        "smoke",
         TrainConfig(epochs=1, batch_size=4, obj_points=256, max_steps_per_epoch=2),
         EvalConfig(batch_size=8, obj_points=256, refine=replace(REFINE_CONFIGS["contactpose"], iterations=5, restarts=2)),
         TrainConfig(epochs=1, batch_size=4, obj_points=256, max_steps_per_epoch=2),
@@ -50,7 +52,8 @@ SWEEP_PROFILES = {
         EvalConfig(batch_size=8, obj_points=256, refine=_image(5), hand_object_metrics=True),
     ),
     "quick": SweepProfile(
-        "quick", "quick",
+        "quick",
+        "quick",
         TrainConfig(epochs=4, batch_size=16, obj_points=512, max_steps_per_epoch=28),
         EvalConfig(batch_size=32, obj_points=512, refine=replace(REFINE_CONFIGS["contactpose"], iterations=100, restarts=2)),
         TrainConfig(epochs=2, batch_size=16, obj_points=512, max_steps_per_epoch=20),
@@ -58,7 +61,12 @@ SWEEP_PROFILES = {
         EvalConfig(batch_size=32, obj_points=512, refine=_image(100), hand_object_metrics=True),
     ),
     "paper": SweepProfile(
-        "paper", "paper", TRAIN_PRESETS["s2contact"], EvalConfig(), TRAIN_PRESETS["s2contact"], SemiConfig(),
+        "paper",
+        "paper",
+        TRAIN_PRESETS["s2contact"],
+        EvalConfig(),
+        TRAIN_PRESETS["s2contact"],
+        SemiConfig(),
         EvalConfig(refine=REFINE_CONFIGS["image"], hand_object_metrics=True),
     ),
 }
@@ -174,15 +182,22 @@ def _image_columns(prefix: str) -> tuple[Column, ...]:
         Column(f"{prefix}_add_avg", "ADD avg", "add_avg", better="max"),
         *_contact_columns(prefix),
     )
+
+
 _CONTACT_F1 = Column("contactpose_contact_f1", "contact F1", None, better="max")  # measured only: the contact map itself
 _ABLATION_COLUMNS = (*_hand_columns("contactpose", "contactpose", "ContactPose"), _CONTACT_F1, *_HO3D_COLUMNS)
 
 
 def _ablation(name: str, letter: str, what: str, variants: tuple[Variant, ...]) -> Experiment:
     return Experiment(
-        name, f"Table 4{letter}: GCN-Contact {what}", f"table4{letter}_{name}", "table4_ablation",
+        name,
+        f"Table 4{letter}: GCN-Contact {what}",
+        f"table4{letter}_{name}",
+        "table4_ablation",
         f"GCN-Contact design choices (Table 4{letter}): {what}. Hand errors in mm after Procrustes alignment.",
-        variants, _ABLATION_COLUMNS, ("contactpose", "ho3d"),
+        variants,
+        _ABLATION_COLUMNS,
+        ("contactpose", "ho3d"),
     )
 
 
@@ -196,73 +211,111 @@ def register(exp: Experiment) -> Experiment:
     return exp
 
 
-register(Experiment(
-    "contactpose", "Table 1: contact models + refinement on (Perturbed) ContactPose", "table1_contactpose", "table1_contactpose",
-    "Hand error (mm, Procrustes-aligned) after contact-driven refinement (Table 1).",
-    (
-        Variant("Baseline", "pointnet2", published_row="Baseline"),
-        Variant("DGCNN", "dgcnn", published_row="DGCNN"),
-        Variant("GCN-Contact", "gcn_contact", published_row="GCN-Contact"),
-        Variant("PointNet", "pointnet"),
-        Variant("GCN-Contact combined", "gcn_contact_combined"),
-    ),
-    (*_hand_columns("perturbed", "perturbed", "Perturbed"), *_hand_columns("contactpose", "contactpose", "ContactPose")),
-    ("perturbed", "contactpose"),
-    reference_rows=(("before refinement", None),),
-))
-register(_ablation("ablation_k", "a", "number of neighbours K, no dilation", (
-    *(Variant(f"K={k}", "gcn_contact", {"k": k, "d": 1}, published_row=f"K={k}") for k in (5, 10, 15)),
-    Variant("untrained K=10", "gcn_contact", {"k": 10, "d": 1}, trained=False),
-)))
-register(_ablation("ablation_d", "b", "dilation d with K = 10", tuple(
-    Variant(f"d={d}", "gcn_contact", {"k": 10, "d": d}, published_row=f"d={d}") for d in (2, 4, 6)
-)))
-register(_ablation("ablation_combined", "c", "one combined K-NN (K*), d = 4", tuple(
-    Variant(f"K*={k}", "gcn_contact_combined", {"k": k, "d": 4}, published_row=f"K*={k}") for k in (5, 10, 25)
-)))
+register(
+    Experiment(
+        "contactpose",
+        "Table 1: contact models + refinement on (Perturbed) ContactPose",
+        "table1_contactpose",
+        "table1_contactpose",
+        "Hand error (mm, Procrustes-aligned) after contact-driven refinement (Table 1).",
+        (
+            Variant("Baseline", "pointnet2", published_row="Baseline"),
+            Variant("DGCNN", "dgcnn", published_row="DGCNN"),
+            Variant("GCN-Contact", "gcn_contact", published_row="GCN-Contact"),
+            Variant("PointNet", "pointnet"),
+            Variant("GCN-Contact combined", "gcn_contact_combined"),
+        ),
+        (*_hand_columns("perturbed", "perturbed", "Perturbed"), *_hand_columns("contactpose", "contactpose", "ContactPose")),
+        ("perturbed", "contactpose"),
+        reference_rows=(("before refinement", None),),
+    )
+)
+register(
+    _ablation(
+        "ablation_k",
+        "a",
+        "number of neighbours K, no dilation",
+        (
+            *(Variant(f"K={k}", "gcn_contact", {"k": k, "d": 1}, published_row=f"K={k}") for k in (5, 10, 15)),
+            Variant("untrained K=10", "gcn_contact", {"k": 10, "d": 1}, trained=False),
+        ),
+    )
+)
+register(
+    _ablation(
+        "ablation_d",
+        "b",
+        "dilation d with K = 10",
+        tuple(Variant(f"d={d}", "gcn_contact", {"k": 10, "d": d}, published_row=f"d={d}") for d in (2, 4, 6)),
+    )
+)
+register(
+    _ablation(
+        "ablation_combined",
+        "c",
+        "one combined K-NN (K*), d = 4",
+        tuple(Variant(f"K*={k}", "gcn_contact_combined", {"k": k, "d": 4}, published_row=f"K*={k}") for k in (5, 10, 25)),
+    )
+)
 
 
 _GCN = {"k": 10, "d": 4}  # the paper's GCN-Contact (the defaults, spelled out)
-register(Experiment(
-    "ho3d", "Table 2: refining image-based estimates on HO-3D, with and without semi-supervision", "table2_ho3d", "table2_ho3d",
-    "Refining image-based hand-object estimates on HO-3D (Table 2): hand error (mm, Procrustes-aligned), object ADD-0.1D (%), "
-    "contact coverage (%), intersection volume (cm3, mean and spread over frames). Every row refines with the same image-based "
-    "DiffContact settings; Liu et al. is the paper's number only.",
-    (
-        Variant("ContactOpt", "pointnet2", published_row="ContactOpt"),
-        Variant("GCN-Contact w/o semi", "gcn_contact", _GCN),
-        Variant("S2Contact", "gcn_contact", _GCN, published_row="S2Contact", semi={}),
-    ),
-    _image_columns("ho3d"), ("ho3d",),
-    reference_rows=(("Initial Pose", "Initial Pose"),),
-    published_only=("Liu et al.",),
-))
-register(Experiment(
-    "dexycb", "Table 3: cross-dataset generalisation on DexYCB (the HO-3D models, three shared objects)", "table3_dexycb", "table3_dexycb",
-    "Cross-dataset generalisation on DexYCB (Table 3): the models of Table 2, with and without semi-supervision on HO-3D, "
-    "refining DexYCB-like image-based estimates of the three shared objects.",
-    (
-        Variant("w/o semi-supervised", "gcn_contact", _GCN, published_row="w/o semi-supervised"),
-        Variant("semi-supervised", "gcn_contact", _GCN, published_row="semi-supervised", semi={}),
-    ),
-    _image_columns("dexycb"), ("dexycb",),
-    reference_rows=(("Initial Pose", None),),
-))
-register(Experiment(
-    "ablation_ssl", "Table 5: pseudo-label filters and the consistency loss under semi-supervision on HO-3D", "table5_ablation_ssl",
-    "table5_ablation_ssl",
-    "Filtering constraints and the consistency loss of the semi-supervised stage on HO-3D (Table 5).",
-    (
-        Variant("w/o semi", "gcn_contact", _GCN, published_row="w/o semi"),
-        Variant("w/ semi", "gcn_contact", _GCN, published_row="w/ semi", semi={}),
-        Variant("w/o L_Cham", "gcn_contact", _GCN, published_row="w/o L_Cham", semi={"filters": {"chamfer": False}}),
-        Variant("w/o L_SDF", "gcn_contact", _GCN, published_row="w/o L_SDF", semi={"filters": {"penetration": False}}),
-        Variant("w/o L_cont", "gcn_contact", _GCN, published_row="w/o L_cont", semi={"consistency_weight": 0.0}),
-        Variant("w/o L_SSIM", "gcn_contact", _GCN, published_row="w/o L_SSIM", semi={"filters": {"ssim": False}}),
-    ),
-    (*_hand_columns("ho3d", "", ""), Column("ho3d_add_avg", "ADD-0.1D", "add_avg", better="max"), *_contact_columns("ho3d")),
-    ("ho3d",),
-))
+register(
+    Experiment(
+        "ho3d",
+        "Table 2: refining image-based estimates on HO-3D, with and without semi-supervision",
+        "table2_ho3d",
+        "table2_ho3d",
+        "Refining image-based hand-object estimates on HO-3D (Table 2): hand error (mm, Procrustes-aligned), object ADD-0.1D (%), "
+        "contact coverage (%), intersection volume (cm3, mean and spread over frames). Every row refines with the same image-based "
+        "DiffContact settings; Liu et al. is the paper's number only.",
+        (
+            Variant("ContactOpt", "pointnet2", published_row="ContactOpt"),
+            Variant("GCN-Contact w/o semi", "gcn_contact", _GCN),
+            Variant("S2Contact", "gcn_contact", _GCN, published_row="S2Contact", semi={}),
+        ),
+        _image_columns("ho3d"),
+        ("ho3d",),
+        reference_rows=(("Initial Pose", "Initial Pose"),),
+        published_only=("Liu et al.",),
+    )
+)
+register(
+    Experiment(
+        "dexycb",
+        "Table 3: cross-dataset generalisation on DexYCB (the HO-3D models, three shared objects)",
+        "table3_dexycb",
+        "table3_dexycb",
+        "Cross-dataset generalisation on DexYCB (Table 3): the models of Table 2, with and without semi-supervision on HO-3D, "
+        "refining DexYCB-like image-based estimates of the three shared objects.",
+        (
+            Variant("w/o semi-supervised", "gcn_contact", _GCN, published_row="w/o semi-supervised"),
+            Variant("semi-supervised", "gcn_contact", _GCN, published_row="semi-supervised", semi={}),
+        ),
+        _image_columns("dexycb"),
+        ("dexycb",),
+        reference_rows=(("Initial Pose", None),),
+    )
+)
+register(
+    Experiment(
+        "ablation_ssl",
+        "Table 5: pseudo-label filters and the consistency loss under semi-supervision on HO-3D",
+        "table5_ablation_ssl",
+        "table5_ablation_ssl",
+        "Filtering constraints and the consistency loss of the semi-supervised stage on HO-3D (Table 5).",
+        (
+            Variant("w/o semi", "gcn_contact", _GCN, published_row="w/o semi"),
+            Variant("w/ semi", "gcn_contact", _GCN, published_row="w/ semi", semi={}),
+            Variant("w/o L_Cham", "gcn_contact", _GCN, published_row="w/o L_Cham", semi={"filters": {"chamfer": False}}),
+            Variant("w/o L_SDF", "gcn_contact", _GCN, published_row="w/o L_SDF", semi={"filters": {"penetration": False}}),
+            Variant("w/o L_cont", "gcn_contact", _GCN, published_row="w/o L_cont", semi={"consistency_weight": 0.0}),
+            Variant("w/o L_SSIM", "gcn_contact", _GCN, published_row="w/o L_SSIM", semi={"filters": {"ssim": False}}),
+        ),
+        (*_hand_columns("ho3d", "", ""), Column("ho3d_add_avg", "ADD-0.1D", "add_avg", better="max"), *_contact_columns("ho3d")),
+        ("ho3d",),
+    )
+)
 
 
 def get_experiment(name: str) -> Experiment:

@@ -1,10 +1,12 @@
 """Where the pseudo-label filters' thresholds fall on a dataset: `python -m bench.filter_stats`.
 
 Scores every frame of a video split twice, at its ground-truth pose and at the estimator's initial
-pose, with each filter of `s2contact.filters` (and the SSIM filter on the whole frame too), and writes the 10th / 50th / 90th percentiles and the
-share each threshold keeps to ``results/filter_stats.csv`` (the measurements behind the units chosen
-for t_dist and t_pen; README "Semi-supervised S2Contact").
+pose, with each filter of `s2contact.filters` (and the SSIM filter on the whole frame too), and
+writes the 10th / 50th / 90th percentiles and the share each threshold keeps to
+``results/filter_stats.csv`` (the measurements behind the units chosen for t_dist and t_pen; README
+"Semi-supervised S2Contact").
 """
+
 from __future__ import annotations
 
 import argparse
@@ -42,8 +44,19 @@ def filter_stats(dataset: str, split: str, profile: str, cfg: FilterConfig = Fil
         f, v = FILTERS[name.split()[0]], np.asarray(values)
         threshold = getattr(cfg, f.threshold)
         p10, p50, p90 = np.percentile(v, [10, 50, 90])
-        out.append({"filter": name, "unit": f.unit, "pose": pose, "frames": len(v), "p10": p10, "p50": p50, "p90": p90,
-                    "threshold": threshold, "kept_pct": float(np.mean(v <= threshold) * 100)})
+        out.append(
+            {
+                "filter": name,
+                "unit": f.unit,
+                "pose": pose,
+                "frames": len(v),
+                "p10": p10,
+                "p50": p50,
+                "p90": p90,
+                "threshold": threshold,
+                "kept_pct": float(np.mean(v <= threshold) * 100),
+            }
+        )
     return pd.DataFrame(out)
 
 

@@ -12,6 +12,7 @@
   refinement beside the true hand (in the spirit of the paper's Figure 4); the models are the
   runs' own checkpoints.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -21,16 +22,16 @@ from pathlib import Path
 import matplotlib
 
 matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-import pandas as pd  # noqa: E402
+import matplotlib.pyplot as plt
+import numpy as np
+import pandas as pd
 
-from s2contact.io import write_bytes_atomic  # noqa: E402
+from s2contact.io import write_bytes_atomic
 
-from .experiments import SWEEP_PROFILES, SweepProfile, get_experiment  # noqa: E402
-from .published import published  # noqa: E402
-from .report import commits  # noqa: E402
-from .store import RunStore  # noqa: E402
+from .experiments import SWEEP_PROFILES, SweepProfile, get_experiment
+from .published import published
+from .report import commits
+from .store import RunStore
 
 ABLATIONS = {"ablation_k": "k", "ablation_d": "d", "ablation_combined": "k"}
 
@@ -95,7 +96,12 @@ def plot_cost(cost_csv: Path, out: Path) -> Path | None:
     if not cost_csv.is_file():
         return None
     df = pd.read_csv(cost_csv)
-    columns = [("params", "parameters"), ("gmacs", "GMACs"), ("mac_gb", "memory access (GB)"), ("peak_train_mib", "peak train memory (MiB)")]
+    columns = [
+        ("params", "parameters"),
+        ("gmacs", "GMACs"),
+        ("mac_gb", "memory access (GB)"),
+        ("peak_train_mib", "peak train memory (MiB)"),
+    ]
     fig, axes = plt.subplots(1, len(columns), figsize=(16, 3.6))
     labels = [f"{m}\n{c}" if isinstance(c, str) else m for m, c in zip(df["model"], df["config"])]
     for ax, (col, title) in zip(axes, columns):
@@ -174,8 +180,17 @@ def plot_qualitative(out: Path, experiment: str, profile: SweepProfile, frames: 
     results = []
     for spec in specs:
         g = torch.Generator().manual_seed(seed_for("qualitative", spec.seed))
-        results.append(predict_and_refine(trained_model(out, spec), samples, cfg.batch_config(), cfg.refine, torch.device("cpu"), g,
-                                          seed_for("qualitative-network", spec.seed)))
+        results.append(
+            predict_and_refine(
+                trained_model(out, spec),
+                samples,
+                cfg.batch_config(),
+                cfg.refine,
+                torch.device("cpu"),
+                g,
+                seed_for("qualitative-network", spec.seed),
+            )
+        )
     for row, s in enumerate(samples):
         obj = s.input_obj_verts
         panels = []

@@ -38,6 +38,7 @@ Cross-checks that hold in the paper: Table 1 GCN-Contact ContactPose = Table 4 `
 Table 4 ``d=4`` HO-3D = Table 5 ``w/o semi``; Table 2 S2Contact = Table 5 ``w/ semi`` rounded to one
 decimal; every ``add_avg`` with per-object scores is their mean to the printed precision.
 """
+
 from __future__ import annotations
 
 import math

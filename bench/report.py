@@ -7,6 +7,7 @@ has recorded the metric. Reference rows (the input before refinement) come from 
 ``before_*`` metrics; published-only rows (methods not reproduced here) show the paper's numbers
 and "--" for measured cells.
 """
+
 from __future__ import annotations
 
 from pathlib import Path
@@ -91,7 +92,8 @@ def latex(exp: Experiment, df: pd.DataFrame, profile: SweepProfile, seeds: int) 
         f"% {command(exp, profile, seeds)}; runs from commit(s) {made or 'none'}",
         r"\begin{table}[t]",
         r"\centering",
-        rf"\caption{{{latex_escape(exp.caption)} Measured: profile {latex_escape(profile.name)}, {seeds} seed(s), mean $\pm$ std; (paper): {latex_escape(cite(exp.published_table))}.}}",
+        rf"\caption{{{latex_escape(exp.caption)} Measured: profile {latex_escape(profile.name)}, {seeds} seed(s), "
+        rf"mean $\pm$ std; (paper): {latex_escape(cite(exp.published_table))}.}}",
         rf"\label{{tab:{exp.name}}}",
         r"\begin{tabular}{l" + "r" * (len(headers) - 1) + "}",
         r"\toprule",
@@ -127,7 +129,9 @@ def _measured(row: pd.Series, c: Column, best: float | None, reference: bool = F
     return rf"\textbf{{{text}}}" if best is not None and mean == best else text
 
 
-def write_experiment_table(exp: Experiment, profile: SweepProfile, seeds: int, store: RunStore, out: Path) -> tuple[pd.DataFrame, Path, Path]:
+def write_experiment_table(
+    exp: Experiment, profile: SweepProfile, seeds: int, store: RunStore, out: Path
+) -> tuple[pd.DataFrame, Path, Path]:
     df = build_table(exp, profile, seeds, store)
     csv, tex = write_table(df, out, exp.table, latex(exp, df, profile, seeds))
     return df, csv, tex
@@ -139,7 +143,9 @@ def text_table(exp: Experiment, df: pd.DataFrame) -> str:
     missing = ["--" if r in _not_measured(exp) else NOT_RUN for r in df["row"]]
     for c in exp.columns:
         mean, std = df[c.metric], df[f"{c.metric}_std"]
-        show[c.header] = [gap if not np.isfinite(m) else f"{m:.2f}" + (f" ± {s:.2f}" if np.isfinite(s) else "") for m, s, gap in zip(mean, std, missing)]
+        show[c.header] = [
+            gap if not np.isfinite(m) else f"{m:.2f}" + (f" ± {s:.2f}" if np.isfinite(s) else "") for m, s, gap in zip(mean, std, missing)
+        ]
         if c.published:
             show[f"{c.header} (paper)"] = [_number(p) for p in df[f"{c.metric}_paper"]]
     return show.to_string(index=False)

@@ -8,6 +8,7 @@ in ``semi-<hash of its config>/`` inside its pre-trained model's folder, with it
 (student, optimiser, EMA teacher) and the exported pseudo labels of its last epoch
 (``pseudo_labels/``, `s2contact.data.pseudo_folder`).
 """
+
 from __future__ import annotations
 
 import hashlib
@@ -68,7 +69,9 @@ def eval_config(config: dict, set_name: str) -> EvalConfig:
 def training_sets(spec: RunSpec) -> tuple[SampleDataset, SampleDataset]:
     """The run's labelled training set and its validation split."""
     name, split = spec.config["train_set"]
-    return build_dataset(name, split, profile=spec.config["data_profile"]), build_dataset(name, VAL_SPLIT, profile=spec.config["data_profile"])
+    return build_dataset(name, split, profile=spec.config["data_profile"]), build_dataset(
+        name, VAL_SPLIT, profile=spec.config["data_profile"]
+    )
 
 
 def execute(spec: RunSpec, out: Path, device: torch.device) -> tuple[dict[str, float], dict[str, float], dict]:
@@ -104,7 +107,9 @@ def execute(spec: RunSpec, out: Path, device: torch.device) -> tuple[dict[str, f
     return metrics, timings, extra
 
 
-def _semi_stage(model: torch.nn.Module, spec: RunSpec, out: Path, device: torch.device, train, val, supervised: SupervisedObjective) -> dict:
+def _semi_stage(
+    model: torch.nn.Module, spec: RunSpec, out: Path, device: torch.device, train, val, supervised: SupervisedObjective
+) -> dict:
     """Train the pre-trained `model` further as S2Contact's student (in place); its record."""
     cfg = spec.config
     semi, semi_train = from_dict(SemiConfig, cfg["semi"]), TrainConfig(**cfg["semi_train"])
@@ -112,9 +117,21 @@ def _semi_stage(model: torch.nn.Module, spec: RunSpec, out: Path, device: torch.
     unlabelled = build_dataset(name, split, profile=cfg["data_profile"])
     folder = semi_dir(out, spec)
     source = {"dataset": name, "split": split, "profile": cfg["data_profile"], "run": spec.run_id}
-    objective = SemiSupervisedObjective(supervised, EMATeacher(model, semi.ema_decay), unlabelled, semi, semi_train, device, spec.seed,
-                                        export_dir=folder / "pseudo_labels", source=source)
+    objective = SemiSupervisedObjective(
+        supervised,
+        EMATeacher(model, semi.ema_decay),
+        unlabelled,
+        semi,
+        semi_train,
+        device,
+        spec.seed,
+        export_dir=folder / "pseudo_labels",
+        source=source,
+    )
     with generation_lock(folder):
         result = Trainer(model, semi_train, device, spec.seed, folder).fit(train, objective, val, supervised)
-    return {"semi_history": [asdict(h) for h in result.history], "semi_resumed_from_epoch": result.resumed_from,
-            "pseudo_labels": str(folder / "pseudo_labels")}
+    return {
+        "semi_history": [asdict(h) for h in result.history],
+        "semi_resumed_from_epoch": result.resumed_from,
+        "pseudo_labels": str(folder / "pseudo_labels"),
+    }

@@ -28,6 +28,7 @@ Record format ``s2contact-run/1``::
 untracked-and-not-ignored files there; results, tests and docs do not count, so a sweep's own new
 records do not mark its later runs dirty), and ``unknown`` outside a git checkout or without git.
 """
+
 from __future__ import annotations
 
 import copy
@@ -43,7 +44,7 @@ import subprocess
 import sys
 from collections.abc import Mapping
 from dataclasses import dataclass
-from datetime import datetime, timezone
+from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
 
@@ -66,7 +67,7 @@ RECORD_KEYS = (
 )
 HASH_DIGITS = 10
 _EXPERIMENT_RE = re.compile(r"^[A-Za-z0-9][A-Za-z0-9._-]*$")
-_RUN_ID_RE = re.compile(r"^[A-Za-z0-9][A-Za-z0-9._-]*/[A-Za-z0-9._-]*-s-?\d+-[0-9a-f]{%d}$" % HASH_DIGITS)
+_RUN_ID_RE = re.compile(rf"^[A-Za-z0-9][A-Za-z0-9._-]*/[A-Za-z0-9._-]*-s-?\d+-[0-9a-f]{{{HASH_DIGITS}}}$")
 
 
 class RecordError(ValueError):
@@ -211,9 +212,7 @@ def git_commit(where: str | os.PathLike[str] | None = None) -> str:
     cwd = Path(where) if where is not None else Path(__file__).resolve().parent
 
     def git(*args: str) -> str:
-        return subprocess.run(
-            ["git", *args], cwd=cwd, capture_output=True, text=True, check=True, timeout=30
-        ).stdout.strip()
+        return subprocess.run(["git", *args], cwd=cwd, capture_output=True, text=True, check=True, timeout=30).stdout.strip()
 
     try:
         head = git("rev-parse", "HEAD")
@@ -282,7 +281,7 @@ class RunStore:
             "extra": _plain({} if extra is None else extra, f"extra of {spec.run_id}"),
             "versions": versions(),
             "commit": git_commit(),
-            "finished": datetime.now(timezone.utc).isoformat(timespec="seconds"),
+            "finished": datetime.now(UTC).isoformat(timespec="seconds"),
         }
         text = json.dumps(record, indent=2, allow_nan=False, ensure_ascii=False) + "\n"
         return write_text_atomic(self.path(spec), text)

@@ -3,10 +3,12 @@
 table (`bench.cost`), the figures (`bench.plots`) and the claims report (`bench.claims`).
 
 Runs the experiment's grid with an executor (`bench.executors`), one run record per (variant,
-seed) in ``<out>/runs/`` written atomically by the worker that ran it; a rerun skips recorded runs and only rebuilds the table, ``--force`` reruns them. A
-sweep killed at any moment loses at most the run in flight. Then writes ``<out>/<table>.csv`` and
-``.tex`` from the records alone and prints the table.
+seed) in ``<out>/runs/`` written atomically by the worker that ran it; a rerun skips recorded runs
+and only rebuilds the table, ``--force`` reruns them. A sweep killed at any moment loses at most
+the run in flight. Then writes ``<out>/<table>.csv`` and ``.tex`` from the records alone and prints
+the table.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -31,7 +33,11 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--seeds", type=int, default=1, help="seeds 0 .. N-1 per variant")
     ap.add_argument("--device", default="auto", help="auto | cpu | cuda")
     ap.add_argument("--force", action="store_true", help="rerun runs that are already recorded")
-    ap.add_argument("--prune", action="store_true", help="delete the experiment's records at this profile that no longer match its grid (made with an older config)")
+    ap.add_argument(
+        "--prune",
+        action="store_true",
+        help="delete the experiment's records at this profile that no longer match its grid (made with an older config)",
+    )
     ap.add_argument("--out", type=Path, default=Path("results"))
     ap.add_argument("--executor", default="local", choices=list(EXECUTORS), help="where runs execute (bench.executors)")
     ap.add_argument("--workers", type=int, default=2, help="process executor: worker processes")
@@ -59,8 +65,10 @@ def main(argv: list[str] | None = None) -> int:
         ap.error("--workers must be at least 1")
     print(f"allocator: {tune_allocator()}; device: {resolve_device(args.device)}; executor: {args.executor}")
     profile = SWEEP_PROFILES[args.profile]
-    executor = (args.executor, ExecutorConfig(args.workers, args.address, args.cluster, args.partition, args.timeout_min,
-                                              args.cpus_per_run, args.gpus_per_run))
+    executor = (
+        args.executor,
+        ExecutorConfig(args.workers, args.address, args.cluster, args.partition, args.timeout_min, args.cpus_per_run, args.gpus_per_run),
+    )
     for exp in experiments:
         if args.prune:
             for run_id in prune(RunStore(args.out / "runs"), exp, profile, args.seeds):
@@ -78,15 +86,25 @@ def prune(store: RunStore, exp: Experiment, profile: SweepProfile, seeds: int) -
     """Delete `exp`'s records of this profile's data and seeds < `seeds` whose config is not in the
     grid any more (a changed default); records of other profiles or more seeds stay."""
     keep = {s.run_id for s in exp.specs(profile, seeds)}
-    stale = [r["run_id"] for r in store.records(exp.name)
-             if r["config"]["data_profile"] == profile.data and r["seed"] < seeds and r["run_id"] not in keep]
+    stale = [
+        r["run_id"]
+        for r in store.records(exp.name)
+        if r["config"]["data_profile"] == profile.data and r["seed"] < seeds and r["run_id"] not in keep
+    ]
     for run_id in stale:
         store.remove(run_id)
     return stale
 
 
-def run_experiment(exp: Experiment, profile: SweepProfile, seeds: int, out: Path, device: str, force: bool,
-                   executor: tuple[str, ExecutorConfig] = ("local", ExecutorConfig())) -> None:
+def run_experiment(
+    exp: Experiment,
+    profile: SweepProfile,
+    seeds: int,
+    out: Path,
+    device: str,
+    force: bool,
+    executor: tuple[str, ExecutorConfig] = ("local", ExecutorConfig()),
+) -> None:
     """Run `exp`'s missing runs (all with `force`) with `executor`, then write and print its table."""
     store = RunStore(out / "runs")
     specs = exp.specs(profile, seeds)

@@ -1,4 +1,5 @@
 """Tables as CSV and booktabs LaTeX, written atomically."""
+
 from __future__ import annotations
 
 from collections.abc import Sequence
@@ -26,9 +27,7 @@ def booktabs(
     """A booktabs ``table`` of `df`: numbers through `formats` (column -> format spec), the best value
     of each `bold_min` / `bold_max` column in bold, first column left-aligned."""
     formats = formats or {}
-    best: dict[str, object] = {c: df[c].min() for c in bold_min if c in df} | {
-        c: df[c].max() for c in bold_max if c in df
-    }
+    best: dict[str, object] = {c: df[c].min() for c in bold_min if c in df} | {c: df[c].max() for c in bold_max if c in df}
 
     def cell(col: str, value: object) -> str:
         if isinstance(value, float) and pd.isna(value):

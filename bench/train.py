@@ -5,6 +5,7 @@ supervised model with DistributedDataParallel (NCCL on GPUs, gloo on CPU; the ba
 the N processes, the effective batch stays the profile's) into the same model folder the sweep
 uses, so a following ``python -m bench.sweep`` finds it trained and only evaluates.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -55,7 +56,9 @@ def main(argv: list[str] | None = None) -> int:
         result = Trainer(model, cfg, device, spec.seed, folder).fit(train, objective, val)
         if not distributed or torch.distributed.get_rank() == 0:
             last = result.history[-1] if result.history else None
-            print(f"{spec.name}: {len(result.history)} epochs in {folder}" + (f", last train loss {last.train['loss']:.4f}" if last else ""))
+            print(
+                f"{spec.name}: {len(result.history)} epochs in {folder}" + (f", last train loss {last.train['loss']:.4f}" if last else "")
+            )
     finally:
         if distributed:
             torch.distributed.destroy_process_group()

@@ -1,4 +1,5 @@
 """Dataclass configs to and from plain JSON data (run records hold configs as dicts)."""
+
 from __future__ import annotations
 
 import dataclasses

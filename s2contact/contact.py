@@ -3,6 +3,7 @@
 Contact is a value in [0, 1] per point. Networks predict one of `CONTACT_BINS` classes,
 ``class = clamp(floor(10 v), 0, 9)``, read back as the bin centre ``(class + 0.5) / 10``.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -14,7 +15,16 @@ from backbones.ops import gather_points, knn
 
 # ContactOpt's bin histogram over the ContactPose training set (docs/reference.md)
 CONTACTPOSE_HISTOGRAM = (
-    36265350, 14278068, 3364023, 1697927, 1196913, 1070915, 1032953, 1181615, 1708205, 2139535,
+    36265350,
+    14278068,
+    3364023,
+    1697927,
+    1196913,
+    1070915,
+    1032953,
+    1181615,
+    1708205,
+    2139535,
 )
 
 

@@ -1,4 +1,5 @@
 """Device selection shared by every command: ``--device auto|cpu|cuda``."""
+
 from __future__ import annotations
 
 import torch

@@ -12,6 +12,7 @@ be refined too) it adds, before and after refinement: object ADD-0.1D per object
 coverage (%) and the intersection volume of the closed hand with the object (cm³, mean and its
 spread over samples, ``intersection_cm3_sample_std``).
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass, field

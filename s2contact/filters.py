@@ -34,6 +34,7 @@ renderer cannot know; the comparison is on the bounding box of both masks (padde
 full frame (``ssim_crop=False``) the black background both images share makes every pose look
 similar (measured by ``python -m bench.filter_stats``).
 """
+
 from __future__ import annotations
 
 from collections.abc import Callable
@@ -96,12 +97,22 @@ def render_candidate(c: PoseCandidate) -> tuple[np.ndarray, np.ndarray]:
     s = c.sample
     image = s.image.astype(np.float32) / 255.0
     colors = [image[s.mask == part].mean(0) if (s.mask == part).any() else np.full(3, 0.5) for part in (HAND, OBJECT)]
-    verts, faces, labels = join_meshes([
-        (torch.as_tensor(c.hand_verts, dtype=torch.float32)[None], torch.as_tensor(c.hand_faces), HAND),
-        (torch.as_tensor(c.obj_verts, dtype=torch.float32)[None], torch.as_tensor(s.obj_faces), OBJECT),
-    ])
-    shot = render(verts, faces, torch.tensor(s.camera.K), s.camera.width, s.camera.height, labels,
-                  torch.as_tensor(np.stack(colors), dtype=torch.float32), RenderConfig())
+    verts, faces, labels = join_meshes(
+        [
+            (torch.as_tensor(c.hand_verts, dtype=torch.float32)[None], torch.as_tensor(c.hand_faces), HAND),
+            (torch.as_tensor(c.obj_verts, dtype=torch.float32)[None], torch.as_tensor(s.obj_faces), OBJECT),
+        ]
+    )
+    shot = render(
+        verts,
+        faces,
+        torch.tensor(s.camera.K),
+        s.camera.width,
+        s.camera.height,
+        labels,
+        torch.as_tensor(np.stack(colors), dtype=torch.float32),
+        RenderConfig(),
+    )
     return shot.rgb[0].numpy(), shot.mask[0].numpy()
 
 
@@ -149,7 +160,13 @@ FILTERS: dict[str, Filter] = {
     f.name: f
     for f in (
         Filter("chamfer", lambda c, cfg: chamfer_distance(c.obj_verts, c.hand_verts) * M2_TO_DM2, "chamfer", "t_dist", "dm²"),
-        Filter("penetration", lambda c, cfg: object_penetration(c.obj_verts, c.hand_verts, c.hand_faces) * M_TO_CM, "penetration", "t_pen", "cm"),
+        Filter(
+            "penetration",
+            lambda c, cfg: object_penetration(c.obj_verts, c.hand_verts, c.hand_faces) * M_TO_CM,
+            "penetration",
+            "t_pen",
+            "cm",
+        ),
         Filter("ssim", lambda c, cfg: ssim_loss(c, cfg.ssim_crop), "ssim", "t_ssim", "1 − SSIM"),
     )
 }

@@ -1,5 +1,6 @@
 """Atomic file output and generation locks: a reader never sees a half-written table, record or
 shard, and two processes never generate the same folder at once."""
+
 from __future__ import annotations
 
 import json

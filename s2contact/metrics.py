@@ -10,6 +10,7 @@
   penetrating up to 2 mm; deeper penetration does not count as contact.
 - Contact precision / recall / F1 of binarised contact maps (value >= threshold is "in contact").
 """
+
 from __future__ import annotations
 
 import numpy as np

@@ -6,6 +6,7 @@ classes they stand in for. The ``contactpose`` split trains; ``held_out`` object
 (out-of-domain) objects; the mustard bottle, potted meat can and bleach cleanser are ``shared``
 by the HO-3D-like and DexYCB-like worlds, as in the paper's Table 3.
 """
+
 from __future__ import annotations
 
 from collections.abc import Callable
@@ -69,10 +70,7 @@ def _finish(name: str, mesh: trimesh.Trimesh, entry: _Entry | None = None) -> Ob
 
 def list_objects(split: Split | None = None, shared: bool | None = None) -> list[str]:
     """Names of the procedural objects, optionally of one split or only the shared ones."""
-    return [
-        n for n, e in _OBJECTS.items()
-        if (split is None or e.split == split) and (shared is None or e.shared == shared)
-    ]
+    return [n for n, e in _OBJECTS.items() if (split is None or e.split == split) and (shared is None or e.shared == shared)]
 
 
 def make_object(name: str) -> ObjectMesh:
@@ -201,7 +199,10 @@ def load_object(name_or_path: str | Path) -> ObjectMesh:
     path = Path(name_or_path)
     if path.suffix.lower() in MESH_SUFFIXES:
         return load_mesh(path)
-    raise KeyError(f"unknown object {str(name_or_path)!r}: neither a procedural object ({', '.join(_OBJECTS)}) nor a mesh file ({', '.join(MESH_SUFFIXES)})")
+    raise KeyError(
+        f"unknown object {str(name_or_path)!r}: neither a procedural object ({', '.join(_OBJECTS)}) "
+        f"nor a mesh file ({', '.join(MESH_SUFFIXES)})"
+    )
 
 
 # ------------------------------------------------------------------ users' meshes

@@ -11,6 +11,7 @@ time), the contact maps are the targets, and the refined pose takes the place of
 The folder format is `s2contact.data.pseudo_folder`'s; ``build_dataset("pseudo_labels", "train",
 root=DIR)`` reads an export back.
 """
+
 from __future__ import annotations
 
 from dataclasses import asdict, dataclass
@@ -23,13 +24,13 @@ from tqdm import tqdm
 from backbones.ops import knn
 
 from .data.batch import BatchConfig
-from .seeding import seed_for
 from .data.pseudo_folder import pseudo_meta, write_pseudo_folder
 from .data.registry import SampleDataset
 from .data.sample import HandParams, Sample
-from .pipeline import predict_and_refine
 from .filters import FILTERS, FilterConfig, PoseCandidate, Verdict, judge
+from .pipeline import predict_and_refine
 from .refine import RefineConfig
+from .seeding import seed_for
 
 
 @dataclass(frozen=True)
@@ -52,10 +53,20 @@ class PseudoLabel:
         init_params = s.init_hand_params or s.hand_params
         in_verts, in_joints = s.input_hand
         return Sample(
-            object_name=s.object_name, obj_verts=self.obj_verts, obj_faces=s.obj_faces, obj_diameter=s.obj_diameter,
-            obj_pose=self.obj_pose, hand_verts=self.hand_verts, hand_joints=self.hand_joints, hand_params=self.hand_params,
-            obj_contact=self.obj_contact, hand_contact=self.hand_contact, init_hand_verts=in_verts, init_hand_joints=in_joints,
-            init_hand_params=init_params, init_obj_pose=s.init_obj_pose if s.init_obj_pose is not None else s.obj_pose,
+            object_name=s.object_name,
+            obj_verts=self.obj_verts,
+            obj_faces=s.obj_faces,
+            obj_diameter=s.obj_diameter,
+            obj_pose=self.obj_pose,
+            hand_verts=self.hand_verts,
+            hand_joints=self.hand_joints,
+            hand_params=self.hand_params,
+            obj_contact=self.obj_contact,
+            hand_contact=self.hand_contact,
+            init_hand_verts=in_verts,
+            init_hand_joints=in_joints,
+            init_hand_params=init_params,
+            init_obj_pose=s.init_obj_pose if s.init_obj_pose is not None else s.obj_pose,
             meta=pseudo_meta(str(s.meta.get("id", s.object_name)), self.verdict.scores),
         )
 
@@ -84,8 +95,15 @@ class LabellingPass:
 
 @torch.no_grad()
 def make_pseudo_labels(
-    teacher: torch.nn.Module, unlabelled: SampleDataset, refine_cfg: RefineConfig, filters: FilterConfig, batch_cfg: BatchConfig,
-    batch_size: int, device: torch.device, seed: int, epoch: int,
+    teacher: torch.nn.Module,
+    unlabelled: SampleDataset,
+    refine_cfg: RefineConfig,
+    filters: FilterConfig,
+    batch_cfg: BatchConfig,
+    batch_size: int,
+    device: torch.device,
+    seed: int,
+    epoch: int,
 ) -> LabellingPass:
     """Label every frame of `unlabelled` with `teacher` + refinement and judge each with the
     filters; deterministic in (seed, epoch)."""
@@ -103,18 +121,29 @@ def make_pseudo_labels(
             obj_verts = r.move_object(b, verts_in).cpu().numpy()
             start_pose = s.init_obj_pose if s.init_obj_pose is not None else s.obj_pose
             params = s.init_hand_params or s.hand_params
-            refined = HandParams(r.global_orient[b].cpu().numpy(), r.pose[b].cpu().numpy(), params.betas, r.transl[b].cpu().numpy(),
-                                 params.model, params.ncomps, params.flat_hand_mean)
+            refined = HandParams(
+                r.global_orient[b].cpu().numpy(),
+                r.pose[b].cpu().numpy(),
+                params.betas,
+                r.transl[b].cpu().numpy(),
+                params.model,
+                params.ncomps,
+                params.flat_hand_mean,
+            )
             hand_verts = r.vertices[b].cpu().numpy()
-            labels.append(PseudoLabel(
-                source=s,
-                hand_contact=step.target_hand[b].cpu().numpy().astype(np.float32),
-                obj_contact=step.target_obj[b, nearest].cpu().numpy().astype(np.float32),
-                hand_params=refined, hand_verts=hand_verts, hand_joints=r.joints[b].cpu().numpy(),
-                obj_pose=(r.obj_transform[b].cpu().double().numpy() @ start_pose.astype(np.float64)).astype(np.float32),
-                obj_verts=obj_verts,
-                verdict=judge(PoseCandidate(s, hand_verts, faces, obj_verts), filters),
-            ))
+            labels.append(
+                PseudoLabel(
+                    source=s,
+                    hand_contact=step.target_hand[b].cpu().numpy().astype(np.float32),
+                    obj_contact=step.target_obj[b, nearest].cpu().numpy().astype(np.float32),
+                    hand_params=refined,
+                    hand_verts=hand_verts,
+                    hand_joints=r.joints[b].cpu().numpy(),
+                    obj_pose=(r.obj_transform[b].cpu().double().numpy() @ start_pose.astype(np.float64)).astype(np.float32),
+                    obj_verts=obj_verts,
+                    verdict=judge(PoseCandidate(s, hand_verts, faces, obj_verts), filters),
+                )
+            )
     return LabellingPass(labels, epoch, filters)
 
 

@@ -11,6 +11,7 @@ shifted by N(0, `restart_transl`); per sample the restart with the lowest final 
 All B samples x R restarts run as one (B·R)-row program per iteration. See docs/reference.md,
 "Contact-driven pose refinement (DiffContact)".
 """
+
 from __future__ import annotations
 
 import math
@@ -54,7 +55,9 @@ class RefineConfig:
 
 # One restart (S2Contact's setting) starts from the estimate itself: perturbing the only restart
 # would only add error (measured with ground-truth contact on synth_ho3d: 10.5 vs 12.9 mm joint error).
-IMAGE_REFINE = RefineConfig(hand_weight=2.5, penetration_weight=320.0, restart_transl=0.02, restarts=1, perturb_first=False, refine_object=True)
+IMAGE_REFINE = RefineConfig(
+    hand_weight=2.5, penetration_weight=320.0, restart_transl=0.02, restarts=1, perturb_first=False, refine_object=True
+)
 REFINE_CONFIGS = {"contactpose": RefineConfig(), "image": IMAGE_REFINE}
 
 
@@ -190,12 +193,19 @@ def refine(
     _check_shapes({"global_orient": (global_orient, ("B", 3))})
     if noise is None:
         noise = restart_noise(global_orient.shape[0], R, generator).to(global_orient.device)
-    _check_shapes({
-        "global_orient": (global_orient, ("B", 3)), "pose": (pose, ("B", P)), "betas": (betas, ("B", 10)),
-        "transl": (transl, ("B", 3)), "obj_points": (obj_points, ("B", "M", 3)),
-        "obj_normals": (obj_normals, ("B", "M", 3)), "target_hand": (target_hand, ("B", HAND_VERTICES)),
-        "target_obj": (target_obj, ("B", "M")), "noise": (noise, ("B", R, 6)),
-    })
+    _check_shapes(
+        {
+            "global_orient": (global_orient, ("B", 3)),
+            "pose": (pose, ("B", P)),
+            "betas": (betas, ("B", 10)),
+            "transl": (transl, ("B", 3)),
+            "obj_points": (obj_points, ("B", "M", 3)),
+            "obj_normals": (obj_normals, ("B", "M", 3)),
+            "target_hand": (target_hand, ("B", HAND_VERTICES)),
+            "target_obj": (target_obj, ("B", "M")),
+            "noise": (noise, ("B", R, 6)),
+        }
+    )
     B = global_orient.shape[0]
     faces = hand.closed_faces if hand_faces is None else hand_faces
     with torch.inference_mode(False), torch.enable_grad():  # new tensors: inference-mode inputs cannot enter autograd
@@ -239,8 +249,15 @@ def refine(
             best = final.argmin(1)
             pick = lambda x: x.view(B, R, *x.shape[1:])[torch.arange(B, device=best.device), best]  # noqa: E731
             return RefineResult(
-                global_orient=pick(orient0 + d_orient), pose=pick(pose0 + d_pose),
-                transl=pick(transl0 + cfg.transl_scale * d_transl), vertices=pick(out.vertices), joints=pick(out.joints),
-                loss=pick(final.view(-1)), contact_loss=pick(contact), penetration_loss=pick(pen),
-                initial_loss=pick(final.view(-1) if initial is None else initial), restart_loss=final, obj_transform=pick(T),
+                global_orient=pick(orient0 + d_orient),
+                pose=pick(pose0 + d_pose),
+                transl=pick(transl0 + cfg.transl_scale * d_transl),
+                vertices=pick(out.vertices),
+                joints=pick(out.joints),
+                loss=pick(final.view(-1)),
+                contact_loss=pick(contact),
+                penetration_loss=pick(pen),
+                initial_loss=pick(final.view(-1) if initial is None else initial),
+                restart_loss=final,
+                obj_transform=pick(T),
             )

@@ -38,6 +38,7 @@ Memory: the grids are evaluated in chunks of at most ``RenderConfig.chunk`` (fac
 candidates, at a measured peak of ~32 bytes each (64 MiB at the default 2**21) whatever the face
 sizes, plus a few hundred bytes per face of the batch and the (B, H + TILE, W + TILE) int64 key buffer.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass

@@ -7,6 +7,7 @@ default allocator, 3.7 s with glibc told to keep freed memory (and 3.8 s with tc
 `tune_allocator` does that for the current process; the price is a higher resident high-water mark
 (5.6 GB instead of 3.7 GB in that run). It is never applied on import, only by the commands.
 """
+
 from __future__ import annotations
 
 import ctypes
@@ -48,10 +49,7 @@ def tune_allocator() -> str:
         _state = f"glibc default ({ENV_OPT_OUT}=default)"
     elif platform.system() == "Linux" and platform.libc_ver()[0] == "glibc":
         libc = ctypes.CDLL("libc.so.6")
-        ok = all(
-            libc.mallopt(opt, value)
-            for opt, value in ((_M_MMAP_MAX, 0), (_M_TRIM_THRESHOLD, 2**31 - 1), (_M_TOP_PAD, 2**30))
-        )
+        ok = all(libc.mallopt(opt, value) for opt, value in ((_M_MMAP_MAX, 0), (_M_TRIM_THRESHOLD, 2**31 - 1), (_M_TOP_PAD, 2**30)))
         _state = "glibc, freed memory kept (mallopt)" if ok else "glibc default (mallopt refused)"
     else:
         _state = "system default"

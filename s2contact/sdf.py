@@ -4,6 +4,7 @@ batched, differentiable lookups (grasp search, penetration tests).
 Exact distances come from point-cloud-utils (`signed_distance_to_mesh`, a maintained C++
 implementation); the grid samples them once per object and interpolates trilinearly in torch.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass

@@ -19,6 +19,7 @@ transformation" applied to the teacher's map is the identity on it). The paper n
 losses binary cross-entropy; here they are the supervised stage's 10-bin NLL, so the two stages
 optimise the same quantity.
 """
+
 from __future__ import annotations
 
 import copy
@@ -31,12 +32,12 @@ import torch
 import torch.nn.functional as F
 
 from .data.batch import BatchConfig, ContactBatch, make_batch
-from .seeding import seed_for
 from .data.registry import SampleDataset
 from .filters import FilterConfig
 from .hand.lbs import rodrigues
 from .pseudo import LabellingPassDataset, export_pseudo_labels, make_pseudo_labels
 from .refine import IMAGE_REFINE, RefineConfig
+from .seeding import seed_for
 from .trainer import SupervisedObjective, TrainConfig
 
 
@@ -124,8 +125,16 @@ class SemiSupervisedObjective:
     """L_sup + w·L_unsup + λ_c·L_cont with an EMA teacher that relabels every epoch (see module)."""
 
     def __init__(
-        self, supervised: SupervisedObjective, teacher: EMATeacher, unlabelled: SampleDataset, cfg: SemiConfig, train: TrainConfig,
-        device: torch.device, seed: int = 0, export_dir: Path | None = None, source: dict[str, str] | None = None,
+        self,
+        supervised: SupervisedObjective,
+        teacher: EMATeacher,
+        unlabelled: SampleDataset,
+        cfg: SemiConfig,
+        train: TrainConfig,
+        device: torch.device,
+        seed: int = 0,
+        export_dir: Path | None = None,
+        source: dict[str, str] | None = None,
     ):
         if len(unlabelled) == 0:
             raise ValueError(f"{unlabelled!r}: the unlabelled set is empty")
@@ -139,8 +148,17 @@ class SemiSupervisedObjective:
     def start_epoch(self, model: torch.nn.Module, epoch: int) -> dict[str, float]:
         """Relabel the unlabelled set with the teacher, export the accepted labels, reset the streams."""
         t0 = time.perf_counter()
-        labels = make_pseudo_labels(self.teacher.model, self.unlabelled, self.cfg.refine, self.cfg.filters, self.cfg.batch_config(),
-                                    self.cfg.label_batch_size, self.device, self.seed, epoch)
+        labels = make_pseudo_labels(
+            self.teacher.model,
+            self.unlabelled,
+            self.cfg.refine,
+            self.cfg.filters,
+            self.cfg.batch_config(),
+            self.cfg.label_batch_size,
+            self.device,
+            self.seed,
+            epoch,
+        )
         self.pseudo = LabellingPassDataset(labels, self.unlabelled)
         if self.export_dir is not None:
             export_pseudo_labels(labels, self.export_dir, self.source)
@@ -177,8 +195,10 @@ class SemiSupervisedObjective:
         return terms
 
     def shard_losses(self, model: torch.nn.Module, batch: ContactBatch, rank: int, world: int) -> dict[str, torch.Tensor]:
-        raise ValueError("the semi-supervised stage trains in one process (its pseudo-labelling and EMA teacher are not "
-                         "sharded): run it without torchrun")
+        raise ValueError(
+            "the semi-supervised stage trains in one process (its pseudo-labelling and EMA teacher are not "
+            "sharded): run it without torchrun"
+        )
 
     def after_step(self, model: torch.nn.Module) -> None:
         self.teacher.update(model)

@@ -9,9 +9,10 @@ about X of the contact frame and the 0.5 mm object jitter (`s2contact.data.featu
 
 Every epoch ends with a validation pass and an atomic checkpoint (model, optimiser, epoch, config,
 history, the objective's state such as the semi-supervised stage's EMA teacher) loaded back with
-``torch.load(weights_only=True)``; a killed training resumes from its last checkpoint and, because every epoch's shuffling, point draws and dropout are seeded from (seed,
-epoch), ends exactly where an uninterrupted one would.
+``torch.load(weights_only=True)``; a killed training resumes from its last checkpoint and, because
+every epoch's shuffling, point draws and dropout are seeded from (seed, epoch), ends exactly where an uninterrupted one would.
 """
+
 from __future__ import annotations
 
 import io
@@ -30,9 +31,9 @@ from backbones import CONTACT_BINS
 
 from .contact import class_weights, contact_to_class, histogram
 from .data.batch import BatchConfig, ContactBatch, make_batch
-from .seeding import seed_for
 from .data.registry import SampleDataset
 from .io import write_bytes_atomic
+from .seeding import seed_for
 
 CHECKPOINT = "checkpoint.pt"
 
@@ -243,10 +244,16 @@ class Trainer:
             self.model.train()
             sums: dict[str, float] = {}
             steps = 0
-            bar = tqdm(_batches(train, self.cfg, self.seed, epoch, True, self.device), desc=f"epoch {epoch + 1}/{self.cfg.epochs}", leave=False,
-                       total=self._steps(train))
+            bar = tqdm(
+                _batches(train, self.cfg, self.seed, epoch, True, self.device),
+                desc=f"epoch {epoch + 1}/{self.cfg.epochs}",
+                leave=False,
+                total=self._steps(train),
+            )
             for batch in bar:
-                terms = objective.losses(self.net, batch) if self.world == 1 else objective.shard_losses(self.net, batch, self.rank, self.world)
+                terms = (
+                    objective.losses(self.net, batch) if self.world == 1 else objective.shard_losses(self.net, batch, self.rank, self.world)
+                )
                 loss = sum(terms.values())
                 self.optimizer.zero_grad(set_to_none=True)
                 loss.backward()
@@ -256,8 +263,13 @@ class Trainer:
                     sums[k] = sums.get(k, 0.0) + self._mean_over_processes(v.detach())
                 steps += 1
                 bar.set_postfix(loss=f"{loss.item():.4f}")
-            log = EpochLog(epoch, {k: v / max(steps, 1) for k, v in sums.items()}, self.validate(val, val_objective) if val is not None else {},
-                           time.perf_counter() - t0, stage)
+            log = EpochLog(
+                epoch,
+                {k: v / max(steps, 1) for k, v in sums.items()},
+                self.validate(val, val_objective) if val is not None else {},
+                time.perf_counter() - t0,
+                stage,
+            )
             result.history.append(log)
             self._save(epoch, result.history, objective)
         return result
@@ -284,7 +296,11 @@ class Trainer:
             terms = objective.terms(logits, batch)
             pred = logits.argmax(-1)
             target = torch.cat([contact_to_class(batch.hand_contact), contact_to_class(batch.obj_contact)], 1)
-            values = {"loss": float(sum(terms.values())), **{k: float(v) for k, v in terms.items()}, "bin_accuracy": float((pred == target).float().mean())}
+            values = {
+                "loss": float(sum(terms.values())),
+                **{k: float(v) for k, v in terms.items()},
+                "bin_accuracy": float((pred == target).float().mean()),
+            }
             for k, v in values.items():
                 sums[k] = sums.get(k, 0.0) + v * len(batch.samples)
             n += len(batch.samples)

@@ -1,5 +1,6 @@
 """Small copies of ContactPose, ContactOpt's Perturbed ContactPose pickle, HO-3D v2 and DexYCB in
 their own file layouts, with the values the tests expect back. Hands come from the MANO fixture."""
+
 from __future__ import annotations
 
 import json
@@ -17,6 +18,7 @@ import yaml
 from scipy.spatial.transform import Rotation
 
 from s2contact.hand import MANO
+
 
 # ------------------------------------------------------------------ shared pieces
 def random_pose(rng: np.random.Generator, scale: float = 0.05) -> tuple[np.ndarray, np.ndarray]:
@@ -60,9 +62,15 @@ def write_obj_model(path: Path, extents: tuple[float, float, float]) -> trimesh.
 # ------------------------------------------------------------------ ContactPose
 # (participant, intent, object, valid hands [0 left, 1 right])
 CONTACTPOSE_GRASPS = [
-    (1, "use", "mug", [1]), (1, "use", "banana", [1]), (1, "handoff", "mug", [1]), (1, "handoff", "banana", [1]),
-    (2, "use", "mug", [1]), (2, "handoff", "mug", [0]),  # left hand only: filtered
-    (3, "use", "mug", [1]), (3, "handoff", "mug", [1]), (3, "handoff", "banana", [0, 1]),  # two hands: filtered
+    (1, "use", "mug", [1]),
+    (1, "use", "banana", [1]),
+    (1, "handoff", "mug", [1]),
+    (1, "handoff", "banana", [1]),
+    (2, "use", "mug", [1]),
+    (2, "handoff", "mug", [0]),  # left hand only: filtered
+    (3, "use", "mug", [1]),
+    (3, "handoff", "mug", [1]),
+    (3, "handoff", "banana", [0, 1]),  # two hands: filtered
 ]
 CONTACTPOSE_TRAIN = ["full1_handoff/banana", "full1_handoff/mug", "full1_use/banana", "full1_use/mug", "full2_use/mug"]
 CONTACTPOSE_TEST = ["full3_handoff/mug", "full3_use/mug"]
@@ -82,7 +90,7 @@ def write_contactpose(root: Path) -> dict[str, dict]:
         folder.mkdir(parents=True)
         mesh = trimesh.creation.icosphere(subdivisions=2, radius=0.04 if obj == "mug" else 0.03)
         red = np.zeros(len(mesh.vertices), np.uint8)
-        red[len(red) // 3:] = rng.integers(20, 230, len(red) - len(red) // 3)
+        red[len(red) // 3 :] = rng.integers(20, 230, len(red) - len(red) // 3)
         colours = np.stack([red, np.full_like(red, 7), np.full_like(red, 9), np.full_like(red, 255)], 1)
         mesh.visual = trimesh.visual.ColorVisuals(mesh, vertex_colors=colours)
         mesh.export(folder / f"{obj}.ply")
@@ -90,16 +98,27 @@ def write_contactpose(root: Path) -> dict[str, dict]:
         hands = [{"valid": k in valid, "moving": False, "joints": np.zeros((21, 3)).tolist()} for k in range(2)]
         annotations = {
             "frames": [{"object_pose_optimized": True, "oTw": identity, "hTo": [identity, identity]}],
-            "cameras": {"kinect2_left": {"valid": True, "K": {"fx": 600, "fy": 600, "cx": 480, "cy": 270,
-                                                               "width": 960, "height": 540}, "wTc": identity}},
+            "cameras": {
+                "kinect2_left": {
+                    "valid": True,
+                    "K": {"fx": 600, "fy": 600, "cx": 480, "cy": 270, "width": 960, "height": 540},
+                    "wTc": identity,
+                }
+            },
             "hands": hands,
         }
         (folder / "annotations.json").write_text(json.dumps(annotations))
         fits = []
         for k in range(2):
             q, t = random_pose(rng)
-            fits.append({"valid": k in valid, "pose": rng.normal(0, 0.3, 18).tolist(),
-                         "betas": rng.normal(0, 0.5, 10).tolist(), "mTc": _pose_dict(q, t)})
+            fits.append(
+                {
+                    "valid": k in valid,
+                    "pose": rng.normal(0, 0.3, 18).tolist(),
+                    "betas": rng.normal(0, 0.5, 10).tolist(),
+                    "mTc": _pose_dict(q, t),
+                }
+            )
         (folder / "mano_fits_15.json").write_text(json.dumps(fits))
         if valid == [1]:
             truth[f"full{p}_{intent}/{obj}"] = {"red": red, "fit": fits[1], "folder": folder}
@@ -116,7 +135,10 @@ def _fake_contactopt() -> type:
 
 
 def write_perturbed_contactpose(
-    path: Path, mano_path: Path, vertex_counts: tuple[int, ...] = (19708, 200), per_grasp: int = 2,
+    path: Path,
+    mano_path: Path,
+    vertex_counts: tuple[int, ...] = (19708, 200),
+    per_grasp: int = 2,
     edit: Callable[[dict], None] | None = None,
 ) -> list[dict]:
     """A pickle laid out as ContactOpt's create_dataset_contactpose.py writes it (one list of dicts,
@@ -135,11 +157,18 @@ def write_perturbed_contactpose(
             mTc = matrix(q, t)
             verts, joints = mano_hand(mano_path, 15, False, pose[:3], pose[3:], beta, np.zeros(3))
             gt.__dict__.update(
-                is_left=False, hand_beta=beta, hand_pose=pose, hand_mTc=mTc, path=None, obj_normals=None,
-                hand_verts=apply(mTc, verts).astype(np.float32), hand_joints=apply(mTc, joints).astype(np.float32),
+                is_left=False,
+                hand_beta=beta,
+                hand_pose=pose,
+                hand_mTc=mTc,
+                path=None,
+                obj_normals=None,
+                hand_verts=apply(mTc, verts).astype(np.float32),
+                hand_joints=apply(mTc, joints).astype(np.float32),
                 hand_contact=rng.uniform(0, 1, (778, 1)),
                 obj_verts=np.concatenate([sphere.vertices, extra]).astype(np.float32),
-                obj_faces=np.array(sphere.faces, dtype=np.int32), obj_contact=rng.uniform(0, 1, (count, 1)).astype(np.float32),
+                obj_faces=np.array(sphere.faces, dtype=np.int32),
+                obj_contact=rng.uniform(0, 1, (count, 1)).astype(np.float32),
             )
             for _ in range(per_grasp):
                 aug = HandObject()
@@ -147,12 +176,23 @@ def write_perturbed_contactpose(
                 aug_mTc = mTc.copy()
                 aug_mTc[:3, 3] += rng.normal(0, 0.05, 3)
                 a_verts, a_joints = mano_hand(mano_path, 15, False, aug_pose[:3], aug_pose[3:], beta, np.zeros(3))
-                aug.__dict__.update(gt.__dict__, hand_pose=aug_pose, hand_mTc=aug_mTc,
-                                    hand_verts=apply(aug_mTc, a_verts).astype(np.float32),
-                                    hand_joints=apply(aug_mTc, a_joints).astype(np.float32),
-                                    obj_normals=rng.normal(size=(count, 3)).astype(np.float32))
-                entries.append({"ho_gt": gt, "ho_aug": aug, "obj_sampled_idx": rng.integers(0, count, 2048),
-                                "hand_feats_aug": np.zeros((778, 25)), "obj_feats_aug": np.zeros((2048, 25))})
+                aug.__dict__.update(
+                    gt.__dict__,
+                    hand_pose=aug_pose,
+                    hand_mTc=aug_mTc,
+                    hand_verts=apply(aug_mTc, a_verts).astype(np.float32),
+                    hand_joints=apply(aug_mTc, a_joints).astype(np.float32),
+                    obj_normals=rng.normal(size=(count, 3)).astype(np.float32),
+                )
+                entries.append(
+                    {
+                        "ho_gt": gt,
+                        "ho_aug": aug,
+                        "obj_sampled_idx": rng.integers(0, count, 2048),
+                        "hand_feats_aug": np.zeros((778, 25)),
+                        "obj_feats_aug": np.zeros((2048, 25)),
+                    }
+                )
                 truth.append({"grasp": g, "gt": dict(gt.__dict__), "aug": dict(aug.__dict__)})
         if edit is not None:
             edit(entries[0]["ho_gt"].__dict__)
@@ -189,22 +229,29 @@ def write_ho3d(root: Path) -> dict[str, dict]:
             depth = rng.uniform(0.3, 1.5, (h, w))
             cv2.imwrite(str(folder / "rgb" / f"{fid}.png"), rng.integers(0, 255, (h, w, 3), dtype=np.uint8))
             cv2.imwrite(str(folder / "depth" / f"{fid}.png"), encode_ho3d_depth(depth))
-            meta = {"objName": "006_mustard_bottle", "camMat": cam.astype(np.float32),
-                    "objRot": rng.normal(0, 1, (3, 1)).astype(np.float32),
-                    "objTrans": np.array([0.02, -0.01, -0.5], np.float32),
-                    "objCorners3DRest": np.zeros((8, 3), np.float32)}
+            meta = {
+                "objName": "006_mustard_bottle",
+                "camMat": cam.astype(np.float32),
+                "objRot": rng.normal(0, 1, (3, 1)).astype(np.float32),
+                "objTrans": np.array([0.02, -0.01, -0.5], np.float32),
+                "objCorners3DRest": np.zeros((8, 3), np.float32),
+            }
             if split == "train":
                 seg = np.zeros((h // 2, w // 2, 3), np.uint8)
                 seg[: h // 4, : w // 4] = (0, 0, 255)  # red hand (BGR)
-                seg[h // 4:, w // 4:] = (255, 0, 0)  # blue object
+                seg[h // 4 :, w // 4 :] = (255, 0, 0)  # blue object
                 cv2.imwrite(str(folder / "seg" / f"{fid}.jpg"), seg)
-                meta |= {"handPose": rng.normal(0, 0.3, 48).astype(np.float32),
-                         "handTrans": np.array([0.0, 0.02, -0.45], np.float32),
-                         "handBeta": rng.normal(0, 0.5, 10).astype(np.float32),
-                         "handJoints3D": np.zeros((21, 3), np.float32)}
+                meta |= {
+                    "handPose": rng.normal(0, 0.3, 48).astype(np.float32),
+                    "handTrans": np.array([0.0, 0.02, -0.45], np.float32),
+                    "handBeta": rng.normal(0, 0.5, 10).astype(np.float32),
+                    "handJoints3D": np.zeros((21, 3), np.float32),
+                }
             else:
-                meta |= {"handJoints3D": np.array([0.01, 0.02, -0.4], np.float32),
-                         "handBoundingBox": np.array([10.0, 5.0, 40.0, 30.0], np.float32)}
+                meta |= {
+                    "handJoints3D": np.array([0.01, 0.02, -0.4], np.float32),
+                    "handBoundingBox": np.array([10.0, 5.0, 40.0, 30.0], np.float32),
+                }
             (folder / "meta" / f"{fid}.pkl").write_bytes(pickle.dumps(meta, protocol=2))
             truth[f"{split}/{seq}/{fid}"] = {"meta": meta, "depth": depth, "meta_path": folder / "meta" / f"{fid}.pkl"}
     return truth
@@ -224,8 +271,11 @@ def write_dexycb(root: Path) -> dict[str, object]:
         write_obj_model(root / "models" / name / "textured_simple.obj", extents)
     intr = root / "calibration" / "intrinsics" / f"{DEXYCB_SERIAL}_640x480.yml"
     intr.parent.mkdir(parents=True)
-    intr.write_text(yaml.safe_dump({"color": {"fx": 61.0, "fy": 62.0, "ppx": 31.0, "ppy": 23.0},
-                                    "depth": {"fx": 1.0, "fy": 1.0, "ppx": 0.0, "ppy": 0.0}}))
+    intr.write_text(
+        yaml.safe_dump(
+            {"color": {"fx": 61.0, "fy": 62.0, "ppx": 31.0, "ppy": 23.0}, "depth": {"fx": 1.0, "fy": 1.0, "ppx": 0.0, "ppy": 0.0}}
+        )
+    )
     betas = rng.normal(0, 0.5, 10)
     (root / "calibration" / "mano_20200709-weiy").mkdir(parents=True)
     (root / "calibration" / "mano_20200709-weiy" / "mano.yml").write_text(yaml.safe_dump({"betas": betas.tolist()}))
@@ -233,8 +283,15 @@ def write_dexycb(root: Path) -> dict[str, object]:
     for seq, side in (("20200709_141754", "right"), ("20200709_141841", "left")):
         folder = root / DEXYCB_SUBJECT / seq
         folder.mkdir(parents=True)
-        meta = {"serials": [DEXYCB_SERIAL], "num_frames": 3, "ycb_ids": [2, 5], "ycb_grasp_ind": 1,
-                "mano_sides": [side], "mano_calib": ["20200709-weiy"], "extrinsics": "20200702_151821"}
+        meta = {
+            "serials": [DEXYCB_SERIAL],
+            "num_frames": 3,
+            "ycb_ids": [2, 5],
+            "ycb_grasp_ind": 1,
+            "mano_sides": [side],
+            "mano_calib": ["20200709-weiy"],
+            "extrinsics": "20200702_151821",
+        }
         (folder / "meta.yml").write_text(yaml.safe_dump(meta))
         if side == "left":
             continue
@@ -250,11 +307,16 @@ def write_dexycb(root: Path) -> dict[str, object]:
                 joint_3d[:] = -1
             seg = np.zeros((h, w), np.uint8)
             seg[:10, :10], seg[20:30, 20:30], seg[40:, 50:] = 255, 5, 2
-            np.savez_compressed(camera / f"labels_{f:06d}.npz", seg=seg, pose_y=pose_y, pose_m=pose_m,
-                                joint_3d=joint_3d, joint_2d=np.zeros((1, 21, 2), np.float32))
+            np.savez_compressed(
+                camera / f"labels_{f:06d}.npz",
+                seg=seg,
+                pose_y=pose_y,
+                pose_m=pose_m,
+                joint_3d=joint_3d,
+                joint_2d=np.zeros((1, 21, 2), np.float32),
+            )
             depth_mm = rng.integers(300, 2000, (h, w)).astype(np.uint16)
             cv2.imwrite(str(camera / f"aligned_depth_to_color_{f:06d}.png"), depth_mm)
             cv2.imwrite(str(camera / f"color_{f:06d}.jpg"), rng.integers(0, 255, (h, w, 3), dtype=np.uint8))
-            frames[f] = {"pose_y": pose_y, "pose_m": pose_m, "depth_mm": depth_mm, "seg": seg,
-                         "label_path": camera / f"labels_{f:06d}.npz"}
+            frames[f] = {"pose_y": pose_y, "pose_m": pose_m, "depth_mm": depth_mm, "seg": seg, "label_path": camera / f"labels_{f:06d}.npz"}
     return {"betas": betas, "frames": frames}

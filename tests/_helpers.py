@@ -3,6 +3,7 @@
 The references are deliberately written the slow, obvious way so that they test the vectorised
 ops in `backbones.ops` rather than repeat them.
 """
+
 from __future__ import annotations
 
 import subprocess
@@ -23,9 +24,7 @@ def generator(seed: int) -> torch.Generator:
     return torch.Generator().manual_seed(seed)
 
 
-def random_points(
-    B: int, N: int, C: int = 3, seed: int = 0, dtype: torch.dtype = torch.float32
-) -> torch.Tensor:
+def random_points(B: int, N: int, C: int = 3, seed: int = 0, dtype: torch.dtype = torch.float32) -> torch.Tensor:
     """(B, N, C) points uniform in the unit cube, from a private generator."""
     return torch.rand(B, N, C, generator=generator(seed), dtype=dtype)
 
@@ -99,7 +98,10 @@ def builds_after_the_lock(folder: Path, cache: Path, name: str, split: str) -> S
     """Build dataset `name`/`split` (smoke) in a subprocess while this process holds `folder`'s
     generation lock: the subprocess must say it waits and write nothing until the lock is released,
     then build the dataset. Returns its first sample, loaded here from `cache`."""
-    script = f"from s2contact.data import build_dataset; print(len(build_dataset({name!r}, {split!r}, profile='smoke', root={str(cache)!r}, workers=1)))"
+    script = (
+        "from s2contact.data import build_dataset; "
+        f"print(len(build_dataset({name!r}, {split!r}, profile='smoke', root={str(cache)!r}, workers=1)))"
+    )
     with generation_lock(folder):
         proc = subprocess.Popen([sys.executable, "-c", script], stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
         assert proc.stdout is not None

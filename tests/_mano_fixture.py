@@ -1,5 +1,6 @@
 """Writes a file with MANO_RIGHT.pkl's structure (chumpy `Ch` arrays, a SciPy CSC J_regressor,
 778 vertices, 1538 faces with one 16-vertex wrist loop) so the loader is tested without MANO."""
+
 from __future__ import annotations
 
 import pickle
@@ -55,25 +56,35 @@ def write_mano_fixture(path: Path, protocol: int = 2) -> dict[str, np.ndarray]:
     reg[owner, np.arange(len(v))] = 1.0
     reg /= reg.sum(1, keepdims=True)
     arrays = {
-        "v_template": v, "f": f.astype(np.uint32), "weights": weights,
+        "v_template": v,
+        "f": f.astype(np.uint32),
+        "weights": weights,
         "kintree_table": np.array([[4294967295, *PARENTS[1:]], list(range(16))], dtype=np.int64),
-        "J_regressor": reg, "posedirs": rng.normal(0, 1e-3, (778, 3, 135)),
+        "J_regressor": reg,
+        "posedirs": rng.normal(0, 1e-3, (778, 3, 135)),
         "shapedirs": rng.normal(0, 1e-3, (778, 3, 10)),
-        "hands_components": np.linalg.qr(rng.normal(size=(45, 45)))[0], "hands_mean": rng.normal(0, 0.1, 45),
+        "hands_components": np.linalg.qr(rng.normal(size=(45, 45)))[0],
+        "hands_mean": rng.normal(0, 0.1, 45),
     }
     chumpy, ch = types.ModuleType("chumpy"), types.ModuleType("chumpy.ch")
     Ch = type("Ch", (), {"__module__": "chumpy.ch"})
     ch.Ch, chumpy.ch = Ch, ch
     sys.modules.update({"chumpy": chumpy, "chumpy.ch": ch})
     try:
+
         def wrap(a: np.ndarray) -> object:
             obj = Ch()
             obj.__dict__.update(x=a, _dirty_vars=set())
             return obj
 
         payload = {k: wrap(a) for k, a in arrays.items() if k not in ("f", "kintree_table", "J_regressor")}
-        payload |= {"f": arrays["f"], "kintree_table": arrays["kintree_table"],
-                    "J_regressor": scipy.sparse.csc_matrix(reg), "bs_style": "lbs", "bs_type": "lrotmin"}
+        payload |= {
+            "f": arrays["f"],
+            "kintree_table": arrays["kintree_table"],
+            "J_regressor": scipy.sparse.csc_matrix(reg),
+            "bs_style": "lbs",
+            "bs_type": "lrotmin",
+        }
         path.write_bytes(pickle.dumps(payload, protocol=protocol))
     finally:
         del sys.modules["chumpy"], sys.modules["chumpy.ch"]

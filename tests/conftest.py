@@ -6,6 +6,7 @@ the benchmarks (they take minutes at batch 64); ``pytest --benchmark-only`` work
 Benchmark runs use the allocator setting of the harness's commands (`s2contact.runtime`), recorded
 in the JSON's machine_info.
 """
+
 from __future__ import annotations
 
 from pathlib import Path

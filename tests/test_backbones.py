@@ -2,6 +2,7 @@
 permutation equivariance, graph construction (dilation, dynamic graphs), input validation,
 determinism, K-NN path independence and CPU/CUDA parity.
 """
+
 from __future__ import annotations
 
 import copy
@@ -11,10 +12,10 @@ from typing import Any
 import pytest
 import torch
 import torch.nn.functional as F
+from _helpers import BACKBONES, IN_FEATURES, random_cloud, sq_dists
 from torch import nn
 
 import backbones.dgcnn as dgcnn_mod
-from _helpers import BACKBONES, IN_FEATURES, random_cloud, sq_dists
 from backbones import CONTACT_BINS, build_backbone, build_contact_model, list_backbones
 from backbones.layers import EdgeConv
 from backbones.ops import ball_query, farthest_point_sample, knn

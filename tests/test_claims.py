@@ -1,4 +1,5 @@
 """The claims report on constructed records: holds, does not hold, not run, never rounded."""
+
 from __future__ import annotations
 
 from pathlib import Path

@@ -1,8 +1,9 @@
 """s2contact.contact: bins, class weights against ContactOpt's published values, capsule contact."""
+
 from __future__ import annotations
 
-import pytest
 import numpy as np
+import pytest
 import torch
 
 from s2contact.contact import (
@@ -50,7 +51,9 @@ def test_normalize_thermal() -> None:
     torch.testing.assert_close(normalize_thermal(red), torch.tensor([0.0, 0.05, 0.5, 0.95, 0.0]))
     # ContactPose's logistic mapping, not a straight line: a quarter of the way up is 0.1866, not 0.275
     k, mu = 2 * np.log(19) / 90, 55.0
-    torch.testing.assert_close(normalize_thermal(torch.tensor([10.0, 32.5, 100.0]))[1], torch.tensor(1 / (1 + np.exp(-k * (32.5 - mu))), dtype=torch.float32))
+    torch.testing.assert_close(
+        normalize_thermal(torch.tensor([10.0, 32.5, 100.0]))[1], torch.tensor(1 / (1 + np.exp(-k * (32.5 - mu))), dtype=torch.float32)
+    )
     assert abs(float(normalize_thermal(torch.tensor([10.0, 32.5, 100.0]))[1]) - 0.1866) < 1e-3
     assert normalize_thermal(torch.zeros(3)).tolist() == [0.0, 0.0, 0.0]
     torch.testing.assert_close(normalize_thermal(torch.tensor([0.0, 7.0, 7.0])), torch.tensor([0.0, 0.95, 0.95]))
@@ -62,12 +65,16 @@ def test_capsule_contact_analytic() -> None:
     anchors = torch.zeros(1, 1, 3)
     normals = torch.tensor([[[0.0, 0.0, 1.0]]])
     r = cap.radius
-    pts = torch.tensor([[
-        [0.0, 0.0, 0.0],               # on the axis
-        [2 * r, 0.0, -0.001],           # 2 radii beside the axis
-        [0.0, 0.0, 0.0005 + 3 * r],     # 3 radii above the top end
-        [0.0, 5 * r, -0.0015 - 4 * r],  # below the bottom end: distance to that end point
-    ]])
+    pts = torch.tensor(
+        [
+            [
+                [0.0, 0.0, 0.0],  # on the axis
+                [2 * r, 0.0, -0.001],  # 2 radii beside the axis
+                [0.0, 0.0, 0.0005 + 3 * r],  # 3 radii above the top end
+                [0.0, 5 * r, -0.0015 - 4 * r],  # below the bottom end: distance to that end point
+            ]
+        ]
+    )
     got = capsule_contact(pts, anchors, normals, cap)
     d = torch.tensor([0.0, 2.0, 3.0, (25 + 16) ** 0.5])
     torch.testing.assert_close(got[0], (1 / (d + 1e-4)).clamp(max=1.0))

@@ -1,4 +1,5 @@
 """bench.cost and bench.counting: counting conventions on analytic cases, the CLI's outputs, claims."""
+
 from __future__ import annotations
 
 from pathlib import Path
@@ -12,9 +13,9 @@ from backbones import build_contact_model
 from bench import cost
 from bench.counting import MemoryAccessCounter, Workload, count_flops, count_memory_access, peak_memory
 from bench.store import git_commit, short_commit
-from s2contact.io import write_bytes_atomic, write_text_atomic
 from bench.tables import booktabs
 from s2contact.device import resolve_device
+from s2contact.io import write_bytes_atomic, write_text_atomic
 
 SMALL = Workload(batch=2, hand_points=50, object_points=100)
 
@@ -75,8 +76,20 @@ def test_peak_memory_orders_and_includes_parameters() -> None:
 
 
 def test_cli_writes_tables(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
-    argv = ["--backbones", "pointnet2,gcn_contact,dgcnn", "--batch", "2", "--hand-points", "50",
-            "--object-points", "100", "--repeats", "0", "--out", str(tmp_path)]
+    argv = [
+        "--backbones",
+        "pointnet2,gcn_contact,dgcnn",
+        "--batch",
+        "2",
+        "--hand-points",
+        "50",
+        "--object-points",
+        "100",
+        "--repeats",
+        "0",
+        "--out",
+        str(tmp_path),
+    ]
     assert cost.main(argv) == 0
     df = pd.read_csv(tmp_path / "cost.csv")
     assert list(df["model"]) == ["pointnet2", "gcn_contact", "dgcnn"]
@@ -93,8 +106,7 @@ def test_cli_writes_tables(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -
 
 
 def test_cli_sweep_d(tmp_path: Path) -> None:
-    argv = ["--sweep", "d", "--batch", "1", "--hand-points", "50", "--object-points", "100",
-            "--repeats", "0", "--out", str(tmp_path)]
+    argv = ["--sweep", "d", "--batch", "1", "--hand-points", "50", "--object-points", "100", "--repeats", "0", "--out", str(tmp_path)]
     assert cost.main(argv) == 0
     df = pd.read_csv(tmp_path / "cost_sweep_d.csv")
     assert list(df["config"]) == [f"d={d}" for d in cost.SWEEP_VALUES["d"]]
@@ -109,8 +121,13 @@ def test_cli_rejects_unknown_backbone(tmp_path: Path, capsys: pytest.CaptureFixt
 
 def test_claims_do_not_hold_on_constructed_rows() -> None:
     df = pd.DataFrame(
-        {"model": ["pointnet2", "gcn_contact", "dgcnn"], "params": [1000, 500, 400], "batch": 64,
-         "peak_train_mib": [10.0, 9.0, 10.0], "peak_forward_mib": [5.0, 2.0, 5.0]}
+        {
+            "model": ["pointnet2", "gcn_contact", "dgcnn"],
+            "params": [1000, 500, 400],
+            "batch": 64,
+            "peak_train_mib": [10.0, 9.0, 10.0],
+            "peak_forward_mib": [5.0, 2.0, 5.0],
+        }
     )
     d_sweep = pd.DataFrame({"d": [1, 2], "mac_gb": [10.0, 12.0]})
     status = cost.claims(df, d_sweep).set_index("claim")["status"]

@@ -1,5 +1,6 @@
 """DistributedDataParallel training: two gloo processes agree with one on the same effective batch,
 and ``torchrun -m bench.train`` trains a run's model."""
+
 from __future__ import annotations
 
 import os
@@ -94,11 +95,26 @@ def test_an_uneven_split_is_refused(tmp_path: Path) -> None:
 @pytest.mark.skipif(shutil.which("torchrun") is None, reason="torchrun is not on PATH")
 def test_torchrun_trains_a_run(tmp_path: Path) -> None:
     env = {**os.environ, "S2CONTACT_CACHE": str(tmp_path / "cache"), "OMP_NUM_THREADS": "1"}
-    cmd = [shutil.which("torchrun"), "--nproc_per_node", "2", "--master_port", str(_free_port()), "-m", "bench.train", "ablation_d", "d=4",
-           "--profile", "smoke", "--out", str(tmp_path / "out")]
+    cmd = [
+        shutil.which("torchrun"),
+        "--nproc_per_node",
+        "2",
+        "--master_port",
+        str(_free_port()),
+        "-m",
+        "bench.train",
+        "ablation_d",
+        "d=4",
+        "--profile",
+        "smoke",
+        "--out",
+        str(tmp_path / "out"),
+    ]
     done = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=600, cwd=Path(__file__).resolve().parent.parent)
     assert done.returncode == 0, done.stderr[-3000:]
     assert "d=4: 1 epochs" in done.stdout
     assert len(list((tmp_path / "out" / "models").glob("gcn_contact-*/checkpoint.pt"))) == 1
-    bad = subprocess.run([sys.executable, "-m", "bench.train", "ablation_d", "d=5", "--profile", "smoke"], env=env, capture_output=True, text=True)
+    bad = subprocess.run(
+        [sys.executable, "-m", "bench.train", "ablation_d", "d=5", "--profile", "smoke"], env=env, capture_output=True, text=True
+    )
     assert bad.returncode != 0 and "no variant 'd=5'" in bad.stderr

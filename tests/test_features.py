@@ -1,4 +1,5 @@
 """s2contact.data.features: the 25 features on constructed geometry, the frame, invariances."""
+
 from __future__ import annotations
 
 import math
@@ -33,7 +34,7 @@ def test_distance_features_on_a_plane() -> None:
     grid = torch.stack(torch.meshgrid(xs, xs, indexing="ij"), -1).reshape(-1, 2)[:2048]
     obj = torch.cat([grid, torch.zeros(len(grid), 1)], 1).unsqueeze(0)
     obj_n = torch.tensor([0.0, 0, 1]).expand_as(obj)
-    hand = (obj[:, :778] + torch.tensor([0, 0, 0.003]))
+    hand = obj[:, :778] + torch.tensor([0, 0, 0.003])
     hand_n = torch.tensor([0.0, 0, -1]).expand_as(hand)
     joints = torch.zeros(1, 21, 3)
     _, feat = build_features(hand, hand_n, joints, obj, obj_n, FeatureConfig(random_rotation=False))

@@ -1,5 +1,6 @@
 """s2contact.data.grasp and labels: synthesised grasps re-checked with exact signed distances,
 determinism, the acceptance bounds, and the contact labels / SDF grid on constructed geometry."""
+
 from __future__ import annotations
 
 import copy
@@ -14,10 +15,10 @@ import trimesh
 
 from s2contact.data import labels
 from s2contact.data.grasp import INTENTS, GraspConfig, GraspSynthesizer
-from s2contact.seeding import seed_for
 from s2contact.hand.synthetic import PARTS, SyntheticHand
 from s2contact.objects import make_object
 from s2contact.sdf import SDFGrid, signed_distance
+from s2contact.seeding import seed_for
 
 CFG = GraspConfig(candidates=8, max_rounds=4)
 BETAS = np.linspace(-1.0, 1.0, 10).astype(np.float32)

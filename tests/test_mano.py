@@ -1,4 +1,5 @@
 """MANO loading without chumpy (restricted unpickler) and the MANO layer, on a fixture file."""
+
 from __future__ import annotations
 
 import os
@@ -10,8 +11,8 @@ import numpy as np
 import pytest
 import torch
 import trimesh
-
 from _mano_fixture import write_mano_fixture
+
 from s2contact.hand import MANO, MANO_ENV, MANO_TO_OPENPOSE, load_mano_file
 from s2contact.hand.mano import FINGERTIPS
 

@@ -1,4 +1,5 @@
 """s2contact.metrics on analytic cases: sphere lens volume, known transforms, constructed coverage."""
+
 from __future__ import annotations
 
 import math

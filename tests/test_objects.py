@@ -1,4 +1,5 @@
 """s2contact.objects: the procedural library (watertight, real scale, splits) and users' meshes."""
+
 from __future__ import annotations
 
 from pathlib import Path
@@ -12,9 +13,17 @@ from s2contact.objects import MAX_EDGE_M, list_objects, load_mesh, make_object
 
 # plausible largest dimension (m) of each object class
 SIZE = {
-    "mustard_bottle": (0.15, 0.25), "potted_meat_can": (0.08, 0.15), "bleach_cleanser": (0.2, 0.3),
-    "cracker_box": (0.2, 0.3), "mug": (0.08, 0.15), "bowl": (0.12, 0.2), "banana": (0.15, 0.25),
-    "apple": (0.06, 0.1), "water_bottle": (0.15, 0.25), "camera": (0.1, 0.2), "flashlight": (0.15, 0.25),
+    "mustard_bottle": (0.15, 0.25),
+    "potted_meat_can": (0.08, 0.15),
+    "bleach_cleanser": (0.2, 0.3),
+    "cracker_box": (0.2, 0.3),
+    "mug": (0.08, 0.15),
+    "bowl": (0.12, 0.2),
+    "banana": (0.15, 0.25),
+    "apple": (0.06, 0.1),
+    "water_bottle": (0.15, 0.25),
+    "camera": (0.1, 0.2),
+    "flashlight": (0.15, 0.25),
     "hammer": (0.25, 0.4),
 }
 

@@ -3,6 +3,7 @@
 K-NN paths are compared with ``brute`` (itself checked against a float64 argsort); FPS, ball query,
 edge slicing, interpolation and gather against plain-Python loops in `_helpers`.
 """
+
 from __future__ import annotations
 
 import math
@@ -11,7 +12,6 @@ import multiprocessing
 import numpy as np
 import pytest
 import torch
-
 from _helpers import (
     naive_ball_query,
     naive_edge_slice_sets,
@@ -20,6 +20,7 @@ from _helpers import (
     random_points,
     sq_dists,
 )
+
 from backbones.ops import (
     ball_query,
     dilated_graphs,
@@ -359,7 +360,6 @@ def test_knn_interpolate_matches_inverse_distance_formula() -> None:
     w = 1.0 / d2
     ref = np.stack([(x[b].numpy()[nn_idx[b]] * w[b][..., None]).sum(1) / w[b].sum(-1, keepdims=True) for b in range(2)])
     np.testing.assert_allclose(knn_interpolate(x, src, tgt, k=3).numpy(), ref, rtol=1e-9, atol=1e-12)
-
 
 
 @pytest.mark.parametrize(

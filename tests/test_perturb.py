@@ -1,4 +1,5 @@
 """The Perturbed ContactPose protocol: counts, layout, noise statistics, determinism."""
+
 from __future__ import annotations
 
 import pytest

@@ -1,4 +1,5 @@
 """Figures from constructed run records (`bench.plots`): written, PNG, non-empty; absent data skipped."""
+
 from __future__ import annotations
 
 from pathlib import Path
@@ -26,8 +27,11 @@ def test_figures_from_constructed_records(tmp_path: Path) -> None:
     for spec in get_experiment("ablation_ssl").specs(profile, 1):
         extra = {"history": [_epoch(0)]} | ({"semi_history": [_epoch(0, semi[0]), _epoch(1, semi[1])]} if spec.config.get("semi") else {})
         store.write(spec, {"ho3d_joint_mm": 9.0}, {"total_s": 1.0}, extra)
-    paths = [plot_ablation(store, "ablation_d", profile, 2, tmp_path), plot_training(store, "ablation_ssl", profile, 1, tmp_path),
-             plot_pseudo_labels(store, "ablation_ssl", profile, 1, tmp_path)]
+    paths = [
+        plot_ablation(store, "ablation_d", profile, 2, tmp_path),
+        plot_training(store, "ablation_ssl", profile, 1, tmp_path),
+        plot_pseudo_labels(store, "ablation_ssl", profile, 1, tmp_path),
+    ]
     for p in paths:
         data = p.read_bytes()
         assert data[:8] == PNG and len(data) > 10_000, p

@@ -1,5 +1,6 @@
 """The real-dataset loaders on small fixtures in each dataset's own layout: counts, split rules,
 frames, values that must come back, and errors that name the file and field."""
+
 from __future__ import annotations
 
 import datetime
@@ -15,13 +16,22 @@ import numpy as np
 import pytest
 import torch
 import trimesh
-
-import s2contact.data.real  # noqa: F401  (registers the datasets)
 from _dataset_fixtures import (
-    CONTACTPOSE_TEST, CONTACTPOSE_TRAIN, DEXYCB_SERIAL, DEXYCB_SUBJECT, apply, mano_hand, matrix, write_contactpose,
-    write_dexycb, write_ho3d, write_perturbed_contactpose,
+    CONTACTPOSE_TEST,
+    CONTACTPOSE_TRAIN,
+    DEXYCB_SERIAL,
+    DEXYCB_SUBJECT,
+    apply,
+    mano_hand,
+    matrix,
+    write_contactpose,
+    write_dexycb,
+    write_ho3d,
+    write_perturbed_contactpose,
 )
 from _mano_fixture import write_mano_fixture
+
+import s2contact.data.real  # noqa: F401  (registers the datasets)
 from s2contact.contact import capsule_contact
 from s2contact.data.real import s0_split
 from s2contact.data.real.common import DisallowedGlobal, load_pickle
@@ -99,7 +109,9 @@ def test_contactpose_sample(contactpose, mano_path) -> None:
 
 def test_contactpose_needs_mano(contactpose, monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.delenv(MANO_ENV, raising=False)
-    with pytest.raises(FileNotFoundError, match=r"'contactpose' needs MANO to turn its hand parameters into vertices.*mano\.is\.tue\.mpg\.de"):
+    with pytest.raises(
+        FileNotFoundError, match=r"'contactpose' needs MANO to turn its hand parameters into vertices.*mano\.is\.tue\.mpg\.de"
+    ):
         build_dataset("contactpose", "train", root=contactpose[0])
 
 
@@ -182,6 +194,7 @@ def test_perturbed_contactpose_bad_inputs(perturbed, mano_path, tmp_path: Path) 
     path.write_bytes(pickle.dumps([{"ho_gt": datetime.date(2020, 1, 1), "ho_aug": None}]))
     with pytest.raises(DisallowedGlobal, match=r"perturbed_contactpose_test\.pkl: the pickle refers to datetime\.date"):
         build_dataset("perturbed_contactpose", "test", root=tmp_path)
+
     # ContactOpt's HandObject with a wrong-shaped hand, then with NaN object vertices
     def broken(field: str, value: np.ndarray) -> Callable[[dict], None]:
         return lambda state: state.update({field: value})

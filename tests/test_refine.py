@@ -1,5 +1,6 @@
 """DiffContact pose refinement (`s2contact.refine`): the loss terms, restarts, batching, recovery of
 a known perturbation on smoke samples, target decoding and input errors."""
+
 from __future__ import annotations
 
 import math
@@ -215,14 +216,14 @@ def test_input_errors(hand: SkinnedHand, smoke: ContactBatch) -> None:
         r"pose must have shape \(B, 15\) \(B=2 from global_orient\), got \(2, 45\)": dict(pose=torch.zeros(2, 45)),
         r"global_orient must have shape \(B, 3\), got \(2, 4\)": dict(global_orient=torch.zeros(2, 4)),
         r"betas must have shape \(B, 10\) \(B=2 from global_orient\), got \(1, 10\)": dict(betas=betas[:1]),
-        r"obj_normals must have shape \(B, M, 3\) \(B=2 from global_orient, M=2048 from obj_points\), got \(2, 100, 3\)":
-            dict(obj_normals=nrm[:, :100]),
+        r"obj_normals must have shape \(B, M, 3\) \(B=2 from global_orient, M=2048 from obj_points\), got \(2, 100, 3\)": dict(
+            obj_normals=nrm[:, :100]
+        ),
         r"target_hand must have shape \(B, 778\)": dict(target_hand=th[:, :10]),
         r"target_obj must have shape \(B, M\) \(.*M=2048 from obj_points\), got \(2, 2047\)": dict(target_obj=to[:, 1:]),
         r"noise must have shape \(B, 2, 6\) \(B=2 from global_orient\), got \(2, 1, 6\)": dict(noise=torch.zeros(2, 1, 6)),
     }
-    base = dict(global_orient=go, pose=pose, betas=betas, transl=transl, obj_points=pts, obj_normals=nrm,
-                target_hand=th, target_obj=to)
+    base = dict(global_orient=go, pose=pose, betas=betas, transl=transl, obj_points=pts, obj_normals=nrm, target_hand=th, target_obj=to)
     for message, change in cases.items():
         with pytest.raises(ValueError, match=message):
             refine(hand, **{**base, **change}, cfg=cfg)

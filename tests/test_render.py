@@ -5,6 +5,7 @@ z-buffer order, dropped faces, the headlight ratio, the exact edge tie rule, a b
 reference on random triangles (large, sub-pixel, partly outside the image), batching with per-item
 K, CUDA parity and input errors.
 """
+
 from __future__ import annotations
 
 import math

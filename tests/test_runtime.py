@@ -1,4 +1,5 @@
 """s2contact.runtime: the allocator setting is applied, reported, and can be turned off."""
+
 from __future__ import annotations
 
 import os

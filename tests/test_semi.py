@@ -1,4 +1,5 @@
 """The semi-supervised stage: EMA teacher, filters, consistency loss, pseudo labels, resume."""
+
 from __future__ import annotations
 
 from dataclasses import replace
@@ -18,7 +19,13 @@ from s2contact.filters import FilterConfig, PoseCandidate, chamfer_distance, jud
 from s2contact.pseudo import export_pseudo_labels, make_pseudo_labels
 from s2contact.refine import IMAGE_REFINE
 from s2contact.semi import (
-    ConsistencyConfig, EMATeacher, SemiConfig, SemiSupervisedObjective, consistency_loss, random_transforms, transform_input,
+    ConsistencyConfig,
+    EMATeacher,
+    SemiConfig,
+    SemiSupervisedObjective,
+    consistency_loss,
+    random_transforms,
+    transform_input,
 )
 from s2contact.trainer import SupervisedObjective, TrainConfig, Trainer, training_histogram
 

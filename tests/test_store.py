@@ -1,4 +1,5 @@
 """The run store (bench.store) and the paper's published numbers (bench.published)."""
+
 from __future__ import annotations
 
 import json
@@ -36,8 +37,12 @@ def spec(name: str = "K=10", seed: int = 0, config: dict | None = None, experime
 
 def test_run_id_form_and_stability_across_key_order() -> None:
     a = spec()
-    reordered = {"training": {"lr": 1e-3, "epochs": 3}, "dataset": {"split": "test", "name": "synth_contactpose"},
-                 "model": {"hidden": [64, 128], "d": 4, "k": 10}, "backbone": "gcn_contact"}
+    reordered = {
+        "training": {"lr": 1e-3, "epochs": 3},
+        "dataset": {"split": "test", "name": "synth_contactpose"},
+        "model": {"hidden": [64, 128], "d": 4, "k": 10},
+        "backbone": "gcn_contact",
+    }
     b = spec(config=reordered)
     assert a.run_id == b.run_id
     assert re.fullmatch(r"ablation_k/K10-s0-[0-9a-f]{10}", a.run_id)
@@ -46,15 +51,13 @@ def test_run_id_form_and_stability_across_key_order() -> None:
 
 
 def test_run_id_stable_across_processes() -> None:
-    code = (
-        "import json,sys; from bench.store import RunSpec; "
-        "print(RunSpec('ablation_k', 'K=10', json.loads(sys.argv[1]), 0).run_id)"
-    )
+    code = "import json,sys; from bench.store import RunSpec; print(RunSpec('ablation_k', 'K=10', json.loads(sys.argv[1]), 0).run_id)"
     ids = set()
     for hashseed in ("1", "2"):
         env = {**os.environ, "PYTHONHASHSEED": hashseed, "PYTHONPATH": str(REPO)}
-        out = subprocess.run([sys.executable, "-c", code, json.dumps(CONFIG)], env=env, cwd=REPO,
-                             capture_output=True, text=True, check=True)
+        out = subprocess.run(
+            [sys.executable, "-c", code, json.dumps(CONFIG)], env=env, cwd=REPO, capture_output=True, text=True, check=True
+        )
         ids.add(out.stdout.strip())
     assert ids == {spec().run_id}
 
@@ -111,8 +114,9 @@ def test_write_read_round_trip_and_has(tmp_path: Path) -> None:
     store = RunStore(tmp_path / "runs")
     s = spec()
     assert not store.has(s)
-    path = store.write(s, {"joint_mm": 6.5, "mesh_mm": np.float32(6.25), "count": 3}, {"train_s": 12.0},
-                       extra={"curve": [1.0, 0.5], "note": "ok"})
+    path = store.write(
+        s, {"joint_mm": 6.5, "mesh_mm": np.float32(6.25), "count": 3}, {"train_s": 12.0}, extra={"curve": [1.0, 0.5], "note": "ok"}
+    )
     assert path == tmp_path / "runs" / "ablation_k" / f"{s.run_id.split('/')[1]}.json"
     assert path == store.path(s) == store.path(s.run_id)
     assert store.has(s) and store.has(s.run_id)
@@ -279,8 +283,12 @@ def test_bad_timing_or_extra_rejected(tmp_path: Path) -> None:
 def test_nan_and_none_stored_as_null_read_as_nan(tmp_path: Path) -> None:
     store = RunStore(tmp_path)
     s = spec()
-    store.write(s, {"coverage": float("nan"), "add": None, "joint": np.float64("nan"), "mesh": 5.0},
-                {"refine_s": float("nan")}, extra={"losses": [1.0, float("nan")]})
+    store.write(
+        s,
+        {"coverage": float("nan"), "add": None, "joint": np.float64("nan"), "mesh": 5.0},
+        {"refine_s": float("nan")},
+        extra={"losses": [1.0, float("nan")]},
+    )
     raw = json.loads(store.path(s).read_text())
     assert raw["metrics"] == {"coverage": None, "add": None, "joint": None, "mesh": 5.0}
     assert raw["extra"] == {"losses": [1.0, None]}
@@ -336,8 +344,12 @@ def test_published_tables_shape(table: str) -> None:
     assert all(float(p.printed) == p.value for p in entries)
     assert pub.cite(table) == f"S2Contact (Tse et al., ECCV 2022), Table {pub.TABLES[table]}"
     long = pub.published_long()
-    assert long[long.table == table].pivot(index="row", columns="column", values="value").reindex(
-        index=df.index, columns=df.columns).equals(df)
+    assert (
+        long[long.table == table]
+        .pivot(index="row", columns="column", values="value")
+        .reindex(index=df.index, columns=df.columns)
+        .equals(df)
+    )
 
 
 def test_cite_and_unknown_table() -> None:
@@ -356,7 +368,9 @@ def test_units_and_direction() -> None:
 
 def test_published_internal_consistency() -> None:
     t1, t2, t4, t5 = (pub.published(t) for t in ("table1_contactpose", "table2_ho3d", "table4_ablation", "table5_ablation_ssl"))
-    assert list(t1.loc["GCN-Contact", ["contactpose_joint", "contactpose_mesh"]]) == list(t4.loc["d=4", ["contactpose_joint", "contactpose_mesh"]])
+    assert list(t1.loc["GCN-Contact", ["contactpose_joint", "contactpose_mesh"]]) == list(
+        t4.loc["d=4", ["contactpose_joint", "contactpose_mesh"]]
+    )
     assert list(t4.loc["d=4", ["ho3d_joint", "ho3d_mesh", "ho3d_add_avg"]]) == list(t5.loc["w/o semi", ["joint", "mesh", "add_avg"]])
     for col in ("joint", "mesh", "add_avg", "coverage", "intersection_mean", "intersection_std"):
         assert round(t5.at["w/ semi", col], 1) == pytest.approx(t2.at["S2Contact", col])
@@ -369,12 +383,17 @@ def test_published_internal_consistency() -> None:
 @pytest.mark.skipif(not SEEDS, reason="the paper's LaTeX (/work/shared/seeds) is not here")
 def test_published_matches_the_latex() -> None:
     tex = "\n".join(p.read_text() for p in SEEDS)
-    labels = {"table1_contactpose": "contactpose", "table2_ho3d": "semisupervised", "table3_dexycb": "crossdataset",
-              "table4_ablation": "ab_graph", "table5_ablation_ssl": "ab_ssl"}
+    labels = {
+        "table1_contactpose": "contactpose",
+        "table2_ho3d": "semisupervised",
+        "table3_dexycb": "crossdataset",
+        "table4_ablation": "ab_graph",
+        "table5_ablation_ssl": "ab_ssl",
+    }
     for table, label in labels.items():
         start = tex.index(rf"\label{{table:{label}}}")
-        body = tex[start: tex.index(r"\end{tabular", start)]
-        body = body[body.index(r"\midrule"):]
+        body = tex[start : tex.index(r"\end{tabular", start)]
+        body = body[body.index(r"\midrule") :]
         cells = [c.replace(r"$\pm$", "±") for c in re.findall(r"\\footnotesize\s*(-|[\d.]+(?:\$\\pm\$[\d.]+)?)", body)]
         grid = pub._GRID[table]
         if table == "table1_contactpose":  # printed transposed: dataset rows, model column groups

@@ -1,4 +1,5 @@
 """The sweep core: experiment registry, run store use, resume, determinism and tables."""
+
 from __future__ import annotations
 
 from pathlib import Path
@@ -48,7 +49,9 @@ def test_smoke_sweep_writes_records_and_tables(smoke_run: Path) -> None:
     specs = exp.specs(SWEEP_PROFILES["smoke"], 1)
     assert len(specs) == 4 and all(store.has(s) for s in specs)
     record = store.read(specs[0])
-    assert {"contactpose_joint_mm", "contactpose_mesh_mm", "contactpose_before_joint_mm", "contactpose_contact_f1"} <= set(record["metrics"])
+    assert {"contactpose_joint_mm", "contactpose_mesh_mm", "contactpose_before_joint_mm", "contactpose_contact_f1"} <= set(
+        record["metrics"]
+    )
     assert {"ho3d_joint_mm", "ho3d_add_avg", "ho3d_before_add_avg", "ho3d_coverage", "ho3d_intersection_cm3"} <= set(record["metrics"])
     assert record["timings"]["train_s"] > 0 and record["config"]["model"] == {"k": 5, "d": 1}
     csv = (smoke_run / "table4a_ablation_k.csv").read_text()
@@ -120,8 +123,16 @@ def test_table_mean_and_std_over_seeds(tmp_path: Path) -> None:
     values = {"d=2": (6.0, 8.0), "d=4": (5.0, 5.5), "d=6": (7.0, 7.0)}
     for spec in exp.specs(profile, 2):
         v = values[spec.name][spec.seed]
-        store.write(spec, {"contactpose_joint_mm": v, "contactpose_mesh_mm": v + 1, "contactpose_before_joint_mm": 1.0,
-                           "contactpose_before_mesh_mm": 2.0}, {"total_s": 1.0})
+        store.write(
+            spec,
+            {
+                "contactpose_joint_mm": v,
+                "contactpose_mesh_mm": v + 1,
+                "contactpose_before_joint_mm": 1.0,
+                "contactpose_before_mesh_mm": 2.0,
+            },
+            {"total_s": 1.0},
+        )
     df = build_table(exp, profile, 2, store).set_index("row")
     assert df.loc["d=2", "contactpose_joint_mm"] == pytest.approx(7.0)
     assert df.loc["d=2", "contactpose_joint_mm_std"] == pytest.approx(np.std([6.0, 8.0], ddof=1))
@@ -154,14 +165,18 @@ def test_semi_supervised_sweep_end_to_end(tmp_path: Path) -> None:
     specs = {s.name: s for s in exp.specs(SWEEP_PROFILES["smoke"], 1)}
     record = store.read(specs["S2Contact"])
     stage = record["extra"]["semi_history"][0]["stage"]
-    assert stage["pseudo_candidates"] == 4 and {"rejected_chamfer", "rejected_penetration", "rejected_ssim", "acceptance_rate"} <= set(stage)
+    assert stage["pseudo_candidates"] == 4 and {"rejected_chamfer", "rejected_penetration", "rejected_ssim", "acceptance_rate"} <= set(
+        stage
+    )
     labels = build_dataset("pseudo_labels", "train", root=record["extra"]["pseudo_labels"])
     assert len(labels) == stage["pseudo_accepted"]
     assert "semi_history" not in store.read(specs["GCN-Contact w/o semi"])["extra"]
     df = build_table(exp, SWEEP_PROFILES["smoke"], 1, store).set_index("row")
     assert list(df.index) == ["ContactOpt", "GCN-Contact w/o semi", "S2Contact", "Initial Pose", "Liu et al. (published)"]
     assert df.loc["Initial Pose", "ho3d_add_avg_paper"] == pytest.approx(74.5) and np.isfinite(df.loc["Initial Pose", "ho3d_add_avg"])
-    assert np.isnan(df.loc["Liu et al. (published)", "ho3d_joint_mm"]) and df.loc["Liu et al. (published)", "ho3d_add_potted_meat_can_paper"] == pytest.approx(53.2)
+    assert np.isnan(df.loc["Liu et al. (published)", "ho3d_joint_mm"]) and df.loc[
+        "Liu et al. (published)", "ho3d_add_potted_meat_can_paper"
+    ] == pytest.approx(53.2)
     mean = [df.loc["S2Contact", f"ho3d_add_{o}"] for o in ("mustard_bottle", "potted_meat_can", "bleach_cleanser")]
     assert df.loc["S2Contact", "ho3d_add_avg"] == pytest.approx(np.mean(mean))
     tex = (tmp_path / "table2_ho3d.tex").read_text()
@@ -192,7 +207,9 @@ def _tiny(monkeypatch: pytest.MonkeyPatch) -> None:
     from dataclasses import replace
 
     exp = get_experiment("ablation_d")
-    monkeypatch.setitem(EXPERIMENTS, "executor_check", replace(exp, name="executor_check", variants=exp.variants[1:2], eval_sets=("contactpose",)))
+    monkeypatch.setitem(
+        EXPERIMENTS, "executor_check", replace(exp, name="executor_check", variants=exp.variants[1:2], eval_sets=("contactpose",))
+    )
 
 
 @pytest.mark.parametrize("executor", ["process", "ray", "slurm"])
@@ -201,7 +218,9 @@ def test_executors_give_the_records_of_local(executor: str, tmp_path: Path, monk
     with other thread counts, which reorders float reductions; measured differences ~1e-8 relative)."""
     pytest.importorskip({"process": "concurrent.futures", "ray": "ray", "slurm": "submitit"}[executor])
     _tiny(monkeypatch)
-    extra = {"process": ["--workers", "2"], "ray": ["--cpus-per-run", "1"], "slurm": ["--cluster", "local", "--cpus-per-run", "1"]}[executor]
+    extra = {"process": ["--workers", "2"], "ray": ["--cpus-per-run", "1"], "slurm": ["--cluster", "local", "--cpus-per-run", "1"]}[
+        executor
+    ]
     for out, how in ((tmp_path / "local", []), (tmp_path / executor, ["--executor", executor, *extra])):
         assert sweep.main(["executor_check", "--profile", "smoke", "--out", str(out), *how]) == 0
     (spec,) = get_experiment("executor_check").specs(SWEEP_PROFILES["smoke"], 1)

@@ -1,6 +1,7 @@
 """The embedded ContactPose-like world (`synth_contactpose`, `synth_perturbed_contactpose`) at the
 smoke profile, its on-disk cache, the grasp-folder reader ("folder") with its errors, and `Sample`
 validation. The world is generated once per module in a temporary cache (``$S2CONTACT_CACHE``)."""
+
 from __future__ import annotations
 
 import json
@@ -11,6 +12,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import torch
+from _helpers import builds_after_the_lock
 
 from s2contact.data import (
     Camera,
@@ -21,7 +23,6 @@ from s2contact.data import (
     list_datasets,
     perturb_hand,
 )
-from _helpers import builds_after_the_lock
 from s2contact.data.grasp_folder import GraspFolder, split_params
 from s2contact.data.synthetic import CONTACTPOSE_PROFILES
 from s2contact.hand import build_hand_model
@@ -276,9 +277,16 @@ def test_registry_errors() -> None:
 def _sample(**changes: object) -> Sample:
     verts = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1]], dtype=np.float64) * 0.05
     base = dict(
-        object_name="tet", obj_verts=verts, obj_faces=np.array([[0, 2, 1], [0, 1, 3], [0, 3, 2], [1, 2, 3]], np.int32),
-        obj_diameter=0.07, obj_pose=np.eye(4), hand_verts=np.zeros((778, 3)), hand_joints=np.zeros((21, 3)),
-        obj_contact=np.array([0.0, 0.5, 1.0, 0.2]), hand_contact=np.zeros(778), meta={"id": "s1"},
+        object_name="tet",
+        obj_verts=verts,
+        obj_faces=np.array([[0, 2, 1], [0, 1, 3], [0, 3, 2], [1, 2, 3]], np.int32),
+        obj_diameter=0.07,
+        obj_pose=np.eye(4),
+        hand_verts=np.zeros((778, 3)),
+        hand_joints=np.zeros((21, 3)),
+        obj_contact=np.array([0.0, 0.5, 1.0, 0.2]),
+        hand_contact=np.zeros(778),
+        meta={"id": "s1"},
     )
     return Sample(**(base | changes))
 

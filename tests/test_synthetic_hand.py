@@ -1,5 +1,6 @@
 """s2contact.hand.synthetic: the embedded articulated hand (topology, rest pose, rigid motion,
 flexion, joint limits, shape parameters, PCA pose space) and its model contract."""
+
 from __future__ import annotations
 
 import itertools
@@ -11,8 +12,8 @@ import trimesh
 from scipy.spatial.transform import Rotation
 
 from s2contact.data.grasp import closing_pose
-from s2contact.hand import MANO_TO_OPENPOSE, build_hand_model, cap_boundary, list_hand_models
 from s2contact.data.grasp.fit_pca import fit
+from s2contact.hand import MANO_TO_OPENPOSE, build_hand_model, cap_boundary, list_hand_models
 from s2contact.hand.lbs import rodrigues
 from s2contact.hand.synthetic import (
     PARTS,
@@ -85,8 +86,12 @@ def test_output_shapes(ncomps: int | None) -> None:
     hand = SyntheticHand(ncomps=ncomps)
     B, width = 3, ncomps or 45
     g = torch.Generator().manual_seed(0)
-    out = hand(torch.randn(B, 3, generator=g) * 0.3, torch.randn(B, width, generator=g) * 0.3,
-               torch.randn(B, 10, generator=g), torch.randn(B, 3, generator=g) * 0.1)
+    out = hand(
+        torch.randn(B, 3, generator=g) * 0.3,
+        torch.randn(B, width, generator=g) * 0.3,
+        torch.randn(B, 10, generator=g),
+        torch.randn(B, 3, generator=g) * 0.1,
+    )
     assert out.vertices.shape == (B, 778, 3) and out.joints.shape == (B, 21, 3)
     assert out.vertices.dtype == torch.float32 and torch.isfinite(out.vertices).all()
     assert hand.pose_width == width
@@ -119,7 +124,7 @@ def test_zero_pose_is_the_rest_pose(flat: SyntheticHand, data) -> None:
 def test_global_rotation_and_translation_are_rigid_about_the_wrist(flat: SyntheticHand) -> None:
     g = torch.Generator().manual_seed(1)
     lim = torch.as_tensor(pose_limits())
-    pose = (lim[:, 0] + torch.rand(1, 45, generator=g) * (lim[:, 1] - lim[:, 0]))
+    pose = lim[:, 0] + torch.rand(1, 45, generator=g) * (lim[:, 1] - lim[:, 0])
     betas = torch.randn(1, 10, generator=g)
     aa = torch.tensor([[0.3, -0.2, 0.5]])
     t = torch.tensor([[0.1, 0.2, -0.3]])
@@ -293,7 +298,9 @@ def test_fifteen_components_reconstruct_the_grasp_family(flat: SyntheticHand) ->
     pca15 = SyntheticHand(ncomps=15)
     g = torch.Generator().manual_seed(7)
     N = 128
-    pose = closing_pose(torch.rand(N, 5, generator=g), torch.rand(N, generator=g) * 2 - 1, torch.rand(N, generator=g), torch.rand(N, generator=g))
+    pose = closing_pose(
+        torch.rand(N, 5, generator=g), torch.rand(N, generator=g) * 2 - 1, torch.rand(N, generator=g), torch.rand(N, generator=g)
+    )
     coeffs = (pose - pca15.pose_mean) @ pca15.components.T
     zeros_ = torch.zeros(N, 3), torch.zeros(N, 10), torch.zeros(N, 3)
     ref = flat(zeros_[0], pose, zeros_[1], zeros_[2]).vertices
@@ -337,7 +344,9 @@ def test_build_hand_model_and_errors() -> None:
         build_hand_model("manoo")
     with pytest.raises(ValueError, match="ncomps must be between 1 and 45"):
         SyntheticHand(ncomps=46)
-    with pytest.raises(ValueError, match=r"expects global_orient \(B, 3\), pose \(B, 15\), betas \(B, 10\), transl \(B, 3\); got .*\(1, 45\)"):
+    with pytest.raises(
+        ValueError, match=r"expects global_orient \(B, 3\), pose \(B, 15\), betas \(B, 10\), transl \(B, 3\); got .*\(1, 45\)"
+    ):
         hand(*zeros(1, 45))
     g, p, b, t = zeros(2, 15)
     with pytest.raises(ValueError, match=r"betas \(B, 10\).*\(2, 9\)"):

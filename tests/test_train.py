@@ -1,4 +1,5 @@
 """The trainer: loss and class weights, learning, checkpoints and exact resume after a kill."""
+
 from __future__ import annotations
 
 import math

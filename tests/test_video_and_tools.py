@@ -1,4 +1,5 @@
 """The video worlds (synth_ho3d, synth_dexycb), the network batch, pictures and the grasp command."""
+
 from __future__ import annotations
 
 from pathlib import Path
@@ -7,9 +8,9 @@ import numpy as np
 import pytest
 import torch
 import trimesh
+from _helpers import builds_after_the_lock
 from scipy.ndimage import binary_dilation
 
-from _helpers import builds_after_the_lock
 from s2contact.data import BACKGROUND, HAND, OBJECT, build_dataset
 from s2contact.data.batch import BatchConfig, make_batch
 from s2contact.data.grasp.__main__ import main as grasp_main
@@ -49,9 +50,10 @@ def test_ho3d_frames_are_consistent(ho3d) -> None:
             t = lambda a: torch.as_tensor(np.array(a))[None]  # noqa: E731
             out = hand(t(params.global_orient), t(params.pose), t(params.betas), t(params.transl))
             np.testing.assert_allclose(out.vertices[0].numpy(), verts, atol=2e-5)
+
         # the rendered hand is where the truth projects: its vertices land on hand or object pixels
         # (the object hides some), up to one pixel at the silhouette (a pixel is ~8 mm here)
-        def on_mask(verts: np.ndarray) -> float:
+        def on_mask(verts: np.ndarray, s=s) -> float:
             uv = verts @ s.camera.K.T.astype(np.float64)
             col, row = np.floor(uv[:, :2] / uv[:, 2:]).astype(int).T
             inside = (col >= 0) & (col < 64) & (row >= 0) & (row < 48)
@@ -103,12 +105,40 @@ def test_make_batch(ho3d) -> None:
 
 def test_show_writes_pictures(tmp_path: Path, cache: Path, ho3d) -> None:
     show_main(["--hand", "--out", str(tmp_path / "hand.png")])
-    show_main(["synth_ho3d", "--split", "evaluation", "--profile", "smoke", "--root", str(cache), "--index", "1", "--out", str(tmp_path / "frame.png")])
+    show_main(
+        [
+            "synth_ho3d",
+            "--split",
+            "evaluation",
+            "--profile",
+            "smoke",
+            "--root",
+            str(cache),
+            "--index",
+            "1",
+            "--out",
+            str(tmp_path / "frame.png"),
+        ]
+    )
     for name in ("hand.png", "frame.png"):
         data = (tmp_path / name).read_bytes()
         assert data[:8] == b"\x89PNG\r\n\x1a\n" and len(data) > 20_000
     with pytest.raises(SystemExit):
-        show_main(["synth_ho3d", "--split", "evaluation", "--profile", "smoke", "--root", str(cache), "--index", "99", "--out", str(tmp_path / "x.png")])
+        show_main(
+            [
+                "synth_ho3d",
+                "--split",
+                "evaluation",
+                "--profile",
+                "smoke",
+                "--root",
+                str(cache),
+                "--index",
+                "99",
+                "--out",
+                str(tmp_path / "x.png"),
+            ]
+        )
 
 
 def test_grasp_command_on_a_user_mesh(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:

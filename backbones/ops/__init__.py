@@ -1,7 +1,8 @@
 """Point-cloud ops shared by the backbones: K-NN, dilation, FPS, ball query, gather, interpolation."""
+
 from ._checks import is_concrete
-from .gather import gather_points
 from .dilation import DilationRule, dilated_graphs, edge_slice, edge_sliced_graphs
+from .gather import gather_points
 from .interpolate import knn_interpolate
 from .knn import (
     DEFAULT_TILE_BYTES,

@@ -1,4 +1,5 @@
 """When may an op leave pure torch for a library path (SciPy K-D tree, NumPy)?"""
+
 from __future__ import annotations
 
 import torch
@@ -11,6 +12,4 @@ def is_concrete(t: torch.Tensor) -> bool:
     Library-backed fast paths run only on concrete tensors; everything else (cost counting on
     meta/fake tensors, fvcore's JIT trace, torch.compile) takes the pure-torch reference path.
     """
-    return not (
-        t.is_meta or is_fake(t) or torch.jit.is_tracing() or torch.compiler.is_compiling()
-    )
+    return not (t.is_meta or is_fake(t) or torch.jit.is_tracing() or torch.compiler.is_compiling())

@@ -1,4 +1,5 @@
 """Neighbour gather: per-point features at (B, M, K) indices."""
+
 from __future__ import annotations
 
 import torch

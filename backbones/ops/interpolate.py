@@ -1,4 +1,5 @@
 """Inverse-distance K-NN interpolation (PointNet++ feature propagation)."""
+
 from __future__ import annotations
 
 import torch
@@ -7,9 +8,7 @@ from .gather import gather_points
 from .knn import KNNMethod, knn
 
 
-def knn_interpolate(
-    x: torch.Tensor, pos: torch.Tensor, pos_target: torch.Tensor, k: int = 3, method: KNNMethod = "auto"
-) -> torch.Tensor:
+def knn_interpolate(x: torch.Tensor, pos: torch.Tensor, pos_target: torch.Tensor, k: int = 3, method: KNNMethod = "auto") -> torch.Tensor:
     """Interpolate features `x` (B, M, C) at points `pos` (B, M, 3) onto `pos_target` (B, N, 3).
 
     Weights are 1 / squared distance to each of the `k` nearest source points (clamped at 1e-16),

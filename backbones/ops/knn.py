@@ -12,6 +12,7 @@ it is in the reference set):
   on CPU (see `tests/benchmarks/test_speed_ops.py`), poor in high dimensions.
 - ``auto``: ``kdtree`` for concrete CPU tensors of dimension <= 3, ``tiled`` otherwise.
 """
+
 from __future__ import annotations
 
 import functools
@@ -36,14 +37,9 @@ def _check(query: torch.Tensor, ref: torch.Tensor, k: int, method: str) -> None:
     if method not in KNN_METHODS:
         raise ValueError(f"knn method must be one of {KNN_METHODS}, got {method!r}")
     if query.dim() != 3 or ref.dim() != 3:
-        raise ValueError(
-            f"knn expects query (B, M, C) and ref (B, N, C); got query {tuple(query.shape)}, "
-            f"ref {tuple(ref.shape)}"
-        )
+        raise ValueError(f"knn expects query (B, M, C) and ref (B, N, C); got query {tuple(query.shape)}, ref {tuple(ref.shape)}")
     if query.shape[0] != ref.shape[0] or query.shape[2] != ref.shape[2]:
-        raise ValueError(
-            f"knn: query {tuple(query.shape)} and ref {tuple(ref.shape)} must agree in B and C"
-        )
+        raise ValueError(f"knn: query {tuple(query.shape)} and ref {tuple(ref.shape)} must agree in B and C")
     if not 1 <= k <= ref.shape[1]:
         raise ValueError(f"knn: k={k} must be between 1 and the number of reference points N={ref.shape[1]}")
 
@@ -54,9 +50,7 @@ def _brute(query: torch.Tensor, ref: torch.Tensor, k: int) -> tuple[torch.Tensor
     return dist.square(), idx
 
 
-def _tiled(
-    query: torch.Tensor, ref: torch.Tensor, k: int, tile_bytes: int, exact: bool = True
-) -> tuple[torch.Tensor, torch.Tensor]:
+def _tiled(query: torch.Tensor, ref: torch.Tensor, k: int, tile_bytes: int, exact: bool = True) -> tuple[torch.Tensor, torch.Tensor]:
     B, M, _ = query.shape
     N = ref.shape[1]
     rows = max(1, tile_bytes // (B * N * query.element_size()))

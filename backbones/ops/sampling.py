@@ -1,4 +1,5 @@
 """Farthest-point sampling and ball query for PointNet++ set abstraction (CPU and CUDA)."""
+
 from __future__ import annotations
 
 import torch
@@ -8,9 +9,7 @@ from .knn import DEFAULT_TILE_BYTES
 
 
 @torch.no_grad()
-def farthest_point_sample(
-    pos: torch.Tensor, m: int, start: torch.Tensor | None = None
-) -> torch.Tensor:
+def farthest_point_sample(pos: torch.Tensor, m: int, start: torch.Tensor | None = None) -> torch.Tensor:
     """Indices (B, m) of `m` points of `pos` (B, N, 3) chosen by iterative farthest-point sampling.
 
     Sample 0 is `start` (B,) (index 0 when None); each next sample maximises the squared distance to

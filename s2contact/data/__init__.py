@@ -3,6 +3,7 @@
 Registered datasets (`list_datasets()`): the embedded synthetic world (`synth_*`, sized by profile,
 cached on disk) and readers of the real datasets and of grasp folders (`root=` required).
 """
+
 from . import grasp_folder, pseudo_folder, real, synthetic, video  # noqa: F401  (register datasets)
 from .features import NUM_FEATURES, FeatureConfig, build_features, contact_frame, vertex_normals
 from .perturb import PerturbConfig, perturb_hand

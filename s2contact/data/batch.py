@@ -5,6 +5,7 @@ object (the estimates when there are some, else the truth) get normals from thei
 features are built in the ContactOpt frame (`s2contact.data.features`). Targets are the sampled
 vertices' object contact and the hand's contact, when the sample has them.
 """
+
 from __future__ import annotations
 
 import functools
@@ -58,8 +59,16 @@ class ContactBatch:
     def to(self, device: torch.device | str) -> ContactBatch:
         move = lambda t: None if t is None else t.to(device)  # noqa: E731
         return ContactBatch(
-            move(self.pos), move(self.feat), move(self.hand_verts), move(self.hand_normals), move(self.obj_points),
-            move(self.obj_normals), move(self.obj_index), move(self.hand_contact), move(self.obj_contact), self.samples,
+            move(self.pos),
+            move(self.feat),
+            move(self.hand_verts),
+            move(self.hand_normals),
+            move(self.obj_points),
+            move(self.obj_normals),
+            move(self.obj_index),
+            move(self.hand_contact),
+            move(self.obj_contact),
+            self.samples,
         )
 
 
@@ -77,9 +86,7 @@ def _hand_model_name(sample: Sample) -> str:
     return params.model
 
 
-def make_batch(
-    samples: list[Sample], cfg: BatchConfig = BatchConfig(), generator: torch.Generator | None = None
-) -> ContactBatch:
+def make_batch(samples: list[Sample], cfg: BatchConfig = BatchConfig(), generator: torch.Generator | None = None) -> ContactBatch:
     """Stack `samples` into a `ContactBatch` (CPU; move it with `.to`). Contact targets are kept
     only when every sample has them. `generator` fixes the point draw, rotation and jitter."""
     hand, hand_n, joints, pts, pts_n, index = [], [], [], [], [], []

@@ -6,6 +6,7 @@ sampled object points); (4) that nearest-point vector · own normal; (5–25) di
 the 21 hand joints. Positions are given in the contact frame: origin at the object centroid, +X
 towards the hand centroid, then optionally a random rotation about X.
 """
+
 from __future__ import annotations
 
 import math

@@ -7,6 +7,7 @@ generation resumes with the shards it has, and the final folder is assembled in 
 (participant order: the first 80 % train) and written atomically. The folder name is a hash of
 everything that generated it, so a second run with the same config loads instead of regenerating.
 """
+
 from __future__ import annotations
 
 import functools
@@ -28,8 +29,8 @@ from s2contact.io import generation_lock, write_bytes_atomic
 from s2contact.objects import load_object
 from s2contact.sdf import signed_distance
 
-from . import labels
 from ..seeding import seed_for
+from . import labels
 from .grasp import INTENTS, GraspConfig, GraspStats, GraspSynthesizer
 from .grasp_folder import GraspFolder, GraspRecords, write_grasp_folder
 
@@ -55,10 +56,7 @@ def grasp_requests(participants: int, objects: list[str], grasps: int | None = N
     total = grasps or len(combos)
     per = np.full(len(combos), total // len(combos))
     per[: total % len(combos)] += 1
-    return [
-        {"participant": p, "intent": i, "object": o, "repeat": r}
-        for (p, i, o), n in zip(combos, per) for r in range(n)
-    ]
+    return [{"participant": p, "intent": i, "object": o, "repeat": r} for (p, i, o), n in zip(combos, per) for r in range(n)]
 
 
 @functools.lru_cache(maxsize=2)
@@ -79,7 +77,9 @@ def label_grasps(task: tuple[str, int, list[dict[str, object]], int, GraspConfig
     torch.set_num_threads(1)
     syn, hand = _synthesizer(name, cfg), pca_hand()
     betas = participant_betas(participant, seed)
-    rows: dict[str, list[np.ndarray]] = {k: [] for k in ("hand_params", "hand_verts", "hand_joints", "hand_contact", "obj_contact", "index")}
+    rows: dict[str, list[np.ndarray]] = {
+        k: [] for k in ("hand_params", "hand_verts", "hand_joints", "hand_contact", "obj_contact", "index")
+    }
     stats = GraspStats()
     for k, req in enumerate(requests):
         grasps, st = syn.sample(4, betas, str(req["intent"]), seed_for(seed, name, participant, req["intent"], req["repeat"]))
@@ -119,8 +119,13 @@ def config_key(name: str, payload: dict[str, object]) -> str:
 
 
 def generate_grasp_folder(
-    folder: Path, requests: list[dict[str, object]], objects: list[str], seed: int, cfg: GraspConfig,
-    payload: dict[str, object], workers: int | None = None,
+    folder: Path,
+    requests: list[dict[str, object]],
+    objects: list[str],
+    seed: int,
+    cfg: GraspConfig,
+    payload: dict[str, object],
+    workers: int | None = None,
 ) -> GraspFolder:
     """Label `requests` on `objects` (procedural names or mesh paths) into the grasp folder `folder`
     (one process at a time: the others wait and load it)."""
@@ -133,8 +138,13 @@ def generate_grasp_folder(
 
 
 def _generate(
-    folder: Path, requests: list[dict[str, object]], objects: list[str], seed: int, cfg: GraspConfig,
-    payload: dict[str, object], workers: int | None,
+    folder: Path,
+    requests: list[dict[str, object]],
+    objects: list[str],
+    seed: int,
+    cfg: GraspConfig,
+    payload: dict[str, object],
+    workers: int | None,
 ) -> GraspFolder:
     groups: dict[tuple[str, int], list[int]] = {}
     for i, r in enumerate(requests):
@@ -169,7 +179,9 @@ class _Serial:
     map = staticmethod(map)
 
 
-def _assemble(folder: Path, shard_dir: Path, requests: list[dict[str, object]], objects: list[str], payload: dict[str, object]) -> GraspFolder:
+def _assemble(
+    folder: Path, shard_dir: Path, requests: list[dict[str, object]], objects: list[str], payload: dict[str, object]
+) -> GraspFolder:
     """Join the shards into one grasp folder, grasps in request (participant) order."""
     rows: dict[int, dict[str, np.ndarray]] = {}
     stats = GraspStats()
@@ -179,11 +191,18 @@ def _assemble(folder: Path, shard_dir: Path, requests: list[dict[str, object]], 
             n = len(z["request"])
             contact = z["obj_contact"].reshape(n, -1)
             for row, req in enumerate(z["request"]):
-                rows[int(req)] = {k: z[k][row] for k in ("hand_params", "hand_verts", "hand_joints", "hand_contact")} | {"obj_contact": contact[row]}
+                rows[int(req)] = {k: z[k][row] for k in ("hand_params", "hand_verts", "hand_joints", "hand_contact")} | {
+                    "obj_contact": contact[row]
+                }
     order = sorted(rows)
-    meta = [{"participant": requests[i]["participant"], "intent": requests[i]["intent"], "object": load_object_name(str(requests[i]["object"]))} for i in order]
+    meta = [
+        {"participant": requests[i]["participant"], "intent": requests[i]["intent"], "object": load_object_name(str(requests[i]["object"]))}
+        for i in order
+    ]
     pick = lambda key: np.stack([rows[i][key] for i in order])  # noqa: E731
-    records = GraspRecords(meta, pick("hand_params"), pick("hand_verts"), pick("hand_joints"), pick("hand_contact"), [rows[i]["obj_contact"] for i in order])
+    records = GraspRecords(
+        meta, pick("hand_params"), pick("hand_verts"), pick("hand_joints"), pick("hand_contact"), [rows[i]["obj_contact"] for i in order]
+    )
     n_train = int(TRAIN_FRACTION * len(order))
     splits = {"train": list(range(n_train)), "test": list(range(n_train, len(order)))}
     meshes = {o.name: o for o in map(load_object, objects)}

@@ -17,6 +17,7 @@ memory-mapped so that memory stays bounded however many grasps there are::
 
 A folder is written complete or not at all (built in a temporary sibling, then renamed).
 """
+
 from __future__ import annotations
 
 import hashlib
@@ -116,11 +117,20 @@ class GraspFolder:
         G = len(self.index["grasps"])
         hand = self.index["hand"]
         width = 3 + (hand["ncomps"] or 45) + 10 + 3
-        for name, shape in (("hand_params", (G, width)), ("hand_verts", (G, 778, 3)), ("hand_joints", (G, 21, 3)), ("hand_contact", (G, 778)), ("obj_offsets", (G + 1,))):
+        for name, shape in (
+            ("hand_params", (G, width)),
+            ("hand_verts", (G, 778, 3)),
+            ("hand_joints", (G, 21, 3)),
+            ("hand_contact", (G, 778)),
+            ("obj_offsets", (G + 1,)),
+        ):
             if self.arrays[name].shape != shape:
                 raise ValueError(f"{self.root / (name + '.npy')}: shape {self.arrays[name].shape}, expected {shape}")
         if self.arrays["obj_offsets"][-1] != len(self.arrays["obj_contact"]):
-            raise ValueError(f"{self.root / 'obj_offsets.npy'}: offsets end at {self.arrays['obj_offsets'][-1]}, obj_contact has {len(self.arrays['obj_contact'])} values")
+            raise ValueError(
+                f"{self.root / 'obj_offsets.npy'}: offsets end at {self.arrays['obj_offsets'][-1]}, "
+                f"obj_contact has {len(self.arrays['obj_contact'])} values"
+            )
 
     def _load(self, name: str, folder: Path | None = None) -> np.ndarray:
         path = (folder or self.root) / f"{name}.npy"
@@ -261,7 +271,12 @@ class PerturbedGraspDataset(SampleDataset):
         return sample.replace(meta={**sample.meta, "id": f"grasp{g}-p{index}"})
 
 
-@register_dataset("folder", splits=("train", "test"), kind="real", summary="labelled grasps written by `python -m s2contact.data.grasp` (or any grasp folder)")
+@register_dataset(
+    "folder",
+    splits=("train", "test"),
+    kind="real",
+    summary="labelled grasps written by `python -m s2contact.data.grasp` (or any grasp folder)",
+)
 def _build_folder(split: str, profile: str, root: Path, perturbed: bool = False, seed: int = 0, **cfg: object) -> SampleDataset:
     folder = GraspFolder(root)
     if perturbed:

@@ -6,6 +6,7 @@
 - Hand contact from the capsule model of ContactOpt (`s2contact.contact.capsule_contact`) against
   densely sampled object surface points, as ContactOpt labels ContactPose hands.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -67,9 +68,7 @@ def object_surface(mesh: trimesh.Trimesh, count: int = 20000, seed: int = 0) -> 
     return points.astype(np.float32), mesh.face_normals[face].astype(np.float32)
 
 
-def hand_contact(
-    hand_verts: np.ndarray, surface: tuple[np.ndarray, np.ndarray], capsule: Capsule = Capsule()
-) -> np.ndarray:
+def hand_contact(hand_verts: np.ndarray, surface: tuple[np.ndarray, np.ndarray], capsule: Capsule = Capsule()) -> np.ndarray:
     """Capsule-model contact (778,) of hand vertices against object surface points and normals."""
     pts, nrm = (torch.as_tensor(a[None]) for a in surface)
     return capsule_contact(torch.as_tensor(hand_verts[None], dtype=torch.float32), pts, nrm, capsule)[0].numpy()

@@ -1,4 +1,5 @@
 """The Perturbed ContactPose protocol (ContactOpt): Gaussian noise on the MANO hand parameters."""
+
 from __future__ import annotations
 
 from dataclasses import dataclass

@@ -19,6 +19,7 @@ Only accepted labels are written; `stats` counts the candidates and each filter'
 ``build_dataset("pseudo_labels", "train", root=DIR)`` reads a folder back (`s2contact.pseudo`
 writes them).
 """
+
 from __future__ import annotations
 
 import json
@@ -34,8 +35,17 @@ from .registry import SampleDataset, register_dataset
 from .sample import HandParams, Sample
 
 FORMAT = "s2contact-pseudo-labels/1"
-_PER_LABEL = ("hand_params", "init_hand_params", "hand_verts", "hand_joints", "init_hand_verts", "init_hand_joints", "hand_contact",
-              "obj_pose", "init_obj_pose")
+_PER_LABEL = (
+    "hand_params",
+    "init_hand_params",
+    "hand_verts",
+    "hand_joints",
+    "init_hand_verts",
+    "init_hand_joints",
+    "hand_contact",
+    "obj_pose",
+    "init_obj_pose",
+)
 _PER_VERTEX = ("obj_verts", "obj_contact")
 
 
@@ -60,7 +70,8 @@ def write_pseudo_folder(root: str | Path, samples: list[Sample], header: dict[st
                 np.save(tmp / file, s.obj_faces)
                 objects[s.object_name] = {"faces": file, "diameter": s.obj_diameter}
         columns = {
-            "hand_params": lambda s: _flat(s.hand_params), "init_hand_params": lambda s: _flat(s.init_hand_params),
+            "hand_params": lambda s: _flat(s.hand_params),
+            "init_hand_params": lambda s: _flat(s.init_hand_params),
             **{k: (lambda s, k=k: getattr(s, k)) for k in _PER_LABEL if not k.endswith("_params")},
         }
         for name, get in columns.items():
@@ -74,8 +85,15 @@ def write_pseudo_folder(root: str | Path, samples: list[Sample], header: dict[st
             **header,
             "hand": {"model": p.model, "ncomps": p.ncomps, "flat_hand_mean": p.flat_hand_mean} if p else None,
             "objects": objects,
-            "labels": [{"id": s.meta["id"], "source": s.meta["source"], "object": s.object_name,
-                        "scores": {k[len("score_"):]: v for k, v in s.meta.items() if k.startswith("score_")}} for s in samples],
+            "labels": [
+                {
+                    "id": s.meta["id"],
+                    "source": s.meta["source"],
+                    "object": s.object_name,
+                    "scores": {k[len("score_") :]: v for k, v in s.meta.items() if k.startswith("score_")},
+                }
+                for s in samples
+            ],
         }
         (tmp / "index.json").write_text(json.dumps(index, indent=1))
     return Path(root)
@@ -122,13 +140,20 @@ class PseudoLabelFolder(SampleDataset):
         lo, hi = int(a["obj_offsets"][i]), int(a["obj_offsets"][i + 1])
         row = {k: np.asarray(a[k][i]) for k in _PER_LABEL if not k.endswith("_params")}
         return Sample(
-            object_name=info["object"], obj_verts=np.asarray(a["obj_verts"][lo:hi]), obj_faces=self._faces[info["object"]],
-            obj_diameter=float(self.index["objects"][info["object"]]["diameter"]), obj_contact=np.asarray(a["obj_contact"][lo:hi]),
-            hand_params=self._params("hand_params", i), init_hand_params=self._params("init_hand_params", i),
-            meta=pseudo_meta(info["source"], info["scores"]), **row,
+            object_name=info["object"],
+            obj_verts=np.asarray(a["obj_verts"][lo:hi]),
+            obj_faces=self._faces[info["object"]],
+            obj_diameter=float(self.index["objects"][info["object"]]["diameter"]),
+            obj_contact=np.asarray(a["obj_contact"][lo:hi]),
+            hand_params=self._params("hand_params", i),
+            init_hand_params=self._params("init_hand_params", i),
+            meta=pseudo_meta(info["source"], info["scores"]),
+            **row,
         )
 
 
-@register_dataset("pseudo_labels", splits=("train",), kind="real", summary="accepted S2Contact pseudo labels exported by the semi-supervised stage")
+@register_dataset(
+    "pseudo_labels", splits=("train",), kind="real", summary="accepted S2Contact pseudo labels exported by the semi-supervised stage"
+)
 def _build_pseudo(split: str, profile: str, root: Path) -> SampleDataset:
     return PseudoLabelFolder(root)

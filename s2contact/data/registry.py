@@ -4,6 +4,7 @@ Each dataset registers a builder ``fn(split, profile, root, **cfg) -> SampleData
 splits it has. Synthetic datasets need no `root` and are sized by `profile`; real datasets read
 the user's copy at `root` and ignore `profile`.
 """
+
 from __future__ import annotations
 
 from collections.abc import Callable
@@ -49,9 +50,7 @@ class DatasetSpec:
 _DATASETS: dict[str, DatasetSpec] = {}
 
 
-def register_dataset(
-    name: str, splits: tuple[str, ...], kind: Literal["synthetic", "real"], summary: str
-) -> Callable[[Builder], Builder]:
+def register_dataset(name: str, splits: tuple[str, ...], kind: Literal["synthetic", "real"], summary: str) -> Callable[[Builder], Builder]:
     """Register a dataset builder under `name` (decorator)."""
 
     def decorate(fn: Builder) -> Builder:
@@ -75,9 +74,7 @@ def get_dataset_spec(name: str) -> DatasetSpec:
         raise KeyError(f"unknown dataset {name!r}; available: {', '.join(_DATASETS)}") from None
 
 
-def build_dataset(
-    name: str, split: str, profile: str = "quick", root: str | Path | None = None, **cfg: object
-) -> SampleDataset:
+def build_dataset(name: str, split: str, profile: str = "quick", root: str | Path | None = None, **cfg: object) -> SampleDataset:
     """Build dataset `name`'s `split`. Synthetic ones are sized by `profile` (smoke | quick | paper)
     and cached on disk; real ones read `root` (required)."""
     spec = get_dataset_spec(name)

@@ -5,6 +5,7 @@ All geometry is in metres in one *sample frame*: the object frame for grasp data
 video datasets (HO-3D-like, DexYCB-like). Arrays are NumPy (float32 geometry); a field a dataset
 does not have is None (HO-3D's training split has no contact labels, ContactPose no images).
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass, field, fields, replace
@@ -140,9 +141,7 @@ class _Checker:
     def __init__(self, where: str):
         self.where = where
 
-    def array(
-        self, obj: Sample, name: str, shape: tuple[int | None, ...], dtype: type, optional: bool = False, unit: bool = False
-    ) -> None:
+    def array(self, obj: Sample, name: str, shape: tuple[int | None, ...], dtype: type, optional: bool = False, unit: bool = False) -> None:
         value = getattr(obj, name)
         if value is None:
             if optional:

@@ -7,6 +7,7 @@ Panels: the object and the hand coloured by contact (grey = lowest bin, then a h
 ContactPose's figures) and the two together; for samples with frames also the image, the mask and
 the initial hand estimate projected over the image (its silhouette outline and joints).
 """
+
 from __future__ import annotations
 
 import argparse
@@ -15,14 +16,14 @@ from pathlib import Path
 import matplotlib
 
 matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-from mpl_toolkits.mplot3d.art3d import Poly3DCollection  # noqa: E402
+import matplotlib.pyplot as plt
+import numpy as np
+from mpl_toolkits.mplot3d.art3d import Poly3DCollection
 
-from s2contact.hand import build_hand_model  # noqa: E402
+from s2contact.hand import build_hand_model
 
-from .registry import build_dataset  # noqa: E402
-from .sample import Sample  # noqa: E402
+from .registry import build_dataset
+from .sample import Sample
 
 _GREY = np.array([0.78, 0.78, 0.8])
 _LIGHT = np.array([0.3, -0.5, 0.8]) / np.linalg.norm([0.3, -0.5, 0.8])
@@ -105,6 +106,7 @@ def show_hand(out: str | Path) -> Path:
     import torch
 
     from s2contact.hand.synthetic import PARTS
+
     from .grasp import closing_pose
 
     hand = build_hand_model("synthetic", ncomps=None, flat_hand_mean=True)

@@ -1,4 +1,5 @@
 """Rigid transforms of points and hand parameters (NumPy, metres), shared by every dataset."""
+
 from __future__ import annotations
 
 import cv2

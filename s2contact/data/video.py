@@ -17,6 +17,7 @@ Sample frame: the camera frame, OpenCV convention (x right, y down, z forward), 
 per sequence on all cores into the cache (``$S2CONTACT_CACHE``), one folder of memory-mapped
 ``.npy`` arrays per sequence, each written atomically; a second run loads.
 """
+
 from __future__ import annotations
 
 import json
@@ -37,8 +38,8 @@ from s2contact.io import generation_lock
 from s2contact.objects import ObjectMesh, list_objects, make_object
 from s2contact.render import RenderConfig, join_meshes, render
 
-from .generate import pca_hand, cache_root, config_key, label_grasps
 from ..seeding import seed_for
+from .generate import cache_root, config_key, label_grasps, pca_hand
 from .grasp import INTENTS, GraspConfig
 from .grasp_folder import split_params
 from .registry import SampleDataset, register_dataset
@@ -121,8 +122,17 @@ WORLDS = {
 }
 _COLORS = {"hand": [(0.87, 0.68, 0.55), (0.72, 0.52, 0.4), (0.55, 0.38, 0.28), (0.93, 0.78, 0.68)]}
 SEQUENCE_ARRAYS = (
-    "image", "mask", "depth", "obj_pose", "init_obj_pose", "hand_params", "init_hand_params",
-    "hand_verts", "hand_joints", "init_hand_verts", "init_hand_joints",
+    "image",
+    "mask",
+    "depth",
+    "obj_pose",
+    "init_obj_pose",
+    "hand_params",
+    "init_hand_params",
+    "hand_verts",
+    "hand_joints",
+    "init_hand_verts",
+    "init_hand_joints",
 )
 
 
@@ -154,7 +164,9 @@ def _look_at(elevation: float, azimuth: float) -> np.ndarray:
     return Rotation.from_euler("xy", [elevation, azimuth]).as_matrix()
 
 
-def render_sequence(world: VideoWorld, profile: VideoProfile, split: str, index: int, seed: int, cfg: GraspConfig) -> dict[str, np.ndarray] | None:
+def render_sequence(
+    world: VideoWorld, profile: VideoProfile, split: str, index: int, seed: int, cfg: GraspConfig
+) -> dict[str, np.ndarray] | None:
     """All arrays of one sequence, or None when no grasp was found for it."""
     objects = world.splits[split]
     name = objects[index % len(objects)]
@@ -185,14 +197,21 @@ def render_sequence(world: VideoWorld, profile: VideoProfile, split: str, index:
     e_p = _ar1(rng, F, np.full(HAND_NCOMPS, noise.hand_pca), noise.rho)
     init_params = [
         HandParams(
-            (Rotation.from_rotvec(e_r[f]) * Rotation.from_rotvec(p.global_orient)).as_rotvec(), p.pose + e_p[f], p.betas,
-            p.transl + e_t[f], "synthetic", HAND_NCOMPS, False,
+            (Rotation.from_rotvec(e_r[f]) * Rotation.from_rotvec(p.global_orient)).as_rotvec(),
+            p.pose + e_p[f],
+            p.betas,
+            p.transl + e_t[f],
+            "synthetic",
+            HAND_NCOMPS,
+            False,
         )
         for f, p in enumerate(hand_params)
     ]
     o_t = _ar1(rng, F, np.asarray(noise.obj_transl), noise.rho)
     o_r = _ar1(rng, F, np.full(3, noise.obj_rot), noise.rho)
-    init_obj = np.stack([rt_matrix(Rotation.from_rotvec(o_r[f]).as_matrix() @ obj_pose[f, :3, :3], obj_pose[f, :3, 3] + o_t[f]) for f in range(F)])
+    init_obj = np.stack(
+        [rt_matrix(Rotation.from_rotvec(o_r[f]).as_matrix() @ obj_pose[f, :3, :3], obj_pose[f, :3, 3] + o_t[f]) for f in range(F)]
+    )
     stack = lambda ps: [torch.as_tensor(np.stack([getattr(p, k) for p in ps])) for k in ("global_orient", "pose", "betas", "transl")]  # noqa: E731
     with torch.no_grad():
         gt, init = hand(*stack(hand_params)), hand(*stack(init_params))
@@ -246,8 +265,15 @@ def _task(args: tuple[VideoWorld, VideoProfile, str, int, int, GraspConfig, str]
     return index, arrays is not None
 
 
-def generate_video(world: VideoWorld, split: str, profile: str, seed: int = 0, cfg: GraspConfig = GraspConfig(),
-                   workers: int | None = None, root: Path | None = None) -> Path:
+def generate_video(
+    world: VideoWorld,
+    split: str,
+    profile: str,
+    seed: int = 0,
+    cfg: GraspConfig = GraspConfig(),
+    workers: int | None = None,
+    root: Path | None = None,
+) -> Path:
     """The folder of `split`'s sequences, generated (resuming finished ones) or loaded."""
     prof = world.profiles[profile]
     payload = {"world": asdict(world) | {"profiles": None}, "profile": asdict(prof), "split": split, "seed": seed, "grasp": asdict(cfg)}
@@ -263,7 +289,7 @@ def generate_video(world: VideoWorld, split: str, profile: str, seed: int = 0, c
         with tqdm(total=count, initial=count - len(tasks), desc=f"rendering synth_{world.name} {split}", unit="seq") as bar:
             pool = ProcessPoolExecutor(workers) if workers > 1 else None
             try:
-                for _ in (pool.map(_task, tasks) if pool else map(_task, tasks)):
+                for _ in pool.map(_task, tasks) if pool else map(_task, tasks):
                     bar.update(1)
             finally:
                 if pool:
@@ -279,7 +305,10 @@ class VideoDataset(SampleDataset):
         self.sequences = sorted(p for p in folder.iterdir() if p.is_dir() and not p.name.startswith("."))
         self.failed = [p.name for p in self.sequences if (p / "FAILED").is_file()]
         if self.failed:
-            print(f"{self.name} {split}: {len(self.failed)} of {len(self.sequences)} sequences found no grasp and are left out: {', '.join(self.failed)}")
+            print(
+                f"{self.name} {split}: {len(self.failed)} of {len(self.sequences)} sequences found no grasp and are left out: "
+                f"{', '.join(self.failed)}"
+            )
         self.sequences = [p for p in self.sequences if not (p / "FAILED").is_file()]
         self.frames = [(s, f) for s in range(len(self.sequences)) for f in range(self._seq(s)["obj_pose"].shape[0])]
 
@@ -304,7 +333,10 @@ class VideoDataset(SampleDataset):
         info = json.loads(bytes(a["info"]).decode())
         obj = self._object[info["object"]]
         pose = np.asarray(a["obj_pose"][f], dtype=np.float64)
-        params = lambda key: HandParams(*(x[0] for x in split_params(np.asarray(a[key][f : f + 1]), HAND_NCOMPS)), "synthetic", HAND_NCOMPS, False)  # noqa: E731
+
+        def params(key: str) -> HandParams:
+            return HandParams(*(x[0] for x in split_params(np.asarray(a[key][f : f + 1]), HAND_NCOMPS)), "synthetic", HAND_NCOMPS, False)
+
         labelled = self.split in self.world.labelled
         prof_w, prof_h = a["image"].shape[2], a["image"].shape[1]
         return Sample(
@@ -336,5 +368,8 @@ def _register(world: VideoWorld, summary: str) -> None:
         return VideoDataset(generate_video(world, split, profile, seed, workers=workers, root=root), world, split)
 
 
-_register(WORLDS["ho3d"], "HO-3D v2-like videos: rendered frames, masks, depth, temporally correlated initial estimates; no contact labels in train")
+_register(
+    WORLDS["ho3d"],
+    "HO-3D v2-like videos: rendered frames, masks, depth, temporally correlated initial estimates; no contact labels in train",
+)
 _register(WORLDS["dexycb"], "DexYCB-like videos: other cameras and table-top backgrounds, the three shared objects")

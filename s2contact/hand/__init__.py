@@ -1,5 +1,6 @@
 """Hand models behind one contract (`HandModel`): the embedded synthetic hand (default) and MANO
 from the user's file. `build_hand_model(name, **cfg)` makes either."""
+
 from __future__ import annotations
 
 from collections.abc import Callable

@@ -1,4 +1,5 @@
 """The hand-model contract: batched, differentiable (pose, shape, translation) -> mesh and joints."""
+
 from __future__ import annotations
 
 from dataclasses import dataclass

@@ -5,6 +5,7 @@ joints, the kinematic tree, an optional PCA pose space and, for models whose joi
 anatomical axes, a rest frame per joint in which its axis-angle is expressed (MANO's frames are the
 identity). `forward` is batched and differentiable in every input.
 """
+
 from __future__ import annotations
 
 import numpy as np
@@ -84,9 +85,7 @@ class SkinnedHand(HandModel):
         """(B, P) pose coefficients -> (B, 45) axis-angle of the 15 finger joints."""
         return (pose @ self.components if self.ncomps else pose) + self.pose_mean
 
-    def forward(
-        self, global_orient: torch.Tensor, pose: torch.Tensor, betas: torch.Tensor, transl: torch.Tensor
-    ) -> HandOutput:
+    def forward(self, global_orient: torch.Tensor, pose: torch.Tensor, betas: torch.Tensor, transl: torch.Tensor) -> HandOutput:
         B = pose.shape[0]
         width = self.pose_width
         if pose.shape != (B, width) or global_orient.shape != (B, 3) or betas.shape != (B, 10) or transl.shape != (B, 3):

@@ -6,6 +6,7 @@ or put it in the folder named by ``$S2CONTACT_MANO_DIR``. The file is a Python 2
 are partly chumpy objects; a restricted unpickler reads it, allowing only NumPy arrays, SciPy's CSC
 matrix and a stand-in for chumpy's ``Ch`` that keeps its array, so nothing else in the file runs.
 """
+
 from __future__ import annotations
 
 import io

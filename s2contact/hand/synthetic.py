@@ -15,6 +15,7 @@ a band to 32-rings up the palm, the top palm ring made of the four fingers' 8-ve
 joined by web quads, finger tubes of 8-rings closed by a tip vertex, a thumb tube of 10-rings grown
 from a hole in the radial side of the palm, and one vertex splitting the quad at the palm centre.
 """
+
 from __future__ import annotations
 
 import functools
@@ -211,9 +212,7 @@ def _topology(finger_rings: tuple[int, ...], thumb_rings: int) -> _Topology:
     n = next(counter)
     if n != HAND_VERTICES or len(faces) != HAND_FACES:
         raise AssertionError(f"synthetic hand topology has {n} vertices and {len(faces)} faces")
-    return _Topology(
-        np.array(faces, dtype=np.int64), wrist, palm, centre, tuple(fingers), (thumb_tip, *tips), hole, thumb
-    )
+    return _Topology(np.array(faces, dtype=np.int64), wrist, palm, centre, tuple(fingers), (thumb_tip, *tips), hole, thumb)
 
 
 # ------------------------------------------------------------------ geometry
@@ -327,8 +326,12 @@ def build_geometry(spec: HandSpec) -> tuple[np.ndarray, np.ndarray, np.ndarray, 
         W[topo.palm[r, keep]] = (1 - mix) * np.eye(16)[0] + mix * top_weight[keep] if r < PALM_ROWS else top_weight[keep]
     wrist_row = V[topo.palm[0, ::2]]
     V[topo.wrist] = np.stack(
-        [xc + (wrist_row[:, 0] - xc) * spec.wrist_radius[0] / spec.palm_radius[0], np.zeros(WRIST_RING),
-         wrist_row[:, 2] * spec.wrist_radius[1] / spec.palm_radius[1]], 1
+        [
+            xc + (wrist_row[:, 0] - xc) * spec.wrist_radius[0] / spec.palm_radius[0],
+            np.zeros(WRIST_RING),
+            wrist_row[:, 2] * spec.wrist_radius[1] / spec.palm_radius[1],
+        ],
+        1,
     )
     W[topo.wrist, 0] = 1.0
     r0, m0 = _CENTRE_QUAD
@@ -373,7 +376,11 @@ def _thumb(spec: HandSpec, topo: _Topology, frames: list[np.ndarray], V: np.ndar
 def pose_limits() -> np.ndarray:
     """(45, 2) lower/upper bounds (rad) of the 15 finger joints' (flexion, twist, abduction), in
     MANO's joint order (index, middle, little, ring, thumb; base to tip)."""
-    finger = [[(-0.35, 1.6), (-0.15, 0.15), (-0.35, 0.35)], [(0.0, 1.9), (-0.05, 0.05), (-0.05, 0.05)], [(0.0, 1.4), (-0.05, 0.05), (-0.05, 0.05)]]
+    finger = [
+        [(-0.35, 1.6), (-0.15, 0.15), (-0.35, 0.35)],
+        [(0.0, 1.9), (-0.05, 0.05), (-0.05, 0.05)],
+        [(0.0, 1.4), (-0.05, 0.05), (-0.05, 0.05)],
+    ]
     thumb = [[(-0.6, 1.2), (-0.7, 0.7), (-0.8, 0.8)], [(-0.3, 1.0), (-0.2, 0.2), (-0.2, 0.2)], [(-0.3, 1.4), (-0.1, 0.1), (-0.1, 0.1)]]
     return np.array([lim for joint in [*finger * 4, *thumb] for lim in joint], dtype=np.float32)
 

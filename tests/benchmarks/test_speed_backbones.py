@@ -4,6 +4,7 @@ Run with ``pytest --benchmark`` (JSON in results/benchmarks/). Inputs are the co
 `bench.counting` (N = 778 + 2048, 25 features). Batch 64 uses few rounds: one DGCNN training step
 takes tens of seconds on 2 cores.
 """
+
 from __future__ import annotations
 
 import pytest

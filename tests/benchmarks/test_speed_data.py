@@ -6,6 +6,7 @@ ContactPose-like set (generated once into a temporary cache): `load` reads 32 sa
 builds their features (`make_batch`), `train step` is one GCN-Contact forward + backward + Adam
 step on that batch. The ratio (load + batch) / train step is the data path's share.
 """
+
 from __future__ import annotations
 
 import pytest

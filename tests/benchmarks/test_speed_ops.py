@@ -4,6 +4,7 @@ The numbers justify `knn(method="auto")`: K-D tree for 3-D positions on CPU, til
 for features; ``brute`` is the full-matrix reference. fpsample (a C implementation of FPS) is timed
 beside the batched torch FPS when it is installed.
 """
+
 from __future__ import annotations
 
 import numpy as np

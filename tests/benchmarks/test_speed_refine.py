@@ -6,6 +6,7 @@ per iteration; `per-sample loop` calls `refine` with B = 1 sixteen times (`refin
 reference). The loop's benchmark records the speed-up (loop min / batched min) in its extra_info.
 Run with ``pytest tests/benchmarks/test_speed_refine.py --benchmark-only``.
 """
+
 from __future__ import annotations
 
 from dataclasses import fields

@@ -6,6 +6,7 @@ items differ by a small shift. 256 × 256 at f = 480 (the object ~60 px in radiu
 pseudo-label filter's crop; 640 × 480 at f = 614 is a full HO-3D frame. ``extra_info`` holds the
 per-frame time of the mean.
 """
+
 from __future__ import annotations
 
 import pytest
@@ -44,9 +45,7 @@ def test_render_speed(benchmark, size: tuple[int, int, float], smooth: bool) -> 
     args = _scene(*size)
     cfg = RenderConfig(smooth=smooth)
     benchmark.group = f"render B={B}"
-    benchmark.extra_info.update(
-        batch=B, width=size[0], height=size[1], faces=args[1].shape[0], vertices=args[0].shape[1], smooth=smooth
-    )
+    benchmark.extra_info.update(batch=B, width=size[0], height=size[1], faces=args[1].shape[0], vertices=args[0].shape[1], smooth=smooth)
     out = benchmark.pedantic(render, args=(*args, cfg), rounds=10, warmup_rounds=2)
     benchmark.extra_info["per_frame_ms"] = benchmark.stats.stats.mean / B * 1e3
     assert out.rgb.shape == (B, size[1], size[0], 3)

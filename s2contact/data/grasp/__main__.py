@@ -1,4 +1,5 @@
 """``python -m s2contact.data.grasp MESH --n N --out DIR [--seed S]``: grasps on a user's object."""
+
 from __future__ import annotations
 
 import argparse

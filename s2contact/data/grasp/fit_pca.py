@@ -5,6 +5,7 @@ random hand shapes and both intents; the PCA mean is their mean pose (the analog
 `hands_mean`) and the components are the orthonormal principal directions, largest first.
 Writes `s2contact/hand/synthetic_pca.npz` (components, mean, explained variance ratio, count).
 """
+
 from __future__ import annotations
 
 import argparse
@@ -20,8 +21,8 @@ from s2contact.io import write_bytes_atomic
 
 def _poses(task: tuple[str, int, int, int]) -> np.ndarray:
     from s2contact.data.grasp import INTENTS, GraspSynthesizer
-    from s2contact.seeding import seed_for
     from s2contact.objects import make_object
+    from s2contact.seeding import seed_for
 
     name, shapes, per, seed = task
     syn = GraspSynthesizer(make_object(name))
@@ -65,7 +66,9 @@ def main(argv: list[str] | None = None) -> None:
     np.savez(buf, **result)
     write_bytes_atomic(args.out, buf.getvalue())
     top = np.cumsum(result["explained"])
-    print(f"{len(poses)} grasp poses; variance explained by 5/10/15 components: {top[4]:.3f} / {top[9]:.3f} / {top[14]:.3f}; wrote {args.out}")
+    print(
+        f"{len(poses)} grasp poses; variance explained by 5/10/15 components: {top[4]:.3f} / {top[9]:.3f} / {top[14]:.3f}; wrote {args.out}"
+    )
 
 
 if __name__ == "__main__":

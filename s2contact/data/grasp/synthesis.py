@@ -12,6 +12,7 @@ Per object, hand shape ("participant") and intent, a batch of candidates is sear
 Everything is deterministic in the seed. Object contact is thermal-like, hand contact comes from
 the capsule model (`s2contact.data.labels`).
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass, field
@@ -173,9 +174,7 @@ class GraspSynthesizer:
         free = torch.rand(C, generator=g) < 0.25
         angle = torch.where(free, torch.rand(C, generator=g) * 2 * np.pi, wrap + flip)
         rot = _rotations(n, self.axis, angle)
-        style = dict(
-            spread=torch.rand(C, generator=g) * 2 - 1, ratio=torch.rand(C, generator=g), opposition=torch.rand(C, generator=g)
-        )
+        style = dict(spread=torch.rand(C, generator=g) * 2 - 1, ratio=torch.rand(C, generator=g), opposition=torch.rand(C, generator=g))
         # 1. approach: slide the preshaped hand along -n until just before penetrating
         curl0 = torch.full((C, 5), cfg.preshape)
         verts, _ = self._forward(closing_pose(curl0, **style), betas)
@@ -199,8 +198,7 @@ class GraspSynthesizer:
             sd = self.sdf(v)  # (C, S, 778)
             touch = torch.stack([sd[..., self.part_index[d]].amin(-1) for d in _DIGITS], -1) <= cfg.contact_distance
             first = torch.where(touch.any(1), touch.int().argmax(1), torch.full((C, 5), S - 1))  # (C, 5)
-            gather = lambda s: curl.gather(1, s.clamp(0, S - 1)[:, None]).squeeze(1)  # noqa: E731
-            lo, hi = gather(first - 1), gather(first)
+            lo, hi = (curl.gather(1, s.clamp(0, S - 1)[:, None]).squeeze(1) for s in (first - 1, first))
         final = closing_pose(hi, **style)
         return dict(rot=rot, transl=transl, pose=final), p
 
@@ -231,8 +229,15 @@ class GraspSynthesizer:
                     go = Rotation.from_matrix(found["rot"][c].double().numpy()).as_rotvec().astype(np.float32)
                     grasps.append(
                         Grasp(
-                            self.obj.name, intent, np.asarray(betas, dtype=np.float32), go, found["pose"][c].numpy(),
-                            found["transl"][c].numpy(), verts[c].numpy(), joints[c].numpy(), float(penetration[c]),
+                            self.obj.name,
+                            intent,
+                            np.asarray(betas, dtype=np.float32),
+                            go,
+                            found["pose"][c].numpy(),
+                            found["transl"][c].numpy(),
+                            verts[c].numpy(),
+                            joints[c].numpy(),
+                            float(penetration[c]),
                             tuple(PARTS[i] for i in np.nonzero(touching[c])[0]),
                         )
                     )
@@ -241,5 +246,3 @@ class GraspSynthesizer:
                         return grasps, stats
         stats.failed.append(f"{self.obj.name}/{intent}: {len(grasps)} of {n} grasps after {stats.tried} candidates")
         return grasps, stats
-
-

@@ -1,5 +1,6 @@
 """Loaders for the real datasets, each registered with `s2contact.data.registry` on import:
 ``contactpose``, ``perturbed_contactpose`` (ContactOpt's pickles), ``ho3d`` (v2) and ``dexycb``."""
+
 from . import contactpose, dexycb, ho3d, perturbed_contactpose
 from .contactpose import ContactPoseConfig, ContactPoseDataset
 from .dexycb import DexYCBConfig, DexYCBDataset, s0_split

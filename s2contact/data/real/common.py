@@ -3,6 +3,7 @@
 Every reader raises an error that names the file (and the field) it could not use, so a broken
 copy of a dataset is found by path rather than by a stack trace deep inside NumPy or trimesh.
 """
+
 from __future__ import annotations
 
 import codecs
@@ -190,11 +191,13 @@ def _fits(got: tuple[int, ...], want: tuple[int | None, ...]) -> bool:
 def quat_to_matrix(q: np.ndarray) -> np.ndarray:
     """Unit quaternion (w, x, y, z) -> rotation matrix (3, 3); `q` is normalised first."""
     w, x, y, z = np.asarray(q, dtype=np.float64) / np.linalg.norm(q)
-    return np.array([
-        [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
-        [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
-        [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
-    ])
+    return np.array(
+        [
+            [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+            [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+            [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
+        ]
+    )
 
 
 def pose_matrix(pose: Any, source: str | Path, name: str) -> np.ndarray:
@@ -222,9 +225,7 @@ class LazyMano:
         try:
             self.path = resolve_mano_path(self.path)
         except FileNotFoundError as err:
-            raise FileNotFoundError(
-                f"dataset {self.dataset!r} needs MANO to turn its hand parameters into vertices. {err}"
-            ) from None
+            raise FileNotFoundError(f"dataset {self.dataset!r} needs MANO to turn its hand parameters into vertices. {err}") from None
         self._layer: MANO | None = None
 
     def params(self, global_orient: np.ndarray, pose: np.ndarray, betas: np.ndarray, transl: np.ndarray) -> HandParams:
@@ -259,9 +260,7 @@ class ObjectModel:
     watertight: bool
 
 
-def check_mesh(
-    verts: Any, faces: Any, source: str | Path, names: tuple[str, str] = ("vertices", "faces")
-) -> tuple[np.ndarray, np.ndarray]:
+def check_mesh(verts: Any, faces: Any, source: str | Path, names: tuple[str, str] = ("vertices", "faces")) -> tuple[np.ndarray, np.ndarray]:
     """Float32 vertices (V, 3), finite, and int64 faces (F ≥ 1, 3) that index them; `names` are the
     fields as the file calls them, for the errors."""
     v = as_array(verts, source, names[0], (None, 3)).astype(np.float32)

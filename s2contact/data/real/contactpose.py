@@ -17,6 +17,7 @@ loader (`meta["hand_moving"]` says where that differs). Object contact: red chan
 `normalize_thermal`; hand contact: the capsule model at the true pose against the object vertices
 and their (trimesh) vertex normals, since ContactPose has no thermal hand contact.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -36,9 +37,31 @@ SPLITS = ("train", "test")
 PARTICIPANTS = tuple(range(1, 51))
 INTENTS = ("handoff", "use")
 OBJECTS = (
-    "apple", "banana", "binoculars", "bowl", "camera", "cell_phone", "cup", "door_knob", "eyeglasses",
-    "flashlight", "hammer", "headphones", "knife", "light_bulb", "mouse", "mug", "pan", "ps_controller",
-    "scissors", "stapler", "toothbrush", "toothpaste", "utah_teapot", "water_bottle", "wine_glass",
+    "apple",
+    "banana",
+    "binoculars",
+    "bowl",
+    "camera",
+    "cell_phone",
+    "cup",
+    "door_knob",
+    "eyeglasses",
+    "flashlight",
+    "hammer",
+    "headphones",
+    "knife",
+    "light_bulb",
+    "mouse",
+    "mug",
+    "pan",
+    "ps_controller",
+    "scissors",
+    "stapler",
+    "toothbrush",
+    "toothpaste",
+    "utah_teapot",
+    "water_bottle",
+    "wine_glass",
 )
 NOT_GRASPS = ("hands", "palm_print")  # ContactPose folders of hand-only captures, no object grasp
 RIGHT = 1  # hands are listed [left, right]
@@ -139,8 +162,13 @@ def load_grasp(grasp: Grasp, mano: LazyMano) -> Sample:
         hand_params=hand_params,
         obj_contact=obj_contact,
         hand_contact=hand_contact,
-        meta={"participant": grasp.participant, "intent": grasp.intent, "object": grasp.object, "id": grasp.id,
-              "hand_moving": int(grasp.hand_moving)},
+        meta={
+            "participant": grasp.participant,
+            "intent": grasp.intent,
+            "object": grasp.object,
+            "id": grasp.id,
+            "hand_moving": int(grasp.hand_moving),
+        },
     )
 
 
@@ -164,8 +192,12 @@ class ContactPoseDataset(SampleDataset):
         return load_grasp(self.grasps[index], self.mano)
 
 
-@register_dataset("contactpose", splits=SPLITS, kind="real",
-                  summary="ContactPose right-hand grasps: thermal object contact, MANO hands, ContactOpt's 80/20 split")
+@register_dataset(
+    "contactpose",
+    splits=SPLITS,
+    kind="real",
+    summary="ContactPose right-hand grasps: thermal object contact, MANO hands, ContactOpt's 80/20 split",
+)
 def build_contactpose(split: str, profile: str, root: Path, **cfg: object) -> ContactPoseDataset:
     """`profile` is ignored (real data); `cfg` fills `ContactPoseConfig`."""
     return ContactPoseDataset(root, split, ContactPoseConfig(**cfg))

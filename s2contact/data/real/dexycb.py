@@ -19,6 +19,7 @@ joint_3d is all −1 have no hand and are skipped (counted in `skipped_frames`, 
 left-hand sequences (`skipped_left_sequences`): the MANO loader reads the right-hand model only.
 Building the index reads joint_3d of every label file of the split (a long scan on the full set).
 """
+
 from __future__ import annotations
 
 import logging
@@ -31,25 +32,58 @@ from tqdm import tqdm
 
 from ..registry import SampleDataset, register_dataset
 from ..sample import BACKGROUND, HAND, OBJECT, Camera, Sample
-from .common import (
-    LazyMano, ObjectModel, array_field, as_array, get_field, load_object_model, read_image, read_npz, read_rgb,
-    read_yaml, require_dir,
-)
 from ..transforms import rt_matrix, transform_points
+from .common import (
+    LazyMano,
+    ObjectModel,
+    array_field,
+    as_array,
+    get_field,
+    load_object_model,
+    read_image,
+    read_npz,
+    read_rgb,
+    read_yaml,
+    require_dir,
+)
 
 log = logging.getLogger(__name__)
 
 SPLITS = ("s0_train", "s0_val", "s0_test")
 SUBJECTS = (
-    "20200709-weiy", "20200813-ceppner", "20200820-amousavian", "20200903-ynarang", "20200908-yux",
-    "20200918-ftozetoramos", "20200928-ahanda", "20201002-dieterf", "20201015-ychao", "20201022-lmanuelli",
+    "20200709-weiy",
+    "20200813-ceppner",
+    "20200820-amousavian",
+    "20200903-ynarang",
+    "20200908-yux",
+    "20200918-ftozetoramos",
+    "20200928-ahanda",
+    "20201002-dieterf",
+    "20201015-ychao",
+    "20201022-lmanuelli",
 )
 YCB_CLASSES = {
-    1: "002_master_chef_can", 2: "003_cracker_box", 3: "004_sugar_box", 4: "005_tomato_soup_can",
-    5: "006_mustard_bottle", 6: "007_tuna_fish_can", 7: "008_pudding_box", 8: "009_gelatin_box",
-    9: "010_potted_meat_can", 10: "011_banana", 11: "019_pitcher_base", 12: "021_bleach_cleanser",
-    13: "024_bowl", 14: "025_mug", 15: "035_power_drill", 16: "036_wood_block", 17: "037_scissors",
-    18: "040_large_marker", 19: "051_large_clamp", 20: "052_extra_large_clamp", 21: "061_foam_brick",
+    1: "002_master_chef_can",
+    2: "003_cracker_box",
+    3: "004_sugar_box",
+    4: "005_tomato_soup_can",
+    5: "006_mustard_bottle",
+    6: "007_tuna_fish_can",
+    7: "008_pudding_box",
+    8: "009_gelatin_box",
+    9: "010_potted_meat_can",
+    10: "011_banana",
+    11: "019_pitcher_base",
+    12: "021_bleach_cleanser",
+    13: "024_bowl",
+    14: "025_mug",
+    15: "035_power_drill",
+    16: "036_wood_block",
+    17: "037_scissors",
+    18: "040_large_marker",
+    19: "051_large_clamp",
+    20: "052_extra_large_clamp",
+    21: "061_foam_brick",
 }
 SEG_HAND = 255
 NCOMPS = 45
@@ -109,8 +143,12 @@ class DexYCBDataset(SampleDataset):
         self._models: dict[int, ObjectModel] = {}
         self._index()
         if self.skipped_frames or self.skipped_left_sequences:
-            log.warning("dexycb %s: skipped %d frames without a hand (joint_3d all -1) and %d left-hand sequences",
-                        split, self.skipped_frames, self.skipped_left_sequences)
+            log.warning(
+                "dexycb %s: skipped %d frames without a hand (joint_3d all -1) and %d left-hand sequences",
+                split,
+                self.skipped_frames,
+                self.skipped_left_sequences,
+            )
 
     def _index(self) -> None:
         subjects = [(i, self.root / s) for i, s in enumerate(SUBJECTS) if (self.root / s).is_dir()]
@@ -120,8 +158,12 @@ class DexYCBDataset(SampleDataset):
         for s_index, subject in subjects:
             folders = sorted(d for d in subject.iterdir() if d.is_dir())
             if len(folders) != SEQUENCES_PER_SUBJECT:
-                log.warning("dexycb: %s has %d sequences, not %d: the s0 split uses their sorted positions",
-                            subject, len(folders), SEQUENCES_PER_SUBJECT)
+                log.warning(
+                    "dexycb: %s has %d sequences, not %d: the s0 split uses their sorted positions",
+                    subject,
+                    len(folders),
+                    SEQUENCES_PER_SUBJECT,
+                )
             todo += [f for q, f in enumerate(folders) if s0_split(s_index, q) == self.split]
         for folder in tqdm(todo, desc=f"DexYCB {self.split} labels", disable=None, leave=False):
             self._index_sequence(folder)
@@ -210,14 +252,23 @@ class DexYCBDataset(SampleDataset):
             image=image,
             mask=mask,
             depth=depth,
-            meta={"id": f"{seq.folder.parent.name}/{seq.folder.name}/{fr.serial}/{fr.frame:06d}",
-                  "subject": seq.folder.parent.name, "sequence": seq.folder.name, "serial": fr.serial,
-                  "frame": fr.frame, "obj_watertight": int(model.watertight)},
+            meta={
+                "id": f"{seq.folder.parent.name}/{seq.folder.name}/{fr.serial}/{fr.frame:06d}",
+                "subject": seq.folder.parent.name,
+                "sequence": seq.folder.name,
+                "serial": fr.serial,
+                "frame": fr.frame,
+                "obj_watertight": int(model.watertight),
+            },
         )
 
 
-@register_dataset("dexycb", splits=SPLITS, kind="real",
-                  summary="DexYCB s0 frames with a right hand, OpenCV camera frame: RGB-D, masks, MANO hands, YCB objects")
+@register_dataset(
+    "dexycb",
+    splits=SPLITS,
+    kind="real",
+    summary="DexYCB s0 frames with a right hand, OpenCV camera frame: RGB-D, masks, MANO hands, YCB objects",
+)
 def build_dexycb(split: str, profile: str, root: Path, **cfg: object) -> DexYCBDataset:
     """`profile` is ignored (real data); `cfg` fills `DexYCBConfig`."""
     return DexYCBDataset(root, split, DexYCBConfig(**cfg))

@@ -15,6 +15,7 @@ handBeta), their `hand_params` re-expressed in the OpenCV frame. Evaluation fram
 root joint and a 2D hand box: `hand_verts` is None and those values go to `meta`. No contact labels.
 MANO is needed for the training split only.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -27,8 +28,17 @@ from ..registry import SampleDataset, register_dataset
 from ..sample import BACKGROUND, HAND, OBJECT, Camera, Sample
 from ..transforms import rodrigues, rt_matrix, transform_points
 from .common import (
-    OPENGL_TO_OPENCV, LazyMano, ObjectModel, array_field, get_field, load_object_model, load_pickle, read_image,
-    read_rgb, require_dir, require_file,
+    OPENGL_TO_OPENCV,
+    LazyMano,
+    ObjectModel,
+    array_field,
+    get_field,
+    load_object_model,
+    load_pickle,
+    read_image,
+    read_rgb,
+    require_dir,
+    require_file,
 )
 
 SPLITS = ("train", "evaluation")
@@ -121,16 +131,28 @@ class HO3DDataset(SampleDataset):
         depth = read_depth(depth_path)
         if depth.shape != (height, width):
             raise ValueError(f"{depth_path}: depth is {depth.shape[1]}x{depth.shape[0]}, the RGB {width}x{height}")
-        info: dict[str, str | int | float] = {"id": f"{self.split}/{seq}/{fid}", "sequence": seq, "frame": fid,
-                                               "obj_watertight": int(model.watertight)}
+        info: dict[str, str | int | float] = {
+            "id": f"{self.split}/{seq}/{fid}",
+            "sequence": seq,
+            "frame": fid,
+            "obj_watertight": int(model.watertight),
+        }
         hand: dict[str, object] = {}
         if self.mano is not None:  # the training split
             hand_pose = array_field(meta, "handPose", meta_path, (48,))
-            params = self.mano.params(hand_pose[:3], hand_pose[3:], array_field(meta, "handBeta", meta_path, (10,)),
-                                      array_field(meta, "handTrans", meta_path, (3,)))
+            params = self.mano.params(
+                hand_pose[:3],
+                hand_pose[3:],
+                array_field(meta, "handBeta", meta_path, (10,)),
+                array_field(meta, "handTrans", meta_path, (3,)),
+            )
             verts, joints, params = self.mano.posed(params, OPENGL_TO_OPENCV)
-            hand = {"hand_verts": verts, "hand_joints": joints, "hand_params": params,
-                    "mask": read_mask(folder / "seg" / f"{fid}.jpg", height, width)}
+            hand = {
+                "hand_verts": verts,
+                "hand_joints": joints,
+                "hand_params": params,
+                "mask": read_mask(folder / "seg" / f"{fid}.jpg", height, width),
+            }
         else:  # evaluation: the root joint and a 2D box are all there is of the hand
             root_joint = transform_points(OPENGL_TO_OPENCV, array_field(meta, "handJoints3D", meta_path, (3,)))
             box = array_field(meta, "handBoundingBox", meta_path, (4,))
@@ -150,8 +172,9 @@ class HO3DDataset(SampleDataset):
         )
 
 
-@register_dataset("ho3d", splits=SPLITS, kind="real",
-                  summary="HO-3D v2 frames in the OpenCV camera frame: RGB-D, masks, MANO hands (train), YCB objects")
+@register_dataset(
+    "ho3d", splits=SPLITS, kind="real", summary="HO-3D v2 frames in the OpenCV camera frame: RGB-D, masks, MANO hands (train), YCB objects"
+)
 def build_ho3d(split: str, profile: str, root: Path, **cfg: object) -> HO3DDataset:
     """`profile` is ignored (real data); `cfg` fills `HO3DConfig`."""
     return HO3DDataset(root, split, HO3DConfig(**cfg))

@@ -21,6 +21,7 @@ then keeps one object mesh per grasp (the pickle shares ``ho_gt`` among a grasp'
 two hands per entry, drops the precomputed features, sampled indices and per-entry object normals,
 and releases the raw list: the peak is that of the whole file, what stays is a fraction of it.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -42,12 +43,31 @@ HAND_OBJECT = ("contactopt.hand_object", "HandObject")
 NCOMPS = 15
 # ContactOpt identifies ContactPose objects by their vertex count (util.verts_to_name)
 OBJECT_BY_VERTEX_COUNT = {
-    100597: "mouse", 29537: "binoculars", 100150: "bowl", 120611: "camera", 64874: "cell_phone",
-    177582: "cup", 22316: "eyeglasses", 46334: "flashlight", 35949: "hammer", 93324: "headphones",
-    19962: "knife", 169964: "mug", 57938: "pan", 95822: "ps_controller", 57824: "scissors",
-    144605: "stapler", 19708: "toothbrush", 42394: "toothpaste", 126627: "utah_teapot",
-    90926: "water_bottle", 104201: "wine_glass", 108248: "door_knob", 71188: "light_bulb",
-    42232: "banana", 93361: "apple",
+    100597: "mouse",
+    29537: "binoculars",
+    100150: "bowl",
+    120611: "camera",
+    64874: "cell_phone",
+    177582: "cup",
+    22316: "eyeglasses",
+    46334: "flashlight",
+    35949: "hammer",
+    93324: "headphones",
+    19962: "knife",
+    169964: "mug",
+    57938: "pan",
+    95822: "ps_controller",
+    57824: "scissors",
+    144605: "stapler",
+    19708: "toothbrush",
+    42394: "toothpaste",
+    126627: "utah_teapot",
+    90926: "water_bottle",
+    104201: "wine_glass",
+    108248: "door_knob",
+    71188: "light_bulb",
+    42232: "banana",
+    93361: "apple",
 }
 
 
@@ -99,8 +119,9 @@ def _hand(state: dict[str, Any], source: str) -> _Hand:
 
 
 def _grasp(state: dict[str, Any], source: str) -> _Grasp:
-    verts, faces = check_mesh(get_field(state, "obj_verts", source), get_field(state, "obj_faces", source), source,
-                              names=("obj_verts", "obj_faces"))
+    verts, faces = check_mesh(
+        get_field(state, "obj_verts", source), get_field(state, "obj_faces", source), source, names=("obj_verts", "obj_faces")
+    )
     contact = as_array(get_field(state, "obj_contact", source), source, "obj_contact", (len(verts),))
     hand_contact = as_array(get_field(state, "hand_contact", source), source, "hand_contact", (HAND_VERTICES,))
     name = OBJECT_BY_VERTEX_COUNT.get(len(verts), f"unknown_{len(verts)}_verts")
@@ -164,8 +185,12 @@ class PerturbedContactPoseDataset(SampleDataset):
         )
 
 
-@register_dataset("perturbed_contactpose", splits=SPLITS, kind="real",
-                  summary="ContactOpt's Perturbed ContactPose pickles: true and perturbed MANO hands per grasp")
+@register_dataset(
+    "perturbed_contactpose",
+    splits=SPLITS,
+    kind="real",
+    summary="ContactOpt's Perturbed ContactPose pickles: true and perturbed MANO hands per grasp",
+)
 def build_perturbed_contactpose(split: str, profile: str, root: Path, **cfg: object) -> PerturbedContactPoseDataset:
     """`profile` is ignored (real data); `cfg` fills `PerturbedContactPoseConfig`."""
     return PerturbedContactPoseDataset(root, split, PerturbedContactPoseConfig(**cfg))
