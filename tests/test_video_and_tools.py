@@ -104,41 +104,14 @@ def test_make_batch(ho3d) -> None:
 
 
 def test_show_writes_pictures(tmp_path: Path, cache: Path, ho3d) -> None:
+    frame = ["synth_ho3d", "--split", "evaluation", "--profile", "smoke", "--root", str(cache)]
     show_main(["--hand", "--out", str(tmp_path / "hand.png")])
-    show_main(
-        [
-            "synth_ho3d",
-            "--split",
-            "evaluation",
-            "--profile",
-            "smoke",
-            "--root",
-            str(cache),
-            "--index",
-            "1",
-            "--out",
-            str(tmp_path / "frame.png"),
-        ]
-    )
+    show_main([*frame, "--index", "1", "--out", str(tmp_path / "frame.png")])
     for name in ("hand.png", "frame.png"):
         data = (tmp_path / name).read_bytes()
         assert data[:8] == b"\x89PNG\r\n\x1a\n" and len(data) > 20_000
     with pytest.raises(SystemExit):
-        show_main(
-            [
-                "synth_ho3d",
-                "--split",
-                "evaluation",
-                "--profile",
-                "smoke",
-                "--root",
-                str(cache),
-                "--index",
-                "99",
-                "--out",
-                str(tmp_path / "x.png"),
-            ]
-        )
+        show_main([*frame, "--index", "99", "--out", str(tmp_path / "x.png")])
 
 
 def test_grasp_command_on_a_user_mesh(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
