@@ -126,7 +126,8 @@ def _measured(row: pd.Series, c: Column, best: float | None, reference: bool = F
     if not np.isfinite(mean):
         return "--" if reference else NOT_RUN  # a reference row lacks metrics that only runs have
     text = _number(mean) + (rf" $\pm$ {_number(std)}" if np.isfinite(std) else "")
-    return rf"\textbf{{{text}}}" if best is not None and mean == best else text
+    # bold at display precision: every row that prints the best value is bold, ties together
+    return rf"\textbf{{{text}}}" if best is not None and _number(mean) == _number(best) else text
 
 
 def write_experiment_table(

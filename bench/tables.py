@@ -29,12 +29,15 @@ def booktabs(
     formats = formats or {}
     best: dict[str, object] = {c: df[c].min() for c in bold_min if c in df} | {c: df[c].max() for c in bold_max if c in df}
 
+    def shown(col: str, value: object) -> str:
+        return format(value, formats[col]) if col in formats and not isinstance(value, str) else str(value)
+
     def cell(col: str, value: object) -> str:
         if isinstance(value, float) and pd.isna(value):
             return "--"
-        text = format(value, formats[col]) if col in formats and not isinstance(value, str) else str(value)
-        text = latex_escape(text)
-        return rf"\textbf{{{text}}}" if col in best and value == best[col] else text
+        text = latex_escape(shown(col, value))
+        # bold at display precision: every row that prints the best value is bold, ties together
+        return rf"\textbf{{{text}}}" if col in best and shown(col, value) == shown(col, best[col]) else text
 
     lines = [
         r"\begin{table}[t]",

@@ -140,6 +140,13 @@ def test_booktabs_bolds_best_and_escapes() -> None:
     assert r"a\_b & 2.0 \\" in tex and r"c & \textbf{1.0} \\" in tex and r"cap 5\%" in tex
 
 
+def test_booktabs_bolds_ties_at_display_precision() -> None:
+    """1.04 and 1.01 both print 1.0: both bold; 1.06 prints 1.1 and is not (the best was chosen unrounded)."""
+    df = pd.DataFrame({"model": ["a", "b", "c"], "ms": [1.04, 1.01, 1.06]})
+    tex = booktabs(df, "cap", "tab:x", {"ms": ".1f"}, bold_min=["ms"])
+    assert r"a & \textbf{1.0} \\" in tex and r"b & \textbf{1.0} \\" in tex and r"c & 1.1 \\" in tex
+
+
 def test_write_text_atomic_leaves_no_partial_file(tmp_path: Path) -> None:
     target = tmp_path / "t.csv"
     write_text_atomic(target, "old")

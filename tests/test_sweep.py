@@ -140,6 +140,12 @@ def test_table_mean_and_std_over_seeds(tmp_path: Path) -> None:
     assert np.isnan(df.loc["d=4", "ho3d_joint_mm"])
     tex = latex(exp, df.reset_index(), profile, 2)
     assert r"\textbf{5.25 $\pm$ 0.35}" in tex and "7.00 $\\pm$ 1.41" in tex
+    # a row that prints the best mean is bold too (ties at display precision): 5.254 and 5.25
+    for spec in exp.specs(profile, 2):
+        if spec.name == "d=6":
+            store.write(spec, {"contactpose_joint_mm": 5.254, "contactpose_mesh_mm": 9.0}, {"total_s": 1.0})
+    tex = latex(exp, build_table(exp, profile, 2, store), profile, 2)
+    assert r"d=6 & \textbf{5.25 $\pm$ 0.00}" in tex and r"\textbf{5.25 $\pm$ 0.35}" in tex
 
 
 def test_the_same_model_is_trained_once_across_experiments() -> None:
