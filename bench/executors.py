@@ -35,10 +35,15 @@ def run_and_record(spec: RunSpec, out: str, device: str, threads: int | None = N
 
     if threads:
         torch.set_num_threads(threads)
-    t0 = time.perf_counter()
-    metrics, timings, extra = execute(spec, Path(out), resolve_device(device))
-    timings["total_s"] = time.perf_counter() - t0
-    RunStore(Path(out) / "runs").write(spec, metrics, timings, extra)
+    store = RunStore(Path(out) / "runs")
+    with store.claim(spec) as todo:  # another sweep on this store may be running it
+        if todo:
+            t0 = time.perf_counter()
+            metrics, timings, extra = execute(spec, Path(out), resolve_device(device))
+            timings["total_s"] = time.perf_counter() - t0
+            store.write(spec, metrics, timings, extra)
+        else:
+            print(f"{spec.run_id}: recorded by another process meanwhile, not run again", flush=True)
     return spec.run_id
 
 

@@ -42,13 +42,14 @@ import platform
 import re
 import subprocess
 import sys
-from collections.abc import Mapping
+from collections.abc import Iterator, Mapping
+from contextlib import contextmanager
 from dataclasses import dataclass
 from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
 
-from s2contact.io import write_text_atomic
+from s2contact.io import generation_lock, write_text_atomic
 
 FORMAT = "s2contact-run/1"
 RECORD_KEYS = (
@@ -310,6 +311,14 @@ class RunStore:
                     continue
                 out.append(self._load(path, f"{folder.name}/{path.stem}"))
         return sorted(out, key=lambda r: (r["experiment"], r["name"], r["seed"], r["run_id"]))
+
+    @contextmanager
+    def claim(self, spec: RunSpec) -> Iterator[bool]:
+        """Hold the run's claim (an ``flock`` on ``.<record>.lock`` beside its record) for the block;
+        yields True when the run still has to be done, False when another process recorded it while
+        this one waited. Two sweeps, or two executors, on one store so evaluate each run once."""
+        with generation_lock(self.path(spec)):
+            yield not self.has(spec)
 
     def remove(self, spec_or_id: RunSpec | str) -> None:
         """Delete the record (for ``--force``); no error when there is none."""

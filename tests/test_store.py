@@ -401,3 +401,32 @@ def test_published_matches_the_latex() -> None:
         else:
             mine = [c for row in grid.values() for c in row]
         assert cells == mine, table
+
+
+def test_two_sweeps_on_one_store_run_each_run_once(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """Two workers given the same run at once: one executes it, the other waits on the run's claim,
+    finds the record and does not execute it again."""
+    import threading
+    import time
+
+    from bench import executors
+
+    calls: list[str] = []
+
+    def execute(s: RunSpec, out: Path, device: object) -> tuple[dict, dict, dict]:
+        calls.append(s.run_id)
+        time.sleep(0.3)
+        return {"contactpose_joint_mm": 1.0}, {}, {}
+
+    monkeypatch.setattr(executors, "execute", execute)
+    workers = [threading.Thread(target=executors.run_and_record, args=(spec(), str(tmp_path), "cpu")) for _ in range(2)]
+    for w in workers:
+        w.start()
+    for w in workers:
+        w.join()
+    assert calls == [spec().run_id] and RunStore(tmp_path / "runs").has(spec())
+    store = RunStore(tmp_path / "runs")
+    with store.claim(spec("K=5")) as todo:
+        assert todo
+    with store.claim(spec()) as todo:
+        assert not todo
