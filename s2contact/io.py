@@ -13,6 +13,8 @@ from pathlib import Path
 
 from filelock import FileLock, Timeout
 
+TMP_INFIX = ".tmp-"  # temporary folders are ``.<name>.tmp-<random>`` beside their target
+
 
 def write_text_atomic(path: str | os.PathLike[str], text: str) -> Path:
     """Write `text` to `path` through a temporary file in the same folder and `os.replace`."""
@@ -45,7 +47,7 @@ def write_dir_atomic(root: str | os.PathLike[str]) -> Iterator[Path]:
     if the block raises, so `root` is always complete or absent."""
     root = Path(root)
     root.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(dir=root.parent, prefix=f".{root.name}."))
+    tmp = Path(tempfile.mkdtemp(dir=root.parent, prefix=f".{root.name}{TMP_INFIX}"))
     try:
         yield tmp
         if root.exists():
@@ -54,6 +56,20 @@ def write_dir_atomic(root: str | os.PathLike[str]) -> Iterator[Path]:
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
         raise
+
+
+def remove_stale_temporaries(root: str | os.PathLike[str]) -> list[Path]:
+    """Delete what writers killed mid-write left beside `root`: temporary folders of
+    `write_dir_atomic` (``.<name>.tmp-*``). Call it only while holding `root`'s generation lock, so no
+    live writer's folder is taken. Returns what was removed."""
+    root = Path(root)
+    stale = sorted(root.parent.glob(f".{root.name}{TMP_INFIX}*")) if root.parent.is_dir() else []
+    for path in stale:
+        if path.is_dir():
+            shutil.rmtree(path, ignore_errors=True)
+        else:
+            path.unlink(missing_ok=True)
+    return stale
 
 
 def read_json_index(path: str | os.PathLike[str], missing: str) -> dict:

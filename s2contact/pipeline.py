@@ -11,7 +11,6 @@ from __future__ import annotations
 import functools
 from dataclasses import dataclass
 
-import numpy as np
 import torch
 
 from .data.batch import BatchConfig, ContactBatch, make_batch
@@ -34,12 +33,6 @@ def input_params(s: Sample) -> HandParams:
     if params is None:
         raise ValueError(f"sample {s.meta.get('id')!r} has no hand parameters to refine")
     return params
-
-
-def stack_params(params: list[HandParams], device: torch.device) -> list[torch.Tensor]:
-    """(global_orient (B, 3), pose (B, P), betas (B, 10), transl (B, 3)) of `params` on `device`."""
-    fields = ("global_orient", "pose", "betas", "transl")
-    return [torch.as_tensor(np.stack([getattr(p, k) for p in params]), device=device) for k in fields]
 
 
 @dataclass
@@ -77,6 +70,6 @@ def predict_and_refine(
         logits = model(batch.pos, batch.feat)
     target_hand, target_obj = (target_from_logits(part) for part in ContactBatch.split(logits))
     result = refine(
-        hand, *stack_params(params, device), batch.obj_points, batch.obj_normals, target_hand, target_obj, refine_cfg, generator
+        hand, *HandParams.stack(params, device), batch.obj_points, batch.obj_normals, target_hand, target_obj, refine_cfg, generator
     )
     return Refined(batch, target_hand, target_obj, hand, result)

@@ -13,7 +13,11 @@ from __future__ import annotations
 import ctypes
 import os
 import platform
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
+
+import torch
 
 ENV_OPT_OUT = "S2CONTACT_MALLOC"  # set to "default" to leave the allocator alone
 _M_TRIM_THRESHOLD, _M_TOP_PAD, _M_MMAP_MAX = -1, -2, -4
@@ -54,3 +58,16 @@ def tune_allocator() -> str:
     else:
         _state = "system default"
     return _state
+
+
+@contextmanager
+def torch_threads(n: int) -> Iterator[None]:
+    """Run the block on `n` torch intra-op threads and restore the caller's count afterwards, so a
+    path that wants one thread (a worker task that may also run in the caller's process) leaves no
+    global setting behind for whatever runs next."""
+    before = torch.get_num_threads()
+    torch.set_num_threads(n)
+    try:
+        yield
+    finally:
+        torch.set_num_threads(before)

@@ -33,3 +33,39 @@ def test_opt_out() -> None:
 @pytest.mark.skipif(not TCMALLOC.exists(), reason="tcmalloc not installed")
 def test_leaves_preloaded_allocator_alone() -> None:
     assert _run(LD_PRELOAD=str(TCMALLOC)) == "tcmalloc (preloaded)"
+
+
+def test_torch_threads_restores_the_callers_count() -> None:
+    """The count is `n` inside the block and the caller's again afterwards, also after an error."""
+    import torch
+
+    from s2contact.runtime import torch_threads
+
+    before = torch.get_num_threads()
+    with torch_threads(1):
+        assert torch.get_num_threads() == 1
+    assert torch.get_num_threads() == before
+    with pytest.raises(RuntimeError), torch_threads(1):
+        raise RuntimeError("boom")
+    assert torch.get_num_threads() == before
+
+
+def test_worker_tasks_run_on_one_thread_and_leave_none_behind(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """The grasp-labelling and frame-rendering tasks, run in this process (the serial path), work
+    on one thread and give the caller back its own count (they used to leave 1 set)."""
+    import torch
+
+    from s2contact.data import generate, video
+
+    seen: list[int] = []
+    monkeypatch.setattr(generate, "_label_grasps", lambda *task: seen.append(torch.get_num_threads()) or ({}, None))
+    monkeypatch.setattr(video, "render_sequence", lambda *args: seen.append(torch.get_num_threads()))
+    original = torch.get_num_threads()
+    torch.set_num_threads(2)
+    try:
+        generate.label_grasps(("mug", 1, [], 0, None))
+        video._task((None, None, "train", 0, 0, None, str(tmp_path)))
+        assert seen == [1, 1] and torch.get_num_threads() == 2
+        assert (tmp_path / "00000" / "FAILED").is_file()  # the task still wrote its (stubbed) result
+    finally:
+        torch.set_num_threads(original)

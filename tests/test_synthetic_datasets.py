@@ -75,7 +75,7 @@ def _assert_same_samples(a: list[Sample], b: list[Sample]) -> None:
 def test_cache_location_and_splits_follow_the_80_percent_rule(world) -> None:
     root = world["root"]
     assert root.parent == world["cache"] and root.name.startswith("contactpose-")
-    assert not list(world["cache"].glob("*.shards"))  # shards are removed once assembled
+    assert not list(world["cache"].glob(".*.shards-*"))  # shards are removed once assembled
     index = json.loads((root / "index.json").read_text())
     G = len(index["grasps"])
     requests = SMOKE.participants * 2 * len(SMOKE.objects)  # participants × intents × objects

@@ -14,6 +14,7 @@ from scipy.ndimage import binary_dilation
 from s2contact.data import BACKGROUND, HAND, OBJECT, build_dataset
 from s2contact.data.batch import BatchConfig, make_batch
 from s2contact.data.grasp.__main__ import main as grasp_main
+from s2contact.data.grasp_folder import GraspFolder
 from s2contact.data.show import main as show_main
 from s2contact.data.video import _ar1
 from s2contact.hand import build_hand_model
@@ -127,7 +128,7 @@ def test_grasp_command_on_a_user_mesh(tmp_path: Path, capsys: pytest.CaptureFixt
     assert s.object_name == "capsule" and s.obj_contact.max() == pytest.approx(0.95)
     assert sorted(p.name for p in tmp_path.iterdir()) == [".grasps.lock", "capsule.stl", "grasps"]  # nothing left beside it but the lock
     with pytest.raises(FileNotFoundError, match="no such mesh file"):
-        grasp_main([str(tmp_path / "missing.ply"), "--n", "1", "--out", str(tmp_path / "g2")])
+        grasp_main([str(tmp_path / "missing.ply"), "--n", "2", "--out", str(tmp_path / "g2")])
 
 
 def test_load_object(tmp_path: Path) -> None:
@@ -144,3 +145,51 @@ def test_video_generation_waits_for_another_process(tmp_path: Path, ho3d) -> Non
     first = builds_after_the_lock(tmp_path / ho3d["train"].folder.name, tmp_path, "synth_ho3d", "train")
     np.testing.assert_array_equal(first.hand_verts, ho3d["train"][0].hand_verts)
     np.testing.assert_array_equal(first.image, ho3d["train"][0].image)
+
+
+def test_grasp_command_is_reproducible_and_never_replaces_what_is_not_its_own(tmp_path: Path) -> None:
+    """The same mesh content and --seed give the same grasps from any path; an --out holding other
+    files, or grasps of another config, is refused with nothing touched; --force regenerates; a
+    killed writer's temporary folder is cleaned up."""
+    mesh = tmp_path / "a" / "capsule.stl"
+    mesh.parent.mkdir()
+    trimesh.creation.capsule(height=0.12, radius=0.025).export(mesh)
+    moved = tmp_path / "b" / "capsule.stl"
+    moved.parent.mkdir()
+    moved.write_bytes(mesh.read_bytes())
+    (tmp_path / ".g2.tmp-killed").mkdir()  # what a killed writer of g2 left
+    grasp_main([str(mesh), "--n", "2", "--out", str(tmp_path / "g1"), "--workers", "1"])
+    grasp_main([str(moved), "--n", "2", "--out", str(tmp_path / "g2"), "--workers", "1"])
+    first, second = (GraspFolder(tmp_path / g) for g in ("g1", "g2"))
+    np.testing.assert_array_equal(first.arrays["hand_params"], second.arrays["hand_params"])
+    assert first.index["config"] == second.index["config"] and "mesh_sha1" in first.index["config"]
+    assert not (tmp_path / ".g2.tmp-killed").exists()
+
+    mine = tmp_path / "mine"
+    mine.mkdir()
+    (mine / "thesis.tex").write_text("precious")
+    with pytest.raises(SystemExit):
+        grasp_main([str(mesh), "--n", "2", "--out", str(mine)])
+    assert (mine / "thesis.tex").read_text() == "precious" and sorted(p.name for p in mine.iterdir()) == ["thesis.tex"]
+
+    before = first.arrays["hand_params"].copy()
+    for other in (["--seed", "1"], ["--n", "3"], ["--scale", "1.01"]):
+        with pytest.raises(SystemExit):
+            grasp_main([str(mesh), "--n", "2", "--out", str(tmp_path / "g1"), *other])
+    np.testing.assert_array_equal(GraspFolder(tmp_path / "g1").arrays["hand_params"], before)
+    grasp_main([str(mesh), "--n", "2", "--out", str(tmp_path / "g1"), "--seed", "1", "--force", "--workers", "1"])
+    assert GraspFolder(tmp_path / "g1").index["config"]["seed"] == 1
+
+
+@pytest.mark.parametrize(
+    ("args", "message"),
+    [
+        (["--n", "0"], "--n must be at least 2"),
+        (["--n", "1"], "--n must be at least 2"),
+        (["--n", "2", "--scale", "0"], "--scale must be positive"),
+    ],
+)
+def test_grasp_command_rejects_bad_numbers(tmp_path: Path, capsys: pytest.CaptureFixture[str], args: list[str], message: str) -> None:
+    with pytest.raises(SystemExit):
+        grasp_main([str(tmp_path / "any.ply"), "--out", str(tmp_path / "g"), *args])
+    assert message in capsys.readouterr().err and not (tmp_path / "g").exists()

@@ -25,8 +25,9 @@ import torch
 from tqdm import tqdm
 
 from s2contact.hand.synthetic import PCA_FILE, SyntheticHand
-from s2contact.io import generation_lock, write_bytes_atomic
+from s2contact.io import generation_lock, remove_stale_temporaries, write_bytes_atomic
 from s2contact.objects import load_object
+from s2contact.runtime import torch_threads
 from s2contact.sdf import signed_distance
 
 from ..seeding import seed_for
@@ -73,8 +74,13 @@ def pca_hand() -> SyntheticHand:
 def label_grasps(task: tuple[str, int, list[dict[str, object]], int, GraspConfig]) -> tuple[dict[str, np.ndarray], GraspStats]:
     """One shard: the grasps of one (object, participant), projected onto the 15-component pose
     space, re-checked against the penetration bound, labelled."""
-    name, participant, requests, seed, cfg = task
-    torch.set_num_threads(1)
+    with torch_threads(1):  # one per worker; restored when the serial path runs in the caller's process
+        return _label_grasps(*task)
+
+
+def _label_grasps(
+    name: str, participant: int, requests: list[dict[str, object]], seed: int, cfg: GraspConfig
+) -> tuple[dict[str, np.ndarray], GraspStats]:
     syn, hand = _synthesizer(name, cfg), pca_hand()
     betas = participant_betas(participant, seed)
     rows: dict[str, list[np.ndarray]] = {
@@ -82,7 +88,10 @@ def label_grasps(task: tuple[str, int, list[dict[str, object]], int, GraspConfig
     }
     stats = GraspStats()
     for k, req in enumerate(requests):
-        grasps, st = syn.sample(4, betas, str(req["intent"]), seed_for(seed, name, participant, req["intent"], req["repeat"]))
+        # the object's name, not its path (a mesh's path may be a temporary folder): reproducible seeds
+        grasps, st = syn.sample(
+            4, betas, str(req["intent"]), seed_for(seed, load_object_name(name), participant, req["intent"], req["repeat"])
+        )
         st.failed = []
         for grasp in grasps:  # the first grasp that stays within the bound in the PCA space
             pose15 = (grasp.pose - hand.pose_mean.numpy()) @ hand.components.numpy().T
@@ -94,7 +103,7 @@ def label_grasps(task: tuple[str, int, list[dict[str, object]], int, GraspConfig
             if penetration <= cfg.max_penetration:
                 break
         else:
-            st.failed.append(f"{name}/participant {participant}/{req['intent']}/{req['repeat']}")
+            st.failed.append(f"{load_object_name(name)}/participant {participant}/{req['intent']}/{req['repeat']}")
             stats.merge(st)
             continue
         obj_contact = labels.object_contact(syn.obj.mesh.vertices, verts, hand.faces.numpy())
@@ -126,15 +135,44 @@ def generate_grasp_folder(
     cfg: GraspConfig,
     payload: dict[str, object],
     workers: int | None = None,
+    force: bool = False,
 ) -> GraspFolder:
     """Label `requests` on `objects` (procedural names or mesh paths) into the grasp folder `folder`
-    (one process at a time: the others wait and load it)."""
-    if (folder / "index.json").is_file():
-        return GraspFolder(folder)
+    (one process at a time: the others wait and load it).
+
+    An existing grasp folder is reused only when it was generated with the same `payload` (its
+    recorded config); another config raises naming both, unless `force` regenerates it. A folder
+    that exists, is not empty and is not a grasp folder is never touched. Shards of an interrupted
+    run are resumed only by the same request (they are keyed by a hash of it)."""
+    _check_target(folder)
+    if (folder / "index.json").is_file() and not force:
+        return _reuse(folder, payload)
     with generation_lock(folder):
-        if (folder / "index.json").is_file():
-            return GraspFolder(folder)
+        _check_target(folder)
+        if (folder / "index.json").is_file() and not force:
+            return _reuse(folder, payload)
+        remove_stale_temporaries(folder)
         return _generate(folder, requests, objects, seed, cfg, payload, workers)
+
+
+def _check_target(folder: Path) -> None:
+    """Refuse a `folder` that holds something other than a grasp folder (it would be replaced)."""
+    if folder.exists() and not folder.is_dir():
+        raise ValueError(f"{folder}: exists and is not a folder; give --out a new or grasp folder")
+    if folder.is_dir() and any(folder.iterdir()) and not (folder / "index.json").is_file():
+        raise ValueError(f"{folder}: exists, is not empty and is not a grasp folder (no index.json); refusing to replace it")
+
+
+def _reuse(folder: Path, payload: dict[str, object]) -> GraspFolder:
+    """The grasp folder at `folder`, if it was made with `payload`; else a ValueError naming both."""
+    existing = GraspFolder(folder)
+    wanted = json.loads(json.dumps(payload, default=str))
+    if existing.index.get("config") != wanted:
+        raise ValueError(
+            f"{folder}: holds grasps generated with {json.dumps(existing.index.get('config'), sort_keys=True)}, "
+            f"not the requested {json.dumps(wanted, sort_keys=True)}; choose another folder or regenerate it (--force)"
+        )
+    return existing
 
 
 def _generate(
@@ -149,8 +187,13 @@ def _generate(
     groups: dict[tuple[str, int], list[int]] = {}
     for i, r in enumerate(requests):
         groups.setdefault((str(r["object"]), int(r["participant"])), []).append(i)
-    shard_dir = folder.with_name(folder.name + ".shards")
+    request_key = json.dumps(
+        {"payload": payload, "requests": requests, "objects": objects, "seed": seed, "cfg": asdict(cfg)}, sort_keys=True, default=str
+    )
+    shard_dir = folder.with_name(f".{folder.name}.shards-{hashlib.sha1(request_key.encode()).hexdigest()[:12]}")
     shard_dir.mkdir(parents=True, exist_ok=True)
+    for stale in shard_dir.glob(".*.tmp"):  # a shard a killed worker was writing
+        stale.unlink(missing_ok=True)
     shard = lambda o, p: shard_dir / f"{Path(o).stem}-{p}.npz"  # noqa: E731
     todo = [(key, ids) for key, ids in sorted(groups.items()) if not shard(*key).is_file()]
     tasks = [(o, p, [requests[i] for i in ids], seed, cfg) for (o, p), ids in todo]

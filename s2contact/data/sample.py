@@ -8,11 +8,15 @@ does not have is None (HO-3D's training split has no contact labels, ContactPose
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass, field, fields, replace
 
 import numpy as np
+import torch
 
 from ..hand.base import HAND_JOINTS, HAND_VERTICES
+
+HAND_PARAM_FIELDS = ("global_orient", "pose", "betas", "transl")  # a hand model's inputs, in call order
 
 
 @dataclass(frozen=True)
@@ -40,6 +44,12 @@ class HandParams:
             if not np.isfinite(value).all():
                 raise ValueError(f"HandParams.{name} has NaN or infinite values")
             object.__setattr__(self, name, value)
+
+    @staticmethod
+    def stack(params: Sequence[HandParams], device: torch.device | str | None = None) -> list[torch.Tensor]:
+        """(global_orient (B, 3), pose (B, P), betas (B, 10), transl (B, 3)) of `params`: a hand
+        model's batched inputs."""
+        return [torch.as_tensor(np.stack([getattr(p, k) for p in params]), device=device) for k in HAND_PARAM_FIELDS]
 
 
 @dataclass(frozen=True)

@@ -37,6 +37,7 @@ from tqdm import tqdm
 from s2contact.io import generation_lock
 from s2contact.objects import ObjectMesh, list_objects, make_object
 from s2contact.render import RenderConfig, join_meshes, render
+from s2contact.runtime import torch_threads
 
 from ..seeding import seed_for
 from .generate import cache_root, config_key, label_grasps, pca_hand
@@ -212,9 +213,8 @@ def render_sequence(
     init_obj = np.stack(
         [rt_matrix(Rotation.from_rotvec(o_r[f]).as_matrix() @ obj_pose[f, :3, :3], obj_pose[f, :3, 3] + o_t[f]) for f in range(F)]
     )
-    stack = lambda ps: [torch.as_tensor(np.stack([getattr(p, k) for p in ps])) for k in ("global_orient", "pose", "betas", "transl")]  # noqa: E731
     with torch.no_grad():
-        gt, init = hand(*stack(hand_params)), hand(*stack(init_params))
+        gt, init = hand(*HandParams.stack(hand_params)), hand(*HandParams.stack(init_params))
         verts_o = torch.as_tensor(obj.mesh.vertices, dtype=torch.float32)
         R, c = torch.as_tensor(obj_pose[:, :3, :3], dtype=torch.float32), torch.as_tensor(obj_pose[:, :3, 3], dtype=torch.float32)
         obj_cam = verts_o @ R.transpose(1, 2) + c[:, None]
@@ -248,8 +248,8 @@ def render_sequence(
 
 def _task(args: tuple[VideoWorld, VideoProfile, str, int, int, GraspConfig, str]) -> tuple[int, bool]:
     world, profile, split, index, seed, cfg, out = args
-    torch.set_num_threads(1)
-    arrays = render_sequence(world, profile, split, index, seed, cfg)
+    with torch_threads(1):  # one per worker; restored when the serial path runs in the caller's process
+        arrays = render_sequence(world, profile, split, index, seed, cfg)
     target = Path(out) / f"{index:05d}"
     tmp = Path(tempfile.mkdtemp(dir=out, prefix=f".{target.name}."))
     try:

@@ -3,11 +3,15 @@
 from __future__ import annotations
 
 import argparse
+import hashlib
 import json
 import tempfile
 from pathlib import Path
 
+import numpy as np
+
 from s2contact.objects import load_mesh
+from s2contact.seeding import seed_for
 
 from ..generate import generate_grasp_folder, grasp_requests
 from ..show import show_sample
@@ -24,14 +28,34 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--scale", type=float, default=1.0, help="unit scale of the file, e.g. 0.001 for millimetres")
     ap.add_argument("--workers", type=int, default=None)
+    ap.add_argument("--force", action="store_true", help="regenerate an --out grasp folder made with another config")
     args = ap.parse_args(argv)
+    if args.n < 2:
+        ap.error(f"--n must be at least 2 (the first 80 %% of the grasps train, the rest test), got {args.n}")
+    if not args.scale > 0:
+        ap.error(f"--scale must be positive, got {args.scale}")
     obj = load_mesh(args.mesh, scale=args.scale)
-    payload = {"world": "user mesh", "mesh": str(args.mesh.resolve()), "scale": args.scale, "n": args.n, "seed": args.seed}
+    # what the grasps depend on, recorded in the folder: the mesh's content (in metres), never its path
+    content = hashlib.sha1(
+        np.ascontiguousarray(obj.mesh.vertices, np.float64).tobytes() + np.ascontiguousarray(obj.mesh.faces, np.int64).tobytes()
+    )
+    payload = {
+        "world": "user mesh",
+        "object": obj.name,
+        "mesh_sha1": content.hexdigest(),
+        "scale": args.scale,
+        "n": args.n,
+        "seed": args.seed,
+    }
     with tempfile.TemporaryDirectory() as tmp:  # the validated mesh in metres, for the workers
         source = Path(tmp) / f"{obj.name}.ply"
         obj.mesh.export(source)
         requests = grasp_requests((args.n + 1) // 2, [str(source)], None)[: args.n]
-        folder = generate_grasp_folder(args.out, requests, [str(source)], args.seed, GraspConfig(), payload, args.workers)
+        seed = seed_for("user mesh", content.hexdigest(), args.seed)
+        try:
+            folder = generate_grasp_folder(args.out, requests, [str(source)], seed, GraspConfig(), payload, args.workers, args.force)
+        except ValueError as err:  # --out holds something else: nothing was written
+            ap.error(str(err))
     stats = folder.index["stats"]
     print(json.dumps({k: v for k, v in stats.items() if k != "failures"}, indent=1))
     if stats["failures"]:
