@@ -3,25 +3,21 @@
 MANO cannot ship with this project (licence): download ``MANO_RIGHT.pkl`` from
 https://mano.is.tue.mpg.de (the "Models & Code" archive, ``mano_v1_2/models/``) and pass its path,
 or put it in the folder named by ``$S2CONTACT_MANO_DIR``. The file is a Python 2 pickle whose arrays
-are partly chumpy objects; a restricted unpickler reads it, allowing only NumPy arrays, SciPy's CSC
-matrix and a stand-in for chumpy's ``Ch`` that keeps its array, so nothing else in the file runs.
+are partly chumpy objects; `s2contact.safe_pickle` reads it, allowing only NumPy arrays (rebuilt
+from checked buffers), SciPy's CSC matrix (rebuilt and fully checked before it is densified) and a
+stand-in for chumpy's ``Ch`` that keeps its array, so nothing in the file runs or corrupts memory.
 """
 
 from __future__ import annotations
 
-import io
 import os
 import pickle
 from pathlib import Path
 from typing import Any
 
 import numpy as np
-import scipy.sparse
 
-try:  # NumPy 2 moved the pickled array constructors to numpy._core
-    from numpy._core import multiarray as _multiarray
-except ImportError:  # pragma: no cover - NumPy 1
-    from numpy.core import multiarray as _multiarray
+from ..safe_pickle import CSCState, dense, safe_load
 from .base import HAND_FACES, HAND_VERTICES
 from .lbs import SkinnedHand
 
@@ -42,46 +38,17 @@ _SHAPES = {
 
 
 class _Ch:
-    """Stand-in for ``chumpy.ch.Ch``: unpickling keeps the wrapped array (state key ``x``)."""
-
-    def __setstate__(self, state: dict[str, Any]) -> None:
-        self.x = np.asarray(state["x"])
+    """Stand-in for ``chumpy.ch.Ch``: unpickling fills its ``__dict__``; the array is under ``x``."""
 
 
-_ALLOWED = {
-    ("numpy.core.multiarray", "_reconstruct"): _multiarray._reconstruct,
-    ("numpy._core.multiarray", "_reconstruct"): _multiarray._reconstruct,
-    ("numpy.core.multiarray", "scalar"): _multiarray.scalar,
-    ("numpy._core.multiarray", "scalar"): _multiarray.scalar,
-    ("numpy", "ndarray"): np.ndarray,
-    ("numpy", "dtype"): np.dtype,
-    ("copyreg", "_reconstructor"): __import__("copyreg")._reconstructor,
-    ("builtins", "object"): object,
-    ("builtins", "set"): set,
-    ("_codecs", "encode"): __import__("codecs").encode,  # bytes in protocol-2 pickles written by Python 3
-    ("chumpy.ch", "Ch"): _Ch,
-    ("scipy.sparse.csc", "csc_matrix"): scipy.sparse.csc_matrix,
-    ("scipy.sparse._csc", "csc_matrix"): scipy.sparse.csc_matrix,
-}
-
-
-_PY2_MODULES = {"__builtin__": "builtins", "copy_reg": "copyreg"}
-
-
-class _RestrictedUnpickler(pickle.Unpickler):
-    def find_class(self, module: str, name: str) -> Any:
-        try:
-            return _ALLOWED[(_PY2_MODULES.get(module, module), name)]
-        except KeyError:
-            raise pickle.UnpicklingError(f"MANO file refers to {module}.{name}, which is not allowed") from None
-
-
-def _array(value: Any) -> np.ndarray:
+def _array(value: Any, key: str, path: Path) -> np.ndarray:
     if isinstance(value, _Ch):
-        return value.x
-    if scipy.sparse.issparse(value):
-        return np.asarray(value.todense())
-    return np.asarray(value)
+        value = getattr(value, "x", None)
+    if isinstance(value, CSCState):
+        return dense(value, f"{path}: field {key!r}")
+    if not isinstance(value, np.ndarray):
+        raise ValueError(f"{path}: field {key!r} is a {type(value).__name__}, not an array")
+    return value
 
 
 def resolve_mano_path(path: str | Path | None = None) -> Path:
@@ -107,15 +74,18 @@ def load_mano_file(path: str | Path | None = None) -> dict[str, np.ndarray]:
     """The arrays of a MANO right-hand pickle, checked against MANO's shapes."""
     path = resolve_mano_path(path)
     try:
-        raw = _RestrictedUnpickler(io.BytesIO(path.read_bytes()), encoding="latin1").load()
-    except (pickle.UnpicklingError, EOFError, ValueError, TypeError, AttributeError) as err:
-        raise ValueError(f"{path}: not a readable MANO pickle ({err}); get MANO_RIGHT.pkl from {MANO_URL}") from err
+        with path.open("rb") as f:
+            raw = safe_load(f, path, {("chumpy.ch", "Ch"): _Ch}, sparse=True)
+    except pickle.UnpicklingError as err:  # a disallowed global
+        raise ValueError(f"{err}; get MANO_RIGHT.pkl from {MANO_URL}") from err
+    except ValueError as err:
+        raise ValueError(f"{err}; get MANO_RIGHT.pkl from {MANO_URL}") from err
     if not isinstance(raw, dict):
         raise ValueError(f"{path}: expected a dict of MANO arrays, got {type(raw).__name__}")
     missing = sorted(set(_SHAPES) - set(raw))
     if missing:
         raise ValueError(f"{path}: missing MANO field(s) {', '.join(missing)}; is this MANO_RIGHT.pkl from {MANO_URL}?")
-    out = {k: _array(raw[k]) for k in _SHAPES}
+    out = {k: _array(raw[k], k, path) for k in _SHAPES}
     for key, shape in _SHAPES.items():
         if out[key].shape != shape:
             raise ValueError(f"{path}: field {key!r} has shape {out[key].shape}, MANO's is {shape}")

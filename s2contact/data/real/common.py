@@ -6,10 +6,7 @@ copy of a dataset is found by path rather than by a stack trace deep inside NumP
 
 from __future__ import annotations
 
-import codecs
-import copyreg
 import json
-import pickle
 import zipfile
 import zlib
 from collections.abc import Mapping, Sequence
@@ -23,15 +20,9 @@ import torch
 import trimesh
 import yaml
 
-try:  # NumPy 2 moved the pickled array constructors to numpy._core
-    from numpy._core import multiarray as _multiarray
-    from numpy._core import numeric as _numeric
-except ImportError:  # pragma: no cover - NumPy 1
-    from numpy.core import multiarray as _multiarray
-    from numpy.core import numeric as _numeric
-
 from ...hand.mano import MANO, resolve_mano_path
 from ...objects import MAX_EXTENT_M, diameter
+from ...safe_pickle import safe_load
 from ..sample import HandParams
 from ..transforms import reframe_hand, rt_matrix, transform_points
 
@@ -96,56 +87,13 @@ def read_rgb(path: Path, what: str) -> np.ndarray:
 
 
 # ------------------------------------------------------------------ restricted unpickling
-NUMPY_GLOBALS: dict[tuple[str, str], Any] = {
-    ("numpy.core.multiarray", "_reconstruct"): _multiarray._reconstruct,
-    ("numpy._core.multiarray", "_reconstruct"): _multiarray._reconstruct,
-    ("numpy.core.multiarray", "scalar"): _multiarray.scalar,
-    ("numpy._core.multiarray", "scalar"): _multiarray.scalar,
-    ("numpy.core.numeric", "_frombuffer"): _numeric._frombuffer,  # protocol 5
-    ("numpy._core.numeric", "_frombuffer"): _numeric._frombuffer,
-    ("numpy", "ndarray"): np.ndarray,
-    ("numpy", "dtype"): np.dtype,
-    ("copyreg", "_reconstructor"): copyreg._reconstructor,
-    ("builtins", "object"): object,
-    ("_codecs", "encode"): codecs.encode,  # bytes in protocol-2 pickles written by Python 3
-}
-"""The globals a pickle of plain NumPy arrays, scalars and Python containers refers to."""
-
-_PY2_MODULES = {"__builtin__": "builtins", "copy_reg": "copyreg"}
-
-
-class DisallowedGlobal(pickle.UnpicklingError):
-    """A pickle refers to a class or function outside the allow-list."""
-
-
-class _Unpickler(pickle.Unpickler):
-    def __init__(self, file: Any, source: Path, allowed: Mapping[tuple[str, str], Any]):
-        super().__init__(file, encoding="latin1")  # latin1: Python 2 pickles (HO-3D) hold NumPy bytes
-        self.source, self.allowed = source, allowed
-
-    def find_class(self, module: str, name: str) -> Any:
-        try:
-            return self.allowed[(_PY2_MODULES.get(module, module), name)]
-        except KeyError:
-            raise DisallowedGlobal(
-                f"{self.source}: the pickle refers to {module}.{name}, which is not allowed "
-                "(only NumPy arrays and the dataset's own record classes are read)"
-            ) from None
-
-
 def load_pickle(path: Path, what: str, classes: Mapping[tuple[str, str], type] | None = None) -> Any:
-    """Unpickle `path` allowing only NumPy reconstruction and the stand-in `classes`
-    ((module, name) -> class); anything else raises `DisallowedGlobal` naming it. The file is read
-    as a stream, not into one bytes object."""
+    """Unpickle `path` memory-safely (`s2contact.safe_pickle`): NumPy arrays rebuilt from checked
+    buffers and the stand-in `classes` ((module, name) -> class) only; anything else raises
+    `DisallowedGlobal` naming it, a malformed file a ValueError naming it. Read as a stream."""
     require_file(path, what)
-    allowed = {**NUMPY_GLOBALS, **(classes or {})}
-    try:
-        with path.open("rb") as f:
-            return _Unpickler(f, path, allowed).load()
-    except DisallowedGlobal:
-        raise
-    except (pickle.UnpicklingError, EOFError, ValueError, TypeError, AttributeError, IndexError) as err:
-        raise ValueError(f"{path}: not a readable pickle, truncated or corrupt? ({type(err).__name__}: {err})") from err
+    with path.open("rb") as f:
+        return safe_load(f, path, classes)
 
 
 # ------------------------------------------------------------------ fields
