@@ -47,6 +47,12 @@ class PointBackbone(nn.Module):
 
     def forward(self, pos: torch.Tensor, feat: torch.Tensor) -> torch.Tensor:
         check_points(pos, feat, self.in_features, self.min_points)
+        param = next(self.parameters(), None)
+        if param is not None and (pos.dtype != param.dtype or pos.device != param.device):
+            raise TypeError(
+                f"pos and feat are {pos.dtype} on {pos.device}, the model's parameters {param.dtype} on {param.device}: "
+                f"convert the inputs (e.g. pos.to(torch.{str(param.dtype).split('.')[-1]})) or the model"
+            )
         return self.forward_features(pos, feat)
 
     def forward_features(self, pos: torch.Tensor, feat: torch.Tensor) -> torch.Tensor:

@@ -27,6 +27,10 @@ class ContactHeadConfig:
     norm: bool = True
     last_hidden_act: bool = True
 
+    def __post_init__(self) -> None:
+        if not 0.0 <= self.dropout < 1.0:
+            raise ValueError(f"head dropout must be in [0, 1), got {self.dropout}")
+
 
 class ContactHead(nn.Module):
     """(B, N, C) backbone features -> (B, N, bins) contact logits."""

@@ -9,8 +9,8 @@ import torch
 from torch import nn
 
 from .base import PointBackbone
-from .head import ContactHead
-from .registry import build_backbone, get_backbone_spec
+from .head import ContactHead, ContactHeadConfig
+from .registry import build_backbone, check_values, get_backbone_spec
 
 
 class ContactModel(nn.Module):
@@ -35,6 +35,7 @@ def build_contact_model(name: str, head: dict[str, Any] | None = None, **cfg: An
     unknown = sorted(set(head or {}) - head_fields)
     if unknown:
         raise TypeError(f"unknown head key(s) {', '.join(map(repr, unknown))}; valid keys: {', '.join(sorted(head_fields))}")
+    check_values(ContactHeadConfig, head or {}, f"head of {name!r}")
     backbone = build_backbone(name, **cfg)
     head_cfg = dataclasses.replace(spec.head, **(head or {}))
     return ContactModel(backbone, ContactHead(backbone.out_channels, head_cfg))

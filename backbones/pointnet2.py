@@ -50,6 +50,9 @@ class PointNet2Config:
         for name in ("sa1_ratio", "sa2_ratio"):
             if not 0.0 < getattr(self, name) <= 1.0:
                 raise ValueError(f"{name} must be in (0, 1], got {getattr(self, name)}")
+        for name in ("sa1_radius", "sa2_radius"):  # squared inside the ball query: a negative one would pass silently
+            if not getattr(self, name) > 0.0:
+                raise ValueError(f"{name} must be a positive radius in metres, got {getattr(self, name)}")
 
 
 class SetAbstraction(nn.Module):

@@ -21,7 +21,8 @@ import torch
 from tqdm import tqdm
 
 from backbones import build_contact_model, list_backbones
-from s2contact.device import DEVICE_CHOICES, resolve_device
+from s2contact.cli import device_name, non_negative_int, output_dir, positive_int
+from s2contact.device import resolve_device
 from s2contact.io import write_text_atomic
 from s2contact.runtime import tune_allocator
 
@@ -166,14 +167,21 @@ def print_table(df: pd.DataFrame) -> None:
 def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
     p = argparse.ArgumentParser(prog="python -m bench.cost", description=__doc__.splitlines()[0])
     p.add_argument("--backbones", default=",".join(list_backbones()), help="comma-separated registered names")
-    p.add_argument("--batch", type=int, default=64)
-    p.add_argument("--hand-points", type=int, default=778)
-    p.add_argument("--object-points", type=int, default=2048)
-    p.add_argument("--device", default="auto", choices=DEVICE_CHOICES)
-    p.add_argument("--repeats", type=int, default=3, help="timed runs per latency (0: skip latency)")
+    p.add_argument("--batch", type=positive_int, default=64)
+    p.add_argument("--hand-points", type=positive_int, default=778)
+    p.add_argument("--object-points", type=positive_int, default=2048)
+    p.add_argument("--device", type=device_name, default="auto", help="auto | cpu | cuda | cuda:N")
+    p.add_argument("--repeats", type=non_negative_int, default=3, help="timed runs per latency (0: skip latency)")
     p.add_argument("--sweep", choices=sorted(SWEEP_VALUES), help="GCN-Contact across K or d instead")
-    p.add_argument("--out", type=Path, default=Path("results"))
-    return p.parse_args(argv)
+    p.add_argument("--out", type=output_dir, default=Path("results"))
+    args = p.parse_args(argv)
+    args.backbone_names = [n.strip() for n in args.backbones.split(",") if n.strip()]
+    if not args.backbone_names:
+        p.error(f"--backbones names no backbone ({args.backbones!r}); registered: {', '.join(list_backbones())}")
+    unknown = sorted(set(args.backbone_names) - set(list_backbones()))
+    if unknown:
+        p.error(f"unknown backbone(s) {', '.join(unknown)}; registered: {', '.join(list_backbones())}")
+    return args
 
 
 def measure_cases(cases: list[CostCase], work: Workload, device: torch.device, repeats: int, gemm: float | None) -> pd.DataFrame:
@@ -205,11 +213,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         print("wrote", *paths)
         return 0
 
-    names = [n.strip() for n in args.backbones.split(",") if n.strip()]
-    unknown = sorted(set(names) - set(list_backbones()))
-    if unknown:
-        print(f"error: unknown backbone(s) {', '.join(unknown)}; registered: {', '.join(list_backbones())}", file=sys.stderr)
-        return 2
+    names = args.backbone_names
     df = add_ratios(measure_cases([CostCase(n, n, {}) for n in names], work, device, args.repeats, gemm), BASELINE).assign(commit=commit)
     d_sweep = None
     if "gcn_contact" in names:

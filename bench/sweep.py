@@ -15,6 +15,7 @@ import argparse
 import sys
 from pathlib import Path
 
+from s2contact.cli import device_name, non_negative_int, output_dir, positive_int
 from s2contact.device import resolve_device
 from s2contact.runtime import tune_allocator
 
@@ -30,23 +31,23 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("name", nargs="?", help="experiment (see --list), or all")
     ap.add_argument("--list", action="store_true", help="list the experiments, one line each")
     ap.add_argument("--profile", default="quick", choices=sorted(SWEEP_PROFILES))
-    ap.add_argument("--seeds", type=int, default=1, help="seeds 0 .. N-1 per variant")
-    ap.add_argument("--device", default="auto", help="auto | cpu | cuda")
+    ap.add_argument("--seeds", type=positive_int, default=1, help="seeds 0 .. N-1 per variant")
+    ap.add_argument("--device", type=device_name, default="auto", help="auto | cpu | cuda | cuda:N")
     ap.add_argument("--force", action="store_true", help="rerun runs that are already recorded")
     ap.add_argument(
         "--prune",
         action="store_true",
         help="delete the experiment's records at this profile that no longer match its grid (made with an older config)",
     )
-    ap.add_argument("--out", type=Path, default=Path("results"))
+    ap.add_argument("--out", type=output_dir, default=Path("results"))
     ap.add_argument("--executor", default="local", choices=list(EXECUTORS), help="where runs execute (bench.executors)")
-    ap.add_argument("--workers", type=int, default=2, help="process executor: worker processes")
+    ap.add_argument("--workers", type=positive_int, default=2, help="process executor: worker processes")
     ap.add_argument("--address", help="ray executor: address of an existing cluster (default: a local instance)")
     ap.add_argument("--cluster", help="slurm executor: submitit cluster (default: SLURM; 'local' for local processes)")
     ap.add_argument("--partition", help="slurm executor: partition")
-    ap.add_argument("--timeout-min", type=int, default=240, help="slurm executor: job time limit")
-    ap.add_argument("--cpus-per-run", type=int, default=2, help="ray / slurm executors: CPUs per run")
-    ap.add_argument("--gpus-per-run", type=int, default=0, help="ray / slurm executors: GPUs per run")
+    ap.add_argument("--timeout-min", type=positive_int, default=240, help="slurm executor: job time limit")
+    ap.add_argument("--cpus-per-run", type=positive_int, default=2, help="ray / slurm executors: CPUs per run")
+    ap.add_argument("--gpus-per-run", type=non_negative_int, default=0, help="ray / slurm executors: GPUs per run")
     args = ap.parse_args(argv)
     if args.list:
         for exp in EXPERIMENTS.values():
@@ -59,10 +60,6 @@ def main(argv: list[str] | None = None) -> int:
         experiments = list(EXPERIMENTS.values()) if args.name == "all" else [get_experiment(args.name)]
     except KeyError as err:
         ap.error(str(err.args[0]))
-    if args.seeds < 1:
-        ap.error("--seeds must be at least 1")
-    if args.workers < 1:
-        ap.error("--workers must be at least 1")
     print(f"allocator: {tune_allocator()}; device: {resolve_device(args.device)}; executor: {args.executor}")
     profile = SWEEP_PROFILES[args.profile]
     executor = (

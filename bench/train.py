@@ -15,6 +15,7 @@ from pathlib import Path
 import torch
 
 from backbones import build_contact_model
+from s2contact.cli import device_name, non_negative_int, output_dir
 from s2contact.device import resolve_device
 from s2contact.trainer import SupervisedObjective, TrainConfig, Trainer
 
@@ -27,9 +28,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("experiment")
     ap.add_argument("variant", help="a row of the experiment (e.g. 'd=4')")
     ap.add_argument("--profile", default="quick", choices=sorted(SWEEP_PROFILES))
-    ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--device", default="auto")
-    ap.add_argument("--out", type=Path, default=Path("results"))
+    ap.add_argument("--seed", type=non_negative_int, default=0)
+    ap.add_argument("--device", type=device_name, default="auto", help="auto | cpu | cuda | cuda:N")
+    ap.add_argument("--out", type=output_dir, default=Path("results"))
     args = ap.parse_args(argv)
     exp = get_experiment(args.experiment)
     specs = {s.name: s for s in exp.specs(SWEEP_PROFILES[args.profile], args.seed + 1) if s.seed == args.seed}

@@ -9,6 +9,7 @@ by the HO-3D-like and DexYCB-like worlds, as in the paper's Table 3.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
@@ -22,6 +23,7 @@ from shapely.geometry import Point
 Split = Literal["contactpose", "held_out"]
 MESH_SUFFIXES = (".ply", ".obj", ".stl")
 MAX_EXTENT_M = 2.0  # a household object larger than this is almost surely in millimetres
+MIN_EXTENT_M = 0.005  # nor smaller than 5 mm (a file in metres read with scale=0.001?): a hand cannot grasp it
 MAX_EDGE_M = 0.01  # procedural meshes are subdivided to this edge length: per-vertex labels need density
 
 
@@ -220,12 +222,18 @@ def load_mesh(path: str | Path, scale: float = 1.0, name: str | None = None) -> 
         raise ValueError(f"{path}: unsupported mesh format {path.suffix!r}; use one of {', '.join(MESH_SUFFIXES)}")
     if not path.is_file():
         raise FileNotFoundError(f"{path}: no such mesh file")
+    if not (isinstance(scale, (int, float)) and math.isfinite(scale) and scale > 0):
+        raise ValueError(f"{path}: scale must be a positive number, got {scale!r}")
     try:
-        mesh = trimesh.load(path, force="mesh", process=True)
+        mesh = trimesh.load(path, force="mesh", process=False)  # not processed yet: repair would hide NaN vertices
     except Exception as err:  # trimesh raises many types for malformed files
         raise ValueError(f"{path}: could not be read as a mesh ({err})") from err
     if not isinstance(mesh, trimesh.Trimesh) or len(mesh.faces) == 0:
         raise ValueError(f"{path}: the mesh is empty (no faces)")
+    bad = int((~np.isfinite(mesh.vertices)).any(axis=1).sum())
+    if bad:
+        raise ValueError(f"{path}: {bad} vertices have NaN or infinite coordinates")
+    mesh.process()
     mesh.apply_scale(scale)
     mesh.update_faces(mesh.nondegenerate_faces())
     mesh.update_faces(mesh.unique_faces())
@@ -243,5 +251,10 @@ def load_mesh(path: str | Path, scale: float = 1.0, name: str | None = None) -> 
         raise ValueError(
             f"{path}: largest extent {mesh.extents.max():.3g} m is implausible for a hand-held object; "
             "if the file is in millimetres pass scale=0.001"
+        )
+    if mesh.extents.max() < MIN_EXTENT_M:
+        raise ValueError(
+            f"{path}: largest extent {mesh.extents.max() * 1000:.3g} mm is too small for a hand-held object "
+            f"(at least {MIN_EXTENT_M * 1000:.0f} mm); check --scale (the file is read in metres, times scale)"
         )
     return _finish(name or path.stem, mesh)

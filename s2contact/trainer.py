@@ -344,7 +344,15 @@ def load_checkpoint(path: str | Path) -> dict:
         state = torch.load(path, map_location="cpu", weights_only=True)
     except Exception as err:  # torch raises several types for truncated or foreign files
         raise ValueError(f"{path}: not a readable checkpoint ({err})") from err
+    if not isinstance(state, dict):
+        raise ValueError(f"{path}: not a checkpoint (holds a {type(state).__name__}, not a dict)")
     missing = {"model", "optimizer", "epoch", "config", "history"} - set(state)
     if missing:
         raise ValueError(f"{path}: checkpoint misses {', '.join(sorted(missing))}")
+    weights = state["model"]
+    if not isinstance(weights, dict) or not all(isinstance(v, torch.Tensor) for v in weights.values()):
+        raise ValueError(f"{path}: the checkpoint's 'model' is not a state dict of tensors")
+    broken = [k for k, v in weights.items() if v.is_floating_point() and not bool(torch.isfinite(v).all())]
+    if broken:  # a diverged training: evaluating it would record finite metrics of a broken model
+        raise ValueError(f"{path}: weights {', '.join(broken[:5])} hold NaN or infinite values (a diverged training?)")
     return state

@@ -114,8 +114,9 @@ def test_cli_sweep_d(tmp_path: Path) -> None:
 
 
 def test_cli_rejects_unknown_backbone(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
-    assert cost.main(["--backbones", "nope", "--repeats", "0", "--out", str(tmp_path)]) == 2
-    assert "unknown backbone(s) nope" in capsys.readouterr().err
+    with pytest.raises(SystemExit) as exit_:
+        cost.main(["--backbones", "nope", "--repeats", "0", "--out", str(tmp_path)])
+    assert exit_.value.code == 2 and "unknown backbone(s) nope" in capsys.readouterr().err
     assert not (tmp_path / "cost.csv").exists()
 
 

@@ -126,6 +126,13 @@ class GraspFolder:
         ):
             if self.arrays[name].shape != shape:
                 raise ValueError(f"{self.root / (name + '.npy')}: shape {self.arrays[name].shape}, expected {shape}")
+        for split, ids in self.index["splits"].items():
+            bad = [i for i in ids if isinstance(i, bool) or not isinstance(i, int) or not 0 <= i < G]
+            if bad:
+                raise ValueError(f"{index_file}: split {split!r} lists grasp ids {bad[:5]} outside 0..{G - 1}")
+        unknown = sorted({g.get("object") for g in self.index["grasps"]} - set(self.index["objects"]), key=str)
+        if unknown:
+            raise ValueError(f"{index_file}: grasps name objects {unknown} that the folder does not have")
         if self.arrays["obj_offsets"][-1] != len(self.arrays["obj_contact"]):
             raise ValueError(
                 f"{self.root / 'obj_offsets.npy'}: offsets end at {self.arrays['obj_offsets'][-1]}, "

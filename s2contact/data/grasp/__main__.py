@@ -31,7 +31,7 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--force", action="store_true", help="regenerate an --out grasp folder made with another config")
     args = ap.parse_args(argv)
     if args.n < 2:
-        ap.error(f"--n must be at least 2 (the first 80 %% of the grasps train, the rest test), got {args.n}")
+        ap.error(f"--n must be at least 2 (the first 80 % of the grasps train, the rest test), got {args.n}")
     if not args.scale > 0:
         ap.error(f"--scale must be positive, got {args.scale}")
     obj = load_mesh(args.mesh, scale=args.scale)
