@@ -22,6 +22,7 @@ import torch
 from backbones import build_contact_model, get_backbone_spec
 from s2contact.configs import from_dict
 from s2contact.data import SampleDataset, build_dataset
+from s2contact.data.fingerprint import fingerprint
 from s2contact.evaluate import EvalConfig, evaluate
 from s2contact.io import generation_lock
 from s2contact.semi import EMATeacher, SemiConfig, SemiSupervisedObjective
@@ -81,9 +82,11 @@ def execute(spec: RunSpec, out: Path, device: torch.device) -> tuple[dict[str, f
     model = build_contact_model(cfg["backbone"], **cfg["model"])
     timings: dict[str, float] = {}
     extra: dict = {"params": sum(p.numel() for p in model.parameters())}
+    data: dict[str, str] = {}  # content fingerprint of every world the run trained or evaluated on
     if cfg["train"] is not None:
         train_cfg = TrainConfig(**cfg["train"])
         train, val = training_sets(spec)
+        data |= {f"{ds.name}/{ds.split}": fingerprint(ds) for ds in (train, val)}
         t0 = time.perf_counter()
         supervised = SupervisedObjective.for_training_set(train, train_cfg)
         with generation_lock(model_dir(out, spec)):  # runs sharing a model on other workers wait for it
@@ -93,17 +96,21 @@ def execute(spec: RunSpec, out: Path, device: torch.device) -> tuple[dict[str, f
         extra["resumed_from_epoch"] = result.resumed_from
         if cfg.get("semi") is not None:
             t0 = time.perf_counter()
-            extra |= _semi_stage(model, spec, out, device, train, val, supervised)
+            semi = _semi_stage(model, spec, out, device, train, val, supervised)
+            data |= semi.pop("data")
+            extra |= semi
             timings["semi_s"] = time.perf_counter() - t0
     elif cfg.get("semi") is not None:
         raise ValueError(f"run {spec.run_id}: a semi-supervised stage needs a pre-trained model (train is None)")
     metrics: dict[str, float] = {}
     for set_name, (name, split) in cfg["eval_sets"].items():
         ds = build_dataset(name, split, profile=cfg["data_profile"])
+        data[f"{name}/{split}"] = fingerprint(ds)
         t0 = time.perf_counter()
         for k, v in evaluate(model, ds, eval_config(cfg, set_name), device, spec.seed).items():
             metrics[f"{set_name}_{k}"] = v
         timings[f"eval_{set_name}_s"] = time.perf_counter() - t0
+    extra["data"] = data
     return metrics, timings, extra
 
 
@@ -115,6 +122,7 @@ def _semi_stage(
     semi, semi_train = from_dict(SemiConfig, cfg["semi"]), TrainConfig(**cfg["semi_train"])
     name, split = cfg["unlabelled_set"]
     unlabelled = build_dataset(name, split, profile=cfg["data_profile"])
+    fingerprints = {f"{name}/{split}": fingerprint(unlabelled)}
     folder = semi_dir(out, spec)
     source = {"dataset": name, "split": split, "profile": cfg["data_profile"], "run": spec.run_id}
     objective = SemiSupervisedObjective(
@@ -131,6 +139,7 @@ def _semi_stage(
     with generation_lock(folder):
         result = Trainer(model, semi_train, device, spec.seed, folder).fit(train, objective, val, supervised)
     return {
+        "data": fingerprints,
         "semi_history": [asdict(h) for h in result.history],
         "semi_resumed_from_epoch": result.resumed_from,
         "pseudo_labels": str(folder / "pseudo_labels"),

@@ -19,7 +19,8 @@ naming the key before anything touches the disk.
 Record format ``s2contact-run/1``::
 
     {"format", "experiment", "name", "run_id", "seed", "config", "metrics", "timings", "extra",
-     "versions": {"python", "torch", "numpy", "s2contact-bench", "platform", "cpu_count", "device"},
+     "versions": {"python", "torch", "numpy", "s2contact-bench", "platform", "cpu_count", "device",
+                  "cpu_model", "cpu_isa", "threads", "packages": {name: version}},
      "commit": "<40 hex>[+dirty]" | "unknown", "finished": "<ISO 8601 UTC>"}
 
 ``versions["device"]`` is the CUDA device name when CUDA is available, else None; ``commit`` is
@@ -38,7 +39,6 @@ import importlib.metadata
 import json
 import math
 import os
-import platform
 import re
 import subprocess
 import sys
@@ -183,24 +183,18 @@ class RunSpec:
 
 @functools.lru_cache(maxsize=1)
 def versions() -> dict[str, Any]:
-    """Library versions and the machine, as recorded in every run record."""
+    """Library versions and the machine, as recorded in every run record: what `bench.verify`
+    compares when two machines disagree (`s2contact.machine`)."""
     import numpy
     import torch
+
+    from s2contact.machine import machine
 
     try:
         bench = importlib.metadata.version("s2contact-bench")
     except importlib.metadata.PackageNotFoundError:
         bench = "unknown"
-    device = torch.cuda.get_device_name() if torch.cuda.is_available() else None
-    return {
-        "python": platform.python_version(),
-        "torch": torch.__version__,
-        "numpy": numpy.__version__,
-        "s2contact-bench": bench,
-        "platform": platform.platform(),
-        "cpu_count": os.cpu_count(),
-        "device": device,
-    }
+    return {"torch": torch.__version__, "numpy": numpy.__version__, "s2contact-bench": bench, **machine()}
 
 
 CODE_PATHS = ("backbones", "s2contact", "bench", "pyproject.toml", "constraints.txt")

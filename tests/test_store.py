@@ -136,8 +136,14 @@ def test_versions_commit_finished(tmp_path: Path) -> None:
     store.write(spec(), {"m": 1.0}, {})
     rec = store.read(spec())
     v = rec["versions"]
-    assert set(v) == {"python", "torch", "numpy", "s2contact-bench", "platform", "cpu_count", "device"}
+    assert set(v) == {
+        *("python", "torch", "numpy", "s2contact-bench", "platform", "cpu_count", "device"),
+        *("cpu_model", "cpu_isa", "threads", "packages"),
+    }
     assert v["torch"] == torch.__version__ and v["numpy"] == np.__version__
+    assert v["threads"] == torch.get_num_threads() and v["cpu_isa"] == torch.backends.cpu.get_cpu_capability()
+    assert v["packages"]["torch"] == torch.__version__ and v["packages"]["scipy"] and v["packages"]["trimesh"]
+    assert {"point-cloud-utils", "scikit-image", "embreex", "s2contact-bench"} <= set(v["packages"])
     assert v["python"].count(".") == 2 and isinstance(v["cpu_count"], int)
     assert isinstance(v["s2contact-bench"], str) and v["s2contact-bench"]
     assert v["device"] is None or isinstance(v["device"], str)

@@ -1,0 +1,88 @@
+"""bench.verify and what it compares: the machine fields and data fingerprints in every record."""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+from test_synthetic_datasets import _sample
+
+from bench import sweep, verify
+from bench.experiments import EXPERIMENTS, SWEEP_PROFILES, get_experiment
+from bench.store import RunStore
+from s2contact.data import SampleDataset
+from s2contact.data.fingerprint import fingerprint
+
+
+class _Listed(SampleDataset):
+    def __init__(self, samples: list) -> None:
+        self.samples, self.name, self.split = samples, "listed", "test"
+
+    def __len__(self) -> int:
+        return len(self.samples)
+
+    def __getitem__(self, i: int):
+        return self.samples[i]
+
+
+def test_fingerprint_sees_every_value() -> None:
+    """Equal data, equal fingerprint; one contact value, one vertex or the order changes it."""
+    a = [_sample(), _sample(meta={"id": "s2"})]
+    assert fingerprint(_Listed(a)) == fingerprint(_Listed([_sample(), _sample(meta={"id": "s2"})]))
+    contact = np.array([0.0, 0.5, 1.0, 0.3])
+    others = {fingerprint(_Listed(s)) for s in ([_sample(obj_contact=contact), a[1]], [a[1], a[0]], a[:1])}
+    assert fingerprint(_Listed(a)) not in others and len(others) == 3
+
+
+def test_drift_differences_and_choice() -> None:
+    assert verify.largest_drift({"a": 2.0, "b": 10.0}, {"a": 2.0, "b": 11.0, "c": 1.0}) == (pytest.approx(0.1), "b")
+    assert verify.largest_drift({"a": math.nan}, {"a": 1.0}) == (math.inf, "a")
+    assert verify.differences({"cpu_isa": "AVX2", "packages": {"torch": "2.1"}}, {"cpu_isa": "AVX512", "packages": {"torch": "2.1"}}) == [
+        "cpu_isa: AVX2 -> AVX512"
+    ]
+    assert verify.differences({}, {"threads": 2}) == ["threads: not recorded -> 2"]
+    runs = list(range(10))
+    assert verify.choose(runs, 3) == [0, 3, 6] and verify.choose(runs, 0) == runs
+
+
+def test_verify_reruns_and_reports_what_differs(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """A recorded smoke run, edited as if another machine had made it: the rerun here reports its
+    metric drift, the environment and data fields that differ, and the claims report is compared."""
+    exp = get_experiment("ablation_d")
+    monkeypatch.setitem(
+        EXPERIMENTS, "verify_check", replace(exp, name="verify_check", variants=exp.variants[1:2], eval_sets=("contactpose",))
+    )
+    store_root = tmp_path / "store"
+    assert sweep.main(["verify_check", "--profile", "smoke", "--out", str(store_root)]) == 0
+    (spec,) = get_experiment("verify_check").specs(SWEEP_PROFILES["smoke"], 1)
+    store = RunStore(store_root / "runs")
+    record = store.read(spec)
+    assert set(record["extra"]["data"]) == {
+        "synth_perturbed_contactpose/train",
+        "synth_perturbed_contactpose/test",
+        "synth_contactpose/test",
+    }
+    assert record["versions"]["cpu_isa"] and record["versions"]["packages"]["torch"]
+    record["versions"]["cpu_isa"] = "ANOTHER"
+    record["metrics"]["contactpose_joint_mm"] *= 1.25
+    record["extra"]["data"]["synth_contactpose/test"] = "0" * 16
+    store.path(spec).write_text(json.dumps(record))
+    out = tmp_path / "verify"
+    assert verify.main(["verify_check", "--profile", "smoke", "--store", str(store_root), "--out", str(out)]) == 0
+    (row,) = pd.read_csv(out / "verify.csv").to_dict("records")
+    assert row["run"] == spec.run_id and row["metric"] == "contactpose_joint_mm" and row["largest_drift"] == pytest.approx(0.2, rel=1e-6)
+    assert row["environment_differs"].startswith("cpu_isa: ANOTHER -> ")
+    assert row["data_differs"].startswith("synth_contactpose/test: 0000000000000000 -> ")
+    assert "claims whose verdict would change:" in capsys.readouterr().out
+
+
+def test_verify_refuses_an_empty_store(tmp_path: Path) -> None:
+    with pytest.raises(SystemExit):
+        verify.main(["ablation_d", "--profile", "smoke", "--store", str(tmp_path)])
