@@ -258,7 +258,7 @@ def write_ho3d(root: Path) -> dict[str, dict]:
 
 
 # ------------------------------------------------------------------ DexYCB
-DEXYCB_SUBJECT, DEXYCB_SERIAL = "20200709-weiy", "836212060125"
+DEXYCB_SUBJECT, DEXYCB_SERIAL = "20200709-subject-01", "836212060125"  # the released name
 DEXYCB_SIZE = (48, 64)
 
 
@@ -277,8 +277,8 @@ def write_dexycb(root: Path) -> dict[str, object]:
         )
     )
     betas = rng.normal(0, 0.5, 10)
-    (root / "calibration" / "mano_20200709-weiy").mkdir(parents=True)
-    (root / "calibration" / "mano_20200709-weiy" / "mano.yml").write_text(yaml.safe_dump({"betas": betas.tolist()}))
+    (root / "calibration" / "mano_20200709-subject-01").mkdir(parents=True)
+    (root / "calibration" / "mano_20200709-subject-01" / "mano.yml").write_text(yaml.safe_dump({"betas": betas.tolist()}))
     frames = {}
     for seq, side in (("20200709_141754", "right"), ("20200709_141841", "left")):
         folder = root / DEXYCB_SUBJECT / seq
@@ -289,7 +289,7 @@ def write_dexycb(root: Path) -> dict[str, object]:
             "ycb_ids": [2, 5],
             "ycb_grasp_ind": 1,
             "mano_sides": [side],
-            "mano_calib": ["20200709-weiy"],
+            "mano_calib": ["20200709-subject-01"],
             "extrinsics": "20200702_151821",
         }
         (folder / "meta.yml").write_text(yaml.safe_dump(meta))

@@ -338,3 +338,21 @@ def test_dexycb_bad_inputs(dexycb, mano_path, tmp_path: Path) -> None:
         build_dataset("dexycb", "s0_train", root=root, mano_path=mano_path)
     with pytest.raises(FileNotFoundError, match="DexYCB root"):
         build_dataset("dexycb", "s0_train", root=tmp_path / "missing", mano_path=mano_path)
+
+
+def test_dexycb_subject_folders(dexycb, mano_path, tmp_path: Path) -> None:
+    """The released names (dex-ycb-toolkit's) and the pre-release ones both load; neither found
+    names every folder looked for; one subject under both names is refused."""
+    root = copy_tree(dexycb[0], tmp_path / "dexycb")
+    released = len(build_dataset("dexycb", "s0_train", root=root, mano_path=mano_path))
+    (root / DEXYCB_SUBJECT).rename(root / "20200709-weiy")
+    assert len(build_dataset("dexycb", "s0_train", root=root, mano_path=mano_path)) == released > 0
+    (root / DEXYCB_SUBJECT).mkdir()
+    with pytest.raises(ValueError, match=r"subject 1 is there twice, as 20200709-subject-01/ and 20200709-weiy/"):
+        build_dataset("dexycb", "s0_train", root=root, mano_path=mano_path)
+    (root / DEXYCB_SUBJECT).rmdir()
+    (root / "20200709-weiy").rename(root / "subject-one")
+    with pytest.raises(
+        FileNotFoundError, match=r"looked for the released names 20200709-subject-01, .*20201022-subject-10 and the pre-release"
+    ):
+        build_dataset("dexycb", "s0_train", root=root, mano_path=mano_path)

@@ -50,7 +50,15 @@ from .common import (
 log = logging.getLogger(__name__)
 
 SPLITS = ("s0_train", "s0_val", "s0_test")
-SUBJECTS = (
+# the released dataset's subject folders (dex-ycb-toolkit's names), in the toolkit's order
+SUBJECTS = tuple(
+    f"{date}-subject-{i:02d}"
+    for i, date in enumerate(
+        ("20200709", "20200813", "20200820", "20200903", "20200908", "20200918", "20200928", "20201002", "20201015", "20201022"), 1
+    )
+)
+# the same subjects under their pre-release names, still accepted
+PRE_RELEASE_SUBJECTS = (
     "20200709-weiy",
     "20200813-ceppner",
     "20200820-amousavian",
@@ -151,9 +159,17 @@ class DexYCBDataset(SampleDataset):
             )
 
     def _index(self) -> None:
-        subjects = [(i, self.root / s) for i, s in enumerate(SUBJECTS) if (self.root / s).is_dir()]
+        subjects = []
+        for i, names in enumerate(zip(SUBJECTS, PRE_RELEASE_SUBJECTS)):
+            found = [self.root / n for n in names if (self.root / n).is_dir()]
+            if len(found) == 2:
+                raise ValueError(f"{self.root}: subject {i + 1} is there twice, as {names[0]}/ and {names[1]}/; keep one")
+            subjects += [(i, found[0])] if found else []
         if not subjects:
-            raise FileNotFoundError(f"{self.root}: no DexYCB subject folders (e.g. {SUBJECTS[0]}/)")
+            raise FileNotFoundError(
+                f"{self.root}: no DexYCB subject folders; looked for the released names {', '.join(SUBJECTS)} "
+                f"and the pre-release names {', '.join(PRE_RELEASE_SUBJECTS)}"
+            )
         todo = []
         for s_index, subject in subjects:
             folders = sorted(d for d in subject.iterdir() if d.is_dir())
