@@ -17,6 +17,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from s2contact.cli import add_import_argument, import_plugins
 from s2contact.io import write_text_atomic
 
 from .experiments import SWEEP_PROFILES, SweepProfile, get_experiment
@@ -212,7 +213,12 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--profile", default="quick", choices=sorted(SWEEP_PROFILES))
     ap.add_argument("--seeds", type=int, default=1)
     ap.add_argument("--out", type=Path, default=Path("results"))
+    add_import_argument(ap)
     args = ap.parse_args(argv)
+    try:
+        import_plugins(args.imports)
+    except ValueError as err:
+        ap.error(str(err))
     profile = SWEEP_PROFILES[args.profile]
     df = check_claims(args.out, profile, args.seeds)
     md = write_text_atomic(args.out / "claims.md", markdown(df, profile, args.seeds))

@@ -23,15 +23,22 @@ from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
 
+from s2contact.cli import import_plugins
 from s2contact.device import resolve_device
 
 from .runner import execute
 from .store import RunSpec, RunStore
 
 
-def run_and_record(spec: RunSpec, out: str, device: str, threads: int | None = None) -> str:
-    """Execute `spec` and write its record under ``out/runs``; returns its run id (any process)."""
+def run_and_record(
+    spec: RunSpec, out: str, device: str, threads: int | None = None, plugins: tuple[tuple[str, ...], tuple[str, ...]] = ((), ())
+) -> str:
+    """Execute `spec` and write its record under ``out/runs``; returns its run id (any process).
+    `plugins` are the user's modules and the folders they came from (``--import``): a worker in
+    another process imports them first, so their backbones and experiments are registered there."""
     import torch
+
+    import_plugins(*plugins)
 
     if threads:
         torch.set_num_threads(threads)
@@ -58,19 +65,20 @@ class ExecutorConfig:
     timeout_min: int = 240  # slurm job time limit
     cpus_per_run: int = 2
     gpus_per_run: int = 0
+    plugins: tuple[tuple[str, ...], tuple[str, ...]] = ((), ())  # (--import modules, their folders) for workers
 
 
 def _local(specs: list[RunSpec], out: Path, device: str, cfg: ExecutorConfig, report: Callable[[str], None]) -> None:
     for i, spec in enumerate(specs, 1):
         report(f"[{i}/{len(specs)}] {spec.name} seed {spec.seed}: running")
-        run_and_record(spec, str(out), device)
+        run_and_record(spec, str(out), device, plugins=cfg.plugins)
 
 
 def _process(specs: list[RunSpec], out: Path, device: str, cfg: ExecutorConfig, report: Callable[[str], None]) -> None:
     threads = max(1, (os.cpu_count() or 1) // cfg.workers)
     report(f"{len(specs)} runs on {cfg.workers} worker processes, {threads} thread(s) each")
     with ProcessPoolExecutor(cfg.workers) as pool:
-        futures = [pool.submit(run_and_record, s, str(out), device, threads) for s in specs]
+        futures = [pool.submit(run_and_record, s, str(out), device, threads, cfg.plugins) for s in specs]
         for spec, f in zip(specs, futures):
             f.result()
             report(f"{spec.name} seed {spec.seed}: recorded")
@@ -83,10 +91,10 @@ def _ray(specs: list[RunSpec], out: Path, device: str, cfg: ExecutorConfig, repo
         raise RuntimeError("--executor ray needs Ray: pip install 's2contact-bench[ray]'") from err
     started = not ray.is_initialized()
     if started:
-        ray.init(address=cfg.address, include_dashboard=False, log_to_driver=False)
+        ray.init(address=cfg.address, include_dashboard=False, log_to_driver=True)
     try:
         task = ray.remote(num_cpus=cfg.cpus_per_run, num_gpus=cfg.gpus_per_run)(run_and_record)
-        refs = [task.remote(s, str(out.resolve()), device, cfg.cpus_per_run) for s in specs]
+        refs = [task.remote(s, str(out.resolve()), device, cfg.cpus_per_run, cfg.plugins) for s in specs]
         report(f"{len(specs)} Ray tasks submitted ({'cluster ' + cfg.address if cfg.address else 'local instance'})")
         for spec, ref in zip(specs, refs):
             ray.get(ref)
@@ -109,7 +117,7 @@ def _slurm(specs: list[RunSpec], out: Path, device: str, cfg: ExecutorConfig, re
         )
     executor.update_parameters(**params)
     with executor.batch():
-        jobs = [executor.submit(run_and_record, s, str(out.resolve()), device, cfg.cpus_per_run) for s in specs]
+        jobs = [executor.submit(run_and_record, s, str(out.resolve()), device, cfg.cpus_per_run, cfg.plugins) for s in specs]
     report(f"{len(jobs)} {executor.cluster} jobs submitted; logs in {out / 'slurm'}")
     for spec, job in zip(specs, jobs):
         job.result()

@@ -325,4 +325,4 @@ def get_experiment(name: str) -> Experiment:
         raise KeyError(f"unknown experiment {name!r}; available: {', '.join(EXPERIMENTS)} (python -m bench.sweep --list)") from None
 
 
-__all__ = ["EVAL_SETS", "EXPERIMENTS", "SWEEP_PROFILES", "Column", "EvalSet", "Experiment", "SweepProfile", "Variant", "get_experiment"]
+__all__ = ["EVAL_SETS", "EXPERIMENTS", "SWEEP_PROFILES", "Column", "EvalSet", "Experiment", "SweepProfile", "Variant", "get_experiment", "register"]

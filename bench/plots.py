@@ -26,6 +26,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 import pandas as pd
 
+from s2contact.cli import add_import_argument, import_plugins
 from s2contact.io import write_bytes_atomic
 
 from .experiments import SWEEP_PROFILES, SweepProfile, get_experiment
@@ -238,7 +239,12 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--profile", default="quick", choices=sorted(SWEEP_PROFILES))
     ap.add_argument("--seeds", type=int, default=1)
     ap.add_argument("--out", type=Path, default=Path("results"))
+    add_import_argument(ap)
     args = ap.parse_args(argv)
+    try:
+        import_plugins(args.imports)
+    except ValueError as err:
+        ap.error(str(err))
     for path in write_figures(args.out, SWEEP_PROFILES[args.profile], args.seeds):
         print(f"wrote {path}")
     return 0

@@ -15,7 +15,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from s2contact.cli import device_name, non_negative_int, output_dir, positive_int
+from s2contact.cli import add_import_argument, device_name, import_plugins, non_negative_int, output_dir, positive_int
 from s2contact.device import resolve_device
 from s2contact.runtime import tune_allocator
 
@@ -48,7 +48,12 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--timeout-min", type=positive_int, default=240, help="slurm executor: job time limit")
     ap.add_argument("--cpus-per-run", type=positive_int, default=2, help="ray / slurm executors: CPUs per run")
     ap.add_argument("--gpus-per-run", type=non_negative_int, default=0, help="ray / slurm executors: GPUs per run")
+    add_import_argument(ap)
     args = ap.parse_args(argv)
+    try:
+        plugins = (tuple(args.imports), tuple(import_plugins(args.imports)))
+    except ValueError as err:
+        ap.error(str(err))
     if args.list:
         for exp in EXPERIMENTS.values():
             print(f"{exp.name:<20} {exp.summary}")
@@ -64,7 +69,16 @@ def main(argv: list[str] | None = None) -> int:
     profile = SWEEP_PROFILES[args.profile]
     executor = (
         args.executor,
-        ExecutorConfig(args.workers, args.address, args.cluster, args.partition, args.timeout_min, args.cpus_per_run, args.gpus_per_run),
+        ExecutorConfig(
+            args.workers,
+            args.address,
+            args.cluster,
+            args.partition,
+            args.timeout_min,
+            args.cpus_per_run,
+            args.gpus_per_run,
+            plugins=plugins,
+        ),
     )
     for exp in experiments:
         if args.prune:
@@ -72,10 +86,11 @@ def main(argv: list[str] | None = None) -> int:
                 print(f"pruned {run_id} (its config is no longer in the grid)")
         run_experiment(exp, profile, args.seeds, args.out, args.device, args.force, executor)
     if args.name == "all":
-        cost.main(["--out", str(args.out), "--device", args.device])
+        forwarded = [a for name in args.imports for a in ("--import", name)]
+        cost.main(["--out", str(args.out), "--device", args.device, *forwarded])
         for path in plots.write_figures(args.out, profile, args.seeds):
             print(f"wrote {path}")
-        claims.main(["--profile", args.profile, "--seeds", str(args.seeds), "--out", str(args.out)])
+        claims.main(["--profile", args.profile, "--seeds", str(args.seeds), "--out", str(args.out), *forwarded])
     return 0
 
 

@@ -15,7 +15,7 @@ from pathlib import Path
 import torch
 
 from backbones import build_contact_model
-from s2contact.cli import device_name, non_negative_int, output_dir
+from s2contact.cli import add_import_argument, device_name, import_plugins, non_negative_int, output_dir
 from s2contact.device import resolve_device
 from s2contact.trainer import SupervisedObjective, TrainConfig, Trainer
 
@@ -31,7 +31,12 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--seed", type=non_negative_int, default=0)
     ap.add_argument("--device", type=device_name, default="auto", help="auto | cpu | cuda | cuda:N")
     ap.add_argument("--out", type=output_dir, default=Path("results"))
+    add_import_argument(ap)
     args = ap.parse_args(argv)
+    try:
+        import_plugins(args.imports)
+    except ValueError as err:
+        ap.error(str(err))
     exp = get_experiment(args.experiment)
     specs = {s.name: s for s in exp.specs(SWEEP_PROFILES[args.profile], args.seed + 1) if s.seed == args.seed}
     if args.variant not in specs:

@@ -4,6 +4,9 @@ arguments are parsed, so a bad value fails at once with argparse's usage line, b
 from __future__ import annotations
 
 import argparse
+import importlib
+import importlib.util
+import sys
 from pathlib import Path
 
 
@@ -48,3 +51,40 @@ def _int(text: str) -> int:
         return int(text)
     except ValueError:
         raise argparse.ArgumentTypeError(f"must be a whole number, got {text!r}") from None
+
+
+def add_import_argument(ap: argparse.ArgumentParser) -> None:
+    """``--import MODULE`` (repeatable): a user's module that registers backbones or experiments."""
+    ap.add_argument(
+        "--import",
+        dest="imports",
+        action="append",
+        default=[],
+        metavar="MODULE",
+        help="import MODULE first (repeatable): your register_backbone / bench.experiments.register calls",
+    )
+
+
+def import_plugins(names: list[str] | tuple[str, ...], paths: list[str] | tuple[str, ...] = ()) -> list[str]:
+    """Import the user's modules `names` (with `paths` put first on sys.path, as a worker of another
+    process gets them); returns the folders they were found in, for forwarding to workers. A module
+    that cannot be found raises ValueError naming it and where Python looked first."""
+    for p in reversed(paths):
+        if p not in sys.path:
+            sys.path.insert(0, p)
+    if "" not in sys.path and "." not in sys.path:  # `python -m` puts the working folder first; keep it
+        sys.path.insert(0, str(Path.cwd()))
+    found = []
+    for name in names:
+        try:
+            spec = importlib.util.find_spec(name)
+        except (ImportError, ValueError):
+            spec = None
+        if spec is None:
+            raise ValueError(f"--import {name}: no such module (looked in {sys.path[0] or Path.cwd()} first); put it on PYTHONPATH")
+        importlib.import_module(name)
+        if spec.origin:
+            origin = Path(spec.origin).resolve()
+            root = origin.parents[len(name.split(".")) - (0 if origin.name == "__init__.py" else 1)]
+            found.append(str(root))
+    return found

@@ -9,6 +9,7 @@ in the JSON's machine_info.
 
 from __future__ import annotations
 
+from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
@@ -47,3 +48,13 @@ def pytest_configure(config: pytest.Config) -> None:
             opt.benchmark_json = BENCHMARK_JSON
     elif not (opt.benchmark_only or opt.benchmark_enable):
         opt.benchmark_skip = True
+
+
+@pytest.fixture(scope="session")
+def sweep_cache(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Path]:
+    """One data cache (``S2CONTACT_CACHE``) for every test that runs sweeps, subprocesses included:
+    each smoke world is generated once per session, never in the user's own cache."""
+    path = tmp_path_factory.mktemp("sweep-cache")
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setenv("S2CONTACT_CACHE", str(path))
+        yield path

@@ -12,12 +12,7 @@ from bench.experiments import EXPERIMENTS, SWEEP_PROFILES, get_experiment
 from bench.report import build_table, latex
 from bench.store import RunStore
 
-
-@pytest.fixture(scope="module", autouse=True)
-def cache(tmp_path_factory: pytest.TempPathFactory):
-    with pytest.MonkeyPatch.context() as mp:
-        mp.setenv("S2CONTACT_CACHE", str(tmp_path_factory.mktemp("cache")))
-        yield
+pytestmark = pytest.mark.usefixtures("sweep_cache")
 
 
 @pytest.fixture(scope="module")

@@ -18,6 +18,8 @@ from bench.store import RunStore
 from s2contact.data import SampleDataset
 from s2contact.data.fingerprint import fingerprint
 
+pytestmark = pytest.mark.usefixtures("sweep_cache")
+
 
 class _Listed(SampleDataset):
     def __init__(self, samples: list) -> None:
