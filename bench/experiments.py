@@ -11,7 +11,9 @@ HO-3D-like training frames. Image-based evaluation sets (HO-3D-, DexYCB-like) us
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass, field, replace
+from collections.abc import Mapping
+from dataclasses import dataclass, field, replace
+from typing import Any
 
 from s2contact.configs import with_overrides
 from s2contact.evaluate import EvalConfig
@@ -19,6 +21,7 @@ from s2contact.refine import REFINE_CONFIGS
 from s2contact.semi import SemiConfig
 from s2contact.trainer import TRAIN_PRESETS, TrainConfig
 
+from .run_config import RunConfig, check_model_keys
 from .store import RunSpec
 
 
@@ -126,31 +129,32 @@ class Experiment:
     reference_rows: tuple[tuple[str, str | None], ...] = ()  # (row, paper row): from the runs' before-refinement metrics
     published_only: tuple[str, ...] = ()  # paper rows shown with their published numbers only (not reproduced here)
 
-    def specs(self, profile: SweepProfile, seeds: int) -> list[RunSpec]:
-        """The runs of this experiment at `profile`, for seeds 0 .. seeds − 1."""
-        return [RunSpec(self.name, v.name, run_config(v, profile, self.eval_sets), seed) for v in self.variants for seed in range(seeds)]
+    def specs(self, profile: SweepProfile, seeds: int, overrides: Mapping[str, Any] | None = None) -> list[RunSpec]:
+        """The runs of this experiment at `profile` with `overrides` (`bench.run_config`), for seeds
+        0 .. seeds − 1."""
+        check_model_keys(overrides or {}, [v.backbone for v in self.variants])
+        configs = {v.name: run_config(v, profile, self.eval_sets).with_overrides(overrides or {}).to_json() for v in self.variants}
+        return [RunSpec(self.name, v.name, configs[v.name], seed) for v in self.variants for seed in range(seeds)]
 
 
-def run_config(variant: Variant, profile: SweepProfile, eval_sets: tuple[str, ...]) -> dict:
-    """The full, JSON-able config of one run (keys of stages a run does not use are left out)."""
+def run_config(variant: Variant, profile: SweepProfile, eval_sets: tuple[str, ...]) -> RunConfig:
+    """The typed config of one row at `profile` (stages a row does not use are None)."""
     sets = [EVAL_SETS[name] for name in eval_sets]
-    cfg = {
-        "backbone": variant.backbone,
-        "model": dict(variant.model),
-        "data_profile": profile.data,
-        "train_set": list(TRAIN_SET),
-        "train": asdict(profile.train) if variant.trained else None,
-        "eval": asdict(profile.eval),
-        "eval_sets": {name: [s.dataset, s.split] for name, s in zip(eval_sets, sets)},
-    }
-    if any(s.image for s in sets):
-        cfg["image_eval"] = asdict(profile.image_eval)
-        cfg["image_eval_sets"] = [name for name, s in zip(eval_sets, sets) if s.image]
-    if variant.semi is not None:
-        cfg["semi"] = asdict(with_overrides(profile.semi, variant.semi))
-        cfg["semi_train"] = asdict(profile.semi_train)
-        cfg["unlabelled_set"] = list(UNLABELLED_SET)
-    return cfg
+    image = [name for name, s in zip(eval_sets, sets) if s.image]
+    return RunConfig(
+        backbone=variant.backbone,
+        model=dict(variant.model),
+        data_profile=profile.data,
+        train_set=TRAIN_SET,
+        train=profile.train if variant.trained else None,
+        eval=profile.eval,
+        eval_sets={name: (s.dataset, s.split) for name, s in zip(eval_sets, sets)},
+        image_eval=profile.image_eval if image else None,
+        image_eval_sets=tuple(image),
+        semi=None if variant.semi is None else with_overrides(profile.semi, variant.semi),
+        semi_train=None if variant.semi is None else profile.semi_train,
+        unlabelled_set=None if variant.semi is None else UNLABELLED_SET,
+    )
 
 
 def _hand_columns(prefix: str, paper_prefix: str, label: str) -> tuple[Column, ...]:
@@ -325,4 +329,7 @@ def get_experiment(name: str) -> Experiment:
         raise KeyError(f"unknown experiment {name!r}; available: {', '.join(EXPERIMENTS)} (python -m bench.sweep --list)") from None
 
 
-__all__ = ["EVAL_SETS", "EXPERIMENTS", "SWEEP_PROFILES", "Column", "EvalSet", "Experiment", "SweepProfile", "Variant", "get_experiment", "register"]
+__all__ = [
+    *("EVAL_SETS", "EXPERIMENTS", "SWEEP_PROFILES", "Column", "EvalSet", "Experiment", "SweepProfile", "Variant"),
+    *("get_experiment", "register", "run_config"),
+]

@@ -32,6 +32,7 @@ from s2contact.io import write_bytes_atomic
 from .experiments import SWEEP_PROFILES, SweepProfile, get_experiment
 from .published import published
 from .report import commits
+from .run_config import RunConfig
 from .store import RunStore
 
 ABLATIONS = {"ablation_k": "k", "ablation_d": "d", "ablation_combined": "k"}
@@ -74,7 +75,7 @@ def plot_ablation(store: RunStore, experiment: str, profile: SweepProfile, seeds
             by_x: dict[float, list[float]] = {}
             marks: dict[float, float] = {}
             for v, r in pairs:
-                x = float(r["config"]["model"][param])
+                x = float(RunConfig.from_json(r["config"]).model[param])
                 by_x.setdefault(x, []).append(r["metrics"].get(metric, np.nan))
                 if v.published_row in paper.index and col.published in paper.columns:
                     marks[x] = float(paper.loc[v.published_row, col.published])
@@ -165,16 +166,17 @@ def plot_qualitative(out: Path, experiment: str, profile: SweepProfile, frames: 
     from s2contact.pipeline import predict_and_refine
     from s2contact.seeding import seed_for
 
-    from .runner import eval_config, trained_model
+    from .runner import trained_model
 
     exp, store = get_experiment(experiment), RunStore(out / "runs")
-    specs = [s for s in exp.specs(profile, 1) if s.config["train"] is not None and store.has(s)]
+    specs = [s for s in exp.specs(profile, 1) if RunConfig.from_json(s.config).train is not None and store.has(s)]
     if not specs:
         return None
-    set_name, (dataset, split) = next(iter(specs[0].config["eval_sets"].items()))
-    ds = build_dataset(dataset, split, profile=specs[0].config["data_profile"])
+    first = RunConfig.from_json(specs[0].config)
+    set_name, (dataset, split) = next(iter(first.eval_sets.items()))
+    ds = build_dataset(dataset, split, profile=first.data_profile)
     samples = [ds[i * (len(ds) // frames)] for i in range(frames)]
-    cfg = eval_config(specs[0].config, set_name)
+    cfg = first.eval_config(set_name)
     faces = hand_faces((samples[0].init_hand_params or samples[0].hand_params).model).numpy()
     cols = 2 * len(specs) + 2
     fig = plt.figure(figsize=(2.6 * cols, 2.8 * frames))

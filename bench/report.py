@@ -10,7 +10,10 @@ and "--" for measured cells.
 
 from __future__ import annotations
 
+import json
+from collections.abc import Mapping
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pandas as pd
@@ -27,6 +30,9 @@ def _values(records: list[dict], metric: str) -> np.ndarray:
     return np.array([r["metrics"].get(metric, np.nan) for r in records], dtype=np.float64)
 
 
+Overrides = Mapping[str, Any] | None  # key -> value overrides of the runs (bench.run_config)
+
+
 def _cell(values: np.ndarray) -> tuple[float, float, int]:
     values = values[np.isfinite(values)]
     if not len(values):
@@ -34,11 +40,11 @@ def _cell(values: np.ndarray) -> tuple[float, float, int]:
     return float(values.mean()), float(values.std(ddof=1)) if len(values) > 1 else np.nan, len(values)
 
 
-def build_table(exp: Experiment, profile: SweepProfile, seeds: int, store: RunStore) -> pd.DataFrame:
+def build_table(exp: Experiment, profile: SweepProfile, seeds: int, store: RunStore, overrides: Overrides = None) -> pd.DataFrame:
     """The experiment's table from the store's records of exactly this grid (profile, seeds)."""
     paper = published(exp.published_table)
     by_row: dict[str, list[dict]] = {}
-    for spec in exp.specs(profile, seeds):
+    for spec in exp.specs(profile, seeds, overrides):
         if store.has(spec):
             by_row.setdefault(spec.name, []).append(store.read(spec))
     rows = []
@@ -69,8 +75,9 @@ def commits(records: list[dict]) -> str:
     return " ".join(sorted({short_commit(r.get("commit", "unknown")) for r in records}))
 
 
-def command(exp: Experiment, profile: SweepProfile, seeds: int) -> str:
-    return f"python -m bench.sweep {exp.name} --profile {profile.name} --seeds {seeds}"
+def command(exp: Experiment, profile: SweepProfile, seeds: int, overrides: Overrides = None) -> str:
+    words = [f"{k}={v if isinstance(v, str) else json.dumps(v)}" for k, v in (overrides or {}).items()]
+    return " ".join(["python -m bench.sweep", exp.name, "--profile", profile.name, "--seeds", str(seeds), *words])
 
 
 def _before(metric: str) -> str:
@@ -79,7 +86,7 @@ def _before(metric: str) -> str:
     return f"{eval_set}_before_{rest}"
 
 
-def latex(exp: Experiment, df: pd.DataFrame, profile: SweepProfile, seeds: int) -> str:
+def latex(exp: Experiment, df: pd.DataFrame, profile: SweepProfile, seeds: int, overrides: Overrides = None) -> str:
     """booktabs LaTeX of a `build_table` frame."""
     headers = ["model"]
     for c in exp.columns:
@@ -89,7 +96,7 @@ def latex(exp: Experiment, df: pd.DataFrame, profile: SweepProfile, seeds: int) 
     best = {c.metric: (ranked[c.metric].min() if c.better == "min" else ranked[c.metric].max()) for c in exp.columns}
     made = " ".join(sorted(set(" ".join(df["commits"]).split())))
     lines = [
-        f"% {command(exp, profile, seeds)}; runs from commit(s) {made or 'none'}",
+        f"% {command(exp, profile, seeds, overrides)}; runs from commit(s) {made or 'none'}",
         r"\begin{table}[t]",
         r"\centering",
         rf"\caption{{{latex_escape(exp.caption)} Measured: profile {latex_escape(profile.name)}, {seeds} seed(s), "
@@ -131,10 +138,10 @@ def _measured(row: pd.Series, c: Column, best: float | None, reference: bool = F
 
 
 def write_experiment_table(
-    exp: Experiment, profile: SweepProfile, seeds: int, store: RunStore, out: Path
+    exp: Experiment, profile: SweepProfile, seeds: int, store: RunStore, out: Path, overrides: Overrides = None
 ) -> tuple[pd.DataFrame, Path, Path]:
-    df = build_table(exp, profile, seeds, store)
-    csv, tex = write_table(df, out, exp.table, latex(exp, df, profile, seeds))
+    df = build_table(exp, profile, seeds, store, overrides)
+    csv, tex = write_table(df, out, exp.table, latex(exp, df, profile, seeds, overrides))
     return df, csv, tex
 
 

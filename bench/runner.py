@@ -20,14 +20,14 @@ from pathlib import Path
 import torch
 
 from backbones import build_contact_model, get_backbone_spec
-from s2contact.configs import from_dict
 from s2contact.data import SampleDataset, build_dataset
 from s2contact.data.fingerprint import fingerprint
-from s2contact.evaluate import EvalConfig, evaluate
+from s2contact.evaluate import evaluate
 from s2contact.io import generation_lock
-from s2contact.semi import EMATeacher, SemiConfig, SemiSupervisedObjective
-from s2contact.trainer import CHECKPOINT, SupervisedObjective, TrainConfig, Trainer, load_checkpoint
+from s2contact.semi import EMATeacher, SemiSupervisedObjective
+from s2contact.trainer import CHECKPOINT, SupervisedObjective, Trainer, load_checkpoint
 
+from .run_config import RunConfig
 from .store import RunSpec
 
 VAL_SPLIT = "test"  # validated each epoch on the training set's test split, as ContactOpt does
@@ -39,7 +39,7 @@ def _digest(data: dict) -> str:
 
 def model_dir(out: Path, spec: RunSpec) -> Path:
     """Where the run's trained model lives: keyed by backbone, model config, data and training."""
-    cfg = spec.config
+    cfg = spec.config  # the JSON: the folder's name is a hash of it
     model = asdict(get_backbone_spec(cfg["backbone"]).make_config(**cfg["model"]))  # {} and the defaults spelled out agree
     key = {k: cfg[k] for k in ("backbone", "data_profile", "train_set", "train")} | {"model": model, "seed": spec.seed}
     return out / "models" / f"{cfg['backbone']}-{_digest(key)}"
@@ -53,38 +53,31 @@ def semi_dir(out: Path, spec: RunSpec) -> Path:
 
 def trained_model(out: Path, spec: RunSpec) -> torch.nn.Module:
     """The run's network as it was evaluated: its last stage's checkpoint (semi-supervised if any)."""
-    model = build_contact_model(spec.config["backbone"], **spec.config["model"])
-    if spec.config["train"] is not None:
-        folder = semi_dir(out, spec) if spec.config.get("semi") is not None else model_dir(out, spec)
+    cfg = RunConfig.from_json(spec.config)
+    model = build_contact_model(cfg.backbone, **cfg.model)
+    if cfg.train is not None:
+        folder = semi_dir(out, spec) if cfg.semi is not None else model_dir(out, spec)
         model.load_state_dict(load_checkpoint(folder / CHECKPOINT)["model"])
     return model.eval()
 
 
-def eval_config(config: dict, set_name: str) -> EvalConfig:
-    """The evaluation settings of one of a run's evaluation sets: the image-based ones (refining hand
-    and object, hand-object metrics) for image sets, the grasp ones otherwise."""
-    key = "image_eval" if set_name in config.get("image_eval_sets", ()) else "eval"
-    return from_dict(EvalConfig, config[key])
-
-
 def training_sets(spec: RunSpec) -> tuple[SampleDataset, SampleDataset]:
     """The run's labelled training set and its validation split."""
-    name, split = spec.config["train_set"]
-    return build_dataset(name, split, profile=spec.config["data_profile"]), build_dataset(
-        name, VAL_SPLIT, profile=spec.config["data_profile"]
-    )
+    cfg = RunConfig.from_json(spec.config)
+    name, split = cfg.train_set
+    return build_dataset(name, split, profile=cfg.data_profile), build_dataset(name, VAL_SPLIT, profile=cfg.data_profile)
 
 
 def execute(spec: RunSpec, out: Path, device: torch.device) -> tuple[dict[str, float], dict[str, float], dict]:
     """Metrics, timings and extra info (training history) of one run."""
-    cfg = spec.config
+    cfg = RunConfig.from_json(spec.config)
     torch.manual_seed(spec.seed)
-    model = build_contact_model(cfg["backbone"], **cfg["model"])
+    model = build_contact_model(cfg.backbone, **cfg.model)
     timings: dict[str, float] = {}
     extra: dict = {"params": sum(p.numel() for p in model.parameters())}
     data: dict[str, str] = {}  # content fingerprint of every world the run trained or evaluated on
-    if cfg["train"] is not None:
-        train_cfg = TrainConfig(**cfg["train"])
+    if cfg.train is not None:
+        train_cfg = cfg.train
         train, val = training_sets(spec)
         data |= {f"{ds.name}/{ds.split}": fingerprint(ds) for ds in (train, val)}
         t0 = time.perf_counter()
@@ -94,20 +87,20 @@ def execute(spec: RunSpec, out: Path, device: torch.device) -> tuple[dict[str, f
         timings["train_s"] = time.perf_counter() - t0
         extra["history"] = [asdict(h) for h in result.history]
         extra["resumed_from_epoch"] = result.resumed_from
-        if cfg.get("semi") is not None:
+        if cfg.semi is not None:
             t0 = time.perf_counter()
             semi = _semi_stage(model, spec, out, device, train, val, supervised)
             data |= semi.pop("data")
             extra |= semi
             timings["semi_s"] = time.perf_counter() - t0
-    elif cfg.get("semi") is not None:
+    elif cfg.semi is not None:
         raise ValueError(f"run {spec.run_id}: a semi-supervised stage needs a pre-trained model (train is None)")
     metrics: dict[str, float] = {}
-    for set_name, (name, split) in cfg["eval_sets"].items():
-        ds = build_dataset(name, split, profile=cfg["data_profile"])
+    for set_name, (name, split) in cfg.eval_sets.items():
+        ds = build_dataset(name, split, profile=cfg.data_profile)
         data[f"{name}/{split}"] = fingerprint(ds)
         t0 = time.perf_counter()
-        for k, v in evaluate(model, ds, eval_config(cfg, set_name), device, spec.seed).items():
+        for k, v in evaluate(model, ds, cfg.eval_config(set_name), device, spec.seed).items():
             metrics[f"{set_name}_{k}"] = v
         timings[f"eval_{set_name}_s"] = time.perf_counter() - t0
     extra["data"] = data
@@ -118,13 +111,13 @@ def _semi_stage(
     model: torch.nn.Module, spec: RunSpec, out: Path, device: torch.device, train, val, supervised: SupervisedObjective
 ) -> dict:
     """Train the pre-trained `model` further as S2Contact's student (in place); its record."""
-    cfg = spec.config
-    semi, semi_train = from_dict(SemiConfig, cfg["semi"]), TrainConfig(**cfg["semi_train"])
-    name, split = cfg["unlabelled_set"]
-    unlabelled = build_dataset(name, split, profile=cfg["data_profile"])
+    cfg = RunConfig.from_json(spec.config)
+    semi, semi_train = cfg.semi, cfg.semi_train
+    name, split = cfg.unlabelled_set
+    unlabelled = build_dataset(name, split, profile=cfg.data_profile)
     fingerprints = {f"{name}/{split}": fingerprint(unlabelled)}
     folder = semi_dir(out, spec)
-    source = {"dataset": name, "split": split, "profile": cfg["data_profile"], "run": spec.run_id}
+    source = {"dataset": name, "split": split, "profile": cfg.data_profile, "run": spec.run_id}
     objective = SemiSupervisedObjective(
         supervised,
         EMATeacher(model, semi.ema_decay),

@@ -1,6 +1,9 @@
-"""``python -m bench.sweep NAME [--profile smoke|quick|paper] [--seeds N] [--device auto|cpu|cuda]
-[--force] [--out results/] [--executor local|process|ray|slurm ...]``, or ``--list``; ``NAME = all`` runs every experiment, then the cost
-table (`bench.cost`), the figures (`bench.plots`) and the claims report (`bench.claims`).
+"""``python -m bench.sweep NAME [KEY=VALUE ...] [--profile smoke|quick|paper] [--seeds N]
+[--device auto|cpu|cuda] [--force] [--out results/] [--executor local|process|ray|slurm ...]
+[--import MODULE]``, or ``--list``; ``NAME = all`` runs every experiment, then the cost table
+(`bench.cost`), the figures (`bench.plots`) and the claims report (`bench.claims`). ``KEY=VALUE``
+overrides change every run's config (`bench.run_config`: ``train.epochs=2 model.k=15``) and with
+it the run ids, so overridden runs never mix with default ones.
 
 Runs the experiment's grid with an executor (`bench.executors`), one run record per (variant,
 seed) in ``<out>/runs/`` written atomically by the worker that ran it; a rerun skips recorded runs
@@ -22,13 +25,17 @@ from s2contact.runtime import tune_allocator
 from . import claims, cost, plots
 from .executors import EXECUTORS, ExecutorConfig, run_specs
 from .experiments import EXPERIMENTS, SWEEP_PROFILES, Experiment, SweepProfile, get_experiment
-from .report import text_table, write_experiment_table
+from .report import Overrides, text_table, write_experiment_table
+from .run_config import parse_overrides
 from .store import RunStore
 
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="python -m bench.sweep", description="Run an experiment of the S2Contact paper and write its table.")
     ap.add_argument("name", nargs="?", help="experiment (see --list), or all")
+    ap.add_argument(
+        "overrides", nargs="*", metavar="KEY=VALUE", help="override run settings, e.g. train.epochs=2 model.k=15 (bench.run_config)"
+    )
     ap.add_argument("--list", action="store_true", help="list the experiments, one line each")
     ap.add_argument("--profile", default="quick", choices=sorted(SWEEP_PROFILES))
     ap.add_argument("--seeds", type=positive_int, default=1, help="seeds 0 .. N-1 per variant")
@@ -49,7 +56,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--cpus-per-run", type=positive_int, default=2, help="ray / slurm executors: CPUs per run")
     ap.add_argument("--gpus-per-run", type=non_negative_int, default=0, help="ray / slurm executors: GPUs per run")
     add_import_argument(ap)
-    args = ap.parse_args(argv)
+    args = ap.parse_intermixed_args(argv)  # overrides may follow the options
     try:
         plugins = (tuple(args.imports), tuple(import_plugins(args.imports)))
     except ValueError as err:
@@ -65,6 +72,12 @@ def main(argv: list[str] | None = None) -> int:
         experiments = list(EXPERIMENTS.values()) if args.name == "all" else [get_experiment(args.name)]
     except KeyError as err:
         ap.error(str(err.args[0]))
+    try:
+        overrides = parse_overrides(args.overrides)
+        for exp in experiments:  # every row's config, before any work (model.* keys per backbone)
+            exp.specs(SWEEP_PROFILES[args.profile], 1, overrides)
+    except ValueError as err:
+        ap.error(str(err))
     print(f"allocator: {tune_allocator()}; device: {resolve_device(args.device)}; executor: {args.executor}")
     profile = SWEEP_PROFILES[args.profile]
     executor = (
@@ -82,9 +95,9 @@ def main(argv: list[str] | None = None) -> int:
     )
     for exp in experiments:
         if args.prune:
-            for run_id in prune(RunStore(args.out / "runs"), exp, profile, args.seeds):
+            for run_id in prune(RunStore(args.out / "runs"), exp, profile, args.seeds, overrides):
                 print(f"pruned {run_id} (its config is no longer in the grid)")
-        run_experiment(exp, profile, args.seeds, args.out, args.device, args.force, executor)
+        run_experiment(exp, profile, args.seeds, args.out, args.device, args.force, executor, overrides)
     if args.name == "all":
         forwarded = [a for name in args.imports for a in ("--import", name)]
         cost.main(["--out", str(args.out), "--device", args.device, *forwarded])
@@ -94,14 +107,15 @@ def main(argv: list[str] | None = None) -> int:
     return 0
 
 
-def prune(store: RunStore, exp: Experiment, profile: SweepProfile, seeds: int) -> list[str]:
+def prune(store: RunStore, exp: Experiment, profile: SweepProfile, seeds: int, overrides: Overrides = None) -> list[str]:
     """Delete `exp`'s records of this profile's data and seeds < `seeds` whose config is not in the
     grid any more (a changed default); records of other profiles or more seeds stay."""
-    keep = {s.run_id for s in exp.specs(profile, seeds)}
+    keep = {s.run_id for s in exp.specs(profile, seeds, overrides)}
     stale = [
         r["run_id"]
         for r in store.records(exp.name)
-        if r["config"]["data_profile"] == profile.data and r["seed"] < seeds and r["run_id"] not in keep
+        # raw JSON: a stale record may hold a config layout the current RunConfig no longer reads
+        if r["config"].get("data_profile") == profile.data and r["seed"] < seeds and r["run_id"] not in keep
     ]
     for run_id in stale:
         store.remove(run_id)
@@ -116,10 +130,11 @@ def run_experiment(
     device: str,
     force: bool,
     executor: tuple[str, ExecutorConfig] = ("local", ExecutorConfig()),
+    overrides: Overrides = None,
 ) -> None:
     """Run `exp`'s missing runs (all with `force`) with `executor`, then write and print its table."""
     store = RunStore(out / "runs")
-    specs = exp.specs(profile, seeds)
+    specs = exp.specs(profile, seeds, overrides)
     pending = []
     for i, spec in enumerate(specs, 1):
         if force:
@@ -129,7 +144,7 @@ def run_experiment(
         else:
             pending.append(spec)
     run_specs(executor[0], pending, out, device, executor[1], report=lambda line: print(line, flush=True))
-    df, csv, tex = write_experiment_table(exp, profile, seeds, store, out)
+    df, csv, tex = write_experiment_table(exp, profile, seeds, store, out, overrides)
     print(text_table(exp, df))
     print(f"wrote {csv} and {tex}")
 

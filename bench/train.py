@@ -1,6 +1,6 @@
-"""Train one run's model, on one process or several: ``python -m bench.train EXPERIMENT VARIANT``.
+"""Train one run's model, on one process or several: ``python -m bench.train EXPERIMENT --row ROW``.
 
-``torchrun --nproc_per_node N -m bench.train ablation_d d=4 --profile quick`` trains the run's
+``torchrun --nproc_per_node N -m bench.train ablation_d --row d=4 --profile quick [KEY=VALUE ...]`` trains the run's
 supervised model with DistributedDataParallel (NCCL on GPUs, gloo on CPU; the batch is split over
 the N processes, the effective batch stays the profile's) into the same model folder the sweep
 uses, so a following ``python -m bench.sweep`` finds it trained and only evaluates.
@@ -17,33 +17,40 @@ import torch
 from backbones import build_contact_model
 from s2contact.cli import add_import_argument, device_name, import_plugins, non_negative_int, output_dir
 from s2contact.device import resolve_device
-from s2contact.trainer import SupervisedObjective, TrainConfig, Trainer
+from s2contact.trainer import SupervisedObjective, Trainer
 
 from .experiments import SWEEP_PROFILES, get_experiment
+from .run_config import RunConfig, parse_overrides
 from .runner import model_dir, training_sets
 
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="python -m bench.train", description=__doc__.splitlines()[0])
     ap.add_argument("experiment")
-    ap.add_argument("variant", help="a row of the experiment (e.g. 'd=4')")
+    ap.add_argument("overrides", nargs="*", metavar="KEY=VALUE", help="the same overrides as bench.sweep (e.g. train.epochs=2)")
+    ap.add_argument("--row", required=True, help="the experiment's row to train (e.g. 'd=4')")
     ap.add_argument("--profile", default="quick", choices=sorted(SWEEP_PROFILES))
     ap.add_argument("--seed", type=non_negative_int, default=0)
     ap.add_argument("--device", type=device_name, default="auto", help="auto | cpu | cuda | cuda:N")
     ap.add_argument("--out", type=output_dir, default=Path("results"))
     add_import_argument(ap)
-    args = ap.parse_args(argv)
+    args = ap.parse_intermixed_args(argv)  # overrides may follow the options
     try:
         import_plugins(args.imports)
     except ValueError as err:
         ap.error(str(err))
-    exp = get_experiment(args.experiment)
-    specs = {s.name: s for s in exp.specs(SWEEP_PROFILES[args.profile], args.seed + 1) if s.seed == args.seed}
-    if args.variant not in specs:
-        ap.error(f"{exp.name} has no variant {args.variant!r}; it has {', '.join(specs)}")
-    spec = specs[args.variant]
-    if spec.config["train"] is None:
-        ap.error(f"{args.variant!r} is not trained")
+    try:
+        exp = get_experiment(args.experiment)
+        overrides = parse_overrides(args.overrides)
+        specs = {s.name: s for s in exp.specs(SWEEP_PROFILES[args.profile], args.seed + 1, overrides) if s.seed == args.seed}
+    except (KeyError, ValueError) as err:
+        ap.error(str(err.args[0]))
+    if args.row not in specs:
+        ap.error(f"{exp.name} has no row {args.row!r}; it has {', '.join(specs)}")
+    spec = specs[args.row]
+    run = RunConfig.from_json(spec.config)
+    if run.train is None:
+        ap.error(f"{args.row!r} is not trained")
     distributed = int(os.environ.get("WORLD_SIZE", "1")) > 1
     device = resolve_device(args.device)
     if distributed:
@@ -53,10 +60,10 @@ def main(argv: list[str] | None = None) -> int:
             torch.cuda.set_device(device)
         torch.distributed.init_process_group("nccl" if device.type == "cuda" else "gloo")
     try:
-        cfg = TrainConfig(**spec.config["train"])
+        cfg = run.train
         train, val = training_sets(spec)
         torch.manual_seed(spec.seed)
-        model = build_contact_model(spec.config["backbone"], **spec.config["model"])
+        model = build_contact_model(run.backbone, **run.model)
         objective = SupervisedObjective.for_training_set(train, cfg)
         folder = model_dir(args.out, spec)
         result = Trainer(model, cfg, device, spec.seed, folder).fit(train, objective, val)

@@ -289,7 +289,7 @@ CASES: list[tuple[str, Callable[[Path], object], type[Exception], str]] = [
     ("sweep-device-unknown", lambda t: cli(sweep.main, "ablation_d", "--device", "gpu"), UsageError, r"--device: device must be one of"),
     (
         "train-seed-negative",
-        lambda t: cli(bench_train.main, "ablation_d", "d=4", "--seed", "-1"),
+        lambda t: cli(bench_train.main, "ablation_d", "--row", "d=4", "--seed", "-1"),
         UsageError,
         r"--seed: must be a whole number >= 0",
     ),

@@ -104,7 +104,9 @@ def test_torchrun_trains_a_run(tmp_path: Path) -> None:
         "-m",
         "bench.train",
         "ablation_d",
+        "--row",
         "d=4",
+        "train.max_steps_per_epoch=2",  # the default, given as an override: the same run and folder
         "--profile",
         "smoke",
         "--out",
@@ -115,6 +117,6 @@ def test_torchrun_trains_a_run(tmp_path: Path) -> None:
     assert "d=4: 1 epochs" in done.stdout
     assert len(list((tmp_path / "out" / "models").glob("gcn_contact-*/checkpoint.pt"))) == 1
     bad = subprocess.run(
-        [sys.executable, "-m", "bench.train", "ablation_d", "d=5", "--profile", "smoke"], env=env, capture_output=True, text=True
+        [sys.executable, "-m", "bench.train", "ablation_d", "--row", "d=5", "--profile", "smoke"], env=env, capture_output=True, text=True
     )
-    assert bad.returncode != 0 and "no variant 'd=5'" in bad.stderr
+    assert bad.returncode != 0 and "no row 'd=5'" in bad.stderr

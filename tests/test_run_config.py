@@ -1,0 +1,111 @@
+"""bench.run_config: one typed config per run, overrides that change it and its run id, clear errors."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+
+from bench import sweep
+from bench.experiments import EXPERIMENTS, SWEEP_PROFILES, get_experiment
+from bench.run_config import RunConfig, parse_overrides, valid_keys
+from bench.store import RunStore
+
+pytestmark = pytest.mark.usefixtures("sweep_cache")
+
+
+@pytest.mark.parametrize("profile", sorted(SWEEP_PROFILES))
+def test_every_run_config_round_trips_through_json(profile: str) -> None:
+    """to_json(from_json(x)) == x for every row of every experiment: the run ids do not move."""
+    for exp in EXPERIMENTS.values():
+        for spec in exp.specs(SWEEP_PROFILES[profile], 1):
+            assert RunConfig.from_json(spec.config).to_json() == json.loads(json.dumps(spec.config))
+
+
+def test_committed_records_keep_their_run_ids() -> None:
+    """Every record under results/runs is still in its experiment's default quick grid."""
+    store = RunStore(Path(__file__).resolve().parents[1] / "results" / "runs")
+    ids = {s.run_id for e in EXPERIMENTS.values() for s in e.specs(SWEEP_PROFILES["quick"], 1)}
+    recorded = {r["run_id"] for e in EXPERIMENTS for r in store.records(e)}
+    assert recorded and recorded <= ids
+
+
+def test_overrides_change_the_config_and_the_run_id() -> None:
+    exp, quick = get_experiment("ho3d"), SWEEP_PROFILES["quick"]
+    words = [
+        "train.lr=0.01",
+        "model.k=15",
+        "refine.iterations=250",
+        "semi.filters.chamfer=false",
+        "data.profile=paper",
+        "eval.batch_size=8",
+    ]
+    default, changed = exp.specs(quick, 1)[2], exp.specs(quick, 1, parse_overrides(words))[2]
+    assert default.name == changed.name == "S2Contact" and default.run_id != changed.run_id
+    c = RunConfig.from_json(changed.config)
+    assert RunConfig.from_json(exp.specs(quick, 1, parse_overrides(words))[0].config).model == {}  # PointNet++ has no k
+    assert (c.train.lr, c.model["k"], c.data_profile, c.eval.batch_size, c.semi.filters.chamfer) == (0.01, 15, "paper", 8, False)
+    assert c.eval.refine.iterations == c.image_eval.refine.iterations == c.semi.refine.iterations == 250
+    assert isinstance(RunConfig.from_json(exp.specs(quick, 1, parse_overrides(["model.xyz_channels=[32, 32]"]))[0].config).model, dict)
+    same = exp.specs(quick, 1, parse_overrides([f"train.lr={quick.train.lr}"]))
+    assert [s.run_id for s in same] == [s.run_id for s in exp.specs(quick, 1)]  # the default spelled out is the default run
+
+
+def test_overrides_leave_rows_without_the_stage_alone() -> None:
+    exp, quick = get_experiment("ablation_k"), SWEEP_PROFILES["quick"]
+    specs = {s.name: s for s in exp.specs(quick, 1, parse_overrides(["train.epochs=1", "semi.ema_decay=0.5"]))}
+    assert RunConfig.from_json(specs["untrained K=10"].config).train is None
+    assert RunConfig.from_json(specs["K=5"].config).train.epochs == 1 and RunConfig.from_json(specs["K=5"].config).semi is None
+
+
+@pytest.mark.parametrize(
+    ("words", "match"),
+    [
+        (["train.epoch=2"], r"unknown override 'train.epoch'; valid keys: model.<backbone config key>, train.epochs, train.batch_size"),
+        (["trian.lr=1"], r"unknown override 'trian.lr'; valid keys: .*data.profile, train.epochs"),
+        (["train.lr"], r"override 'train.lr' is not key=value"),
+        (["train.epochs=2.5"], r"override train.epochs=2.5: expected a whole number"),
+        (["train.lr=fast"], r"override train.lr='fast': expected a number"),
+        (["model.kk=3"], r"unknown override 'model.kk' for backbone\(s\) gcn_contact; their keys: d, d_prime, dilation"),
+        (["model.k=0"], r"override model.k: k=0 is invalid: expected a whole number >= 1"),
+        (["data.profile=huge"], r"override data.profile='huge': the data profiles are smoke, quick, paper"),
+        (["refine.restarts=0"], r"override refine.restarts=0: RefineConfig needs iterations >= 0 and restarts >= 1"),
+        (["train.lr=[1"], r"override 'train.lr=\[1': the value is not YAML"),
+    ],
+)
+def test_bad_overrides_fail_naming_the_key(words: list[str], match: str) -> None:
+    with pytest.raises(ValueError, match=match):
+        get_experiment("ablation_k").specs(SWEEP_PROFILES["quick"], 1, parse_overrides(words))
+
+
+def test_valid_keys_cover_every_stage() -> None:
+    keys = valid_keys()
+    assert {"data.profile", "train.lr", "eval.refine.iterations", "semi.filters.t_dist", "refine.iterations", "semi_train.epochs"} <= set(
+        keys
+    )
+
+
+def test_a_sweep_with_overrides_records_them_apart(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """The same row with and without an override: two records, each with its own config, and the
+    table's command line names the override."""
+    args = ["ablation_d", "--profile", "smoke", "--out", str(tmp_path)]
+    exp = get_experiment("ablation_d")
+    one_row = {"variants": exp.variants[1:2], "eval_sets": ("contactpose",)}
+    EXPERIMENTS["ablation_d"] = type(exp)(**{**exp.__dict__, **one_row})
+    try:
+        assert sweep.main(args) == 0
+        assert sweep.main([*args, "train.lr=0.005"]) == 0
+    finally:
+        EXPERIMENTS["ablation_d"] = exp
+    records = RunStore(tmp_path / "runs").records("ablation_d")
+    assert sorted(r["config"]["train"]["lr"] for r in records) == [0.001, 0.005] and len({r["run_id"] for r in records}) == 2
+    assert (
+        (tmp_path / "table4b_ablation_d.tex")
+        .read_text()
+        .startswith("% python -m bench.sweep ablation_d --profile smoke --seeds 1 train.lr=0.005")
+    )
+    capsys.readouterr()
+    with pytest.raises(SystemExit):
+        sweep.main([*args, "train.epoch=2"])
+    assert "unknown override 'train.epoch'" in capsys.readouterr().err
