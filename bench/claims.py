@@ -17,12 +17,12 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from s2contact.cli import add_import_argument, import_plugins
+from s2contact.cli import add_import_argument, import_plugins, output_dir
 from s2contact.io import write_text_atomic
 
 from .experiments import SWEEP_PROFILES, SweepProfile, get_experiment
 from .report import build_table
-from .store import RunStore
+from .store import USER_DIR, RunStore
 from .tables import booktabs
 
 HOLDS, FAILS, NOT_RUN = "holds", "does not hold", "not run"
@@ -212,7 +212,9 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="python -m bench.claims", description="Check the paper's claims against the run records.")
     ap.add_argument("--profile", default="quick", choices=sorted(SWEEP_PROFILES))
     ap.add_argument("--seeds", type=int, default=1)
-    ap.add_argument("--out", type=Path, default=Path("results"))
+    ap.add_argument(
+        "--out", type=output_dir, default=USER_DIR, help="where to write (default: your own store, outputs/; results: the reference)"
+    )
     add_import_argument(ap)
     args = ap.parse_args(argv)
     try:

@@ -13,7 +13,6 @@ import shlex
 import sys
 from collections.abc import Sequence
 from dataclasses import dataclass
-from pathlib import Path
 from typing import Any
 
 import pandas as pd
@@ -34,7 +33,7 @@ from .counting import (
     measure_latency,
     peak_memory,
 )
-from .store import git_commit, short_commit
+from .store import USER_DIR, git_commit, short_commit
 from .tables import booktabs, write_table
 
 BASELINE = "pointnet2"
@@ -173,7 +172,9 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
     p.add_argument("--device", type=device_name, default="auto", help="auto | cpu | cuda | cuda:N")
     p.add_argument("--repeats", type=non_negative_int, default=3, help="timed runs per latency (0: skip latency)")
     p.add_argument("--sweep", choices=sorted(SWEEP_VALUES), help="GCN-Contact across K or d instead")
-    p.add_argument("--out", type=output_dir, default=Path("results"))
+    p.add_argument(
+        "--out", type=output_dir, default=USER_DIR, help="where to write (default: your own store, outputs/; results: the reference)"
+    )
     add_import_argument(p)
     args = p.parse_args(argv)
     try:

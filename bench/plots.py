@@ -26,14 +26,14 @@ import matplotlib.pyplot as plt
 import numpy as np
 import pandas as pd
 
-from s2contact.cli import add_import_argument, import_plugins
+from s2contact.cli import add_import_argument, import_plugins, output_dir
 from s2contact.io import write_bytes_atomic
 
 from .experiments import SWEEP_PROFILES, SweepProfile, get_experiment
 from .published import published
 from .report import commits
 from .run_config import RunConfig
-from .store import RunStore
+from .store import USER_DIR, RunStore
 
 ABLATIONS = {"ablation_k": "k", "ablation_d": "d", "ablation_combined": "k"}
 
@@ -240,7 +240,9 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="python -m bench.plots", description="Figures from the run records.")
     ap.add_argument("--profile", default="quick", choices=sorted(SWEEP_PROFILES))
     ap.add_argument("--seeds", type=int, default=1)
-    ap.add_argument("--out", type=Path, default=Path("results"))
+    ap.add_argument(
+        "--out", type=output_dir, default=USER_DIR, help="where to write (default: your own store, outputs/; results: the reference)"
+    )
     add_import_argument(ap)
     args = ap.parse_args(argv)
     try:

@@ -145,15 +145,19 @@ def write_experiment_table(
     return df, csv, tex
 
 
-def text_table(exp: Experiment, df: pd.DataFrame) -> str:
-    """A plain-text view for the terminal: measured (mean ± std) and paper per column."""
+def text_table(exp: Experiment, df: pd.DataFrame, reference: pd.DataFrame | None = None) -> str:
+    """A plain-text view for the terminal: measured (mean ± std), the `reference` table's mean (the
+    maintainers' committed results) and the paper's value, per column."""
     show = pd.DataFrame({"model": df["row"]})
+    ref = None if reference is None else reference.set_index("row")
     missing = ["--" if r in _not_measured(exp) else NOT_RUN for r in df["row"]]
     for c in exp.columns:
         mean, std = df[c.metric], df[f"{c.metric}_std"]
         show[c.header] = [
             gap if not np.isfinite(m) else f"{m:.2f}" + (f" ± {s:.2f}" if np.isfinite(s) else "") for m, s, gap in zip(mean, std, missing)
         ]
+        if ref is not None and c.metric in ref:
+            show[f"{c.header} (reference)"] = [_number(float(ref[c.metric].get(r, np.nan))) for r in df["row"]]
         if c.published:
             show[f"{c.header} (paper)"] = [_number(p) for p in df[f"{c.metric}_paper"]]
     return show.to_string(index=False)

@@ -18,6 +18,8 @@ import argparse
 import sys
 from pathlib import Path
 
+import pandas as pd
+
 from s2contact.cli import add_import_argument, device_name, import_plugins, non_negative_int, output_dir, positive_int
 from s2contact.device import resolve_device
 from s2contact.runtime import tune_allocator
@@ -27,7 +29,7 @@ from .executors import EXECUTORS, ExecutorConfig, run_specs
 from .experiments import EXPERIMENTS, SWEEP_PROFILES, Experiment, SweepProfile, get_experiment
 from .report import Overrides, text_table, write_experiment_table
 from .run_config import parse_overrides
-from .store import RunStore
+from .store import REFERENCE_DIR, USER_DIR, RunStore
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -46,7 +48,9 @@ def main(argv: list[str] | None = None) -> int:
         action="store_true",
         help="delete the experiment's records at this profile that no longer match its grid (made with an older config)",
     )
-    ap.add_argument("--out", type=output_dir, default=Path("results"))
+    ap.add_argument(
+        "--out", type=output_dir, default=USER_DIR, help="where to write (default: your own store, outputs/; results: the reference)"
+    )
     ap.add_argument("--executor", default="local", choices=list(EXECUTORS), help="where runs execute (bench.executors)")
     ap.add_argument("--workers", type=positive_int, default=2, help="process executor: worker processes")
     ap.add_argument("--address", help="ray executor: address of an existing cluster (default: a local instance)")
@@ -145,7 +149,11 @@ def run_experiment(
             pending.append(spec)
     run_specs(executor[0], pending, out, device, executor[1], report=lambda line: print(line, flush=True))
     df, csv, tex = write_experiment_table(exp, profile, seeds, store, out, overrides)
-    print(text_table(exp, df))
+    reference_csv = REFERENCE_DIR / csv.name
+    beside = reference_csv.is_file() and reference_csv.resolve() != csv.resolve()
+    print(text_table(exp, df, pd.read_csv(reference_csv) if beside else None))
+    if beside:
+        print(f"(reference): the maintainers' {reference_csv} at the profile and seeds it was made with")
     print(f"wrote {csv} and {tex}")
 
 

@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import argparse
 import os
-from pathlib import Path
 
 import torch
 
@@ -22,6 +21,7 @@ from s2contact.trainer import SupervisedObjective, Trainer
 from .experiments import SWEEP_PROFILES, get_experiment
 from .run_config import RunConfig, parse_overrides
 from .runner import model_dir, training_sets
+from .store import USER_DIR
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -32,7 +32,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--profile", default="quick", choices=sorted(SWEEP_PROFILES))
     ap.add_argument("--seed", type=non_negative_int, default=0)
     ap.add_argument("--device", type=device_name, default="auto", help="auto | cpu | cuda | cuda:N")
-    ap.add_argument("--out", type=output_dir, default=Path("results"))
+    ap.add_argument(
+        "--out", type=output_dir, default=USER_DIR, help="where to write (default: your own store, outputs/; results: the reference)"
+    )
     add_import_argument(ap)
     args = ap.parse_intermixed_args(argv)  # overrides may follow the options
     try:

@@ -28,7 +28,7 @@ from s2contact.io import write_text_atomic
 from .claims import check_claims
 from .executors import run_and_record
 from .experiments import EXPERIMENTS, SWEEP_PROFILES, get_experiment
-from .store import RunSpec, RunStore
+from .store import REFERENCE_DIR, RunSpec, RunStore
 
 
 def flatten(d: dict[str, Any], prefix: str = "") -> dict[str, Any]:
@@ -93,7 +93,12 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--profile", default="quick", choices=sorted(SWEEP_PROFILES))
     ap.add_argument("--seeds", type=positive_int, default=1)
     ap.add_argument("--sample", type=non_negative_int, default=0, help="rerun this many recorded runs, spread over the grid (0: all)")
-    ap.add_argument("--store", type=output_dir, default=Path("results"), help="the folder whose runs/ holds the records")
+    ap.add_argument(
+        "--store",
+        type=output_dir,
+        default=REFERENCE_DIR,
+        help="the folder whose runs/ holds the records (default: the reference, results/)",
+    )
     ap.add_argument("--out", type=output_dir, help="scratch folder for the reruns (default: a new temporary folder)")
     ap.add_argument("--device", type=device_name, default="auto")
     add_import_argument(ap)
