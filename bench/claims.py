@@ -17,7 +17,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from s2contact.cli import add_import_argument, import_plugins, output_dir
+from s2contact.cli import output_dir, parse_with_plugins
 from s2contact.io import write_text_atomic
 
 from .experiments import SWEEP_PROFILES, SweepProfile, get_experiment
@@ -215,12 +215,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument(
         "--out", type=output_dir, default=USER_DIR, help="where to write (default: your own store, outputs/; results: the reference)"
     )
-    add_import_argument(ap)
-    args = ap.parse_args(argv)
-    try:
-        import_plugins(args.imports)
-    except ValueError as err:
-        ap.error(str(err))
+    args = parse_with_plugins(ap, argv)
     profile = SWEEP_PROFILES[args.profile]
     df = check_claims(args.out, profile, args.seeds)
     md = write_text_atomic(args.out / "claims.md", markdown(df, profile, args.seeds))

@@ -20,7 +20,7 @@ import torch
 from tqdm import tqdm
 
 from backbones import build_contact_model, list_backbones
-from s2contact.cli import add_import_argument, device_name, import_plugins, non_negative_int, output_dir, positive_int
+from s2contact.cli import device_name, non_negative_int, output_dir, parse_with_plugins, positive_int
 from s2contact.device import resolve_device
 from s2contact.io import write_text_atomic
 from s2contact.runtime import tune_allocator
@@ -175,12 +175,7 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
     p.add_argument(
         "--out", type=output_dir, default=USER_DIR, help="where to write (default: your own store, outputs/; results: the reference)"
     )
-    add_import_argument(p)
-    args = p.parse_args(argv)
-    try:
-        import_plugins(args.imports)
-    except ValueError as err:
-        p.error(str(err))
+    args = parse_with_plugins(p, argv)
     args.backbone_names = [n.strip() for n in args.backbones.split(",") if n.strip()]
     if not args.backbone_names:
         p.error(f"--backbones names no backbone ({args.backbones!r}); registered: {', '.join(list_backbones())}")

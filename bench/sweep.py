@@ -20,7 +20,7 @@ from pathlib import Path
 
 import pandas as pd
 
-from s2contact.cli import add_import_argument, device_name, import_plugins, non_negative_int, output_dir, positive_int
+from s2contact.cli import device_name, non_negative_int, output_dir, parse_with_plugins, positive_int
 from s2contact.device import resolve_device
 from s2contact.runtime import tune_allocator
 
@@ -59,12 +59,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--timeout-min", type=positive_int, default=240, help="slurm executor: job time limit")
     ap.add_argument("--cpus-per-run", type=positive_int, default=2, help="ray / slurm executors: CPUs per run")
     ap.add_argument("--gpus-per-run", type=non_negative_int, default=0, help="ray / slurm executors: GPUs per run")
-    add_import_argument(ap)
-    args = ap.parse_intermixed_args(argv)  # overrides may follow the options
-    try:
-        plugins = (tuple(args.imports), tuple(import_plugins(args.imports)))
-    except ValueError as err:
-        ap.error(str(err))
+    args = parse_with_plugins(ap, argv, intermixed=True)
+    plugins = (tuple(args.imports), tuple(args.plugin_paths))
     if args.list:
         for exp in EXPERIMENTS.values():
             print(f"{exp.name:<20} {exp.summary}")

@@ -14,7 +14,7 @@ import os
 import torch
 
 from backbones import build_contact_model
-from s2contact.cli import add_import_argument, device_name, import_plugins, non_negative_int, output_dir
+from s2contact.cli import device_name, non_negative_int, output_dir, parse_with_plugins
 from s2contact.device import resolve_device
 from s2contact.trainer import SupervisedObjective, Trainer
 
@@ -35,12 +35,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument(
         "--out", type=output_dir, default=USER_DIR, help="where to write (default: your own store, outputs/; results: the reference)"
     )
-    add_import_argument(ap)
-    args = ap.parse_intermixed_args(argv)  # overrides may follow the options
-    try:
-        import_plugins(args.imports)
-    except ValueError as err:
-        ap.error(str(err))
+    args = parse_with_plugins(ap, argv, intermixed=True)
     try:
         exp = get_experiment(args.experiment)
         overrides = parse_overrides(args.overrides)

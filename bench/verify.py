@@ -22,7 +22,7 @@ from typing import Any
 
 import pandas as pd
 
-from s2contact.cli import add_import_argument, device_name, import_plugins, non_negative_int, output_dir, positive_int
+from s2contact.cli import device_name, non_negative_int, output_dir, parse_with_plugins, positive_int
 from s2contact.io import write_text_atomic
 
 from .claims import check_claims
@@ -101,12 +101,7 @@ def main(argv: list[str] | None = None) -> int:
     )
     ap.add_argument("--out", type=output_dir, help="scratch folder for the reruns (default: a new temporary folder)")
     ap.add_argument("--device", type=device_name, default="auto")
-    add_import_argument(ap)
-    args = ap.parse_args(argv)
-    try:
-        import_plugins(args.imports)
-    except ValueError as err:
-        ap.error(str(err))
+    args = parse_with_plugins(ap, argv)
     try:
         experiments = [get_experiment(n) for n in args.experiments] or list(EXPERIMENTS.values())
     except KeyError as err:

@@ -65,6 +65,19 @@ def add_import_argument(ap: argparse.ArgumentParser) -> None:
     )
 
 
+def parse_with_plugins(ap: argparse.ArgumentParser, argv: list[str] | None, intermixed: bool = False) -> argparse.Namespace:
+    """Add ``--import``, parse `argv` (`intermixed`: positionals may follow options) and import the
+    user's modules; `args.plugin_paths` are the folders they came from, for workers. A module that
+    cannot be imported fails with argparse's usage line."""
+    add_import_argument(ap)
+    args = ap.parse_intermixed_args(argv) if intermixed else ap.parse_args(argv)
+    try:
+        args.plugin_paths = import_plugins(args.imports)
+    except ValueError as err:
+        ap.error(str(err))
+    return args
+
+
 def import_plugins(names: list[str] | tuple[str, ...], paths: list[str] | tuple[str, ...] = ()) -> list[str]:
     """Import the user's modules `names` (with `paths` put first on sys.path, as a worker of another
     process gets them); returns the folders they were found in, for forwarding to workers. A module
