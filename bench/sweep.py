@@ -24,7 +24,6 @@ from s2contact.cli import device_name, non_negative_int, output_dir, parse_with_
 from s2contact.device import resolve_device
 from s2contact.runtime import tune_allocator
 
-from . import claims, cost, plots
 from .executors import EXECUTORS, ExecutorConfig, run_specs
 from .experiments import EXPERIMENTS, SWEEP_PROFILES, Experiment, SweepProfile, get_experiment
 from .report import Overrides, text_table, write_experiment_table
@@ -100,6 +99,8 @@ def main(argv: list[str] | None = None) -> int:
         run_experiment(exp, profile, args.seeds, args.out, args.device, args.force, executor, overrides)
     if args.name == "all":
         forwarded = [a for name in args.imports for a in ("--import", name)]
+        from . import claims, cost, plots  # only for `all`: matplotlib and the counters load slowly
+
         cost.main(["--out", str(args.out), "--device", args.device, *forwarded])
         for path in plots.write_figures(args.out, profile, args.seeds):
             print(f"wrote {path}")

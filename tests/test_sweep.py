@@ -197,10 +197,21 @@ def test_semi_supervised_sweep_end_to_end(tmp_path: Path) -> None:
 def test_sweep_all_runs_every_experiment_then_cost_plots_and_claims(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     ran, cost_args = [], []
     monkeypatch.setattr(sweep, "run_experiment", lambda exp, *args: ran.append(exp.name))
-    monkeypatch.setattr(sweep.cost, "main", lambda argv: cost_args.append(argv) or 0)
+    from bench import cost
+
+    monkeypatch.setattr(cost, "main", lambda argv: cost_args.append(argv) or 0)
     assert sweep.main(["all", "--profile", "smoke", "--out", str(tmp_path)]) == 0
     assert ran == list(EXPERIMENTS) and cost_args == [["--out", str(tmp_path), "--device", "auto"]]
     assert "not run" in (tmp_path / "claims.md").read_text()  # no records: every claim says so
+
+
+def test_help_does_not_load_the_slow_modules() -> None:
+    """``bench.sweep --help`` parses without matplotlib or the cost counters (they serve `all` only)."""
+    import subprocess
+    import sys
+
+    probe = "import sys, bench.sweep; print(sorted(m for m in ('matplotlib', 'bench.counting', 'bench.claims') if m in sys.modules))"
+    assert subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, check=True).stdout.strip() == "[]"
 
 
 def _tiny(monkeypatch: pytest.MonkeyPatch) -> None:
