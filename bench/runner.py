@@ -89,7 +89,7 @@ def execute(spec: RunSpec, out: Path, device: torch.device) -> tuple[dict[str, f
         extra["resumed_from_epoch"] = result.resumed_from
         if cfg.semi is not None:
             t0 = time.perf_counter()
-            semi = _semi_stage(model, spec, out, device, train, val, supervised)
+            semi = _semi_stage(model, cfg, spec, out, device, train, val, supervised)
             data |= semi.pop("data")
             extra |= semi
             timings["semi_s"] = time.perf_counter() - t0
@@ -108,10 +108,9 @@ def execute(spec: RunSpec, out: Path, device: torch.device) -> tuple[dict[str, f
 
 
 def _semi_stage(
-    model: torch.nn.Module, spec: RunSpec, out: Path, device: torch.device, train, val, supervised: SupervisedObjective
+    model: torch.nn.Module, cfg: RunConfig, spec: RunSpec, out: Path, device: torch.device, train, val, supervised: SupervisedObjective
 ) -> dict:
     """Train the pre-trained `model` further as S2Contact's student (in place); its record."""
-    cfg = RunConfig.from_json(spec.config)
     semi, semi_train = cfg.semi, cfg.semi_train
     name, split = cfg.unlabelled_set
     unlabelled = build_dataset(name, split, profile=cfg.data_profile)
