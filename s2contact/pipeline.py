@@ -22,9 +22,10 @@ from .seeding import seeded_global_rng
 
 
 @functools.lru_cache(maxsize=4)
-def hand_model_for(model: str, ncomps: int | None, flat_hand_mean: bool) -> HandModel:
-    """The hand model that rebuilds a dataset's parameters (cached: MANO loads a file)."""
-    return build_hand_model(model, ncomps=ncomps, flat_hand_mean=flat_hand_mean)
+def hand_model_for(model: str, **cfg: object) -> HandModel:
+    """The hand model that rebuilds a dataset's parameters, from `HandParams.model_config()`
+    (cached: MANO loads a file)."""
+    return build_hand_model(model, **cfg)
 
 
 def input_params(s: Sample) -> HandParams:
@@ -61,10 +62,10 @@ def predict_and_refine(
     draws the points, frame and restarts; the network runs with the global RNG seeded to
     `network_seed`."""
     params = [input_params(s) for s in samples]
-    kinds = {(p.model, p.ncomps, p.flat_hand_mean) for p in params}
+    kinds = {tuple(p.model_config().items()) for p in params}
     if len(kinds) != 1:
         raise ValueError(f"one batch mixes hand models {sorted(kinds)}")
-    hand = hand_model_for(*kinds.pop()).to(device)
+    hand = hand_model_for(**dict(kinds.pop())).to(device)
     batch = make_batch(samples, batch_cfg, generator).to(device)
     with seeded_global_rng(network_seed, device):
         logits = model(batch.pos, batch.feat)

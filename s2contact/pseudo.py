@@ -121,15 +121,7 @@ def make_pseudo_labels(
             obj_verts = r.move_object(b, verts_in).cpu().numpy()
             start_pose = s.init_obj_pose if s.init_obj_pose is not None else s.obj_pose
             params = s.init_hand_params or s.hand_params
-            refined = HandParams(
-                r.global_orient[b].cpu().numpy(),
-                r.pose[b].cpu().numpy(),
-                params.betas,
-                r.transl[b].cpu().numpy(),
-                params.model,
-                params.ncomps,
-                params.flat_hand_mean,
-            )
+            refined = params.moved(r.global_orient[b].cpu().numpy(), r.transl[b].cpu().numpy(), r.pose[b].cpu().numpy())
             hand_verts = r.vertices[b].cpu().numpy()
             labels.append(
                 PseudoLabel(

@@ -52,6 +52,23 @@ def test_rest_pose_and_joints(mano_file) -> None:
     torch.testing.assert_close(out.joints[0, [5, 6, 7, 17, 18, 19]], joints16[[1, 2, 3, 7, 8, 9]])
 
 
+def test_fingertip_conventions(mano_file) -> None:
+    """Only the five tip joints differ between conventions; ContactPose's are its own vertices."""
+    path, _ = mano_file
+    g, pose, betas, t = zeros(1, 45)
+    pose.normal_(0, 0.3, generator=torch.Generator().manual_seed(0))
+    ours = MANO(path, ncomps=None, flat_hand_mean=True)(g, pose, betas, t)
+    cp = MANO(path, ncomps=None, flat_hand_mean=True, fingertips="contactpose")(g, pose, betas, t)
+    torch.testing.assert_close(cp.vertices, ours.vertices)
+    tips = [4, 8, 12, 16, 20]  # OpenPose: thumb, index, middle, ring, little tips
+    others = [j for j in range(21) if j not in tips]
+    torch.testing.assert_close(cp.joints[:, others], ours.joints[:, others])
+    torch.testing.assert_close(cp.joints[0, tips], cp.vertices[0, [745, 333, 444, 555, 672]])
+    assert (cp.joints[0, [8, 16, 20]] - ours.joints[0, [8, 16, 20]]).norm(dim=-1).min() > 0
+    with pytest.raises(ValueError, match="unknown fingertip convention 'openpose'; known: manopth, contactpose"):
+        MANO(path, fingertips="openpose")
+
+
 def test_global_rotation_and_translation_are_rigid(mano_file) -> None:
     path, ref = mano_file
     m = MANO(path, ncomps=None, flat_hand_mean=True)

@@ -37,7 +37,7 @@ from s2contact.data.real import s0_split
 from s2contact.data.real.common import load_pickle
 from s2contact.data.registry import build_dataset
 from s2contact.data.sample import BACKGROUND, HAND, OBJECT
-from s2contact.hand import MANO, MANO_ENV
+from s2contact.hand import MANO, MANO_ENV, build_hand_model
 from s2contact.safe_pickle import DisallowedGlobal
 
 FLIP = np.diag([1.0, -1.0, -1.0, 1.0])
@@ -99,9 +99,17 @@ def test_contactpose_sample(contactpose, mano_path) -> None:
     verts, joints = mano_hand(mano_path, 15, False, fit["pose"][:3], fit["pose"][3:], fit["betas"], np.zeros(3))
     hTm = np.linalg.inv(matrix(np.array(fit["mTc"]["rotation"]), np.array(fit["mTc"]["translation"])))
     np.testing.assert_allclose(s.hand_verts, apply(hTm, verts), atol=1e-5)
+    # joints: ContactPose's mano_joints_with_fingertips takes the tips [333, 444, 672, 555, 745] in
+    # MANO's index, middle, little, ring, thumb order, i.e. OpenPose joints 8, 12, 20, 16, 4
+    joints[[8, 12, 20, 16, 4]] = verts[[333, 444, 672, 555, 745]]
     np.testing.assert_allclose(s.hand_joints, apply(hTm, joints), atol=1e-5)
     assert s.hand_params.model == "mano" and s.hand_params.ncomps == 15 and not s.hand_params.flat_hand_mean
+    assert s.hand_params.fingertips == "contactpose"
     np.testing.assert_allclose(rebuild(mano_path, s.hand_params), s.hand_verts, atol=1e-5)
+    # the model that refinement rebuilds from the parameters gives the dataset's own joints
+    layer = build_hand_model(**s.hand_params.model_config(), path=mano_path)
+    args = [torch.as_tensor(getattr(s.hand_params, k))[None] for k in ("global_orient", "pose", "betas", "transl")]
+    np.testing.assert_allclose(layer(*args).joints[0].detach().numpy(), s.hand_joints, atol=1e-5)
     normals = torch.tensor(np.array(mesh.vertex_normals), dtype=torch.float32)[None]
     want_contact = capsule_contact(torch.as_tensor(s.hand_verts)[None], torch.as_tensor(s.obj_verts)[None], normals)[0]
     np.testing.assert_allclose(s.hand_contact, want_contact.numpy(), atol=1e-6)

@@ -151,7 +151,7 @@ class GraspFolder:
     @cached_property
     def hand_model(self) -> torch.nn.Module:
         h = self.index["hand"]
-        return build_hand_model(h["model"], ncomps=h["ncomps"], flat_hand_mean=h["flat_hand_mean"])
+        return build_hand_model(**h)
 
     def object(self, name: str) -> ObjectMesh:
         return self._objects[name]
@@ -173,7 +173,7 @@ class GraspFolder:
     def hand_params(self, g: int) -> HandParams:
         h = self.index["hand"]
         go, pose, betas, transl = (a[0] for a in split_params(np.asarray(self.arrays["hand_params"][g : g + 1]), h["ncomps"] or 45))
-        return HandParams(go, pose, betas, transl, h["model"], h["ncomps"], h["flat_hand_mean"])
+        return HandParams(go, pose, betas, transl, **h)
 
     def sample(self, g: int, **extra: object) -> Sample:
         meta = self.index["grasps"][g]
@@ -273,7 +273,7 @@ class PerturbedGraspDataset(SampleDataset):
             g,
             init_hand_verts=np.asarray(self.data["verts"][index]),
             init_hand_joints=np.asarray(self.data["joints"][index]),
-            init_hand_params=HandParams(go, pose, betas, transl, h["model"], h["ncomps"], h["flat_hand_mean"]),
+            init_hand_params=HandParams(go, pose, betas, transl, **h),
         )
         return sample.replace(meta={**sample.meta, "id": f"grasp{g}-p{index}"})
 

@@ -83,7 +83,7 @@ def write_pseudo_folder(root: str | Path, samples: list[Sample], header: dict[st
         index = {
             "format": FORMAT,
             **header,
-            "hand": {"model": p.model, "ncomps": p.ncomps, "flat_hand_mean": p.flat_hand_mean} if p else None,
+            "hand": p.model_config() if p else None,
             "objects": objects,
             "labels": [
                 {
@@ -131,7 +131,7 @@ class PseudoLabelFolder(SampleDataset):
     def _params(self, name: str, i: int) -> HandParams:
         h = self.index["hand"]
         go, pose, betas, transl = (a[0] for a in split_params(np.asarray(self.arrays[name][i : i + 1]), h["ncomps"] or 45))
-        return HandParams(go, pose, betas, transl, h["model"], h["ncomps"], h["flat_hand_mean"])
+        return HandParams(go, pose, betas, transl, **h)
 
     def __getitem__(self, i: int) -> Sample:
         if not 0 <= i < len(self):

@@ -24,7 +24,9 @@ class HandParams:
     """Parameters of a hand model, enough to rebuild the mesh with `s2contact.hand`.
 
     `model` names the hand model ("synthetic" or "mano"); `pose` holds `ncomps` PCA coefficients
-    (or 45 axis-angle values when `ncomps` is None) on top of the mean pose unless `flat_hand_mean`.
+    (or 45 axis-angle values when `ncomps` is None) on top of the mean pose unless `flat_hand_mean`;
+    `fingertips` names the dataset's fingertip-joint convention (None: the model's own; MANO's are
+    in `s2contact.hand.mano.FINGERTIP_CONVENTIONS`).
     """
 
     global_orient: np.ndarray  # (3,) axis-angle
@@ -34,6 +36,7 @@ class HandParams:
     model: str = "synthetic"
     ncomps: int | None = 15
     flat_hand_mean: bool = False
+    fingertips: str | None = None
 
     def __post_init__(self) -> None:
         width = self.ncomps or 45
@@ -44,6 +47,16 @@ class HandParams:
             if not np.isfinite(value).all():
                 raise ValueError(f"HandParams.{name} has NaN or infinite values")
             object.__setattr__(self, name, value)
+
+    def model_config(self) -> dict[str, object]:
+        """What rebuilds this hand's model: ``build_hand_model(**cfg)`` after popping `model`, and
+        the JSON that grasp and pseudo-label folders store (`fingertips` only when set)."""
+        cfg: dict[str, object] = {"model": self.model, "ncomps": self.ncomps, "flat_hand_mean": self.flat_hand_mean}
+        return cfg if self.fingertips is None else cfg | {"fingertips": self.fingertips}
+
+    def moved(self, global_orient: np.ndarray, transl: np.ndarray, pose: np.ndarray | None = None) -> HandParams:
+        """The same hand (shape, model) with another global orientation, translation and pose."""
+        return replace(self, global_orient=global_orient, transl=transl, pose=self.pose if pose is None else pose)
 
     @staticmethod
     def stack(params: Sequence[HandParams], device: torch.device | str | None = None) -> list[torch.Tensor]:

@@ -33,4 +33,4 @@ def reframe_hand(params: HandParams, T: np.ndarray, wrist: np.ndarray) -> HandPa
     rest_root = np.asarray(wrist, dtype=np.float64) - params.transl
     orient = cv2.Rodrigues(T[:3, :3] @ rodrigues(params.global_orient))[0].ravel()
     transl = transform_points(T, np.asarray(wrist, dtype=np.float64)) - rest_root
-    return HandParams(orient, params.pose, params.betas, transl, params.model, params.ncomps, params.flat_hand_mean)
+    return params.moved(orient, transl)

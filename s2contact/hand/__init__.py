@@ -16,13 +16,14 @@ def list_hand_models() -> list[str]:
     return list(_HANDS)
 
 
-def build_hand_model(name: str = "synthetic", **cfg: object) -> HandModel:
+def build_hand_model(model: str = "synthetic", **cfg: object) -> HandModel:
     """`synthetic` (ncomps=15, flat_hand_mean=False) or `mano` (path=None -> $S2CONTACT_MANO_DIR,
-    ncomps=15, flat_hand_mean=False)."""
+    ncomps=15, flat_hand_mean=False, fingertips="manopth"); ``build_hand_model(**params.model_config())``
+    rebuilds the model of a `HandParams`."""
     try:
-        factory = _HANDS[name]
+        factory = _HANDS[model]
     except KeyError:
-        raise KeyError(f"unknown hand model {name!r}; available: {', '.join(_HANDS)}") from None
+        raise KeyError(f"unknown hand model {model!r}; available: {', '.join(_HANDS)}") from None
     return factory(**cfg)
 
 

@@ -23,7 +23,15 @@ from .lbs import SkinnedHand
 
 MANO_ENV = "S2CONTACT_MANO_DIR"
 MANO_URL = "https://mano.is.tue.mpg.de"
-FINGERTIPS = (745, 317, 444, 556, 673)  # thumb, index, middle, ring, little
+# Vertices a dataset takes as the five fingertip joints (thumb, index, middle, ring, little): MANO
+# has no fingertip joints. manopth's (HO-3D, DexYCB, ContactOpt) and ContactPose's own
+# (`mano_joints_with_fingertips`: [333, 444, 672, 555, 745] in MANO's index, middle, little, ring,
+# thumb order); evaluating against a dataset's joints with another convention offsets the tips 1-2 mm.
+FINGERTIP_CONVENTIONS: dict[str, tuple[int, ...]] = {
+    "manopth": (745, 317, 444, 556, 673),
+    "contactpose": (745, 333, 444, 555, 672),
+}
+FINGERTIPS = FINGERTIP_CONVENTIONS["manopth"]
 _SHAPES = {
     "v_template": (HAND_VERTICES, 3),
     "f": (HAND_FACES, 3),
@@ -96,10 +104,13 @@ class MANO(SkinnedHand):
     """Differentiable MANO layer: linear blend skinning with shape and pose blend shapes.
 
     `ncomps` PCA coefficients (15, as ContactOpt) or None for 45 axis-angle values;
-    `flat_hand_mean=False` adds MANO's mean pose as ContactPose and DexYCB do.
+    `flat_hand_mean=False` adds MANO's mean pose as ContactPose and DexYCB do; `fingertips` names
+    the dataset convention of the fingertip joints (`FINGERTIP_CONVENTIONS`).
     """
 
-    def __init__(self, path: str | Path | None = None, ncomps: int | None = 15, flat_hand_mean: bool = False):
+    def __init__(self, path: str | Path | None = None, ncomps: int | None = 15, flat_hand_mean: bool = False, fingertips: str = "manopth"):
+        if fingertips not in FINGERTIP_CONVENTIONS:
+            raise ValueError(f"unknown fingertip convention {fingertips!r}; known: {', '.join(FINGERTIP_CONVENTIONS)}")
         data = load_mano_file(path)
         v, S, Jreg = data["v_template"], data["shapedirs"], data["J_regressor"]
         parents = data["kintree_table"][0].astype(np.int64)
@@ -112,7 +123,7 @@ class MANO(SkinnedHand):
             weights=data["weights"],
             parents=parents.tolist(),
             faces=data["f"],
-            tips=FINGERTIPS,
+            tips=FINGERTIP_CONVENTIONS[fingertips],
             components=data["hands_components"],
             pose_mean=np.zeros(45) if flat_hand_mean else data["hands_mean"],
             ncomps=ncomps,

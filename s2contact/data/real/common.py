@@ -162,12 +162,14 @@ def pose_matrix(pose: Any, source: str | Path, name: str) -> np.ndarray:
 @dataclass
 class LazyMano:
     """A dataset's MANO layer: the file is found (or a clear error raised) when the dataset is
-    built; the layer itself is built once, on first use."""
+    built; the layer itself is built once, on first use. `fingertips` is the dataset's own
+    fingertip-joint convention (None: manopth's), carried into every `HandParams` it makes."""
 
     dataset: str
     path: str | Path | None
     ncomps: int | None
     flat_hand_mean: bool
+    fingertips: str | None = None
 
     def __post_init__(self) -> None:
         try:
@@ -177,12 +179,13 @@ class LazyMano:
         self._layer: MANO | None = None
 
     def params(self, global_orient: np.ndarray, pose: np.ndarray, betas: np.ndarray, transl: np.ndarray) -> HandParams:
-        return HandParams(global_orient, pose, betas, transl, "mano", self.ncomps, self.flat_hand_mean)
+        return HandParams(global_orient, pose, betas, transl, "mano", self.ncomps, self.flat_hand_mean, self.fingertips)
 
     def __call__(self, params: HandParams) -> tuple[np.ndarray, np.ndarray]:
         """Vertices (778, 3) and joints (21, 3, OpenPose order) of `params`, float32 metres."""
         if self._layer is None:
-            self._layer = MANO(self.path, ncomps=self.ncomps, flat_hand_mean=self.flat_hand_mean)
+            tips = {} if self.fingertips is None else {"fingertips": self.fingertips}
+            self._layer = MANO(self.path, ncomps=self.ncomps, flat_hand_mean=self.flat_hand_mean, **tips)
         args = (params.global_orient, params.pose, params.betas, params.transl)
         with torch.no_grad():
             out = self._layer(*(torch.as_tensor(a).unsqueeze(0) for a in args))

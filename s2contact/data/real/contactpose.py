@@ -11,7 +11,9 @@ the 80 % mark the exact grasps may differ from its split; the counts do not.
 
 Sample frame: the object frame of the ``.ply`` (metres), so `obj_pose` is the identity. The hand is
 ContactPose's: MANO (15 PCA components, mean pose added) with zero translation, moved by
-``hTm = inv(pose_matrix(mTc))``. ContactPose composes ``oTm = oTh · hTm`` with ``oTh`` the identity
+``hTm = inv(pose_matrix(mTc))``, its joints with ContactPose's own fingertip vertices
+(`mano_joints_with_fingertips`; `HandParams.fingertips = "contactpose"`, which refinement keeps).
+ContactPose composes ``oTm = oTh · hTm`` with ``oTh`` the identity
 unless the hand is flagged ``moving``; ContactOpt uses ``hTm`` alone for every grasp and so does this
 loader (`meta["hand_moving"]` says where that differs). Object contact: red channel through
 `normalize_thermal`; hand contact: the capsule model at the true pose against the object vertices
@@ -182,7 +184,7 @@ class ContactPoseDataset(SampleDataset):
             raise ValueError(f"ContactPose has no split {split!r}; its splits are {', '.join(SPLITS)}")
         self.split = split
         require_dir(root, "ContactPose data root")
-        self.mano = LazyMano(self.name, cfg.mano_path, NCOMPS, flat_hand_mean=False)
+        self.mano = LazyMano(self.name, cfg.mano_path, NCOMPS, flat_hand_mean=False, fingertips="contactpose")
         self.grasps = split_grasps(scan_grasps(root, tuple(cfg.participants)), split, cfg.train_fraction)
 
     def __len__(self) -> int:
