@@ -160,7 +160,6 @@ def plot_qualitative(out: Path, experiment: str, profile: SweepProfile, frames: 
     """Predicted vs true contact and refined vs true hands of the experiment's seed-0 trained runs."""
     import torch
 
-    from s2contact.data import build_dataset
     from s2contact.data.batch import hand_faces
     from s2contact.data.show import contact_colors, draw_mesh, frame_axes
     from s2contact.pipeline import predict_and_refine
@@ -174,7 +173,7 @@ def plot_qualitative(out: Path, experiment: str, profile: SweepProfile, frames: 
         return None
     first = RunConfig.from_json(specs[0].config)
     set_name, (dataset, split) = next(iter(first.eval_sets.items()))
-    ds = build_dataset(dataset, split, profile=first.data_profile)
+    ds = first.dataset(dataset, split)
     samples = [ds[i * (len(ds) // frames)] for i in range(frames)]
     cfg = first.eval_config(set_name)
     faces = hand_faces((samples[0].init_hand_params or samples[0].hand_params).model).numpy()

@@ -20,6 +20,7 @@ import pandas as pd
 
 from .experiments import Column, Experiment, SweepProfile
 from .published import cite, published
+from .run_config import DATA_ROOT
 from .store import RunStore, short_commit
 from .tables import latex_escape, write_table
 
@@ -76,7 +77,11 @@ def commits(records: list[dict]) -> str:
 
 
 def command(exp: Experiment, profile: SweepProfile, seeds: int, overrides: Overrides = None) -> str:
-    words = [f"{k}={v if isinstance(v, str) else json.dumps(v)}" for k, v in (overrides or {}).items()]
+    """The sweep command line that makes the table (``data.root.*`` overrides spelled as ``--data``)."""
+    words = [
+        f"--data {k.removeprefix(DATA_ROOT)}={v}" if k.startswith(DATA_ROOT) else f"{k}={v if isinstance(v, str) else json.dumps(v)}"
+        for k, v in (overrides or {}).items()
+    ]
     return " ".join(["python -m bench.sweep", exp.name, "--profile", profile.name, "--seeds", str(seeds), *words])
 
 

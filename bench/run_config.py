@@ -9,8 +9,10 @@ Overrides are ``key=value`` words, as on the command line::
 Keys are ``model.<backbone config key>``, ``train.<field>``, ``eval.<field>``, ``image_eval.<field>``,
 ``semi.<field>``, ``semi_train.<field>`` (nested fields with more dots: ``semi.filters.chamfer``),
 ``refine.<field>`` (every refinement of the run: the grasp and image evaluations and the
-pseudo-labelling) and ``data.profile``; a ``model.*`` key applies to the rows whose backbone has
-it. Values are YAML scalars or lists (``0.01``, ``false``, ``[64, 64]``), checked against the
+pseudo-labelling), ``data.profile``, and ``data.root.<real dataset>=FOLDER`` (what ``--data
+NAME=FOLDER`` says): the real dataset read from FOLDER replaces its synthetic stand-in in every set
+of the run (training, validation, evaluation, unlabelled frames). A ``model.*`` key applies to the
+rows whose backbone has it. Values are YAML scalars or lists (``0.01``, ``false``, ``[64, 64]``), checked against the
 field's type. An unknown key fails with the valid ones. An
 override of a stage a row does not have (``train.*`` on the untrained reference, ``semi.*`` on a
 supervised row) leaves that row alone.
@@ -18,11 +20,13 @@ supervised row) leaves that row alone.
 
 from __future__ import annotations
 
+import argparse
 import dataclasses
 import types
 import typing
 from collections.abc import Mapping, Sequence
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
 from typing import Any, Literal
 
 import yaml
@@ -30,7 +34,7 @@ import yaml
 from backbones import get_backbone_spec
 from backbones.registry import check_values
 from s2contact.configs import from_dict
-from s2contact.data.registry import DATA_PROFILES
+from s2contact.data.registry import DATA_PROFILES, SampleDataset, build_dataset, list_datasets, real_for
 from s2contact.evaluate import EvalConfig
 from s2contact.refine import RefineConfig
 from s2contact.semi import SemiConfig
@@ -44,7 +48,7 @@ class RunConfig:
     `eval_sets` maps a table's set name to (dataset, split); the sets in `image_eval_sets` use
     `image_eval` (refining hand and object, hand-object metrics), the others `eval`. `train` is None
     for the untrained reference; `semi` (with `semi_train` and `unlabelled_set`) only for
-    semi-supervised rows.
+    semi-supervised rows. `data_roots` maps each real dataset the run reads to its folder.
     """
 
     backbone: str
@@ -59,6 +63,18 @@ class RunConfig:
     semi: SemiConfig | None = None
     semi_train: TrainConfig | None = None
     unlabelled_set: tuple[str, str] | None = None
+    data_roots: Mapping[str, str] = field(default_factory=dict)
+
+    def dataset(self, name: str, split: str) -> SampleDataset:
+        """One of the run's sets: synthetic at the run's data profile, real from its root."""
+        return build_dataset(name, split, profile=self.data_profile, root=self.data_roots.get(name))
+
+    def datasets(self) -> list[tuple[str, str]]:
+        """Every (dataset, split) the run reads, training and validation sets included."""
+        out = list(self.eval_sets.values()) + ([self.unlabelled_set] if self.unlabelled_set else [])
+        if self.train is not None:
+            out += [self.train_set, (self.train_set[0], VAL_SPLIT)]
+        return list(dict.fromkeys(out))
 
     def eval_config(self, set_name: str) -> EvalConfig:
         """The evaluation settings of one of the run's sets (image-based ones for image sets)."""
@@ -85,6 +101,8 @@ class RunConfig:
             out["semi"] = asdict(self.semi)
             out["semi_train"] = None if self.semi_train is None else asdict(self.semi_train)
             out["unlabelled_set"] = None if self.unlabelled_set is None else list(self.unlabelled_set)
+        if self.data_roots:
+            out["data_roots"] = dict(self.data_roots)
         return out
 
     @classmethod
@@ -118,6 +136,7 @@ class RunConfig:
             semi=stage(SemiConfig, "semi"),
             semi_train=stage(TrainConfig, "semi_train"),
             unlabelled_set=pair("unlabelled_set"),
+            data_roots=dict(data.get("data_roots") or {}),
         )
 
     def with_overrides(self, overrides: Mapping[str, Any]) -> RunConfig:
@@ -127,6 +146,9 @@ class RunConfig:
             cfg = _apply(cfg, key, value)
         return cfg
 
+
+VAL_SPLIT = "test"  # validated each epoch on the training set's test split, as ContactOpt does
+DATA_ROOT = "data.root."  # data.root.<real dataset>=FOLDER
 
 STAGES: dict[str, type] = {
     "train": TrainConfig,
@@ -154,13 +176,75 @@ def parse_overrides(words: Sequence[str]) -> dict[str, Any]:
     return out
 
 
+def add_run_arguments(ap: argparse.ArgumentParser) -> None:
+    """The run-config arguments every run command takes: ``KEY=VALUE`` overrides and ``--data``."""
+    ap.add_argument(
+        "overrides", nargs="*", metavar="KEY=VALUE", help="override run settings, e.g. train.epochs=2 model.k=15 (bench.run_config)"
+    )
+    ap.add_argument(
+        "--data",
+        action="append",
+        default=[],
+        metavar="NAME=FOLDER",
+        help=f"read the real dataset NAME ({', '.join(real_datasets())}) from FOLDER in place of its synthetic stand-in (repeatable)",
+    )
+
+
+def run_overrides(args: argparse.Namespace) -> dict[str, Any]:
+    """The overrides of parsed `add_run_arguments` arguments; ``--data NAME=FOLDER`` becomes
+    ``data.root.NAME=FOLDER`` (the folder must exist)."""
+    overrides = parse_overrides(args.overrides)
+    for word in args.data:
+        name, sep, folder = word.partition("=")
+        if not sep or not name or not folder:
+            raise ValueError(f"--data {word!r} is not NAME=FOLDER (e.g. --data ho3d=/data/HO3D_v2)")
+        if name not in real_datasets():
+            known = ", ".join(real_datasets())
+            raise ValueError(f"--data {word!r}: no synthetic set stands in for {name!r}; the real datasets are {known}")
+        if not Path(folder).expanduser().is_dir():
+            raise ValueError(f"--data {word!r}: {folder} is not a folder")
+        overrides[DATA_ROOT + name] = folder
+    return overrides
+
+
+def check_real_data(configs: Sequence[RunConfig], overrides: Mapping[str, Any]) -> None:
+    """Before any work: every ``data.root.*`` is read by some run, MANO is found, and every real set
+    the runs read opens (its loader checks the layout) and is not empty."""
+    roots = {k.removeprefix(DATA_ROOT) for k in overrides if k.startswith(DATA_ROOT)}
+    used = {name for cfg in configs for name in cfg.data_roots}
+    unused = sorted(roots - used)
+    if unused:
+        raise ValueError(f"--data {unused[0]}=...: no run of this command reads a {unused[0]} stand-in")
+    if not used:
+        return
+    from s2contact.hand.mano import resolve_mano_path
+
+    try:
+        resolve_mano_path(None)
+    except FileNotFoundError as err:
+        raise ValueError(f"real data ({', '.join(sorted(used))}) needs MANO for its hands and for refinement: {err}") from None
+    sets = {(name, split, cfg.data_roots[name]): cfg for cfg in configs for name, split in cfg.datasets() if name in cfg.data_roots}
+    for (name, split, root), cfg in sets.items():
+        try:
+            ds = cfg.dataset(name, split)
+        except (OSError, ValueError, KeyError) as err:
+            raise ValueError(f"--data {name}={root}: split {split!r} does not open: {err}") from None
+        if len(ds) == 0:
+            raise ValueError(f"--data {name}={root}: split {split!r} has no samples")
+
+
 def valid_keys() -> list[str]:
     """Every override key but ``model.*`` (which depends on the backbone)."""
-    keys = ["data.profile"]
+    keys = ["data.profile"] + [DATA_ROOT + name for name in real_datasets()]
     for section, cls in STAGES.items():
         keys += [f"{section}.{k}" for k in _field_paths(cls)]
     keys += [f"refine.{k}" for k in _field_paths(RefineConfig)]
     return keys
+
+
+def real_datasets() -> list[str]:
+    """The real datasets a run can read in place of a synthetic stand-in (``data.root.*``)."""
+    return sorted({r for name in list_datasets("synthetic") if (r := real_for(name)) is not None})
 
 
 def check_key(key: str) -> None:
@@ -204,6 +288,8 @@ def _apply(cfg: RunConfig, key: str, value: Any) -> RunConfig:
         value = _coerce(value, hint, key)
         check_values(spec.config_cls, {rest: value}, f"override {key}")
         return dataclasses.replace(cfg, model={**cfg.model, rest: value})
+    if key.startswith(DATA_ROOT):
+        return _with_root(cfg, key.removeprefix(DATA_ROOT), value)
     if key == "data.profile":
         if value not in DATA_PROFILES:
             raise ValueError(f"override {key}={value!r}: the data profiles are {', '.join(DATA_PROFILES)}")
@@ -220,6 +306,23 @@ def _apply(cfg: RunConfig, key: str, value: Any) -> RunConfig:
     if current is None:  # the row has no such stage (untrained reference, supervised row)
         return cfg
     return dataclasses.replace(cfg, **{section: _set(current, rest.split("."), value, key)})
+
+
+def _with_root(cfg: RunConfig, real: str, root: Any) -> RunConfig:
+    """`cfg` reading the real dataset `real` from folder `root` wherever it used its stand-in."""
+    if not isinstance(root, str) or not root:
+        raise ValueError(f"override {DATA_ROOT}{real}={root!r}: expected a folder")
+    swap = lambda pair: (real, pair[1]) if pair is not None and real_for(pair[0]) == real else pair  # noqa: E731
+    used = [pair for pair in (cfg.train_set, *cfg.eval_sets.values(), cfg.unlabelled_set) if swap(pair) != pair]
+    if not used:  # the row has no set of that kind
+        return cfg
+    return dataclasses.replace(
+        cfg,
+        train_set=swap(cfg.train_set),
+        eval_sets={k: swap(v) for k, v in cfg.eval_sets.items()},
+        unlabelled_set=swap(cfg.unlabelled_set),
+        data_roots={**cfg.data_roots, real: str(Path(root).expanduser().resolve())},
+    )
 
 
 def _set(obj: Any, path: list[str], value: Any, key: str) -> Any:
@@ -281,4 +384,17 @@ def _name(t: Any) -> str:
     return "null" if t is type(None) else getattr(t, "__name__", str(t))
 
 
-__all__ = ["STAGES", "RunConfig", "check_key", "check_model_keys", "parse_overrides", "valid_keys"]
+__all__ = [
+    "DATA_ROOT",
+    "STAGES",
+    "VAL_SPLIT",
+    "RunConfig",
+    "add_run_arguments",
+    "check_real_data",
+    "run_overrides",
+    "check_key",
+    "check_model_keys",
+    "parse_overrides",
+    "real_datasets",
+    "valid_keys",
+]

@@ -20,17 +20,15 @@ from pathlib import Path
 import torch
 
 from backbones import build_contact_model, get_backbone_spec
-from s2contact.data import SampleDataset, build_dataset
+from s2contact.data import SampleDataset
 from s2contact.data.fingerprint import fingerprint
 from s2contact.evaluate import evaluate
 from s2contact.io import generation_lock
 from s2contact.semi import EMATeacher, SemiSupervisedObjective
 from s2contact.trainer import CHECKPOINT, SupervisedObjective, Trainer, load_checkpoint
 
-from .run_config import RunConfig
+from .run_config import VAL_SPLIT, RunConfig
 from .store import RunSpec
-
-VAL_SPLIT = "test"  # validated each epoch on the training set's test split, as ContactOpt does
 
 
 def _digest(data: dict) -> str:
@@ -42,6 +40,8 @@ def model_dir(out: Path, spec: RunSpec) -> Path:
     cfg = spec.config  # the JSON: the folder's name is a hash of it
     model = asdict(get_backbone_spec(cfg["backbone"]).make_config(**cfg["model"]))  # {} and the defaults spelled out agree
     key = {k: cfg[k] for k in ("backbone", "data_profile", "train_set", "train")} | {"model": model, "seed": spec.seed}
+    root = cfg.get("data_roots", {}).get(cfg["train_set"][0])
+    key |= {"train_root": root} if root else {}  # real training data: the copy it was read from
     return out / "models" / f"{cfg['backbone']}-{_digest(key)}"
 
 
@@ -65,7 +65,7 @@ def training_sets(spec: RunSpec) -> tuple[SampleDataset, SampleDataset]:
     """The run's labelled training set and its validation split."""
     cfg = RunConfig.from_json(spec.config)
     name, split = cfg.train_set
-    return build_dataset(name, split, profile=cfg.data_profile), build_dataset(name, VAL_SPLIT, profile=cfg.data_profile)
+    return cfg.dataset(name, split), cfg.dataset(name, VAL_SPLIT)
 
 
 def execute(spec: RunSpec, out: Path, device: torch.device) -> tuple[dict[str, float], dict[str, float], dict]:
@@ -97,7 +97,7 @@ def execute(spec: RunSpec, out: Path, device: torch.device) -> tuple[dict[str, f
         raise ValueError(f"run {spec.run_id}: a semi-supervised stage needs a pre-trained model (train is None)")
     metrics: dict[str, float] = {}
     for set_name, (name, split) in cfg.eval_sets.items():
-        ds = build_dataset(name, split, profile=cfg.data_profile)
+        ds = cfg.dataset(name, split)
         data[f"{name}/{split}"] = fingerprint(ds)
         t0 = time.perf_counter()
         for k, v in evaluate(model, ds, cfg.eval_config(set_name), device, spec.seed).items():
@@ -113,10 +113,11 @@ def _semi_stage(
     """Train the pre-trained `model` further as S2Contact's student (in place); its record."""
     semi, semi_train = cfg.semi, cfg.semi_train
     name, split = cfg.unlabelled_set
-    unlabelled = build_dataset(name, split, profile=cfg.data_profile)
+    unlabelled = cfg.dataset(name, split)
     fingerprints = {f"{name}/{split}": fingerprint(unlabelled)}
     folder = semi_dir(out, spec)
     source = {"dataset": name, "split": split, "profile": cfg.data_profile, "run": spec.run_id}
+    source |= {"root": cfg.data_roots[name]} if name in cfg.data_roots else {}
     objective = SemiSupervisedObjective(
         supervised,
         EMATeacher(model, semi.ema_decay),

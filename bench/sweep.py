@@ -1,9 +1,10 @@
-"""``python -m bench.sweep NAME [KEY=VALUE ...] [--profile smoke|quick|paper] [--seeds N]
-[--device auto|cpu|cuda] [--force] [--out results/] [--executor local|process|ray|slurm ...]
+"""``python -m bench.sweep NAME [KEY=VALUE ...] [--data NAME=FOLDER] [--profile smoke|quick|paper]
+[--seeds N] [--device auto|cpu|cuda] [--force] [--out results/] [--executor local|process|ray|slurm ...]
 [--import MODULE]``, or ``--list``; ``NAME = all`` runs every experiment, then the cost table
 (`bench.cost`), the figures (`bench.plots`) and the claims report (`bench.claims`). ``KEY=VALUE``
 overrides change every run's config (`bench.run_config`: ``train.epochs=2 model.k=15``) and with
-it the run ids, so overridden runs never mix with default ones.
+it the run ids, so overridden runs never mix with default ones; ``--data ho3d=/data/HO3D_v2`` reads a
+real dataset in place of its synthetic stand-in (``S2CONTACT_MANO_DIR`` names MANO's folder).
 
 Runs the experiment's grid with an executor (`bench.executors`), one run record per (variant,
 seed) in ``<out>/runs/`` written atomically by the worker that ran it; a rerun skips recorded runs
@@ -27,16 +28,14 @@ from s2contact.runtime import tune_allocator
 from .executors import EXECUTORS, ExecutorConfig, run_specs
 from .experiments import EXPERIMENTS, SWEEP_PROFILES, Experiment, SweepProfile, get_experiment
 from .report import Overrides, text_table, write_experiment_table
-from .run_config import parse_overrides
+from .run_config import RunConfig, add_run_arguments, check_real_data, run_overrides
 from .store import REFERENCE_DIR, USER_DIR, RunStore
 
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="python -m bench.sweep", description="Run an experiment of the S2Contact paper and write its table.")
     ap.add_argument("name", nargs="?", help="experiment (see --list), or all")
-    ap.add_argument(
-        "overrides", nargs="*", metavar="KEY=VALUE", help="override run settings, e.g. train.epochs=2 model.k=15 (bench.run_config)"
-    )
+    add_run_arguments(ap)
     ap.add_argument("--list", action="store_true", help="list the experiments, one line each")
     ap.add_argument("--profile", default="quick", choices=sorted(SWEEP_PROFILES))
     ap.add_argument("--seeds", type=positive_int, default=1, help="seeds 0 .. N-1 per variant")
@@ -72,9 +71,10 @@ def main(argv: list[str] | None = None) -> int:
     except KeyError as err:
         ap.error(str(err.args[0]))
     try:
-        overrides = parse_overrides(args.overrides)
-        for exp in experiments:  # every row's config, before any work (model.* keys per backbone)
-            exp.specs(SWEEP_PROFILES[args.profile], 1, overrides)
+        overrides = run_overrides(args)
+        # every row's config before any work (model.* keys per backbone), and the real data it reads
+        configs = [RunConfig.from_json(s.config) for exp in experiments for s in exp.specs(SWEEP_PROFILES[args.profile], 1, overrides)]
+        check_real_data(configs, overrides)
     except ValueError as err:
         ap.error(str(err))
     print(f"allocator: {tune_allocator()}; device: {resolve_device(args.device)}; executor: {args.executor}")

@@ -19,7 +19,7 @@ from s2contact.device import resolve_device
 from s2contact.trainer import SupervisedObjective, Trainer
 
 from .experiments import SWEEP_PROFILES, get_experiment
-from .run_config import RunConfig, parse_overrides
+from .run_config import RunConfig, add_run_arguments, check_real_data, run_overrides
 from .runner import model_dir, training_sets
 from .store import USER_DIR
 
@@ -27,7 +27,7 @@ from .store import USER_DIR
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="python -m bench.train", description=__doc__.splitlines()[0])
     ap.add_argument("experiment")
-    ap.add_argument("overrides", nargs="*", metavar="KEY=VALUE", help="the same overrides as bench.sweep (e.g. train.epochs=2)")
+    add_run_arguments(ap)
     ap.add_argument("--row", required=True, help="the experiment's row to train (e.g. 'd=4')")
     ap.add_argument("--profile", default="quick", choices=sorted(SWEEP_PROFILES))
     ap.add_argument("--seed", type=non_negative_int, default=0)
@@ -38,8 +38,10 @@ def main(argv: list[str] | None = None) -> int:
     args = parse_with_plugins(ap, argv, intermixed=True)
     try:
         exp = get_experiment(args.experiment)
-        overrides = parse_overrides(args.overrides)
+        overrides = run_overrides(args)
         specs = {s.name: s for s in exp.specs(SWEEP_PROFILES[args.profile], args.seed + 1, overrides) if s.seed == args.seed}
+        if args.row in specs:
+            check_real_data([RunConfig.from_json(specs[args.row].config)], overrides)
     except (KeyError, ValueError) as err:
         ap.error(str(err.args[0]))
     if args.row not in specs:

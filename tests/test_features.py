@@ -88,3 +88,17 @@ def test_vertex_normals_of_a_cube_point_outwards() -> None:
     n = vertex_normals(v, torch.as_tensor(box.faces))
     assert ((n[0] * v[0]).sum(-1) > 0).all()
     torch.testing.assert_close(n.norm(dim=-1), torch.ones(1, 8))
+
+
+def test_object_points_come_from_the_surface() -> None:
+    """Vertices no face uses (no normal, no contact) are never drawn; a fully used mesh draws
+    exactly ``randint(V)`` so the batches of clean meshes stay as they were."""
+    from s2contact.data.batch import _surface_points
+
+    faces = torch.tensor([[0, 2, 4], [2, 4, 6]])
+    idx = _surface_points(8, faces, 500, torch.Generator().manual_seed(0))
+    assert set(idx.tolist()) == {0, 2, 4, 6}
+    full = torch.tensor([[0, 1, 2], [1, 2, 3]])
+    torch.testing.assert_close(
+        _surface_points(4, full, 50, torch.Generator().manual_seed(1)), torch.randint(4, (50,), generator=torch.Generator().manual_seed(1))
+    )

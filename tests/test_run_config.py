@@ -63,7 +63,7 @@ def test_overrides_leave_rows_without_the_stage_alone() -> None:
     ("words", "match"),
     [
         (["train.epoch=2"], r"unknown override 'train.epoch'; valid keys: model.<backbone config key>, train.epochs, train.batch_size"),
-        (["trian.lr=1"], r"unknown override 'trian.lr'; valid keys: .*data.profile, train.epochs"),
+        (["trian.lr=1"], r"unknown override 'trian.lr'; valid keys: .*data.profile, data.root.contactpose, .*train.epochs"),
         (["train.lr"], r"override 'train.lr' is not key=value"),
         (["train.epochs=2.5"], r"override train.epochs=2.5: expected a whole number"),
         (["train.lr=fast"], r"override train.lr='fast': expected a number"),

@@ -86,6 +86,16 @@ def _hand_model_name(sample: Sample) -> str:
     return params.model
 
 
+def _surface_points(vertices: int, faces: torch.Tensor, count: int, generator: torch.Generator | None) -> torch.Tensor:
+    """`count` object vertex ids drawn uniformly with replacement among the vertices some face uses:
+    a vertex outside the surface has no normal (and no contact). With every vertex used the draw is
+    ``randint(vertices)`` itself."""
+    used = torch.unique(faces)
+    if len(used) == vertices:
+        return torch.randint(vertices, (count,), generator=generator)
+    return used[torch.randint(len(used), (count,), generator=generator)]
+
+
 def make_batch(samples: list[Sample], cfg: BatchConfig = BatchConfig(), generator: torch.Generator | None = None) -> ContactBatch:
     """Stack `samples` into a `ContactBatch` (CPU; move it with `.to`). Contact targets are kept
     only when every sample has them. `generator` fixes the point draw, rotation and jitter."""
@@ -95,9 +105,9 @@ def make_batch(samples: list[Sample], cfg: BatchConfig = BatchConfig(), generato
         hand.append(verts)
         joints.append(j)
         hand_n.append(vertex_normals(verts[None], hand_faces(_hand_model_name(s)))[0])
-        ov = torch.as_tensor(s.input_obj_verts)
-        on = vertex_normals(ov[None], torch.as_tensor(s.obj_faces))[0]
-        idx = torch.randint(len(ov), (cfg.obj_points,), generator=generator)
+        ov, faces = torch.as_tensor(s.input_obj_verts), torch.as_tensor(s.obj_faces)
+        on = vertex_normals(ov[None], faces)[0]
+        idx = _surface_points(len(ov), faces, cfg.obj_points, generator)
         pts.append(ov[idx])
         pts_n.append(on[idx])
         index.append(idx)

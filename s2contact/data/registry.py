@@ -2,7 +2,8 @@
 
 Each dataset registers a builder ``fn(split, profile, root, **cfg) -> SampleDataset`` with the
 splits it has. Synthetic datasets need no `root` and are sized by `profile`; real datasets read
-the user's copy at `root` and ignore `profile`.
+the user's copy at `root` and ignore `profile`. A synthetic set names the real dataset it stands in
+for (`stands_in_for`, same split names), so an experiment can swap in the real one (`real_for`).
 """
 
 from __future__ import annotations
@@ -45,18 +46,22 @@ class DatasetSpec:
     splits: tuple[str, ...]
     kind: Literal["synthetic", "real"]
     summary: str
+    stands_in_for: str | None = None  # synthetic sets: the real dataset they imitate
 
 
 _DATASETS: dict[str, DatasetSpec] = {}
 
 
-def register_dataset(name: str, splits: tuple[str, ...], kind: Literal["synthetic", "real"], summary: str) -> Callable[[Builder], Builder]:
-    """Register a dataset builder under `name` (decorator)."""
+def register_dataset(
+    name: str, splits: tuple[str, ...], kind: Literal["synthetic", "real"], summary: str, stands_in_for: str | None = None
+) -> Callable[[Builder], Builder]:
+    """Register a dataset builder under `name` (decorator); a synthetic set may name the real
+    dataset it `stands_in_for`."""
 
     def decorate(fn: Builder) -> Builder:
         if name in _DATASETS:
             raise ValueError(f"dataset {name!r} is already registered")
-        _DATASETS[name] = DatasetSpec(name, fn, splits, kind, summary)
+        _DATASETS[name] = DatasetSpec(name, fn, splits, kind, summary, stands_in_for)
         return fn
 
     return decorate
@@ -65,6 +70,11 @@ def register_dataset(name: str, splits: tuple[str, ...], kind: Literal["syntheti
 def list_datasets(kind: Literal["synthetic", "real"] | None = None) -> list[str]:
     """Registered dataset names, optionally only the synthetic or the real ones."""
     return [n for n, s in _DATASETS.items() if kind is None or s.kind == kind]
+
+
+def real_for(name: str) -> str | None:
+    """The real dataset that dataset `name` stands in for (None for real sets and stand-alone ones)."""
+    return get_dataset_spec(name).stands_in_for
 
 
 def get_dataset_spec(name: str) -> DatasetSpec:

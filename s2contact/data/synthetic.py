@@ -59,6 +59,7 @@ def generate_contactpose(
     splits=("train", "test"),
     kind="synthetic",
     summary="ContactPose-like grasps of the synthetic hand; the first 80 % in participant order train",
+    stands_in_for="contactpose",
 )
 def _build_contactpose(split: str, profile: str, root: Path | None, seed: int = 0, workers: int | None = None) -> SampleDataset:
     folder = generate_contactpose(CONTACTPOSE_PROFILES[profile], seed, workers=workers, root=root)
@@ -70,6 +71,7 @@ def _build_contactpose(split: str, profile: str, root: Path | None, seed: int = 
     splits=("train", "test"),
     kind="synthetic",
     summary="Perturbed ContactPose protocol on synth_contactpose (16 / 4 perturbations per grasp at paper scale)",
+    stands_in_for="perturbed_contactpose",
 )
 def _build_perturbed(split: str, profile: str, root: Path | None, seed: int = 0, workers: int | None = None) -> SampleDataset:
     prof = CONTACTPOSE_PROFILES[profile]

@@ -363,7 +363,7 @@ class VideoDataset(SampleDataset):
 
 
 def _register(world: VideoWorld, summary: str) -> None:
-    @register_dataset(f"synth_{world.name}", splits=tuple(world.splits), kind="synthetic", summary=summary)
+    @register_dataset(f"synth_{world.name}", splits=tuple(world.splits), kind="synthetic", summary=summary, stands_in_for=world.name)
     def build(split: str, profile: str, root: Path | None, seed: int = 0, workers: int | None = None) -> SampleDataset:
         return VideoDataset(generate_video(world, split, profile, seed, workers=workers, root=root), world, split)
 
