@@ -29,7 +29,7 @@ MAX_EDGE_M = 0.01  # procedural meshes are subdivided to this edge length: per-v
 
 @dataclass(frozen=True)
 class ObjectMesh:
-    """One object: its mesh (metres, centred at the centre of mass) and diameter (m)."""
+    """One object: its mesh (metres, centred at the centre of mass unless loaded uncentred) and diameter (m)."""
 
     name: str
     mesh: trimesh.Trimesh
@@ -62,11 +62,12 @@ def diameter(mesh: trimesh.Trimesh) -> float:
     return float(pdist(hull).max())
 
 
-def _finish(name: str, mesh: trimesh.Trimesh, entry: _Entry | None = None) -> ObjectMesh:
-    """Centre `mesh` at its centre of mass and subdivide it to edges of at most `MAX_EDGE_M`."""
+def _finish(name: str, mesh: trimesh.Trimesh, entry: _Entry | None = None, centre: bool = True) -> ObjectMesh:
+    """Subdivide `mesh` to edges of at most `MAX_EDGE_M` and (`centre`) centre it at its centre of mass."""
     vertices, faces = trimesh.remesh.subdivide_to_size(mesh.vertices, mesh.faces, max_edge=MAX_EDGE_M)
     mesh = trimesh.Trimesh(vertices, faces)
-    mesh.apply_translation(-mesh.center_mass)
+    if centre:
+        mesh.apply_translation(-mesh.center_mass)
     return ObjectMesh(name, mesh, diameter(mesh), entry.split if entry else None, entry.shared if entry else False)
 
 
@@ -208,10 +209,11 @@ def load_object(name_or_path: str | Path) -> ObjectMesh:
 
 
 # ------------------------------------------------------------------ users' meshes
-def load_mesh(path: str | Path, scale: float = 1.0, name: str | None = None) -> ObjectMesh:
+def load_mesh(path: str | Path, scale: float = 1.0, name: str | None = None, centre: bool = True) -> ObjectMesh:
     """Load a user's object mesh (.ply, .obj, .stl) in metres, checked and repaired where possible,
     and subdivided to edges of at most 1 cm like the procedural objects (per-vertex contact labels
-    need vertices where the hand touches: a CAD cylinder has none along its side).
+    need vertices where the hand touches: a CAD cylinder has none along its side). `centre=False`
+    keeps the file's frame (a hand given in it stays where it is).
 
     Degenerate and duplicate faces are dropped and vertices merged; holes are filled and normals
     made consistent when trimesh can. A file that is missing, not a mesh, empty, still open after
@@ -257,4 +259,4 @@ def load_mesh(path: str | Path, scale: float = 1.0, name: str | None = None) -> 
             f"{path}: largest extent {mesh.extents.max() * 1000:.3g} mm is too small for a hand-held object "
             f"(at least {MIN_EXTENT_M * 1000:.0f} mm); check --scale (the file is read in metres, times scale)"
         )
-    return _finish(name or path.stem, mesh)
+    return _finish(name or path.stem, mesh, centre=centre)

@@ -1,0 +1,250 @@
+"""``python -m bench.predict MODEL --hand HAND.json --object MESH [--out DIR]``: predict contact for
+one user's hand–object pair and refine the hand towards it (DiffContact), as evaluation does.
+
+MODEL is a run id of a run store (``contactpose/gcn-contact-s0-1a2b3c4d5e``, looked up in ``--store``,
+default outputs/ then results/) or a checkpoint file with ``--backbone NAME [model.KEY=VALUE ...]``.
+HAND.json holds the hand's parameters in the object mesh's frame (metres): ``model`` (mano |
+synthetic), ``ncomps`` (null: 45 axis-angle values), ``flat_hand_mean``, optional ``fingertips``,
+and ``global_orient`` (3), ``pose`` (ncomps or 45), ``betas`` (10), ``transl`` (3); MANO comes from
+``$S2CONTACT_MANO_DIR``. The mesh is read with `s2contact.objects.load_mesh` in its own frame.
+
+Writes to DIR (default outputs/predict/<mesh name>/), each file atomically:
+``contact.npz`` (hand_contact (778,), obj_contact (V,) on the mesh predicted on, obj_verts, obj_faces,
+input and refined hand vertices (778, 3) and joints (21, 3), refinement losses),
+``hand_refined.json`` (HAND.json's format, so it can be fed back), and PLY meshes coloured by
+contact: ``object.ply``, ``hand_input.ply``, ``hand_refined.ply``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import io
+import json
+import math
+import sys
+from dataclasses import dataclass, fields
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+import trimesh
+
+from backbones import build_contact_model
+from backbones.ops import knn
+from s2contact.cli import device_name, output_dir, parse_with_plugins
+from s2contact.data.sample import HAND_PARAM_FIELDS, HandParams, Sample
+from s2contact.device import resolve_device
+from s2contact.evaluate import EvalConfig
+from s2contact.io import write_bytes_atomic, write_text_atomic
+from s2contact.objects import load_mesh
+from s2contact.pipeline import hand_model_for, predict_and_refine
+from s2contact.refine import REFINE_CONFIGS
+from s2contact.trainer import load_checkpoint
+
+from .run_config import check_key, parse_overrides
+from .store import REFERENCE_DIR, USER_DIR, RunSpec, RunStore
+
+HAND_FILE_KEYS = ("model", "ncomps", "flat_hand_mean", "fingertips", *HAND_PARAM_FIELDS)
+
+
+def read_hand(path: Path) -> HandParams:
+    """A hand's parameters from a JSON file (the module docstring's format); errors name the file
+    and the field."""
+    try:
+        data = json.loads(path.read_text())
+    except FileNotFoundError:
+        raise FileNotFoundError(f"{path}: no such hand file") from None
+    except (json.JSONDecodeError, UnicodeDecodeError) as err:
+        raise ValueError(f"{path}: not JSON ({err})") from None
+    if not isinstance(data, dict):
+        raise ValueError(f"{path}: expected a JSON object with {', '.join(HAND_FILE_KEYS)}")
+    unknown = sorted(set(data) - set(HAND_FILE_KEYS))
+    missing = [k for k in HAND_PARAM_FIELDS if k not in data]
+    if unknown or missing:
+        what = [f"unknown field(s) {', '.join(unknown)}"] * bool(unknown) + [f"missing field(s) {', '.join(missing)}"] * bool(missing)
+        raise ValueError(f"{path}: {'; '.join(what)} (fields: {', '.join(HAND_FILE_KEYS)})")
+    try:
+        return HandParams(**{k: np.asarray(v, dtype=np.float32) if k in HAND_PARAM_FIELDS else v for k, v in data.items()})
+    except (ValueError, TypeError) as err:
+        raise ValueError(f"{path}: {err}") from None
+
+
+def hand_json(params: HandParams) -> str:
+    """`params` in the hand file format."""
+    data = {f.name: getattr(params, f.name) for f in fields(params)}
+    return json.dumps({k: v.tolist() if isinstance(v, np.ndarray) else v for k, v in data.items()}, indent=1) + "\n"
+
+
+def load_model(model: str, store: Path | None, backbone: str | None, model_overrides: dict[str, Any]) -> tuple[torch.nn.Module, str]:
+    """The network and a line saying what it is: a run id's trained model, or a checkpoint file
+    loaded into `backbone` built with `model_overrides`."""
+    from .runner import trained_model  # the run machinery only for run ids
+
+    if Path(model).is_file():
+        if backbone is None:
+            raise ValueError(f"{model}: a checkpoint file needs --backbone NAME (and its model.KEY=VALUE settings)")
+        net = build_contact_model(backbone, **{k: tuple(v) if isinstance(v, list) else v for k, v in model_overrides.items()})
+        state = load_checkpoint(model)
+        try:
+            net.load_state_dict(state["model"])
+        except RuntimeError as err:
+            settings = model_overrides or "its defaults"
+            raise ValueError(f"{model}: the weights do not fit backbone {backbone!r} with {settings} ({err})") from None
+        return net.eval(), f"{backbone} from {model}"
+    if backbone is not None or model_overrides:
+        raise ValueError("--backbone and model.KEY=VALUE are for a checkpoint file; a run id brings its own model")
+    stores = [store] if store is not None else [USER_DIR, REFERENCE_DIR]
+    for out in stores:
+        runs = RunStore(out / "runs")
+        if runs.has(model):
+            record = runs.read(model)
+            spec = RunSpec(record["experiment"], record["name"], record["config"], record["seed"])
+            try:
+                return trained_model(out, spec), f"run {model} ({record['config']['backbone']}) of {out}"
+            except FileNotFoundError as err:
+                raise FileNotFoundError(f"run {model} is recorded in {out} but its trained model is not there ({err})") from None
+    raise FileNotFoundError(f"{model}: neither a checkpoint file nor a run id recorded in {', '.join(map(str, stores))}")
+
+
+@dataclass
+class Prediction:
+    """Contact on the input hand and every object vertex, and the refined hand."""
+
+    hand_contact: np.ndarray  # (778,) argmax-bin contact
+    obj_contact: np.ndarray  # (V,) the nearest drawn object point's contact
+    refined: HandParams
+    refined_verts: np.ndarray  # (778, 3)
+    refined_joints: np.ndarray  # (21, 3)
+    initial_loss: float
+    final_loss: float
+
+
+def make_sample(hand: HandParams, mesh: trimesh.Trimesh, name: str) -> Sample:
+    """The pair as a `Sample` whose input hand is `hand` (no ground truth)."""
+    layer = hand_model_for(**hand.model_config())
+    with torch.no_grad():
+        out = layer(*HandParams.stack([hand]))
+    return Sample(
+        object_name=name,
+        obj_verts=np.asarray(mesh.vertices, dtype=np.float32),
+        obj_faces=np.asarray(mesh.faces, dtype=np.int64),
+        obj_diameter=float(np.ptp(mesh.vertices, axis=0).max()),
+        obj_pose=np.eye(4, dtype=np.float32),
+        hand_verts=out.vertices[0].numpy(),
+        hand_joints=out.joints[0].numpy(),
+        hand_params=hand,
+        meta={"id": name},
+    )
+
+
+def predict(model: torch.nn.Module, sample: Sample, cfg: EvalConfig, device: torch.device, seed: int) -> Prediction:
+    """Contact and the refined hand of one sample, drawn and refined as `s2contact.evaluate` does."""
+    model.eval().to(device)
+    step = predict_and_refine(model, [sample], cfg.batch_config(), cfg.refine, device, torch.Generator().manual_seed(seed), seed)
+    r = step.result
+    verts = torch.as_tensor(sample.obj_verts, device=step.batch.obj_points.device)
+    nearest = knn(verts[None], step.batch.obj_points, 1)[1][0, :, 0]
+    return Prediction(
+        hand_contact=step.target_hand[0].cpu().numpy(),
+        obj_contact=step.target_obj[0, nearest].cpu().numpy(),
+        refined=sample.hand_params.moved(r.global_orient[0].cpu().numpy(), r.transl[0].cpu().numpy(), r.pose[0].cpu().numpy()),
+        refined_verts=r.vertices[0].cpu().numpy(),
+        refined_joints=r.joints[0].cpu().numpy(),
+        initial_loss=float(r.initial_loss[0]),
+        final_loss=float(r.loss[0]),
+    )
+
+
+def _ply(verts: np.ndarray, faces: np.ndarray, contact: np.ndarray) -> bytes:
+    from s2contact.data.show import contact_colors
+
+    colors = (255 * contact_colors(contact)).round().astype(np.uint8)
+    mesh = trimesh.Trimesh(verts, faces, vertex_colors=colors, process=False)
+    return mesh.export(file_type="ply")
+
+
+def write_prediction(out: Path, sample: Sample, p: Prediction, hand_faces: np.ndarray) -> list[Path]:
+    """The files of the module docstring under `out`; returns their paths."""
+    buf = io.BytesIO()
+    np.savez(
+        buf,
+        hand_contact=p.hand_contact,
+        obj_contact=p.obj_contact,
+        obj_verts=sample.obj_verts,
+        obj_faces=sample.obj_faces,
+        hand_verts=sample.hand_verts,
+        hand_joints=sample.hand_joints,
+        refined_hand_verts=p.refined_verts,
+        refined_hand_joints=p.refined_joints,
+        loss=np.array([p.initial_loss, p.final_loss]),
+    )
+    return [
+        write_bytes_atomic(out / "contact.npz", buf.getvalue()),
+        write_text_atomic(out / "hand_refined.json", hand_json(p.refined)),
+        write_bytes_atomic(out / "object.ply", _ply(sample.obj_verts, sample.obj_faces, p.obj_contact)),
+        write_bytes_atomic(out / "hand_input.ply", _ply(sample.hand_verts, hand_faces, p.hand_contact)),
+        write_bytes_atomic(out / "hand_refined.ply", _ply(p.refined_verts, hand_faces, p.hand_contact)),
+    ]
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(
+        prog="python -m bench.predict",
+        description="Predict contact for your hand-object pair and refine the hand towards it.",
+        epilog="example: python -m bench.predict contactpose/gcn-contact-s0-1a2b3c4d5e --hand hand.json --object mug.ply",
+        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
+    )
+    ap.add_argument("model", help="a run id (see outputs/runs/) or a checkpoint file (with --backbone)")
+    ap.add_argument("overrides", nargs="*", metavar="KEY=VALUE", help="model.* (checkpoint files) and refine.* settings")
+    ap.add_argument("--hand", type=Path, required=True, help="the hand's parameters (JSON, see the module docstring)")
+    ap.add_argument("--object", type=Path, required=True, help="the object mesh (.ply, .obj, .stl), in the hand's frame")
+    ap.add_argument("--scale", type=float, default=1.0, help="object mesh units to metres (0.001 for millimetres)")
+    ap.add_argument("--backbone", help="the backbone of a checkpoint file")
+    ap.add_argument("--store", type=output_dir, help="the run store of a run id (default: outputs/, then results/)")
+    ap.add_argument("--refine", default="contactpose", choices=sorted(REFINE_CONFIGS), help="refinement settings (the paper's)")
+    ap.add_argument("--obj-points", type=int, default=EvalConfig().obj_points, help="object points the network sees")
+    ap.add_argument("--seed", type=int, default=0, help="fixes the point draw, the frame and the restarts")
+    ap.add_argument("--device", type=device_name, default="auto", help="auto | cpu | cuda | cuda:N")
+    ap.add_argument("--out", type=output_dir, help="output folder (default: outputs/predict/<mesh name>/)")
+    args = parse_with_plugins(ap, argv, intermixed=True)
+    try:
+        overrides = parse_overrides(args.overrides)
+        bad = [k for k in overrides if not k.startswith(("model.", "refine."))]
+        if bad:
+            raise ValueError(f"bench.predict takes model.* and refine.* settings, not {', '.join(bad)}")
+        refine_overrides = {k.removeprefix("refine."): v for k, v in overrides.items() if k.startswith("refine.")}
+        for key in refine_overrides:
+            check_key(f"refine.{key}")
+        from s2contact.configs import with_overrides
+
+        refine_cfg = with_overrides(REFINE_CONFIGS[args.refine], refine_overrides)
+        if not (math.isfinite(args.scale) and args.scale > 0):
+            raise ValueError(f"--scale must be a positive number, got {args.scale}")
+        hand = read_hand(args.hand)
+        mesh = load_mesh(args.object, args.scale, centre=False)
+        model_overrides = {k.removeprefix("model."): v for k, v in overrides.items() if k.startswith("model.")}
+        model, what = load_model(args.model, args.store, args.backbone, model_overrides)
+    except (ValueError, FileNotFoundError, KeyError, TypeError) as err:
+        ap.error(str(err.args[0]) if err.args else str(err))
+    out = args.out or USER_DIR / "predict" / mesh.name
+    sample = make_sample(hand, mesh.mesh, mesh.name)
+    cfg = EvalConfig(batch_size=1, refine=refine_cfg, obj_points=args.obj_points)
+    device = resolve_device(args.device)
+    budget = f"{refine_cfg.iterations} iterations x {refine_cfg.restarts} restarts"
+    print(f"model: {what}; device: {device}; refinement: {args.refine} ({budget})")
+    p = predict(model, sample, cfg, device, args.seed)
+    faces = hand_model_for(**hand.model_config()).faces.numpy()
+    moved = 1000 * np.linalg.norm(p.refined_verts - sample.hand_verts, axis=-1).mean()
+    print(
+        f"contact: {int((p.hand_contact >= 0.5).sum())} of 778 hand vertices and {int((p.obj_contact >= 0.5).sum())} of "
+        f"{len(p.obj_contact)} object vertices >= 0.5; refinement loss {p.initial_loss:.4f} -> {p.final_loss:.4f}, "
+        f"hand moved {moved:.1f} mm on average"
+    )
+    for path in write_prediction(out, sample, p, faces):
+        print(f"wrote {path}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
