@@ -10,6 +10,7 @@ small, is "does not hold".
 from __future__ import annotations
 
 import argparse
+import logging
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
@@ -27,6 +28,9 @@ from .tables import booktabs
 
 HOLDS, FAILS, NOT_RUN = "holds", "does not hold", "not run"
 SATURATION = 0.02  # "K saturates at 10": K = 15 improves on K = 10 by less than 2 %
+
+
+log = logging.getLogger(__name__)
 
 
 @dataclass(frozen=True)
@@ -226,7 +230,7 @@ def main(argv: list[str] | None = None) -> int:
         ),
     )
     print(markdown(df, profile, args.seeds))
-    print(f"wrote {md} and {tex}")
+    log.info("wrote %s and %s", md, tex)
     return 0
 
 

@@ -9,6 +9,7 @@ See `bench.counting` for what each number counts.
 from __future__ import annotations
 
 import argparse
+import logging
 import shlex
 import sys
 from collections.abc import Sequence
@@ -17,12 +18,12 @@ from typing import Any
 
 import pandas as pd
 import torch
-from tqdm import tqdm
 
 from backbones import build_contact_model, list_backbones
 from s2contact.cli import device_name, non_negative_int, output_dir, parse_with_plugins, positive_int
 from s2contact.device import resolve_device
 from s2contact.io import write_text_atomic
+from s2contact.logs import progress
 from s2contact.runtime import tune_allocator
 
 from .counting import (
@@ -40,6 +41,9 @@ BASELINE = "pointnet2"
 SWEEP_VALUES: dict[str, tuple[int, ...]] = {"k": (5, 10, 15, 20, 25), "d": (1, 2, 4, 6, 8)}
 MAC_FLAT_TOLERANCE = 0.05  # "constant in d": largest / smallest MAC over the d sweep within 5 %
 MiB = 2**20
+
+
+log = logging.getLogger(__name__)
 
 
 @dataclass(frozen=True)
@@ -186,7 +190,7 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
 
 
 def measure_cases(cases: list[CostCase], work: Workload, device: torch.device, repeats: int, gemm: float | None) -> pd.DataFrame:
-    rows = [measure(c, work, device, repeats, gemm) for c in tqdm(cases, desc="cost", unit="model")]
+    rows = [measure(c, work, device, repeats, gemm) for c in progress(cases, desc="cost", unit="model")]
     return pd.DataFrame(rows)
 
 
@@ -211,7 +215,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         tex = made_by + booktabs(view, f"GCN-Contact cost across {key.upper()} ({header[2:]}).", f"tab:cost_sweep_{key}", formats)
         paths = write_table(df, args.out, f"cost_sweep_{key}", tex)
         print_table(df)
-        print("wrote", *paths)
+        log.info("wrote %s", " ".join(map(str, paths)))
         return 0
 
     names = args.backbone_names
@@ -237,7 +241,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     print("\nPaper cost claims, measured:")
     for r in claim_df.itertuples():
         print(f"  [{r.status}] {r.claim}: {r.measured:.3f} (bound {r.bound})")
-    print("wrote", *paths)
+    log.info("wrote %s", " ".join(map(str, paths)))
     return 0
 
 

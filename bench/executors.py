@@ -16,6 +16,7 @@ in flight. Runs are deterministic in their seed, so every executor gives the sam
 
 from __future__ import annotations
 
+import logging
 import os
 import time
 from collections.abc import Callable
@@ -25,20 +26,32 @@ from pathlib import Path
 
 from s2contact.cli import import_plugins
 from s2contact.device import resolve_device
+from s2contact.logs import setup_logging
 
+from .curves import write_curves
 from .runner import execute
 from .store import RunSpec, RunStore
 
+log = logging.getLogger(__name__)
+
 
 def run_and_record(
-    spec: RunSpec, out: str, device: str, threads: int | None = None, plugins: tuple[tuple[str, ...], tuple[str, ...]] = ((), ())
+    spec: RunSpec,
+    out: str,
+    device: str,
+    threads: int | None = None,
+    plugins: tuple[tuple[str, ...], tuple[str, ...]] = ((), ()),
+    verbosity: int | None = None,
 ) -> str:
     """Execute `spec` and write its record under ``out/runs``; returns its run id (any process).
     `plugins` are the user's modules and the folders they came from (``--import``): a worker in
-    another process imports them first, so their backbones and experiments are registered there."""
+    another process imports them first, so their backbones and experiments are registered there.
+    A worker of another process logs at the sweep's `verbosity` (None: leave logging as it is)."""
     import torch
 
     import_plugins(*plugins)
+    if verbosity is not None:
+        setup_logging(verbosity)
 
     if threads:
         torch.set_num_threads(threads)
@@ -49,8 +62,9 @@ def run_and_record(
             metrics, timings, extra = execute(spec, Path(out), resolve_device(device))
             timings["total_s"] = time.perf_counter() - t0
             store.write(spec, metrics, timings, extra)
+            write_curves(Path(out) / "tensorboard" / spec.run_id, store.read(spec))
         else:
-            print(f"{spec.run_id}: recorded by another process meanwhile, not run again", flush=True)
+            log.info("%s: recorded by another process meanwhile, not run again", spec.run_id)
     return spec.run_id
 
 
@@ -66,6 +80,7 @@ class ExecutorConfig:
     cpus_per_run: int = 2
     gpus_per_run: int = 0
     plugins: tuple[tuple[str, ...], tuple[str, ...]] = ((), ())  # (--import modules, their folders) for workers
+    verbosity: int = 0  # -q / -v of the sweep, for workers in other processes
 
 
 def _local(specs: list[RunSpec], out: Path, device: str, cfg: ExecutorConfig, report: Callable[[str], None]) -> None:
@@ -78,7 +93,7 @@ def _process(specs: list[RunSpec], out: Path, device: str, cfg: ExecutorConfig, 
     threads = max(1, (os.cpu_count() or 1) // cfg.workers)
     report(f"{len(specs)} runs on {cfg.workers} worker processes, {threads} thread(s) each")
     with ProcessPoolExecutor(cfg.workers) as pool:
-        futures = [pool.submit(run_and_record, s, str(out), device, threads, cfg.plugins) for s in specs]
+        futures = [pool.submit(run_and_record, s, str(out), device, threads, cfg.plugins, cfg.verbosity) for s in specs]
         for spec, f in zip(specs, futures):
             f.result()
             report(f"{spec.name} seed {spec.seed}: recorded")
@@ -94,7 +109,7 @@ def _ray(specs: list[RunSpec], out: Path, device: str, cfg: ExecutorConfig, repo
         ray.init(address=cfg.address, include_dashboard=False, log_to_driver=True)
     try:
         task = ray.remote(num_cpus=cfg.cpus_per_run, num_gpus=cfg.gpus_per_run)(run_and_record)
-        refs = [task.remote(s, str(out.resolve()), device, cfg.cpus_per_run, cfg.plugins) for s in specs]
+        refs = [task.remote(s, str(out.resolve()), device, cfg.cpus_per_run, cfg.plugins, cfg.verbosity) for s in specs]
         report(f"{len(specs)} Ray tasks submitted ({'cluster ' + cfg.address if cfg.address else 'local instance'})")
         for spec, ref in zip(specs, refs):
             ray.get(ref)
@@ -117,7 +132,7 @@ def _slurm(specs: list[RunSpec], out: Path, device: str, cfg: ExecutorConfig, re
         )
     executor.update_parameters(**params)
     with executor.batch():
-        jobs = [executor.submit(run_and_record, s, str(out.resolve()), device, cfg.cpus_per_run, cfg.plugins) for s in specs]
+        jobs = [executor.submit(run_and_record, s, str(out.resolve()), device, cfg.cpus_per_run, cfg.plugins, cfg.verbosity) for s in specs]
     report(f"{len(jobs)} {executor.cluster} jobs submitted; logs in {out / 'slurm'}")
     for spec, job in zip(specs, jobs):
         job.result()
@@ -128,7 +143,12 @@ EXECUTORS: dict[str, Callable[..., None]] = {"local": _local, "process": _proces
 
 
 def run_specs(
-    name: str, specs: list[RunSpec], out: Path, device: str, cfg: ExecutorConfig = ExecutorConfig(), report: Callable[[str], None] = print
+    name: str,
+    specs: list[RunSpec],
+    out: Path,
+    device: str,
+    cfg: ExecutorConfig = ExecutorConfig(),
+    report: Callable[[str], None] = log.info,
 ) -> None:
     """Run `specs` with executor `name`, each record written to ``out/runs`` by its worker."""
     try:

@@ -10,18 +10,22 @@ writes the 10th / 50th / 90th percentiles and the share each threshold keeps to
 from __future__ import annotations
 
 import argparse
+import logging
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
-from tqdm import tqdm
 
+from s2contact.cli import parse_logged
 from s2contact.data import build_dataset
 from s2contact.data.batch import hand_faces
 from s2contact.filters import FILTERS, FilterConfig, PoseCandidate
 from s2contact.io import write_text_atomic
+from s2contact.logs import progress
 
 from .store import git_commit, short_commit
+
+log = logging.getLogger(__name__)
 
 
 def filter_stats(dataset: str, split: str, profile: str, cfg: FilterConfig = FilterConfig(), root: Path | None = None) -> pd.DataFrame:
@@ -30,7 +34,7 @@ def filter_stats(dataset: str, split: str, profile: str, cfg: FilterConfig = Fil
     ds = build_dataset(dataset, split, profile=profile, root=root)
     full = FilterConfig(**{**cfg.__dict__, "ssim_crop": False})
     rows: dict[tuple[str, str], list[float]] = {}
-    for i in tqdm(range(len(ds)), desc=f"scoring {dataset} {split}"):
+    for i in progress(range(len(ds)), desc=f"scoring {dataset} {split}"):
         s = ds[i]
         faces = hand_faces((s.init_hand_params or s.hand_params).model).numpy()
         poses = {"ground truth": (s.hand_verts, s.obj_verts), "initial estimate": (s.input_hand[0], s.input_obj_verts)}
@@ -66,11 +70,11 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--split", default="train")
     ap.add_argument("--profile", default="quick")
     ap.add_argument("--out", type=Path, default=Path("results"))
-    args = ap.parse_args(argv)
+    args = parse_logged(ap, argv)
     df = filter_stats(args.dataset, args.split, args.profile).assign(commit=short_commit(git_commit()))
     path = write_text_atomic(args.out / "filter_stats.csv", df.to_csv(index=False))
     print(df.to_string(index=False, float_format=lambda x: f"{x:.3f}"))
-    print(f"wrote {path}")
+    log.info("wrote %s", path)
     return 0
 
 

@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import argparse
 import io
+import logging
 from pathlib import Path
 
 import matplotlib
@@ -36,6 +37,9 @@ from .run_config import RunConfig
 from .store import USER_DIR, RunStore
 
 ABLATIONS = {"ablation_k": "k", "ablation_d": "d", "ablation_combined": "k"}
+
+
+log = logging.getLogger(__name__)
 
 
 def _save(fig: plt.Figure, path: Path, provenance: str) -> Path:
@@ -244,7 +248,7 @@ def main(argv: list[str] | None = None) -> int:
     )
     args = parse_with_plugins(ap, argv)
     for path in write_figures(args.out, SWEEP_PROFILES[args.profile], args.seeds):
-        print(f"wrote {path}")
+        log.info("wrote %s", path)
     return 0
 
 

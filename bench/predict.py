@@ -20,6 +20,7 @@ from __future__ import annotations
 import argparse
 import io
 import json
+import logging
 import math
 import sys
 from dataclasses import dataclass, fields
@@ -46,6 +47,9 @@ from .run_config import check_key, parse_overrides
 from .store import REFERENCE_DIR, USER_DIR, RunSpec, RunStore
 
 HAND_FILE_KEYS = ("model", "ncomps", "flat_hand_mean", "fingertips", *HAND_PARAM_FIELDS)
+
+
+log = logging.getLogger(__name__)
 
 
 def read_hand(path: Path) -> HandParams:
@@ -232,17 +236,17 @@ def main(argv: list[str] | None = None) -> int:
     cfg = EvalConfig(batch_size=1, refine=refine_cfg, obj_points=args.obj_points)
     device = resolve_device(args.device)
     budget = f"{refine_cfg.iterations} iterations x {refine_cfg.restarts} restarts"
-    print(f"model: {what}; device: {device}; refinement: {args.refine} ({budget})")
+    log.info("model: %s; device: %s; refinement: %s (%s)", what, device, args.refine, budget)
     p = predict(model, sample, cfg, device, args.seed)
     faces = hand_model_for(**hand.model_config()).faces.numpy()
     moved = 1000 * np.linalg.norm(p.refined_verts - sample.hand_verts, axis=-1).mean()
-    print(
+    log.info(
         f"contact: {int((p.hand_contact >= 0.5).sum())} of 778 hand vertices and {int((p.obj_contact >= 0.5).sum())} of "
         f"{len(p.obj_contact)} object vertices >= 0.5; refinement loss {p.initial_loss:.4f} -> {p.final_loss:.4f}, "
         f"hand moved {moved:.1f} mm on average"
     )
     for path in write_prediction(out, sample, p, faces):
-        print(f"wrote {path}")
+        log.info("wrote %s", path)
     return 0
 
 

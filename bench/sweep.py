@@ -16,6 +16,7 @@ the table.
 from __future__ import annotations
 
 import argparse
+import logging
 import sys
 from pathlib import Path
 
@@ -30,6 +31,8 @@ from .experiments import EXPERIMENTS, SWEEP_PROFILES, Experiment, SweepProfile, 
 from .report import Overrides, text_table, write_experiment_table
 from .run_config import RunConfig, add_run_arguments, check_real_data, run_overrides
 from .store import REFERENCE_DIR, USER_DIR, RunStore
+
+log = logging.getLogger(__name__)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -77,7 +80,7 @@ def main(argv: list[str] | None = None) -> int:
         check_real_data(configs, overrides)
     except ValueError as err:
         ap.error(str(err))
-    print(f"allocator: {tune_allocator()}; device: {resolve_device(args.device)}; executor: {args.executor}")
+    log.info("allocator: %s; device: %s; executor: %s", tune_allocator(), resolve_device(args.device), args.executor)
     profile = SWEEP_PROFILES[args.profile]
     executor = (
         args.executor,
@@ -90,12 +93,13 @@ def main(argv: list[str] | None = None) -> int:
             args.cpus_per_run,
             args.gpus_per_run,
             plugins=plugins,
+            verbosity=args.verbosity,
         ),
     )
     for exp in experiments:
         if args.prune:
             for run_id in prune(RunStore(args.out / "runs"), exp, profile, args.seeds, overrides):
-                print(f"pruned {run_id} (its config is no longer in the grid)")
+                log.info("pruned %s (its config is no longer in the grid)", run_id)
         run_experiment(exp, profile, args.seeds, args.out, args.device, args.force, executor, overrides)
     if args.name == "all":
         forwarded = [a for name in args.imports for a in ("--import", name)]
@@ -103,7 +107,7 @@ def main(argv: list[str] | None = None) -> int:
 
         cost.main(["--out", str(args.out), "--device", args.device, *forwarded])
         for path in plots.write_figures(args.out, profile, args.seeds):
-            print(f"wrote {path}")
+            log.info("wrote %s", path)
         claims.main(["--profile", args.profile, "--seeds", str(args.seeds), "--out", str(args.out), *forwarded])
     return 0
 
@@ -141,17 +145,17 @@ def run_experiment(
         if force:
             store.remove(spec)
         if store.has(spec):
-            print(f"[{i}/{len(specs)}] {spec.name} seed {spec.seed}: recorded, skipped")
+            log.info("[%d/%d] %s seed %d: recorded, skipped", i, len(specs), spec.name, spec.seed)
         else:
             pending.append(spec)
-    run_specs(executor[0], pending, out, device, executor[1], report=lambda line: print(line, flush=True))
+    run_specs(executor[0], pending, out, device, executor[1])
     df, csv, tex = write_experiment_table(exp, profile, seeds, store, out, overrides)
     reference_csv = REFERENCE_DIR / csv.name
     beside = reference_csv.is_file() and reference_csv.resolve() != csv.resolve()
     print(text_table(exp, df, pd.read_csv(reference_csv) if beside else None))
     if beside:
-        print(f"(reference): the maintainers' {reference_csv} at the profile and seeds it was made with")
-    print(f"wrote {csv} and {tex}")
+        log.info("(reference): the maintainers' %s at the profile and seeds it was made with", reference_csv)
+    log.info("wrote %s and %s", csv, tex)
 
 
 if __name__ == "__main__":

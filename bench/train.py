@@ -9,6 +9,7 @@ uses, so a following ``python -m bench.sweep`` finds it trained and only evaluat
 from __future__ import annotations
 
 import argparse
+import logging
 import os
 
 import torch
@@ -22,6 +23,8 @@ from .experiments import SWEEP_PROFILES, get_experiment
 from .run_config import RunConfig, add_run_arguments, check_real_data, run_overrides
 from .runner import model_dir, training_sets
 from .store import USER_DIR
+
+log = logging.getLogger(__name__)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -68,7 +71,7 @@ def main(argv: list[str] | None = None) -> int:
         result = Trainer(model, cfg, device, spec.seed, folder).fit(train, objective, val)
         if not distributed or torch.distributed.get_rank() == 0:
             last = result.history[-1] if result.history else None
-            print(
+            log.info(
                 f"{spec.name}: {len(result.history)} epochs in {folder}" + (f", last train loss {last.train['loss']:.4f}" if last else "")
             )
     finally:

@@ -14,6 +14,7 @@ claim whose verdict changes is listed. Writes ``<out>/verify.csv``.
 from __future__ import annotations
 
 import argparse
+import logging
 import math
 import shutil
 import tempfile
@@ -29,6 +30,8 @@ from .claims import check_claims
 from .executors import run_and_record
 from .experiments import EXPERIMENTS, SWEEP_PROFILES, get_experiment
 from .store import REFERENCE_DIR, RunSpec, RunStore
+
+log = logging.getLogger(__name__)
 
 
 def flatten(d: dict[str, Any], prefix: str = "") -> dict[str, Any]:
@@ -114,7 +117,7 @@ def main(argv: list[str] | None = None) -> int:
     rows, reruns = [], []
     chosen = choose(recorded, args.sample)
     for i, spec in enumerate(chosen, 1):
-        print(f"[{i}/{len(chosen)}] rerunning {spec.run_id}", flush=True)
+        log.info("[%d/%d] rerunning %s", i, len(chosen), spec.run_id)
         RunStore(out / "runs").remove(spec)
         run_and_record(spec, str(out), args.device)
         old, new = store.read(spec), RunStore(out / "runs").read(spec)
@@ -131,13 +134,13 @@ def main(argv: list[str] | None = None) -> int:
                 "rerun_commit": new["commit"],
             }
         )
-        print(f"  largest drift {drift:.3g} ({metric}); environment: {rows[-1]['environment_differs']}", flush=True)
+        log.info("  largest drift %.3g (%s); environment: %s", drift, metric, rows[-1]["environment_differs"])
     df = pd.DataFrame(rows)
     write_text_atomic(out / "verify.csv", df.to_csv(index=False))
     changes = verdict_changes(args.store, out, reruns, args.profile, args.seeds)
     print(df[["run", "largest_drift", "metric"]].to_string(index=False))
     print("claims whose verdict would change: " + ("; ".join(changes) if changes else "none"))
-    print(f"wrote {out / 'verify.csv'}")
+    log.info("wrote %s", out / "verify.csv")
     return 0
 
 

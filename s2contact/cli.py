@@ -9,6 +9,8 @@ import importlib.util
 import sys
 from pathlib import Path
 
+from .logs import setup_logging
+
 
 def positive_int(text: str) -> int:
     """A whole number >= 1 (counts, batch sizes, seeds to run)."""
@@ -65,12 +67,23 @@ def add_import_argument(ap: argparse.ArgumentParser) -> None:
     )
 
 
-def parse_with_plugins(ap: argparse.ArgumentParser, argv: list[str] | None, intermixed: bool = False) -> argparse.Namespace:
-    """Add ``--import``, parse `argv` (`intermixed`: positionals may follow options) and import the
-    user's modules; `args.plugin_paths` are the folders they came from, for workers. A module that
-    cannot be imported fails with argparse's usage line."""
-    add_import_argument(ap)
+def parse_logged(ap: argparse.ArgumentParser, argv: list[str] | None, intermixed: bool = False) -> argparse.Namespace:
+    """Add ``-q`` / ``-v``, parse `argv` (`intermixed`: positionals may follow options) and set up
+    logging at that verbosity (`s2contact.logs`); `args.verbosity` is -1, 0 or 1."""
+    ap.add_argument("-q", "--quiet", dest="quiet", action="count", default=0, help="warnings only, no progress bars")
+    ap.add_argument("-v", "--verbose", dest="verbose", action="count", default=0, help="debug messages too")
     args = ap.parse_intermixed_args(argv) if intermixed else ap.parse_args(argv)
+    args.verbosity = max(-1, min(1, args.verbose - args.quiet))
+    setup_logging(args.verbosity)
+    return args
+
+
+def parse_with_plugins(ap: argparse.ArgumentParser, argv: list[str] | None, intermixed: bool = False) -> argparse.Namespace:
+    """`parse_logged` with ``--import``: the user's modules are imported; `args.plugin_paths` are the
+    folders they came from, for workers. A module that cannot be imported fails with argparse's
+    usage line."""
+    add_import_argument(ap)
+    args = parse_logged(ap, argv, intermixed)
     try:
         args.plugin_paths = import_plugins(args.imports)
     except ValueError as err:

@@ -20,12 +20,12 @@ from dataclasses import dataclass, field
 import numpy as np
 import torch
 import trimesh
-from tqdm import tqdm
 
 from .contact import contact_to_class
 from .data.batch import BatchConfig
 from .data.registry import SampleDataset
 from .data.sample import Sample
+from .logs import progress
 from .metrics import add_01d, contact_coverage, contact_prf, intersection_volume, joint_error_mm, mesh_error_mm
 from .pipeline import predict_and_refine
 from .refine import RefineConfig
@@ -57,7 +57,7 @@ def evaluate(model: torch.nn.Module, dataset: SampleDataset, cfg: EvalConfig, de
     rows: dict[str, list[np.ndarray]] = {}
     add = lambda k, v: rows.setdefault(k, []).append(np.atleast_1d(np.asarray(v, dtype=np.float64)))  # noqa: E731
     starts = range(0, len(dataset), cfg.batch_size)
-    for start in tqdm(starts, desc=f"evaluating {dataset.name} {dataset.split}", leave=False):
+    for start in progress(starts, desc=f"evaluating {dataset.name} {dataset.split}", leave=False):
         samples = [dataset[i] for i in range(start, min(start + cfg.batch_size, len(dataset)))]
         step = predict_and_refine(model, samples, batch_cfg, cfg.refine, device, g, seed_for("eval-network", seed, start))
         batch, hand, result = step.batch, step.hand, step.result

@@ -4,6 +4,7 @@ shard, and two processes never generate the same folder at once."""
 from __future__ import annotations
 
 import json
+import logging
 import os
 import shutil
 import tempfile
@@ -14,6 +15,9 @@ from pathlib import Path
 from filelock import FileLock, Timeout
 
 TMP_INFIX = ".tmp-"  # temporary folders are ``.<name>.tmp-<random>`` beside their target
+
+
+log = logging.getLogger(__name__)
 
 
 def write_text_atomic(path: str | os.PathLike[str], text: str) -> Path:
@@ -97,7 +101,7 @@ def generation_lock(folder: str | os.PathLike[str]) -> Iterator[None]:
     try:
         lock.acquire(timeout=0)
     except Timeout:
-        print(f"waiting for another process that generates {folder}", flush=True)
+        log.info("waiting for another process that generates %s", folder)
         lock.acquire()
     try:
         yield

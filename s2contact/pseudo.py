@@ -19,7 +19,6 @@ from pathlib import Path
 
 import numpy as np
 import torch
-from tqdm import tqdm
 
 from backbones.ops import knn
 
@@ -28,6 +27,7 @@ from .data.pseudo_folder import pseudo_meta, write_pseudo_folder
 from .data.registry import SampleDataset
 from .data.sample import HandParams, Sample
 from .filters import FILTERS, FilterConfig, PoseCandidate, Verdict, judge
+from .logs import progress
 from .pipeline import predict_and_refine
 from .refine import RefineConfig
 from .seeding import seed_for
@@ -110,7 +110,7 @@ def make_pseudo_labels(
     teacher.eval()
     g = torch.Generator().manual_seed(seed_for("pseudo", seed, epoch))
     labels: list[PseudoLabel] = []
-    for start in tqdm(range(0, len(unlabelled), batch_size), desc=f"pseudo labels {unlabelled.name} {unlabelled.split}", leave=False):
+    for start in progress(range(0, len(unlabelled), batch_size), desc=f"pseudo labels {unlabelled.name} {unlabelled.split}", leave=False):
         samples = [unlabelled[i] for i in range(start, min(start + batch_size, len(unlabelled)))]
         step = predict_and_refine(teacher, samples, batch_cfg, refine_cfg, device, g, seed_for("pseudo-network", seed, epoch, start))
         r = step.result

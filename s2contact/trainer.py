@@ -16,6 +16,7 @@ every epoch's shuffling, point draws and dropout are seeded from (seed, epoch), 
 from __future__ import annotations
 
 import io
+import logging
 import math
 import time
 from collections.abc import Iterator
@@ -25,7 +26,6 @@ from typing import Protocol
 
 import torch
 import torch.nn.functional as F
-from tqdm import tqdm
 
 from backbones import CONTACT_BINS
 
@@ -33,7 +33,10 @@ from .contact import class_weights, contact_to_class, histogram
 from .data.batch import BatchConfig, ContactBatch, make_batch
 from .data.registry import SampleDataset
 from .io import write_bytes_atomic
+from .logs import progress
 from .seeding import seed_for
+
+log = logging.getLogger(__name__)
 
 CHECKPOINT = "checkpoint.pt"
 
@@ -69,7 +72,7 @@ def training_histogram(dataset: SampleDataset, obj_points: int = 2048) -> torch.
     """Expected bin counts over a training set's network inputs: 778 hand vertices plus
     `obj_points` object vertices drawn uniformly per sample (float64, (10,))."""
     h = torch.zeros(CONTACT_BINS, dtype=torch.float64)
-    for i in tqdm(range(len(dataset)), desc="class weights", leave=False):
+    for i in progress(range(len(dataset)), desc="class weights", leave=False):
         s = dataset[i]
         if s.hand_contact is None or s.obj_contact is None:
             raise ValueError(f"{dataset!r}: sample {i} has no contact labels; class weights need a labelled set")
@@ -244,7 +247,7 @@ class Trainer:
             self.model.train()
             sums: dict[str, float] = {}
             steps = 0
-            bar = tqdm(
+            bar = progress(
                 _batches(train, self.cfg, self.seed, epoch, True, self.device),
                 desc=f"epoch {epoch + 1}/{self.cfg.epochs}",
                 leave=False,
@@ -263,14 +266,24 @@ class Trainer:
                     sums[k] = sums.get(k, 0.0) + self._mean_over_processes(v.detach())
                 steps += 1
                 bar.set_postfix(loss=f"{loss.item():.4f}")
-            log = EpochLog(
+            entry = EpochLog(
                 epoch,
                 {k: v / max(steps, 1) for k, v in sums.items()},
                 self.validate(val, val_objective) if val is not None else {},
                 time.perf_counter() - t0,
                 stage,
             )
-            result.history.append(log)
+            result.history.append(entry)
+            if self.rank == 0:
+                val_text = f", val loss {entry.val['loss']:.4f}" if "loss" in entry.val else ""
+                log.info(
+                    "epoch %d/%d: train loss %.4f%s (%.1f s)",
+                    epoch + 1,
+                    self.cfg.epochs,
+                    entry.train.get("loss", math.nan),
+                    val_text,
+                    entry.seconds,
+                )
             self._save(epoch, result.history, objective)
         return result
 

@@ -86,7 +86,7 @@ def test_predict_from_a_run_id(pair, tmp_path: Path, capsys: pytest.CaptureFixtu
         str(tmp_path / "o"),
     ]
     assert predict.main(argv) == 0
-    assert f"model: run {spec.run_id} (gcn_contact)" in capsys.readouterr().out
+    assert f"model: run {spec.run_id} (gcn_contact)" in capsys.readouterr().err
     assert (tmp_path / "o" / "hand_refined.ply").is_file()
 
 

@@ -105,8 +105,8 @@ def test_a_sweep_with_overrides_records_them_apart(tmp_path: Path, capsys: pytes
         .read_text()
         .startswith("% python -m bench.sweep ablation_d --profile smoke --seeds 1 train.lr=0.005")
     )
-    printed = capsys.readouterr().out  # the user's table beside the maintainers' reference
-    assert "ContactPose joint (reference)" in printed and "table4b_ablation_d.csv at the profile" in printed
+    printed = capsys.readouterr()  # the user's table (stdout) beside the maintainers' reference, named in the log (stderr)
+    assert "ContactPose joint (reference)" in printed.out and "table4b_ablation_d.csv at the profile" in printed.err
     with pytest.raises(SystemExit):
         sweep.main([*args, "train.epoch=2"])
     assert "unknown override 'train.epoch'" in capsys.readouterr().err

@@ -22,6 +22,22 @@ def smoke_run(tmp_path_factory: pytest.TempPathFactory) -> Path:
     return out
 
 
+def test_training_curves_for_tensorboard(smoke_run: Path) -> None:
+    """Every trained run of the sweep has its curves as event files under <out>/tensorboard/<run id>/."""
+    from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+
+    for r in RunStore(smoke_run / "runs").records("ablation_k"):
+        folder = smoke_run / "tensorboard" / r["run_id"]
+        events = EventAccumulator(str(folder))
+        events.Reload()
+        tags = set(events.Tags()["scalars"])
+        assert {f"eval/{k}" for k in r["metrics"]} <= tags
+        if r["extra"].get("history"):
+            losses = [e.value for e in events.Scalars("supervised/train/loss")]
+            assert losses == pytest.approx([h["train"]["loss"] for h in r["extra"]["history"]])
+            assert "supervised/val/loss" in tags
+
+
 def test_list(capsys: pytest.CaptureFixture[str]) -> None:
     assert sweep.main(["--list"]) == 0
     lines = capsys.readouterr().out.strip().splitlines()
@@ -60,8 +76,11 @@ def test_rerun_skips_and_force_reruns(smoke_run: Path, capsys: pytest.CaptureFix
     tex = (smoke_run / "table4a_ablation_k.tex").read_bytes()
     capsys.readouterr()
     sweep.main(["ablation_k", "--profile", "smoke", "--out", str(smoke_run)])
-    assert capsys.readouterr().out.count("recorded, skipped") == 4
+    assert capsys.readouterr().err.count("recorded, skipped") == 4  # progress is logged (stderr)
     assert (smoke_run / "table4a_ablation_k.tex").read_bytes() == tex
+    sweep.main(["ablation_k", "--profile", "smoke", "--out", str(smoke_run), "-q"])
+    quiet = capsys.readouterr()
+    assert quiet.err == "" and "untrained K=10" in quiet.out  # -q: the table alone
 
 
 def test_same_seed_gives_byte_identical_tables(smoke_run: Path, tmp_path: Path) -> None:

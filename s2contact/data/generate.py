@@ -22,7 +22,6 @@ from pathlib import Path
 
 import numpy as np
 import torch
-from tqdm import tqdm
 
 from s2contact.hand.synthetic import PCA_FILE, SyntheticHand
 from s2contact.io import generation_lock, remove_stale_temporaries, write_bytes_atomic
@@ -30,6 +29,7 @@ from s2contact.objects import load_object
 from s2contact.runtime import torch_threads
 from s2contact.sdf import signed_distance
 
+from ..logs import progress
 from ..seeding import seed_for
 from . import labels
 from .grasp import INTENTS, GraspConfig, GraspStats, GraspSynthesizer
@@ -199,7 +199,7 @@ def _generate(
     tasks = [(o, p, [requests[i] for i in ids], seed, cfg) for (o, p), ids in todo]
     workers = min(workers or os.cpu_count() or 1, max(len(tasks), 1))
     done = len(requests) - sum(len(ids) for _, ids in todo)
-    with tqdm(total=len(requests), initial=done, desc="synthesising grasps", unit="grasp") as bar:
+    with progress(total=len(requests), initial=done, desc="synthesising grasps", unit="grasp") as bar:
         with ProcessPoolExecutor(workers) if workers > 1 else _Serial() as pool:
             for ((o, p), ids), (arrays, stats) in zip(todo, pool.map(label_grasps, tasks)):
                 buf = io.BytesIO()

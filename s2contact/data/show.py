@@ -11,6 +11,7 @@ the initial hand estimate projected over the image (its silhouette outline and j
 from __future__ import annotations
 
 import argparse
+import logging
 from pathlib import Path
 
 import matplotlib
@@ -22,11 +23,15 @@ from mpl_toolkits.mplot3d.art3d import Poly3DCollection
 
 from s2contact.hand import build_hand_model
 
+from ..cli import parse_logged
 from .registry import build_dataset
 from .sample import Sample
 
 _GREY = np.array([0.78, 0.78, 0.8])
 _LIGHT = np.array([0.3, -0.5, 0.8]) / np.linalg.norm([0.3, -0.5, 0.8])
+
+
+log = logging.getLogger(__name__)
 
 
 def contact_colors(contact: np.ndarray, base: np.ndarray = _GREY) -> np.ndarray:
@@ -173,9 +178,9 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--profile", default="quick")
     ap.add_argument("--root", default=None, help="dataset folder (real datasets and grasp folders)")
     ap.add_argument("--out", type=Path, required=True)
-    args = ap.parse_args(argv)
+    args = parse_logged(ap, argv)
     if args.hand:
-        print(f"wrote {show_hand(args.out)}")
+        log.info("wrote %s", show_hand(args.out))
         return
     if args.name is None:
         ap.error("give a dataset NAME or --hand")
@@ -185,7 +190,7 @@ def main(argv: list[str] | None = None) -> None:
     ds = build_dataset(args.name, split, profile=args.profile, root=args.root)
     if not 0 <= args.index < len(ds):
         raise SystemExit(f"--index {args.index} is outside {ds!r}")
-    print(f"wrote {show_sample(ds[args.index], args.out)}")
+    log.info("wrote %s", show_sample(ds[args.index], args.out))
 
 
 if __name__ == "__main__":

@@ -21,6 +21,7 @@ per sequence on all cores into the cache (``$S2CONTACT_CACHE``), one folder of m
 from __future__ import annotations
 
 import json
+import logging
 import os
 import shutil
 import tempfile
@@ -32,13 +33,13 @@ from pathlib import Path
 import numpy as np
 import torch
 from scipy.spatial.transform import Rotation
-from tqdm import tqdm
 
 from s2contact.io import generation_lock
 from s2contact.objects import ObjectMesh, list_objects, make_object
 from s2contact.render import RenderConfig, join_meshes, render
 from s2contact.runtime import torch_threads
 
+from ..logs import progress
 from ..seeding import seed_for
 from .generate import cache_root, config_key, label_grasps, pca_hand
 from .grasp import INTENTS, GraspConfig
@@ -48,6 +49,9 @@ from .sample import HAND, OBJECT, Camera, HandParams, Sample
 from .transforms import reframe_hand, rt_matrix
 
 HAND_NCOMPS = 15
+
+
+log = logging.getLogger(__name__)
 
 
 @dataclass(frozen=True)
@@ -286,7 +290,7 @@ def generate_video(
         folder.mkdir(parents=True, exist_ok=True)
         tasks = [(world, prof, split, i, seed, cfg, str(folder)) for i in missing()]
         workers = min(workers or os.cpu_count() or 1, max(len(tasks), 1))
-        with tqdm(total=count, initial=count - len(tasks), desc=f"rendering synth_{world.name} {split}", unit="seq") as bar:
+        with progress(total=count, initial=count - len(tasks), desc=f"rendering synth_{world.name} {split}", unit="seq") as bar:
             pool = ProcessPoolExecutor(workers) if workers > 1 else None
             try:
                 for _ in pool.map(_task, tasks) if pool else map(_task, tasks):
@@ -305,9 +309,13 @@ class VideoDataset(SampleDataset):
         self.sequences = sorted(p for p in folder.iterdir() if p.is_dir() and not p.name.startswith("."))
         self.failed = [p.name for p in self.sequences if (p / "FAILED").is_file()]
         if self.failed:
-            print(
-                f"{self.name} {split}: {len(self.failed)} of {len(self.sequences)} sequences found no grasp and are left out: "
-                f"{', '.join(self.failed)}"
+            log.warning(
+                "%s %s: %d of %d sequences found no grasp and are left out: %s",
+                self.name,
+                split,
+                len(self.failed),
+                len(self.sequences),
+                ", ".join(self.failed),
             )
         self.sequences = [p for p in self.sequences if not (p / "FAILED").is_file()]
         self.frames = [(s, f) for s in range(len(self.sequences)) for f in range(self._seq(s)["obj_pose"].shape[0])]

@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import hashlib
 import json
+import logging
 import tempfile
 from pathlib import Path
 
@@ -13,9 +14,12 @@ import numpy as np
 from s2contact.objects import load_mesh
 from s2contact.seeding import seed_for
 
+from ...cli import parse_logged
 from ..generate import generate_grasp_folder, grasp_requests
 from ..show import show_sample
 from .synthesis import GraspConfig
+
+log = logging.getLogger(__name__)
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -29,7 +33,7 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--scale", type=float, default=1.0, help="unit scale of the file, e.g. 0.001 for millimetres")
     ap.add_argument("--workers", type=int, default=None)
     ap.add_argument("--force", action="store_true", help="regenerate an --out grasp folder made with another config")
-    args = ap.parse_args(argv)
+    args = parse_logged(ap, argv)
     if args.n < 2:
         ap.error(f"--n must be at least 2 (the first 80 % of the grasps train, the rest test), got {args.n}")
     if not args.scale > 0:
@@ -59,11 +63,11 @@ def main(argv: list[str] | None = None) -> None:
     stats = folder.index["stats"]
     print(json.dumps({k: v for k, v in stats.items() if k != "failures"}, indent=1))
     if stats["failures"]:
-        print(f"{len(stats['failures'])} requested grasps were not found: {'; '.join(stats['failures'][:5])}")
+        log.warning("%d requested grasps were not found: %s", len(stats["failures"]), "; ".join(stats["failures"][:5]))
     if len(folder.index["grasps"]):
         picture = args.out / "grasp0.png"
         show_sample(folder.sample(0), picture)
-        print(f"wrote {folder.root} ({len(folder.index['grasps'])} grasps) and {picture}")
+        log.info("wrote %s (%d grasps) and %s", folder.root, len(folder.index["grasps"]), picture)
 
 
 if __name__ == "__main__":

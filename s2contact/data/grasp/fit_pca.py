@@ -9,14 +9,19 @@ Writes `s2contact/hand/synthetic_pca.npz` (components, mean, explained variance 
 from __future__ import annotations
 
 import argparse
+import logging
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 import numpy as np
-from tqdm import tqdm
 
 from s2contact.hand.synthetic import PCA_FILE
 from s2contact.io import write_bytes_atomic
+
+from ...cli import parse_logged
+from ...logs import progress
+
+log = logging.getLogger(__name__)
 
 
 def _poses(task: tuple[str, int, int, int]) -> np.ndarray:
@@ -54,10 +59,10 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--workers", type=int, default=None)
     ap.add_argument("--out", type=Path, default=PCA_FILE)
-    args = ap.parse_args(argv)
+    args = parse_logged(ap, argv)
     tasks = [(name, args.shapes, args.per, args.seed) for name in list_objects()]
     with ProcessPoolExecutor(args.workers) as pool:
-        poses = np.concatenate(list(tqdm(pool.map(_poses, tasks), total=len(tasks), desc="grasps for the pose PCA")))
+        poses = np.concatenate(list(progress(pool.map(_poses, tasks), total=len(tasks), desc="grasps for the pose PCA")))
     result = fit(poses)
     result["count"] = np.array(len(poses))
     import io
@@ -66,7 +71,7 @@ def main(argv: list[str] | None = None) -> None:
     np.savez(buf, **result)
     write_bytes_atomic(args.out, buf.getvalue())
     top = np.cumsum(result["explained"])
-    print(
+    log.info(
         f"{len(poses)} grasp poses; variance explained by 5/10/15 components: {top[4]:.3f} / {top[9]:.3f} / {top[14]:.3f}; wrote {args.out}"
     )
 

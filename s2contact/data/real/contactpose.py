@@ -27,9 +27,9 @@ from pathlib import Path
 
 import numpy as np
 import torch
-from tqdm import tqdm
 
 from ...contact import capsule_contact, normalize_thermal
+from ...logs import progress
 from ...objects import diameter
 from ..registry import SampleDataset, register_dataset
 from ..sample import Sample
@@ -109,7 +109,7 @@ def scan_grasps(root: Path, participants: tuple[int, ...] = PARTICIPANTS) -> lis
     if not sessions:
         raise FileNotFoundError(f"{root}: no ContactPose grasp folders (full<participant>_<use|handoff>/<object>/)")
     grasps = []
-    for p, intent, folder in tqdm(sessions, desc="ContactPose grasps", disable=None, leave=False):
+    for p, intent, folder in progress(sessions, desc="ContactPose grasps", leave=False):
         for obj_dir in sorted(d for d in folder.iterdir() if d.is_dir() and d.name not in NOT_GRASPS):
             if obj_dir.name not in OBJECTS:
                 raise ValueError(f"{obj_dir}: unknown ContactPose object {obj_dir.name!r}; known: {', '.join(OBJECTS)}")

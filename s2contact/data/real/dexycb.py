@@ -28,8 +28,8 @@ from pathlib import Path
 
 import cv2
 import numpy as np
-from tqdm import tqdm
 
+from ...logs import progress
 from ..registry import SampleDataset, register_dataset
 from ..sample import BACKGROUND, HAND, OBJECT, Camera, Sample
 from ..transforms import rt_matrix, transform_points
@@ -181,7 +181,7 @@ class DexYCBDataset(SampleDataset):
                     SEQUENCES_PER_SUBJECT,
                 )
             todo += [f for q, f in enumerate(folders) if s0_split(s_index, q) == self.split]
-        for folder in tqdm(todo, desc=f"DexYCB {self.split} labels", disable=None, leave=False):
+        for folder in progress(todo, desc=f"DexYCB {self.split} labels", leave=False):
             self._index_sequence(folder)
 
     def _index_sequence(self, folder: Path) -> None:
