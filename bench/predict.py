@@ -33,7 +33,7 @@ import trimesh
 
 from backbones import build_contact_model
 from backbones.ops import knn
-from s2contact.cli import device_name, output_dir, parse_with_plugins
+from s2contact.cli import HelpFormatter, device_name, output_dir, parse_with_plugins
 from s2contact.data.sample import HAND_PARAM_FIELDS, HandParams, Sample
 from s2contact.device import resolve_device
 from s2contact.evaluate import EvalConfig
@@ -197,7 +197,7 @@ def main(argv: list[str] | None = None) -> int:
         prog="python -m bench.predict",
         description="Predict contact for your hand-object pair and refine the hand towards it.",
         epilog="example: python -m bench.predict contactpose/gcn-contact-s0-1a2b3c4d5e --hand hand.json --object mug.ply",
-        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
+        formatter_class=HelpFormatter,
     )
     ap.add_argument("model", help="a run id (see outputs/runs/) or a checkpoint file (with --backbone)")
     ap.add_argument("overrides", nargs="*", metavar="KEY=VALUE", help="model.* (checkpoint files) and refine.* settings")

@@ -22,7 +22,7 @@ from pathlib import Path
 
 import pandas as pd
 
-from s2contact.cli import device_name, non_negative_int, output_dir, parse_with_plugins, positive_int
+from s2contact.cli import HelpFormatter, device_name, non_negative_int, output_dir, parse_with_plugins, positive_int
 from s2contact.device import resolve_device
 from s2contact.runtime import tune_allocator
 
@@ -35,12 +35,25 @@ from .store import REFERENCE_DIR, USER_DIR, RunStore
 log = logging.getLogger(__name__)
 
 
+EXAMPLES = """examples:
+  python -m bench.sweep ablation_k                          # Table 4a at the quick profile, into outputs/
+  python -m bench.sweep ablation_k train.epochs=8 model.k=15 --seeds 3
+  python -m bench.sweep contactpose --data perturbed_contactpose=/data/cpo --data contactpose=/data/ContactPose
+  python -m bench.sweep all --profile paper --executor process --workers 2 -q
+"""
+
+
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m bench.sweep", description="Run an experiment of the S2Contact paper and write its table.")
+    ap = argparse.ArgumentParser(
+        prog="python -m bench.sweep",
+        description="Run an experiment of the S2Contact paper and write its table.",
+        formatter_class=HelpFormatter,
+        epilog=EXAMPLES,
+    )
     ap.add_argument("name", nargs="?", help="experiment (see --list), or all")
     add_run_arguments(ap)
     ap.add_argument("--list", action="store_true", help="list the experiments, one line each")
-    ap.add_argument("--profile", default="quick", choices=sorted(SWEEP_PROFILES))
+    ap.add_argument("--profile", default="quick", choices=sorted(SWEEP_PROFILES), help="sweep size: smoke (CI), quick (minutes), paper")
     ap.add_argument("--seeds", type=positive_int, default=1, help="seeds 0 .. N-1 per variant")
     ap.add_argument("--device", type=device_name, default="auto", help="auto | cpu | cuda | cuda:N")
     ap.add_argument("--force", action="store_true", help="rerun runs that are already recorded")

@@ -15,7 +15,7 @@ import os
 import torch
 
 from backbones import build_contact_model
-from s2contact.cli import device_name, non_negative_int, output_dir, parse_with_plugins
+from s2contact.cli import HelpFormatter, device_name, non_negative_int, output_dir, parse_with_plugins
 from s2contact.device import resolve_device
 from s2contact.trainer import SupervisedObjective, Trainer
 
@@ -28,7 +28,12 @@ log = logging.getLogger(__name__)
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m bench.train", description=__doc__.splitlines()[0])
+    ap = argparse.ArgumentParser(
+        prog="python -m bench.train",
+        description=__doc__.splitlines()[0],
+        formatter_class=HelpFormatter,
+        epilog="example: torchrun --nproc_per_node 2 -m bench.train ablation_d --row d=4 train.epochs=8",
+    )
     ap.add_argument("experiment")
     add_run_arguments(ap)
     ap.add_argument("--row", required=True, help="the experiment's row to train (e.g. 'd=4')")

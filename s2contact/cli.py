@@ -12,6 +12,23 @@ from pathlib import Path
 from .logs import setup_logging
 
 
+class HelpFormatter(argparse.RawDescriptionHelpFormatter):
+    """``--help`` with each option's default (where it has a meaningful one) and the epilog's
+    examples kept line by line."""
+
+    def _get_help_string(self, action: argparse.Action) -> str:
+        text = action.help or ""
+        default = action.default
+        quiet = (
+            default is None
+            or default is False
+            or default == []
+            or default == argparse.SUPPRESS
+            or isinstance(action, argparse._CountAction)
+        )
+        return text if quiet or "%(default)" in text or not action.option_strings else f"{text} (default: %(default)s)"
+
+
 def positive_int(text: str) -> int:
     """A whole number >= 1 (counts, batch sizes, seeds to run)."""
     value = _int(text)

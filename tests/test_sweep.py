@@ -38,6 +38,15 @@ def test_training_curves_for_tensorboard(smoke_run: Path) -> None:
             assert "supervised/val/loss" in tags
 
 
+def test_help_shows_defaults_and_examples(capsys: pytest.CaptureFixture[str]) -> None:
+    with pytest.raises(SystemExit):
+        sweep.main(["--help"])
+    text = capsys.readouterr().out
+    assert "seeds 0 .. N-1 per variant (default: 1)" in text and "(default: quick)" in text
+    assert "\n  python -m bench.sweep ablation_k train.epochs=8 model.k=15 --seeds 3\n" in text  # examples kept line by line
+    assert "(default: None)" not in text and "(default: [])" not in text
+
+
 def test_list(capsys: pytest.CaptureFixture[str]) -> None:
     assert sweep.main(["--list"]) == 0
     lines = capsys.readouterr().out.strip().splitlines()
