@@ -17,6 +17,7 @@ import time
 from dataclasses import asdict
 from pathlib import Path
 
+import numpy as np
 import torch
 
 from backbones import build_contact_model, get_backbone_spec
@@ -96,15 +97,23 @@ def execute(spec: RunSpec, out: Path, device: torch.device) -> tuple[dict[str, f
     elif cfg.semi is not None:
         raise ValueError(f"run {spec.run_id}: a semi-supervised stage needs a pre-trained model (train is None)")
     metrics: dict[str, float] = {}
+    per_sample: dict[str, dict[str, list]] = {}  # set -> sample ids and every metric per sample
     for set_name, (name, split) in cfg.eval_sets.items():
         ds = cfg.dataset(name, split)
         data[f"{name}/{split}"] = fingerprint(ds)
         t0 = time.perf_counter()
-        for k, v in evaluate(model, ds, cfg.eval_config(set_name), device, spec.seed).items():
-            metrics[f"{set_name}_{k}"] = v
+        result = evaluate(model, ds, cfg.eval_config(set_name), device, spec.seed)
+        metrics |= {f"{set_name}_{k}": v for k, v in result.metrics.items()}
+        per_sample[set_name] = {"id": result.ids} | {k: _compact(v) for k, v in result.per_sample.items()}
         timings[f"eval_{set_name}_s"] = time.perf_counter() - t0
     extra["data"] = data
+    extra["per_sample"] = per_sample
     return metrics, timings, extra
+
+
+def _compact(values: np.ndarray) -> list[float | None]:
+    """Per-sample values for a JSON record: 6 significant digits, None where NaN (not applicable)."""
+    return [None if not np.isfinite(x) else float(f"{x:.6g}") for x in values.tolist()]
 
 
 def _semi_stage(

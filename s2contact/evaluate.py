@@ -48,17 +48,35 @@ class EvalConfig:
         return BatchConfig.of(self.obj_points, self.random_rotation)
 
 
+@dataclass
+class Evaluation:
+    """Mean metrics over a test set and the values behind them, per sample in the set's order
+    (`ids`: each sample's ``meta["id"]``; NaN where a metric does not apply, e.g. the ADD of
+    another object): what paired comparisons and bootstrap intervals need (`bench.claims`)."""
+
+    metrics: dict[str, float]
+    per_sample: dict[str, np.ndarray]  # metric -> (N,) float64
+    ids: list[str]
+
+
 @torch.no_grad()
-def evaluate(model: torch.nn.Module, dataset: SampleDataset, cfg: EvalConfig, device: torch.device, seed: int = 0) -> dict[str, float]:
-    """Mean metrics of `model` + refinement over `dataset` (deterministic in `seed`)."""
+def evaluate(model: torch.nn.Module, dataset: SampleDataset, cfg: EvalConfig, device: torch.device, seed: int = 0) -> Evaluation:
+    """Metrics of `model` + refinement over `dataset`, mean and per sample (deterministic in `seed`)."""
     model.eval().to(device)
     g = torch.Generator().manual_seed(seed_for("eval", seed))
     batch_cfg = cfg.batch_config()
-    rows: dict[str, list[np.ndarray]] = {}
-    add = lambda k, v: rows.setdefault(k, []).append(np.atleast_1d(np.asarray(v, dtype=np.float64)))  # noqa: E731
+    rows: dict[str, dict[int, float]] = {}  # metric -> sample index -> value, in sample order
+    ids: list[str] = []
     starts = range(0, len(dataset), cfg.batch_size)
     for start in progress(starts, desc=f"evaluating {dataset.name} {dataset.split}", leave=False):
         samples = [dataset[i] for i in range(start, min(start + cfg.batch_size, len(dataset)))]
+        ids += [str(s.meta.get("id", start + b)) for b, s in enumerate(samples)]
+
+        def add(k: str, v: object, first: int = start) -> None:
+            """Values of consecutive samples from index `first` (one value: that sample's)."""
+            for i, x in enumerate(np.atleast_1d(np.asarray(v, dtype=np.float64))):
+                rows.setdefault(k, {})[first + i] = float(x)
+
         step = predict_and_refine(model, samples, batch_cfg, cfg.refine, device, g, seed_for("eval-network", seed, start))
         batch, hand, result = step.batch, step.hand, step.result
         target_hand, target_obj = step.target_hand, step.target_obj
@@ -77,11 +95,11 @@ def evaluate(model: torch.nn.Module, dataset: SampleDataset, cfg: EvalConfig, de
             pred = torch.cat([target_hand, target_obj], 1).cpu()
             true = torch.cat([batch.hand_contact, batch.obj_contact], 1).cpu()
             add("contact_bin_accuracy", (contact_to_class(pred) == contact_to_class(true)).double().mean(1).numpy())
-            for p, t in zip(pred.numpy(), true.numpy()):
+            for b, (p, t) in enumerate(zip(pred.numpy(), true.numpy())):
                 precision, recall, f1 = contact_prf(p, t)
-                add("contact_precision", precision)
-                add("contact_recall", recall)
-                add("contact_f1", f1)
+                add("contact_precision", precision, start + b)
+                add("contact_recall", recall, start + b)
+                add("contact_f1", f1, start + b)
         add("refine_loss", result.loss.cpu().numpy())
         if cfg.hand_object_metrics:
             faces = hand.closed_faces.cpu().numpy()
@@ -90,13 +108,14 @@ def evaluate(model: torch.nn.Module, dataset: SampleDataset, cfg: EvalConfig, de
                 refined_obj = result.move_object(b, torch.as_tensor(s.input_obj_verts, device=device)).cpu().numpy()
                 for prefix, hand_v, obj_v in (("", out_v[b], refined_obj), ("before_", in_v[b], s.input_obj_verts)):
                     for k, v in _hand_object_scores(s, hand_v, faces, obj_v).items():
-                        add(f"{prefix}{k}", v)
-    metrics = {k: float(np.concatenate(v).mean()) for k, v in rows.items()}
+                        add(f"{prefix}{k}", v, start + b)
+    metrics = {k: float(np.mean(list(v.values()))) for k, v in rows.items()}
     for prefix in ("", "before_") if cfg.hand_object_metrics else ():
         per_object = [v for k, v in metrics.items() if k.startswith(f"{prefix}add_")]
         metrics[f"{prefix}add_avg"] = float(np.mean(per_object))
-        metrics[f"{prefix}intersection_cm3_sample_std"] = float(np.concatenate(rows[f"{prefix}intersection_cm3"]).std())
-    return metrics
+        metrics[f"{prefix}intersection_cm3_sample_std"] = float(np.std(list(rows[f"{prefix}intersection_cm3"].values())))
+    per_sample = {k: np.array([v.get(i, np.nan) for i in range(len(ids))]) for k, v in rows.items()}
+    return Evaluation(metrics, per_sample, ids)
 
 
 def _hand_object_scores(s: Sample, hand_verts: np.ndarray, hand_faces: np.ndarray, obj_verts: np.ndarray) -> dict[str, float]:

@@ -22,6 +22,17 @@ def smoke_run(tmp_path_factory: pytest.TempPathFactory) -> Path:
     return out
 
 
+def test_records_keep_per_sample_values(smoke_run: Path) -> None:
+    """Every run of a table is evaluated on the same samples, and its record keeps each value."""
+    records = RunStore(smoke_run / "runs").records("ablation_k")
+    for set_name in ("contactpose", "ho3d"):
+        ids = {tuple(r["extra"]["per_sample"][set_name]["id"]) for r in records}
+        assert len(ids) == 1 and len(next(iter(ids))) > 1
+        for r in records:
+            values = np.array([np.nan if v is None else v for v in r["extra"]["per_sample"][set_name]["joint_mm"]])
+            assert np.nanmean(values) == pytest.approx(r["metrics"][f"{set_name}_joint_mm"], rel=1e-5)
+
+
 def test_training_curves_for_tensorboard(smoke_run: Path) -> None:
     """Every trained run of the sweep has its curves as event files under <out>/tensorboard/<run id>/."""
     from tensorboard.backend.event_processing.event_accumulator import EventAccumulator

@@ -158,7 +158,7 @@ def test_evaluation_does_not_depend_on_the_global_rng(data) -> None:
     got = []
     for state in (1, 2):
         torch.manual_seed(state)
-        got.append(evaluate(model, test, cfg, torch.device("cpu"), seed=0))
+        got.append(evaluate(model, test, cfg, torch.device("cpu"), seed=0).metrics)
         after = torch.rand(3)
         torch.manual_seed(state)
         assert torch.equal(after, torch.rand(3))  # the caller's stream continues as if nothing ran
@@ -170,3 +170,20 @@ def test_evaluation_does_not_depend_on_the_global_rng(data) -> None:
         a = model.eval()(batch.pos, batch.feat)
         torch.manual_seed(2)
         assert not torch.equal(a, model(batch.pos, batch.feat))
+
+
+def test_evaluation_keeps_every_sample(data) -> None:
+    """The per-sample values behind each mean, in the set's order, with the samples' ids."""
+    _, test = data
+    torch.manual_seed(0)
+    ev = evaluate(
+        build_contact_model("pointnet"),
+        test,
+        EvalConfig(batch_size=3, refine=RefineConfig(iterations=2, restarts=1), obj_points=64),
+        torch.device("cpu"),
+    )
+    assert ev.ids == [test[i].meta["id"] for i in range(len(test))]
+    assert {"joint_mm", "before_joint_mm", "contact_f1"} <= set(ev.per_sample)
+    for k, v in ev.per_sample.items():
+        assert v.shape == (len(test),) and not np.isnan(v).any()
+        assert ev.metrics[k] == np.mean(v)  # the mean is exactly the mean of the values kept
