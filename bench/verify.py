@@ -79,14 +79,14 @@ def verdict_changes(store_root: Path, scratch_root: Path, reruns: list[dict], pr
     copy = scratch_root / "with_reruns"
     shutil.rmtree(copy, ignore_errors=True)
     shutil.copytree(store_root / "runs", copy / "runs")
-    if (store_root / "cost_claims.csv").is_file():
-        shutil.copy(store_root / "cost_claims.csv", copy / "cost_claims.csv")
+    if (store_root / "cost.csv").is_file():
+        shutil.copy(store_root / "cost.csv", copy / "cost.csv")
     replaced = RunStore(copy / "runs")
     for record in reruns:
         shutil.copy(RunStore(scratch_root / "runs").path(record["run_id"]), replaced.path(record["run_id"]))
     profile = SWEEP_PROFILES[profile_name]
-    before = check_claims(store_root, profile, seeds).set_index("claim")["status"]
-    after = check_claims(copy, profile, seeds).set_index("claim")["status"]
+    before = check_claims(store_root, profile, seeds).set_index("key")["status"]
+    after = check_claims(copy, profile, seeds).set_index("key")["status"]
     return [f"{claim}: {before[claim]} -> {after.get(claim, 'missing')}" for claim in before.index if before[claim] != after.get(claim)]
 
 

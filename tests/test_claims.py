@@ -1,35 +1,118 @@
-"""The claims report on constructed records: holds, does not hold, not run, never rounded."""
+"""Claims with uncertainty: paired bootstrap intervals on constructed records with a known effect,
+the verdicts (holds, contradicted, inconclusive, not testable), the paper's own numbers, and errors."""
 
 from __future__ import annotations
 
 from pathlib import Path
 
+import numpy as np
 import pandas as pd
+import pytest
 
-from bench.claims import FAILS, HOLDS, NOT_RUN, check_claims, main
+from bench import claims
+from bench.bootstrap import paired_bootstrap, side_mean
+from bench.claims import CONTRADICTED, HOLDS, INCONCLUSIVE, NOT_TESTABLE, Claim, Side, check_claims, check_on_paper, evaluate_claim, main
 from bench.experiments import SWEEP_PROFILES, get_experiment
 from bench.store import RunStore
 
+SMOKE = SWEEP_PROFILES["smoke"]
+N = 60  # test samples
 
-def _write_ablation_d(out: Path, joint: dict[int, float]) -> None:
+
+def write_ablation_d(out: Path, mean: dict[int, float], noise: float, seeds: int = 2, semi: bool = True) -> None:
+    """Records of Table 4b whose per-sample ContactPose joint errors have the given means: each sample
+    has its own difficulty (shared by every model, as on a real test set) plus per-model noise."""
+    rng = np.random.default_rng(0)
+    difficulty = rng.gamma(4.0, 2.0, N)
     store = RunStore(out / "runs")
-    for spec in get_experiment("ablation_d").specs(SWEEP_PROFILES["smoke"], 1):
-        v = joint[spec.config["model"]["d"]]
-        store.write(spec, {"contactpose_joint_mm": v, "contactpose_mesh_mm": v}, {"total_s": 1.0})
+    ids = [f"s{i}" for i in range(N)]
+    for spec in get_experiment("ablation_d").specs(SMOKE, seeds):
+        d = spec.config["model"]["d"]
+        values = difficulty - difficulty.mean() + mean[d] + rng.normal(0, noise, N)
+        per = {"id": ids, "joint_mm": values.tolist()} if semi else None
+        extra = {"per_sample": {"contactpose": per}} if per else {}
+        store.write(spec, {"contactpose_joint_mm": float(values.mean())}, {"total_s": 1.0}, extra)
 
 
-def _status(df: pd.DataFrame, start: str) -> str:
-    return df.loc[df["claim"].str.startswith(start), "status"].item()
+def status(df: pd.DataFrame, key: str) -> str:
+    return df.loc[df["key"] == key, "status"].item()
 
 
-def test_claims_hold_fail_and_not_run(tmp_path: Path) -> None:
-    _write_ablation_d(tmp_path / "a", {2: 6.0, 4: 5.0, 6: 5.5})
-    df = check_claims(tmp_path / "a", SWEEP_PROFILES["smoke"], 1)
-    assert _status(df, "d = 4") == HOLDS and "d=4 5.000" in df.loc[df["claim"].str.startswith("d = 4"), "measured"].item()
-    assert _status(df, "K saturates") == NOT_RUN and _status(df, "semi-supervision improves hand error") == NOT_RUN
-    assert _status(df, "cost claims") == NOT_RUN  # no cost table
-    _write_ablation_d(tmp_path / "b", {2: 5.0, 4: 5.0000001, 6: 5.5})  # d = 4 loses by 1e-7 mm: not rounded into a win
-    assert _status(check_claims(tmp_path / "b", SWEEP_PROFILES["smoke"], 1), "d = 4") == FAILS
-    assert main(["--profile", "smoke", "--out", str(tmp_path / "b")]) == 0
-    md = (tmp_path / "b" / "claims.md").read_text()
-    assert "**does not hold**" in md and "d=4 5.000" in md and (tmp_path / "b" / "claims.tex").read_text().startswith(r"\begin{table}")
+def test_bootstrap_interval_covers_a_known_effect() -> None:
+    rng = np.random.default_rng(1)
+    base = rng.normal(10, 3, (1, 400, 1))
+    a, b = base + rng.normal(0, 0.3, (3, 400, 1)) - 0.5, base + rng.normal(0, 0.3, (3, 400, 1))
+    iv = paired_bootstrap(a, b, lower_is_better=True)
+    assert iv.estimate == pytest.approx(side_mean(b) - side_mean(a)) and iv.low < 0.5 < iv.high and iv.low > 0.3
+    assert iv.samples == 400 and iv.seeds == (3, 3)
+    assert paired_bootstrap(a, b, lower_is_better=True) == iv  # deterministic
+    # pairing: the samples' shared difficulty (std 3) cancels; unpaired, no 0.5 mm effect would show
+    assert iv.high - iv.low < 0.2
+    # ADD "avg": the mean of per-object means, NaN where a sample shows another object
+    x = np.array([[[1.0, np.nan], [3.0, np.nan], [np.nan, 10.0]]])
+    assert side_mean(x) == pytest.approx((2.0 + 10.0) / 2)
+    with pytest.raises(ValueError, match="over the same samples"):
+        paired_bootstrap(a, b[:, :10], True)
+
+
+def test_verdicts_on_constructed_records(tmp_path: Path) -> None:
+    write_ablation_d(tmp_path / "a", {2: 6.0, 4: 5.0, 6: 5.02}, noise=0.2)
+    df = check_claims(tmp_path / "a", SMOKE, 2)
+    assert status(df, "t4b-d2:contactpose_joint_mm") == HOLDS  # d=4 beats d=2 by 1 mm
+    assert status(df, "t4b-d6:contactpose_joint_mm") == INCONCLUSIVE  # 0.02 mm with 0.2 mm noise on 60 samples
+    row = df.loc[df["key"] == "t4b-d2:contactpose_joint_mm"].iloc[0]
+    assert row["low"] < 1.0 < row["high"] and row["seeds"] == "2/2" and row["samples"] == N
+    write_ablation_d(tmp_path / "b", {2: 4.0, 4: 5.0, 6: 5.02}, noise=0.2)
+    assert status(check_claims(tmp_path / "b", SMOKE, 2), "t4b-d2:contactpose_joint_mm") == CONTRADICTED
+    # not testable: rows not run, records without per-sample values, no cost table
+    assert status(df, "t4a-k10:contactpose_joint_mm") == NOT_TESTABLE
+    assert "not run" in df.loc[df["key"] == "t4a-k10:contactpose_joint_mm", "why"].item()
+    assert status(df, "cost-params-half") == NOT_TESTABLE
+    write_ablation_d(tmp_path / "c", {2: 6.0, 4: 5.0, 6: 5.02}, noise=0.2, semi=False)
+    old = check_claims(tmp_path / "c", SMOKE, 2)
+    assert (
+        status(old, "t4b-d2:contactpose_joint_mm") == NOT_TESTABLE
+        and "predate per-sample" in old.loc[old["key"] == "t4b-d2:contactpose_joint_mm", "why"].item()
+    )
+    assert main(["--profile", "smoke", "--seeds", "2", "--out", str(tmp_path / "a")]) == 0
+    md = (tmp_path / "a" / "claims.md").read_text()
+    assert "| d = 4 improves on d = 2 (Table 4b) | 341 | `contactpose_joint_mm` | effect > 0 | **holds** |" in md
+
+
+def test_magnitude_bounds() -> None:
+    assert claims.verdict(5.5, 7.0, (">", 5.0)) == HOLDS
+    assert claims.verdict(3.0, 4.9, (">", 5.0)) == CONTRADICTED
+    assert claims.verdict(4.0, 6.0, (">", 5.0)) == INCONCLUSIVE
+    assert claims.verdict(0.5, 1.5, ("<", 2.0)) == HOLDS and claims.verdict(2.5, 3.0, ("<", 2.0)) == CONTRADICTED
+    assert claims.verdict(-0.1, 0.1, ("~", 0.0)) == INCONCLUSIVE and claims.verdict(0.1, 0.3, ("~", 0.0)) == CONTRADICTED
+
+
+def test_semi_supervised_claims_need_accepted_pseudo_labels(tmp_path: Path) -> None:
+    store = RunStore(tmp_path / "runs")
+    ids = [f"s{i}" for i in range(N)]
+    for spec in get_experiment("ablation_ssl").specs(SMOKE, 1):
+        per = {"id": ids, "joint_mm": [8.0] * N, "add_mustard_bottle": [80.0] * N, "coverage": [10.0] * N}
+        history = [{"stage": {"pseudo_accepted": 0}}] if spec.config.get("semi") else []
+        store.write(spec, {"ho3d_joint_mm": 8.0}, {"total_s": 1.0}, {"per_sample": {"ho3d": per}, "semi_history": history})
+    df = check_claims(tmp_path, SMOKE, 1)
+    why = df.loc[df["key"] == "t5-ssim:ho3d_joint_mm", "why"].item()
+    assert status(df, "t5-ssim:ho3d_joint_mm") == NOT_TESTABLE and "accepted no pseudo label" in why
+
+
+def test_on_paper() -> None:
+    df = check_on_paper()
+    assert status(df, "t1-baseline:perturbed_joint_mm") == HOLDS
+    assert df.loc[df["key"] == "t1-baseline:perturbed_joint_mm", "paper"].item() == "29.442 vs 32.988"
+    assert status(df, "t1-refines") == HOLDS  # 29.442 against the text's 82.947 mm
+    # the paper's own Table 5 contradicts "more than 5 % for contact coverage" for L_SDF (19.2 vs 14.7)
+    assert status(df, "t5-geom-cover-SDF:ho3d_coverage") == CONTRADICTED
+    assert status(df, "t5-geom-cover-Cham:ho3d_coverage") == HOLDS
+    assert status(df, "t4c-dgcnn") == INCONCLUSIVE  # "similar" has no uncertainty to test in printed numbers
+    assert set(df["status"]) <= {HOLDS, CONTRADICTED, INCONCLUSIVE}
+
+
+def test_unknown_row_raises(tmp_path: Path) -> None:
+    typo = Claim("typo", "a typo", 1, "ablation_d", Side("d=4", "contactpose_joint_mm"), Side("d = 2", "contactpose_joint_mm"), True)
+    write_ablation_d(tmp_path, {2: 6.0, 4: 5.0, 6: 5.02}, noise=0.2)
+    with pytest.raises(ValueError, match=r"row 'd = 2', which experiment 'ablation_d' does not have; its rows: d=2, d=4, d=6"):
+        evaluate_claim(typo, RunStore(tmp_path / "runs"), SMOKE, 2)
