@@ -128,6 +128,7 @@ class Experiment:
     eval_sets: tuple[str, ...]
     reference_rows: tuple[tuple[str, str | None], ...] = ()  # (row, paper row): from the runs' before-refinement metrics
     published_only: tuple[str, ...] = ()  # paper rows shown with their published numbers only (not reproduced here)
+    transpose: bool = False  # the paper prints datasets as rows and models as column groups (Table 1)
 
     def specs(self, profile: SweepProfile, seeds: int, overrides: Mapping[str, Any] | None = None) -> list[RunSpec]:
         """The runs of this experiment at `profile` with `overrides` (`bench.run_config`), for seeds
@@ -232,6 +233,7 @@ register(
         (*_hand_columns("perturbed", "perturbed", "Perturbed"), *_hand_columns("contactpose", "contactpose", "ContactPose")),
         ("perturbed", "contactpose"),
         reference_rows=(("before refinement", None),),
+        transpose=True,
     )
 )
 register(
@@ -271,7 +273,7 @@ register(
         "table2_ho3d",
         "table2_ho3d",
         "Refining image-based hand-object estimates on HO-3D (Table 2): hand error (mm, Procrustes-aligned), object ADD-0.1D (%), "
-        "contact coverage (%), intersection volume (cm3, mean and spread over frames). Every row refines with the same image-based "
+        "contact coverage (%), intersection volume (cm³, mean and spread over frames). Every row refines with the same image-based "
         "DiffContact settings; Liu et al. is the paper's number only.",
         (
             Variant("ContactOpt", "pointnet2", published_row="ContactOpt"),

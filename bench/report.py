@@ -19,12 +19,11 @@ import numpy as np
 import pandas as pd
 
 from .experiments import Column, Experiment, SweepProfile
-from .published import cite, published
+from .paper_table import NOT_RUN, caption_note, paper_latex
+from .published import published
 from .run_config import DATA_ROOT
 from .store import RunStore, short_commit
-from .tables import latex_escape, write_table
-
-NOT_RUN = "not run"
+from .tables import write_table
 
 
 def _values(records: list[dict], metric: str) -> np.ndarray:
@@ -92,36 +91,12 @@ def _before(metric: str) -> str:
 
 
 def latex(exp: Experiment, df: pd.DataFrame, profile: SweepProfile, seeds: int, overrides: Overrides = None) -> str:
-    """booktabs LaTeX of a `build_table` frame."""
-    headers = ["model"]
-    for c in exp.columns:
-        headers += [c.header] + ([f"{c.header} (paper)"] if c.published else [])
-    measured_rows = df["row"].isin([v.name for v in exp.variants if v.trained])  # references are not ranked
-    ranked = df[measured_rows]
-    best = {c.metric: (ranked[c.metric].min() if c.better == "min" else ranked[c.metric].max()) for c in exp.columns}
+    """The table in the paper's layout (`bench.paper_table`), after a comment line with the command
+    and the commits of the runs behind it."""
     made = " ".join(sorted(set(" ".join(df["commits"]).split())))
-    lines = [
-        f"% {command(exp, profile, seeds, overrides)}; runs from commit(s) {made or 'none'}",
-        r"\begin{table}[t]",
-        r"\centering",
-        rf"\caption{{{latex_escape(exp.caption)} Measured: profile {latex_escape(profile.name)}, {seeds} seed(s), "
-        rf"mean $\pm$ std; (paper): {latex_escape(cite(exp.published_table))}.}}",
-        rf"\label{{tab:{exp.name}}}",
-        r"\begin{tabular}{l" + "r" * (len(headers) - 1) + "}",
-        r"\toprule",
-        " & ".join(latex_escape(h) for h in headers) + r" \\",
-        r"\midrule",
-    ]
-    not_measured = _not_measured(exp)
-    for i, row in df.iterrows():
-        cells = [latex_escape(str(row["row"]))]
-        for c in exp.columns:
-            cells.append(_measured(row, c, best[c.metric] if measured_rows[i] else None, reference=row["row"] in not_measured))
-            if c.published:
-                cells.append(_number(row[f"{c.metric}_paper"]))
-        lines.append(" & ".join(cells) + r" \\")
-    lines += [r"\bottomrule", r"\end{tabular}", r"\end{table}", ""]
-    return "\n".join(lines)
+    synthetic = not any(k.startswith(DATA_ROOT) for k in overrides or {})
+    body = paper_latex(exp, df, caption_note(profile.name, seeds, exp.published_table), synthetic)
+    return f"% {command(exp, profile, seeds, overrides)}; runs from commit(s) {made or 'none'}\n{body}"
 
 
 def _not_measured(exp: Experiment) -> set[str]:
@@ -131,15 +106,6 @@ def _not_measured(exp: Experiment) -> set[str]:
 
 def _number(value: float, digits: int = 2) -> str:
     return "--" if not np.isfinite(value) else f"{value:.{digits}f}"
-
-
-def _measured(row: pd.Series, c: Column, best: float | None, reference: bool = False) -> str:
-    mean, std = row[c.metric], row[f"{c.metric}_std"]
-    if not np.isfinite(mean):
-        return "--" if reference else NOT_RUN  # a reference row lacks metrics that only runs have
-    text = _number(mean) + (rf" $\pm$ {_number(std)}" if np.isfinite(std) else "")
-    # bold at display precision: every row that prints the best value is bold, ties together
-    return rf"\textbf{{{text}}}" if best is not None and _number(mean) == _number(best) else text
 
 
 def write_experiment_table(

@@ -9,10 +9,27 @@ import pandas as pd
 
 from s2contact.io import write_text_atomic
 
-_LATEX_ESCAPES = {"&": r"\&", "%": r"\%", "_": r"\_", "#": r"\#", "$": r"\$", "×": r"$\times$", "±": r"$\pm$"}
+_LATEX_ESCAPES = {
+    "\\": r"\textbackslash{}",
+    "&": r"\&",
+    "%": r"\%",
+    "_": r"\_",
+    "#": r"\#",
+    "$": r"\$",
+    "{": r"\{",
+    "}": r"\}",
+    "~": r"\textasciitilde{}",
+    "^": r"\textasciicircum{}",
+    "<": r"\textless{}",
+    ">": r"\textgreater{}",
+    "×": r"$\times$",
+    "±": r"$\pm$",
+    "³": r"$^3$",
+}
 
 
 def latex_escape(text: str) -> str:
+    """`text` as LaTeX that prints it (every special character, and < > that OT1 prints as ¡ ¿)."""
     return "".join(_LATEX_ESCAPES.get(ch, ch) for ch in text)
 
 
