@@ -1,5 +1,9 @@
 """Figures from the run records alone, written next to the tables: ``python -m bench.plots``.
 
+Every figure is written twice, ``<name>.pdf`` (vector, for the paper) and ``<name>.png`` (300 dpi),
+with print-sized type (8 pt), the paper's model names, one fixed colour per pseudo-label filter and
+one shared legend, and its provenance in a footer and the file's metadata.
+
 - ``figures/ablation_k.png`` / ``ablation_d.png`` / ``ablation_combined.png``: hand error against K
   or d (mean and sample-std error bars over seeds), the paper's values marked;
 - ``figures/cost.png``: parameters, GMACs, memory access and peak training memory per backbone
@@ -37,19 +41,38 @@ from .run_config import RunConfig
 from .store import USER_DIR, RunStore
 
 ABLATIONS = {"ablation_k": "k", "ablation_d": "d", "ablation_combined": "k"}
+DPI = 300
+PRINT_STYLE = {"font.size": 8, "axes.titlesize": 9, "axes.labelsize": 8, "legend.fontsize": 7, "xtick.labelsize": 7, "ytick.labelsize": 7}
+# the paper's names of the registered backbones (a plug-in backbone shows its registry id)
+BACKBONE_NAMES = {
+    "pointnet": "PointNet",
+    "pointnet2": "PointNet++",
+    "dgcnn": "DGCNN",
+    "gcn_contact": "GCN-Contact",
+    "gcn_contact_combined": "GCN-Contact\n(combined K-NN)",
+}
+# one colour per pseudo-label filter in every panel and figure (accepted labels are black)
+FILTER_COLORS = {"chamfer": "tab:blue", "penetration": "tab:orange", "ssim": "tab:green"}
+HAND_COLOR, INPUT_COLOR, OBJECT_COLOR = np.array([0.95, 0.6, 0.35]), np.array([0.5, 0.85, 0.5]), np.array([0.55, 0.65, 0.85])
+matplotlib.rcParams.update(PRINT_STYLE)
 
 
 log = logging.getLogger(__name__)
 
 
 def _save(fig: plt.Figure, path: Path, provenance: str) -> Path:
-    """Write `fig` as PNG with its provenance (command, profile, seeds, commits) in a footer and the
-    PNG's Description."""
-    fig.text(0.0, -0.02, provenance, fontsize=6, color="grey", ha="left", va="top")
-    buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=120, bbox_inches="tight", metadata={"Software": "s2contact-bench", "Description": provenance})
+    """Write `fig` as ``path`` (PNG, `DPI`) and beside it as PDF, with its provenance (command,
+    profile, seeds, commits) in a footer and in each file's metadata; returns the PNG's path."""
+    fig.text(0.0, -0.02, provenance, fontsize=5, color="grey", ha="left", va="top")
+    for suffix, meta in (
+        (".pdf", {"Creator": "s2contact-bench", "Subject": provenance}),
+        (".png", {"Software": "s2contact-bench", "Description": provenance}),
+    ):
+        buf = io.BytesIO()
+        fig.savefig(buf, format=suffix[1:], dpi=DPI, bbox_inches="tight", pad_inches=0.02, metadata=meta)
+        write_bytes_atomic(path.with_suffix(suffix), buf.getvalue())
     plt.close(fig)
-    return write_bytes_atomic(path, buf.getvalue())
+    return path
 
 
 def _provenance(profile: SweepProfile, seeds: int, records: list[dict]) -> str:
@@ -97,24 +120,32 @@ def plot_ablation(store: RunStore, experiment: str, profile: SweepProfile, seeds
     return _save(fig, out / "figures" / f"{experiment}.png", _provenance(profile, seeds, [r for _, r in pairs]))
 
 
+def backbone_label(model: str, config: object = None) -> str:
+    """The paper's name of a backbone (a plug-in's registry id), with its config variant below."""
+    return BACKBONE_NAMES.get(model, model) + (f"\n{config}" if isinstance(config, str) and config else "")
+
+
 def plot_cost(cost_csv: Path, out: Path) -> Path | None:
-    """Bars of parameters, GMACs, memory access (GB) and peak training memory (MiB) per backbone."""
+    """Bars of parameters (M), GMACs, memory access (GB) and peak training memory (GiB) per backbone."""
     if not cost_csv.is_file():
         return None
     df = pd.read_csv(cost_csv)
     columns = [
-        ("params", "parameters"),
-        ("gmacs", "GMACs"),
-        ("mac_gb", "memory access (GB)"),
-        ("peak_train_mib", "peak train memory (MiB)"),
+        ("params", "parameters (millions)", 1e-6),
+        ("gmacs", "multiply-adds (G)", 1.0),
+        ("mac_gb", "memory access (GB)", 1.0),
+        ("peak_train_mib", "peak training memory (GiB)", 1 / 1024),
     ]
-    fig, axes = plt.subplots(1, len(columns), figsize=(16, 3.6))
-    labels = [f"{m}\n{c}" if isinstance(c, str) else m for m, c in zip(df["model"], df["config"])]
-    for ax, (col, title) in zip(axes, columns):
-        ax.bar(range(len(df)), df[col])
-        ax.set_xticks(range(len(df)), labels, rotation=60, ha="right", fontsize=6)
-        ax.set_title(title, fontsize=9)
-    fig.suptitle(f"{cost_csv.name}: batch {df['batch'].iloc[0]}, {df['points'].iloc[0]} points, {df['device'].iloc[0]}", fontsize=8)
+    fig, axes = plt.subplots(2, 2, figsize=(7.0, 5.0))
+    labels = [backbone_label(m, c) for m, c in zip(df["model"], df["config"])]
+    for ax, (col, title, scale) in zip(axes.ravel(), columns):
+        ax.bar(range(len(df)), df[col] * scale, color="0.45")
+        ax.set_xticks(range(len(df)), labels)
+        ax.set_title(title)
+        ax.ticklabel_format(axis="y", style="plain", useOffset=False)
+        ax.grid(axis="y", alpha=0.3)
+    fig.suptitle(f"batch {df['batch'].iloc[0]}, {df['points'].iloc[0]} points, {df['device'].iloc[0]} ({cost_csv.name})")
+    fig.tight_layout()
     return _save(fig, out / "figures" / "cost.png", f"python -m bench.cost (read from {cost_csv.name})")
 
 
@@ -141,22 +172,34 @@ def plot_training(store: RunStore, experiment: str, profile: SweepProfile, seeds
 
 
 def plot_pseudo_labels(store: RunStore, experiment: str, profile: SweepProfile, seeds: int, out: Path) -> Path | None:
-    """Accepted pseudo labels and each filter's rejections per epoch, one panel per semi run."""
+    """Accepted pseudo labels and each filter's rejections per epoch, one panel per semi run; one
+    colour per filter everywhere and one legend for all panels."""
     pairs = [(v, r) for v, r in _records(store, experiment, profile, seeds) if r["extra"].get("semi_history")]
     if not pairs:
         return None
-    fig, axes = plt.subplots(1, len(pairs), figsize=(3.6 * len(pairs), 3.2), squeeze=False, sharey=True)
+    fig, axes = plt.subplots(1, len(pairs), figsize=(2.3 * len(pairs), 2.4), squeeze=False, sharey=True)
     for ax, (v, r) in zip(axes[0], pairs):
         stages = [h["stage"] for h in r["extra"]["semi_history"]]
         epochs = np.arange(1, len(stages) + 1)
         ax.plot(epochs, [s["pseudo_accepted"] for s in stages], marker="o", color="black", label="accepted")
-        for key in sorted({k for s in stages for k in s if k.startswith("rejected_")}):
-            ax.plot(epochs, [s.get(key, np.nan) for s in stages], marker=".", ls="--", label=key.replace("rejected_", "rejected by "))
-        ax.set(xlabel="semi-supervised epoch", title=f"{v.name} s{r['seed']} ({stages[0]['pseudo_candidates']:.0f} frames)")
+        for name, color in FILTER_COLORS.items():
+            if any(f"rejected_{name}" in s for s in stages):
+                ax.plot(
+                    epochs,
+                    [s.get(f"rejected_{name}", np.nan) for s in stages],
+                    marker=".",
+                    ls="--",
+                    color=color,
+                    label=f"rejected by {name}",
+                )
+        ax.set(xlabel="semi-supervised epoch", title=f"{v.name}, seed {r['seed']}\n({stages[0]['pseudo_candidates']:.0f} frames)")
         ax.set_xticks(epochs)
         ax.grid(alpha=0.3)
     axes[0][0].set_ylabel("pseudo labels")
-    axes[0][-1].legend(fontsize=6)
+    handles = [plt.Line2D([], [], color="black", marker="o", label="accepted")]
+    handles += [plt.Line2D([], [], color=c, marker=".", ls="--", label=f"rejected by {n}") for n, c in FILTER_COLORS.items()]
+    fig.legend(handles=handles, loc="lower center", ncol=len(handles), bbox_to_anchor=(0.5, -0.08), frameon=False)
+    fig.tight_layout()
     return _save(fig, out / "figures" / f"pseudo_labels_{experiment}.png", _provenance(profile, seeds, [r for _, r in pairs]))
 
 
@@ -164,8 +207,9 @@ def plot_qualitative(out: Path, experiment: str, profile: SweepProfile, frames: 
     """Predicted vs true contact and refined vs true hands of the experiment's seed-0 trained runs."""
     import torch
 
+    from backbones.ops import knn
     from s2contact.data.batch import hand_faces
-    from s2contact.data.show import contact_colors, draw_mesh, frame_axes
+    from s2contact.data.show import contact_colormap, contact_colors, draw_mesh, frame_axes
     from s2contact.pipeline import predict_and_refine
     from s2contact.seeding import seed_for
 
@@ -182,7 +226,7 @@ def plot_qualitative(out: Path, experiment: str, profile: SweepProfile, frames: 
     cfg = first.eval_config(set_name)
     faces = hand_faces((samples[0].init_hand_params or samples[0].hand_params).model).numpy()
     cols = 2 * len(specs) + 2
-    fig = plt.figure(figsize=(2.6 * cols, 2.8 * frames))
+    fig = plt.figure(figsize=(1.45 * cols, 1.6 * frames))
     results = []
     for spec in specs:
         g = torch.Generator().manual_seed(seed_for("qualitative", spec.seed))
@@ -200,28 +244,33 @@ def plot_qualitative(out: Path, experiment: str, profile: SweepProfile, frames: 
     for row, s in enumerate(samples):
         obj = s.input_obj_verts
         panels = []
-        for spec, r in zip(specs, results):
-            pts = r.batch.obj_points[row].numpy()
-            panels.append(("points", pts, r.target_obj[row].numpy(), f"{spec.name}\ncontact"))
+        for spec, r in zip(specs, results):  # predicted contact on the object mesh: each vertex takes its nearest drawn point's
+            nearest = knn(torch.as_tensor(obj)[None], r.batch.obj_points[row : row + 1], 1)[1][0, :, 0]
+            panels.append(("contact", obj, r.target_obj[row, nearest].numpy(), f"{spec.name}:\ncontact"))
         if s.obj_contact is not None:
-            panels.append(("mesh", obj, s.obj_contact, "true contact"))
+            panels.append(("contact", obj, s.obj_contact, "true contact"))
         for spec, r in zip(specs, results):
-            panels.append(("hands", r.result.vertices[row].numpy(), s.input_hand[0], f"{spec.name}\nrefined (orange)"))
-        panels.append(("hands", s.hand_verts, s.input_hand[0], "truth (orange)\ninput (green)"))
+            panels.append(("hands", r.result.vertices[row].numpy(), s.input_hand[0], f"{spec.name}:\nrefined hand"))
+        panels.append(("hands", s.hand_verts, s.input_hand[0], "true hand"))
         for col, (kind, a, b, title) in enumerate(panels):
             ax = fig.add_subplot(frames, cols, row * cols + col + 1, projection="3d")
-            if kind == "points":
-                ax.scatter(*a.T, c=contact_colors(b), s=2, depthshade=False)
-                frame_axes(ax, obj, title)
-            elif kind == "mesh":
+            if kind == "contact":
                 draw_mesh(ax, a, s.obj_faces, contact_colors(b))
-                frame_axes(ax, obj, title)
+                frame_axes(ax, obj, title if row == 0 else "")
             else:
-                draw_mesh(ax, obj, s.obj_faces, np.array([0.55, 0.65, 0.85]))
-                draw_mesh(ax, b, faces, np.array([0.5, 0.85, 0.5]))
-                draw_mesh(ax, a, faces, np.array([0.95, 0.6, 0.35]))
-                frame_axes(ax, np.concatenate([a, s.hand_verts]), title)
-    fig.suptitle(f"{experiment}: {dataset} {split}, profile {profile.name}", fontsize=9)
+                draw_mesh(ax, obj, s.obj_faces, OBJECT_COLOR)
+                draw_mesh(ax, b, faces, INPUT_COLOR)
+                draw_mesh(ax, a, faces, HAND_COLOR)
+                frame_axes(ax, np.concatenate([a, s.hand_verts]), title if row == 0 else "")
+            ax.title.set_fontsize(7)
+    fig.subplots_adjust(left=0, right=0.9, bottom=0.04, top=0.86, wspace=-0.15, hspace=0.0)
+    bar = fig.add_axes((0.915, 0.2, 0.012, 0.55))
+    fig.colorbar(plt.cm.ScalarMappable(norm=matplotlib.colors.Normalize(0, 1), cmap=contact_colormap()), cax=bar, label="contact")
+    handles = [
+        matplotlib.patches.Patch(color=c, label=n) for n, c in (("hand", HAND_COLOR), ("input hand", INPUT_COLOR), ("object", OBJECT_COLOR))
+    ]
+    fig.legend(handles=handles, loc="lower center", ncol=3, frameon=False, bbox_to_anchor=(0.45, -0.04))
+    fig.suptitle(f"{experiment}: {dataset} {split}, profile {profile.name}", y=1.03)
     return _save(fig, out / "figures" / f"qualitative_{experiment}.png", _provenance(profile, 1, [store.read(s) for s in specs]))
 
 

@@ -1,12 +1,16 @@
-"""Figures from constructed run records (`bench.plots`): written, PNG, non-empty; absent data skipped."""
+"""Figures from constructed run records (`bench.plots`): written as PDF and 300-dpi PNG, one colour
+per filter, print-sized; absent data skipped."""
 
 from __future__ import annotations
 
 from pathlib import Path
 
+from PIL import Image
+
 from bench.experiments import SWEEP_PROFILES, get_experiment
-from bench.plots import plot_ablation, plot_pseudo_labels, plot_training, write_figures
+from bench.plots import DPI, FILTER_COLORS, backbone_label, plot_ablation, plot_cost, plot_pseudo_labels, plot_training, write_figures
 from bench.store import RunStore
+from s2contact.filters import FILTERS
 
 PNG = b"\x89PNG\r\n\x1a\n"
 
@@ -35,5 +39,21 @@ def test_figures_from_constructed_records(tmp_path: Path) -> None:
     for p in paths:
         data = p.read_bytes()
         assert data[:8] == PNG and len(data) > 10_000, p
+        assert p.with_suffix(".pdf").read_bytes()[:5] == b"%PDF-", p  # the vector copy beside it
+        assert round(Image.open(p).info["dpi"][0]) == DPI
     assert plot_ablation(store, "ablation_k", profile, 2, tmp_path) is None  # no records of that grid
     assert {p.name for p in write_figures(tmp_path, profile, 2)} >= {"ablation_d.png", "training_ablation_d.png"}
+
+
+def test_one_colour_per_filter_and_readable_cost_labels(tmp_path: Path) -> None:
+    assert set(FILTER_COLORS) == set(FILTERS)  # every filter has its colour, the same in every panel
+    cost = tmp_path / "cost.csv"
+    cost.write_text(
+        "model,backbone,config,batch,points,params,gmacs,mac_gb,peak_train_mib,device\n"
+        "pointnet2,pointnet2,,64,2826,1424138,92.2,43.1,6763.7,cpu\n"
+        "gcn_contact,gcn_contact,,64,2826,587600,60.0,12.0,3000.0,cpu\n"
+    )
+    png = plot_cost(cost, tmp_path)
+    assert png.is_file() and png.with_suffix(".pdf").is_file()
+    assert backbone_label("pointnet2") == "PointNet++" and backbone_label("gcn_contact", "d=2") == "GCN-Contact\nd=2"
+    assert backbone_label("my_mlp") == "my_mlp"  # a plug-in keeps its registry id

@@ -220,7 +220,7 @@ def test_semi_supervised_sweep_end_to_end(tmp_path: Path) -> None:
     mean = [df.loc["S2Contact", f"ho3d_add_{o}"] for o in ("mustard_bottle", "potted_meat_can", "bleach_cleanser")]
     assert df.loc["S2Contact", "ho3d_add_avg"] == pytest.approx(np.mean(mean))
     tex = (tmp_path / "table2_ho3d.tex").read_text()
-    assert "Liu et al. (published)" in tex and "69.90" in tex
+    assert "Liu et al." in tex and " 69.9 " in tex  # the paper's row, its value as printed
     from bench.plots import plot_qualitative
 
     png = plot_qualitative(tmp_path, "ho3d", SWEEP_PROFILES["smoke"]).read_bytes()  # the runs' own checkpoints

@@ -40,6 +40,11 @@ def contact_colors(contact: np.ndarray, base: np.ndarray = _GREY) -> np.ndarray:
     return np.where(contact[:, None] >= 0.1, heat, base)
 
 
+def contact_colormap() -> matplotlib.colors.ListedColormap:
+    """`contact_colors` as a colormap over [0, 1], for colour bars."""
+    return matplotlib.colors.ListedColormap(contact_colors(np.linspace(0, 1, 256)), name="contact")
+
+
 def draw_mesh(ax, verts: np.ndarray, faces: np.ndarray, colors: np.ndarray) -> None:
     """Add a headlight-shaded mesh to 3-D axes; `colors` per vertex (V, 3) or one (3,)."""
     tri = verts[faces]
