@@ -96,14 +96,18 @@ UNLABELLED_SET = ("synth_ho3d", "train")  # the semi-supervised stage's frames (
 
 @dataclass(frozen=True)
 class Variant:
-    """One row: a backbone and its config overrides; `trained=False` is the untrained reference."""
+    """One row: a backbone and its config overrides; `trained=False` is the untrained reference, and
+    no backbone (`ORACLE`) refines towards the true contact: the ceiling of refinement."""
 
     name: str
-    backbone: str
+    backbone: str | None
     model: dict = field(default_factory=dict)
     trained: bool = True
     published_row: str | None = None  # the paper's row this variant reproduces
     semi: dict | None = None  # semi-supervised stage: overrides of the profile's SemiConfig ({} = as is)
+
+
+ORACLE = Variant("ground-truth contact (oracle)", None, trained=False)  # a row of every table that refines
 
 
 @dataclass(frozen=True)
@@ -133,7 +137,7 @@ class Experiment:
     def specs(self, profile: SweepProfile, seeds: int, overrides: Mapping[str, Any] | None = None) -> list[RunSpec]:
         """The runs of this experiment at `profile` with `overrides` (`bench.run_config`), for seeds
         0 .. seeds − 1."""
-        check_model_keys(overrides or {}, [v.backbone for v in self.variants])
+        check_model_keys(overrides or {}, [v.backbone for v in self.variants if v.backbone is not None])
         configs = {v.name: run_config(v, profile, self.eval_sets).with_overrides(overrides or {}).to_json() for v in self.variants}
         return [RunSpec(self.name, v.name, configs[v.name], seed) for v in self.variants for seed in range(seeds)]
 
@@ -200,9 +204,10 @@ def _ablation(name: str, letter: str, what: str, variants: tuple[Variant, ...]) 
         f"table4{letter}_{name}",
         "table4_ablation",
         f"GCN-Contact design choices (Table 4{letter}): {what}. Hand errors in mm after Procrustes alignment.",
-        variants,
+        (*variants, ORACLE),
         _ABLATION_COLUMNS,
         ("contactpose", "ho3d"),
+        reference_rows=(("before refinement", None),),
     )
 
 
@@ -229,6 +234,7 @@ register(
             Variant("GCN-Contact", "gcn_contact", published_row="GCN-Contact"),
             Variant("PointNet", "pointnet"),
             Variant("GCN-Contact combined", "gcn_contact_combined"),
+            ORACLE,
         ),
         (*_hand_columns("perturbed", "perturbed", "Perturbed"), *_hand_columns("contactpose", "contactpose", "ContactPose")),
         ("perturbed", "contactpose"),
@@ -279,6 +285,7 @@ register(
             Variant("ContactOpt", "pointnet2", published_row="ContactOpt"),
             Variant("GCN-Contact w/o semi", "gcn_contact", _GCN),
             Variant("S2Contact", "gcn_contact", _GCN, published_row="S2Contact", semi={}),
+            ORACLE,
         ),
         _image_columns("ho3d"),
         ("ho3d",),
@@ -297,6 +304,7 @@ register(
         (
             Variant("w/o semi-supervised", "gcn_contact", _GCN, published_row="w/o semi-supervised"),
             Variant("semi-supervised", "gcn_contact", _GCN, published_row="semi-supervised", semi={}),
+            ORACLE,
         ),
         _image_columns("dexycb"),
         ("dexycb",),
@@ -317,9 +325,11 @@ register(
             Variant("w/o L_SDF", "gcn_contact", _GCN, published_row="w/o L_SDF", semi={"filters": {"penetration": False}}),
             Variant("w/o L_cont", "gcn_contact", _GCN, published_row="w/o L_cont", semi={"consistency_weight": 0.0}),
             Variant("w/o L_SSIM", "gcn_contact", _GCN, published_row="w/o L_SSIM", semi={"filters": {"ssim": False}}),
+            ORACLE,
         ),
         (*_hand_columns("ho3d", "", ""), Column("ho3d_add_avg", "ADD-0.1D", "add_avg", better="max"), *_contact_columns("ho3d")),
         ("ho3d",),
+        reference_rows=(("before refinement", None),),
     )
 )
 
@@ -332,6 +342,6 @@ def get_experiment(name: str) -> Experiment:
 
 
 __all__ = [
-    *("EVAL_SETS", "EXPERIMENTS", "SWEEP_PROFILES", "Column", "EvalSet", "Experiment", "SweepProfile", "Variant"),
+    *("EVAL_SETS", "EXPERIMENTS", "ORACLE", "SWEEP_PROFILES", "Column", "EvalSet", "Experiment", "SweepProfile", "Variant"),
     *("get_experiment", "register", "run_config"),
 ]

@@ -51,7 +51,7 @@ class RunConfig:
     semi-supervised rows. `data_roots` maps each real dataset the run reads to its folder.
     """
 
-    backbone: str
+    backbone: str | None  # None: the oracle (no network; refinement towards the true contact)
     model: Mapping[str, Any]
     data_profile: str
     train_set: tuple[str, str]
@@ -281,6 +281,8 @@ def _field_paths(cls: type, prefix: str = "") -> list[str]:
 def _apply(cfg: RunConfig, key: str, value: Any) -> RunConfig:
     section, _, rest = key.partition(".")
     if section == "model":
+        if cfg.backbone is None:  # the oracle has no network
+            return cfg
         spec = get_backbone_spec(cfg.backbone)
         if rest not in spec.config_keys():  # another row's backbone has it (`check_model_keys`)
             return cfg

@@ -55,6 +55,8 @@ def semi_dir(out: Path, spec: RunSpec) -> Path:
 def trained_model(out: Path, spec: RunSpec) -> torch.nn.Module:
     """The run's network as it was evaluated: its last stage's checkpoint (semi-supervised if any)."""
     cfg = RunConfig.from_json(spec.config)
+    if cfg.backbone is None:
+        raise ValueError(f"run {spec.run_id} is the oracle: it has no network")
     model = build_contact_model(cfg.backbone, **cfg.model)
     if cfg.train is not None:
         folder = semi_dir(out, spec) if cfg.semi is not None else model_dir(out, spec)
@@ -73,9 +75,9 @@ def execute(spec: RunSpec, out: Path, device: torch.device) -> tuple[dict[str, f
     """Metrics, timings and extra info (training history) of one run."""
     cfg = RunConfig.from_json(spec.config)
     torch.manual_seed(spec.seed)
-    model = build_contact_model(cfg.backbone, **cfg.model)
+    model = None if cfg.backbone is None else build_contact_model(cfg.backbone, **cfg.model)  # None: the oracle
     timings: dict[str, float] = {}
-    extra: dict = {"params": sum(p.numel() for p in model.parameters())}
+    extra: dict = {"params": 0 if model is None else sum(p.numel() for p in model.parameters())}
     data: dict[str, str] = {}  # content fingerprint of every world the run trained or evaluated on
     if cfg.train is not None:
         train_cfg = cfg.train

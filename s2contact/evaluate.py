@@ -60,9 +60,11 @@ class Evaluation:
 
 
 @torch.no_grad()
-def evaluate(model: torch.nn.Module, dataset: SampleDataset, cfg: EvalConfig, device: torch.device, seed: int = 0) -> Evaluation:
-    """Metrics of `model` + refinement over `dataset`, mean and per sample (deterministic in `seed`)."""
-    model.eval().to(device)
+def evaluate(model: torch.nn.Module | None, dataset: SampleDataset, cfg: EvalConfig, device: torch.device, seed: int = 0) -> Evaluation:
+    """Metrics of `model` + refinement over `dataset`, mean and per sample (deterministic in `seed`);
+    `model=None` refines towards the true contact (the oracle, `s2contact.pipeline.oracle_targets`)."""
+    if model is not None:
+        model.eval().to(device)
     g = torch.Generator().manual_seed(seed_for("eval", seed))
     batch_cfg = cfg.batch_config()
     rows: dict[str, dict[int, float]] = {}  # metric -> sample index -> value, in sample order

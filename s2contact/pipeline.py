@@ -13,6 +13,7 @@ from dataclasses import dataclass
 
 import torch
 
+from .contact import class_to_contact, contact_to_class
 from .data.batch import BatchConfig, ContactBatch, make_batch
 from .data.sample import HandParams, Sample
 from .hand import build_hand_model
@@ -36,6 +37,15 @@ def input_params(s: Sample) -> HandParams:
     return params
 
 
+def oracle_targets(batch: ContactBatch) -> tuple[torch.Tensor, torch.Tensor]:
+    """The true contact of `batch`, hand (B, 778) and object points (B, M), at its bin centres: what
+    a perfect network's argmax would give. A batch without contact labels raises naming a sample."""
+    if batch.hand_contact is None or batch.obj_contact is None:
+        missing = next(s for s in batch.samples if s.hand_contact is None or s.obj_contact is None)
+        raise ValueError(f"the oracle refines towards the true contact, and sample {missing.meta.get('id')!r} has no contact labels")
+    return class_to_contact(contact_to_class(batch.hand_contact)), class_to_contact(contact_to_class(batch.obj_contact))
+
+
 @dataclass
 class Refined:
     """One batch predicted and refined: the network batch, its contact targets, the hand model
@@ -50,7 +60,7 @@ class Refined:
 
 @torch.no_grad()
 def predict_and_refine(
-    model: torch.nn.Module,
+    model: torch.nn.Module | None,
     samples: list[Sample],
     batch_cfg: BatchConfig,
     refine_cfg: RefineConfig,
@@ -60,16 +70,20 @@ def predict_and_refine(
 ) -> Refined:
     """Predict contact for `samples` and refine their input poses towards it. `generator` (CPU)
     draws the points, frame and restarts; the network runs with the global RNG seeded to
-    `network_seed`."""
+    `network_seed`. `model=None` is the oracle: the targets are the true contact quantised to bin
+    centres, the best any network could predict (`oracle_targets`)."""
     params = [input_params(s) for s in samples]
     kinds = {tuple(p.model_config().items()) for p in params}
     if len(kinds) != 1:
         raise ValueError(f"one batch mixes hand models {sorted(kinds)}")
     hand = hand_model_for(**dict(kinds.pop())).to(device)
     batch = make_batch(samples, batch_cfg, generator).to(device)
-    with seeded_global_rng(network_seed, device):
-        logits = model(batch.pos, batch.feat)
-    target_hand, target_obj = (target_from_logits(part) for part in ContactBatch.split(logits))
+    if model is None:
+        target_hand, target_obj = oracle_targets(batch)
+    else:
+        with seeded_global_rng(network_seed, device):
+            logits = model(batch.pos, batch.feat)
+        target_hand, target_obj = (target_from_logits(part) for part in ContactBatch.split(logits))
     result = refine(
         hand, *HandParams.stack(params, device), batch.obj_points, batch.obj_normals, target_hand, target_obj, refine_cfg, generator
     )

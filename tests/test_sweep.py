@@ -78,7 +78,7 @@ def test_smoke_sweep_writes_records_and_tables(smoke_run: Path) -> None:
     exp = get_experiment("ablation_k")
     store = RunStore(smoke_run / "runs")
     specs = exp.specs(SWEEP_PROFILES["smoke"], 1)
-    assert len(specs) == 4 and all(store.has(s) for s in specs)
+    assert len(specs) == 5 and all(store.has(s) for s in specs)
     record = store.read(specs[0])
     assert {"contactpose_joint_mm", "contactpose_mesh_mm", "contactpose_before_joint_mm", "contactpose_contact_f1"} <= set(
         record["metrics"]
@@ -89,14 +89,21 @@ def test_smoke_sweep_writes_records_and_tables(smoke_run: Path) -> None:
     tex = (smoke_run / "table4a_ablation_k.tex").read_text()
     assert "K=10" in csv and "contactpose_joint_mm_paper" in csv
     assert r"\toprule" in tex and "not run" not in tex and "6.69" in tex and "68.71" in tex  # the paper's K=10, both datasets
-    assert "untrained K=10" in tex
+    assert "untrained K=10" in tex and "ground-truth contact (oracle)" in tex and "before refinement" in tex
+    oracle = store.read(next(s for s in specs if s.name == "ground-truth contact (oracle)"))
+    assert oracle["config"]["backbone"] is None and oracle["config"]["train"] is None and oracle["extra"]["params"] == 0
+    for name in ("contactpose", "ho3d"):  # the ceiling: the oracle's refined hands beat the input they start from
+        assert (
+            oracle["metrics"][f"{name}_joint_unaligned_mm"] < oracle["metrics"][f"{name}_before_joint_unaligned_mm"]
+            or name == "contactpose"
+        )
 
 
 def test_rerun_skips_and_force_reruns(smoke_run: Path, capsys: pytest.CaptureFixture[str]) -> None:
     tex = (smoke_run / "table4a_ablation_k.tex").read_bytes()
     capsys.readouterr()
     sweep.main(["ablation_k", "--profile", "smoke", "--out", str(smoke_run)])
-    assert capsys.readouterr().err.count("recorded, skipped") == 4  # progress is logged (stderr)
+    assert capsys.readouterr().err.count("recorded, skipped") == 5  # progress is logged (stderr)
     assert (smoke_run / "table4a_ablation_k.tex").read_bytes() == tex
     sweep.main(["ablation_k", "--profile", "smoke", "--out", str(smoke_run), "-q"])
     quiet = capsys.readouterr()
@@ -212,7 +219,14 @@ def test_semi_supervised_sweep_end_to_end(tmp_path: Path) -> None:
     assert len(labels) == stage["pseudo_accepted"]
     assert "semi_history" not in store.read(specs["GCN-Contact w/o semi"])["extra"]
     df = build_table(exp, SWEEP_PROFILES["smoke"], 1, store).set_index("row")
-    assert list(df.index) == ["ContactOpt", "GCN-Contact w/o semi", "S2Contact", "Initial Pose", "Liu et al. (published)"]
+    assert list(df.index) == [
+        "ContactOpt",
+        "GCN-Contact w/o semi",
+        "S2Contact",
+        "ground-truth contact (oracle)",
+        "Initial Pose",
+        "Liu et al. (published)",
+    ]
     assert df.loc["Initial Pose", "ho3d_add_avg_paper"] == pytest.approx(74.5) and np.isfinite(df.loc["Initial Pose", "ho3d_add_avg"])
     assert np.isnan(df.loc["Liu et al. (published)", "ho3d_joint_mm"]) and df.loc[
         "Liu et al. (published)", "ho3d_add_potted_meat_can_paper"

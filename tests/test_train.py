@@ -187,3 +187,20 @@ def test_evaluation_keeps_every_sample(data) -> None:
     for k, v in ev.per_sample.items():
         assert v.shape == (len(test),) and not np.isnan(v).any()
         assert ev.metrics[k] == np.mean(v)  # the mean is exactly the mean of the values kept
+
+
+def test_the_oracle_refines_towards_the_true_contact(data) -> None:
+    """No network: the targets are the true contact at bin centres, and refinement from the
+    perturbed inputs ends closer to the truth than it started (the ceiling any network can reach)."""
+    from s2contact.pipeline import oracle_targets
+
+    _, test = data
+    ev = evaluate(None, test, EvalConfig(batch_size=8, refine=RefineConfig(iterations=60, restarts=2), obj_points=256), torch.device("cpu"))
+    assert ev.metrics["joint_unaligned_mm"] < ev.metrics["before_joint_unaligned_mm"]
+    assert ev.metrics["contact_bin_accuracy"] == 1.0  # the quantised truth is in the truth's bins
+    batch = make_batch([test[0]], BatchConfig(64), torch.Generator().manual_seed(0))
+    hand, obj = oracle_targets(batch)
+    torch.testing.assert_close(hand, (torch.floor(batch.hand_contact * 10).clamp(0, 9) + 0.5) / 10)
+    unlabelled = batch.samples[0].replace(hand_contact=None, obj_contact=None)
+    with pytest.raises(ValueError, match="the oracle refines towards the true contact, and sample .* has no contact labels"):
+        oracle_targets(make_batch([unlabelled], BatchConfig(64), torch.Generator().manual_seed(0)))
