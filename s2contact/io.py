@@ -101,7 +101,7 @@ def generation_lock(folder: str | os.PathLike[str]) -> Iterator[None]:
     try:
         lock.acquire(timeout=0)
     except Timeout:
-        log.info("waiting for another process that generates %s", folder)
+        log.warning("waiting for another process that generates %s", folder)  # shown even where logging is not set up
         lock.acquire()
     try:
         yield

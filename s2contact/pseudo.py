@@ -14,7 +14,7 @@ root=DIR)`` reads an export back.
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -28,6 +28,7 @@ from .data.registry import SampleDataset
 from .data.sample import HandParams, Sample
 from .filters import FILTERS, FilterConfig, PoseCandidate, Verdict, judge
 from .logs import progress
+from .metrics import contact_prf, joint_error_mm
 from .pipeline import predict_and_refine
 from .refine import RefineConfig
 from .seeding import seed_for
@@ -46,6 +47,7 @@ class PseudoLabel:
     obj_pose: np.ndarray  # (4, 4) refined object pose
     obj_verts: np.ndarray  # (V, 3) refined object vertices
     verdict: Verdict
+    quality: dict[str, float] = field(default_factory=dict)  # against the truth the world knows (`label_quality`)
 
     def to_sample(self) -> Sample:
         """The label as a training sample (see the module docstring)."""
@@ -84,12 +86,25 @@ class LabellingPass:
         return [p for p in self.labels if p.verdict.accepted]
 
     def stats(self) -> dict[str, float]:
-        """Candidates, accepted, acceptance rate and how many each enabled filter rejected."""
+        """Candidates, accepted, acceptance rate and how many each enabled filter rejected; and the
+        mean quality (`label_quality`) of the accepted and the rejected labels, and of the labels each
+        filter passes and rejects, where there are any: does a filter keep the better labels?"""
         n, a = len(self.labels), len(self.accepted)
         out: dict[str, float] = {"pseudo_candidates": n, "pseudo_accepted": a, "acceptance_rate": a / n if n else 0.0}
+        groups = {
+            "accepted": [p for p in self.labels if p.verdict.accepted],
+            "rejected": [p for p in self.labels if not p.verdict.accepted],
+        }
         for f in FILTERS.values():
             if getattr(self.filters, f.enabled):
-                out[f"rejected_{f.name}"] = sum(f.name in p.verdict.rejected_by for p in self.labels)
+                rejected = [p for p in self.labels if f.name in p.verdict.rejected_by]
+                out[f"rejected_{f.name}"] = len(rejected)
+                groups[f"{f.name}_rejected"] = rejected
+                groups[f"{f.name}_passed"] = [p for p in self.labels if f.name not in p.verdict.rejected_by]
+        for group, labels in groups.items():
+            for key in sorted({k for p in labels for k in p.quality}):
+                values = [p.quality[key] for p in labels if key in p.quality]
+                out[f"{group}_{key}"] = float(np.mean(values))
         return out
 
 
@@ -134,9 +149,31 @@ def make_pseudo_labels(
                     obj_pose=(r.obj_transform[b].cpu().double().numpy() @ start_pose.astype(np.float64)).astype(np.float32),
                     obj_verts=obj_verts,
                     verdict=judge(PoseCandidate(s, hand_verts, faces, obj_verts), filters),
+                    quality=label_quality(
+                        s,
+                        unlabelled.hidden_contact(start + b) if hasattr(unlabelled, "hidden_contact") else None,
+                        r.joints[b].cpu().numpy(),
+                        step.target_hand[b].cpu().numpy(),
+                        step.target_obj[b, nearest].cpu().numpy(),
+                    ),
                 )
             )
     return LabellingPass(labels, epoch, filters)
+
+
+def label_quality(
+    s: Sample, truth: tuple[np.ndarray, np.ndarray] | None, joints: np.ndarray, hand_contact: np.ndarray, obj_contact: np.ndarray
+) -> dict[str, float]:
+    """How good one pseudo label of frame `s` is, where the truth is known: ``hand_mm`` (mean joint
+    error of the refined hand, mm, unaligned) when the frame has its true hand, ``contact_f1`` (hand
+    and object contact against the true contact `truth`, `s2contact.metrics.contact_prf`) when the
+    dataset knows it (the synthetic worlds' `hidden_contact`)."""
+    out: dict[str, float] = {}
+    if s.hand_joints is not None:
+        out["hand_mm"] = float(joint_error_mm(joints[None], s.hand_joints[None], aligned=False)[0])
+    if truth is not None:
+        out["contact_f1"] = float(contact_prf(np.concatenate([hand_contact, obj_contact]), np.concatenate(truth))[2])
+    return out
 
 
 def export_pseudo_labels(labels: LabellingPass, root: str | Path, source: dict[str, str]) -> Path:

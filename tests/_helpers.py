@@ -103,9 +103,9 @@ def builds_after_the_lock(folder: Path, cache: Path, name: str, split: str) -> S
         f"print(len(build_dataset({name!r}, {split!r}, profile='smoke', root={str(cache)!r}, workers=1)))"
     )
     with generation_lock(folder):
-        proc = subprocess.Popen([sys.executable, "-c", script], stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
-        assert proc.stdout is not None
-        line = proc.stdout.readline()
+        proc = subprocess.Popen([sys.executable, "-c", script], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        assert proc.stderr is not None
+        line = proc.stderr.readline()  # logged as a warning: stderr, even where logging is not set up
         assert line.startswith("waiting for another process that generates") and str(folder) in line, line
         assert not folder.exists() or not any(folder.iterdir())  # nothing written while the lock is held
     out, _ = proc.communicate(timeout=600)

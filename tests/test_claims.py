@@ -27,6 +27,8 @@ def write_ablation_d(out: Path, mean: dict[int, float], noise: float, seeds: int
     store = RunStore(out / "runs")
     ids = [f"s{i}" for i in range(N)]
     for spec in get_experiment("ablation_d").specs(SMOKE, seeds):
+        if spec.config["backbone"] is None:  # the oracle row
+            continue
         d = spec.config["model"]["d"]
         values = difficulty - difficulty.mean() + mean[d] + rng.normal(0, noise, N)
         per = {"id": ids, "joint_mm": values.tolist()} if semi else None

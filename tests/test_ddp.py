@@ -114,7 +114,7 @@ def test_torchrun_trains_a_run(tmp_path: Path) -> None:
     ]
     done = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=600, cwd=Path(__file__).resolve().parent.parent)
     assert done.returncode == 0, done.stderr[-3000:]
-    assert "d=4: 1 epochs" in done.stdout
+    assert "d=4: 1 epochs" in done.stderr  # logged (rank 0)
     assert len(list((tmp_path / "out" / "models").glob("gcn_contact-*/checkpoint.pt"))) == 1
     bad = subprocess.run(
         [sys.executable, "-m", "bench.train", "ablation_d", "--row", "d=5", "--profile", "smoke"], env=env, capture_output=True, text=True

@@ -33,7 +33,8 @@ def table(name: str, tmp_path: Path, values: dict[str, float] | None = None) -> 
 
 def test_table2_in_the_papers_order_and_groups(tmp_path: Path) -> None:
     cells = paper_cells(get_experiment("ho3d"), table("ho3d", tmp_path))
-    assert list(cells.index) == ["Initial Pose [Hasson et al.]", "ContactOpt [Grady et al.]", "Liu et al.", "Ours", "GCN-Contact w/o semi"]
+    paper_rows = ["Initial Pose [Hasson et al.]", "ContactOpt [Grady et al.]", "Liu et al.", "Ours"]
+    assert list(cells.index) == [*paper_rows, "GCN-Contact w/o semi", "ground-truth contact (oracle)"]
     groups = list(dict.fromkeys(cells.columns.get_level_values(0)))
     assert groups == ["Hand error (mm)", r"Object ADD-0.1D (\%) $\uparrow$", "Contact"]
     assert cells.loc["Liu et al.", ("Hand error (mm)", r"joint $\downarrow$", PAPER)] == "9.9"  # as printed
@@ -94,7 +95,9 @@ def test_every_table_compiles(tmp_path: Path) -> None:
         files[-1].write_text(latex(exp, df, SMOKE, 1))
     hostile = replace(get_experiment("ablation_d"), name="hostile", variants=(Variant(HOSTILE, "gcn_contact"),))
     files.append(tmp_path / "hostile.tex")
-    files[-1].write_text(latex(hostile, table("ablation_d", tmp_path).assign(row=[HOSTILE, "d=4", "d=6"]), SMOKE, 1))
+    rows = table("ablation_d", tmp_path)
+    rows.loc[0, "row"] = HOSTILE
+    files[-1].write_text(latex(hostile, rows, SMOKE, 1))
     done = _compile(files, tmp_path)
     assert done.returncode == 0, done.stdout[-3000:]
     assert (tmp_path / "all.pdf").stat().st_size > 10_000

@@ -24,6 +24,8 @@ def test_figures_from_constructed_records(tmp_path: Path) -> None:
     store = RunStore(tmp_path / "runs")
     assert write_figures(tmp_path, profile, 2) == []  # nothing recorded: nothing drawn
     for spec in get_experiment("ablation_d").specs(profile, 2):
+        if spec.config["backbone"] is None:  # the oracle row
+            continue
         d = spec.config["model"]["d"]
         metrics = {f"{s}_{k}_mm": 5.0 + d / 10 + spec.seed for s in ("contactpose", "ho3d") for k in ("joint", "mesh")}
         store.write(spec, metrics, {"total_s": 1.0}, {"history": [_epoch(0), _epoch(1)]})

@@ -189,6 +189,28 @@ def test_pseudo_labels_export_and_load_back_identically(data: dict, tmp_path: Pa
         build_dataset("pseudo_labels", "train", root=root)
 
 
+def test_pseudo_label_quality_of_accepted_and_rejected(data: dict) -> None:
+    """The world knows the truth of its unlabelled frames: each pass records the quality of the labels
+    each filter passes and rejects, and the accepted and rejected means make up the overall mean."""
+    ds = data["unlabelled"]
+    filters = FilterConfig(t_dist=0.5, t_pen=0.5, t_ssim=0.5)
+    labels = make_pseudo_labels(_model().eval(), ds, SEMI.refine, filters, SEMI.batch_config(), 4, CPU, seed=0, epoch=0)
+    s = ds[0]
+    assert s.hand_contact is None and ds.hidden_contact(0)[0].shape == (778,)  # hidden from training, known to the judge
+    q = labels.labels[0].quality
+    assert set(q) == {"hand_mm", "contact_f1"} and q["hand_mm"] > 0 and 0 <= q["contact_f1"] <= 1
+    stats = labels.stats()
+    groups = {"accepted": labels.accepted, "rejected": [p for p in labels.labels if not p.verdict.accepted]}
+    for key in ("hand_mm", "contact_f1"):
+        overall = np.mean([p.quality[key] for p in labels.labels])
+        parts = [(len(g), stats[f"{name}_{key}"]) for name, g in groups.items() if g]
+        assert sum(n * v for n, v in parts) / len(labels.labels) == pytest.approx(overall)
+        for f in ("chamfer", "penetration", "ssim"):
+            passed = [p.quality[key] for p in labels.labels if f not in p.verdict.rejected_by]
+            if passed:
+                assert stats[f"{f}_passed_{key}"] == pytest.approx(np.mean(passed))
+
+
 def test_all_filters_off_is_plain_self_training(data: dict, supervised: SupervisedObjective) -> None:
     semi = replace(SEMI, filters=NO_FILTERS, consistency_weight=0.0, consistency=IDENTITY)
     model = _model().eval()  # no dropout: the two computations see the same network

@@ -133,7 +133,7 @@ def test_a_killed_sweep_loses_only_the_run_in_flight(tmp_path: Path, monkeypatch
         sweep.main(["ablation_d", "--profile", "smoke", "--out", str(tmp_path)])
     store = RunStore(tmp_path / "runs")
     specs = get_experiment("ablation_d").specs(SWEEP_PROFILES["smoke"], 1)
-    assert [store.has(s) for s in specs] == [True, False, False]
+    assert [store.has(s) for s in specs] == [True, False, False, False]  # d=2 recorded; d=4 in flight; d=6, the oracle
     assert not list((tmp_path / "runs").rglob("*.tmp"))
     monkeypatch.setattr(executors, "execute", real)
     sweep.main(["ablation_d", "--profile", "smoke", "--out", str(tmp_path)])
@@ -163,6 +163,8 @@ def test_table_mean_and_std_over_seeds(tmp_path: Path) -> None:
     store = RunStore(tmp_path)
     values = {"d=2": (6.0, 8.0), "d=4": (5.0, 5.5), "d=6": (7.0, 7.0)}
     for spec in exp.specs(profile, 2):
+        if spec.name not in values:  # the oracle row stays "not run"
+            continue
         v = values[spec.name][spec.seed]
         store.write(
             spec,
@@ -180,13 +182,13 @@ def test_table_mean_and_std_over_seeds(tmp_path: Path) -> None:
     assert df.loc["d=4", "contactpose_joint_mm_paper"] == pytest.approx(5.878)
     assert np.isnan(df.loc["d=4", "ho3d_joint_mm"])
     tex = latex(exp, df.reset_index(), profile, 2)
-    assert r"\textbf{5.25 $\pm$ 0.35}" in tex and "7.00 $\\pm$ 1.41" in tex
-    # a row that prints the best mean is bold too (ties at display precision): 5.254 and 5.25
+    assert r"\textbf{5.250 $\pm$ 0.354}" in tex and "7.000 $\\pm$ 1.414" in tex  # Table 4's 3 printed decimals
+    # a row that prints the best mean is bold too (ties at printed precision): 5.2504 and 5.25
     for spec in exp.specs(profile, 2):
         if spec.name == "d=6":
-            store.write(spec, {"contactpose_joint_mm": 5.254, "contactpose_mesh_mm": 9.0}, {"total_s": 1.0})
+            store.write(spec, {"contactpose_joint_mm": 5.2504, "contactpose_mesh_mm": 9.0}, {"total_s": 1.0})
     tex = latex(exp, build_table(exp, profile, 2, store), profile, 2)
-    assert r"d=6 & \textbf{5.25 $\pm$ 0.00}" in tex and r"\textbf{5.25 $\pm$ 0.35}" in tex
+    assert r"d=6 & \textbf{5.250 $\pm$ 0.000}" in tex and r"\textbf{5.250 $\pm$ 0.354}" in tex
 
 
 def test_the_same_model_is_trained_once_across_experiments() -> None:

@@ -335,6 +335,12 @@ class VideoDataset(SampleDataset):
     def __len__(self) -> int:
         return len(self.frames)
 
+    def hidden_contact(self, index: int) -> tuple[np.ndarray, np.ndarray]:
+        """The true contact of frame `index`, hand (778,) and object vertices (V,), also on a split
+        without labels: the synthetic world knows it. For judging pseudo labels, never for training."""
+        a = self._seq(self.frames[index][0])
+        return np.asarray(a["hand_contact"], dtype=np.float32), np.asarray(a["obj_contact"], dtype=np.float32)
+
     def __getitem__(self, index: int) -> Sample:
         s, f = self.frames[index]
         a = self._seq(s)
