@@ -171,8 +171,8 @@ def test_table_mean_and_std_over_seeds(tmp_path: Path) -> None:
             {
                 "contactpose_joint_mm": v,
                 "contactpose_mesh_mm": v + 1,
-                "contactpose_before_joint_mm": 1.0,
-                "contactpose_before_mesh_mm": 2.0,
+                "contactpose_before_joint_mm": 9.0,  # the input: worse than every model
+                "contactpose_before_mesh_mm": 9.5,
             },
             {"total_s": 1.0},
         )
