@@ -427,7 +427,7 @@ def evaluate_claim(claim: Claim, store: RunStore, profile: SweepProfile, seeds: 
             _accepted_labels(rec_a, claim)
         iv: Interval = paired_bootstrap(a, b, claim.lower_is_better)
     except NotTestable as why:
-        return row | {"status": NOT_TESTABLE, "effect": np.nan, "low": np.nan, "high": np.nan, "seeds": "", "samples": 0, "why": str(why)}
+        return _not_testable(row, str(why))
     return row | {
         "status": verdict(iv.low, iv.high, claim.bound),
         "effect": iv.estimate,
@@ -439,30 +439,19 @@ def evaluate_claim(claim: Claim, store: RunStore, profile: SweepProfile, seeds: 
     }
 
 
+def _not_testable(row: dict, why: str) -> dict:
+    return row | {"status": NOT_TESTABLE, "effect": np.nan, "low": np.nan, "high": np.nan, "seeds": "", "samples": 0, "why": why}
+
+
 def evaluate_cost_claim(claim: CostClaim, cost: pd.DataFrame | None) -> dict:
     row = {"claim": claim.text, "key": claim.key, "line": claim.line, "metric": claim.column, "bound": f"ratio {claim.op} {claim.bound:g}"}
     if cost is None:
-        return row | {
-            "status": NOT_TESTABLE,
-            "effect": np.nan,
-            "low": np.nan,
-            "high": np.nan,
-            "seeds": "",
-            "samples": 0,
-            "why": "no cost.csv (python -m bench.cost)",
-        }
-    at = cost.set_index("backbone")
+        return _not_testable(row, "no cost.csv (python -m bench.cost)")
+    defaults = cost[cost["config"].isna()] if "config" in cost else cost  # each backbone's default config (not the d sweep)
+    at = defaults.set_index("backbone")
     missing = [b for b in (claim.numerator, claim.denominator) if b not in at.index]
     if missing:
-        return row | {
-            "status": NOT_TESTABLE,
-            "effect": np.nan,
-            "low": np.nan,
-            "high": np.nan,
-            "seeds": "",
-            "samples": 0,
-            "why": f"{', '.join(missing)} not in cost.csv",
-        }
+        return _not_testable(row, f"{', '.join(missing)} not in cost.csv")
     ratio = float(at.loc[claim.numerator, claim.column]) / float(at.loc[claim.denominator, claim.column])
     ok = ratio <= claim.bound if claim.op == "<=" else ratio >= claim.bound
     return row | {
