@@ -22,12 +22,12 @@ import torch
 from scipy.spatial.transform import Rotation
 
 from backbones import CONTACT_BINS
-from backbones.ops import gather_points, knn
 
-from .contact import REFINE_CAPSULE, Capsule, capsule_contact, class_to_contact
-from .data.features import vertex_normals
+from .contact import REFINE_CAPSULE, Capsule, class_to_contact
 from .hand.base import HAND_VERTICES, HandOutput
 from .hand.lbs import SkinnedHand, rodrigues
+from .nearest import NearestSearch
+from .refine_kernels import capsule_cost, vertex_normals
 
 
 @dataclass(frozen=True)
@@ -113,21 +113,23 @@ def refine_loss(
     target_hand: torch.Tensor,
     target_obj: torch.Tensor,
     cfg: RefineConfig = RefineConfig(),
+    searches: tuple[NearestSearch, NearestSearch] | None = None,
 ) -> tuple[torch.Tensor, torch.Tensor]:
     """(contact loss (B,), penetration loss (B,)) of hands (B, 778, 3) against objects (B, M, 3).
 
     Hand contact is the hand vertices' against the object points' capsules, object contact the
     object points' against the hand vertices' (normals from `hand_faces`); the penetration term
     is ``w · mean relu(−(v − o)·n_o − margin)`` with o the nearest object point of each vertex.
+    `searches` (hand -> object, object -> hand) carry the nearest-point searches from one call to
+    the next (an optimisation's iterations); fresh ones by default. Either way they are exact.
     """
+    to_obj_search, to_hand_search = searches or (NearestSearch(), NearestSearch())
     hand_normals = vertex_normals(hand_verts, hand_faces)
-    to_obj = knn(hand_verts, obj_points, 1)[1][..., 0]  # one search for hand contact and penetration
-    hand_c = capsule_contact(hand_verts, obj_points, obj_normals, cfg.capsule, to_obj)
-    obj_c = capsule_contact(obj_points, hand_verts, hand_normals, cfg.capsule)
-    contact = contact_cost(target_obj, obj_c) + cfg.hand_weight * contact_cost(target_hand, hand_c)
-    nearest, normal = gather_points(obj_points, to_obj), gather_points(obj_normals, to_obj)
-    depth = -((hand_verts - nearest) * normal).sum(-1) - cfg.penetration_margin
-    return contact, cfg.penetration_weight * depth.relu().mean(-1)
+    to_obj = to_obj_search(hand_verts, obj_points)  # one search for hand contact and penetration
+    to_hand = to_hand_search(obj_points, hand_verts)
+    hand_cost, depth = capsule_cost(hand_verts, obj_points, obj_normals, to_obj, target_hand, cfg.capsule, cfg.penetration_margin)
+    obj_cost, _ = capsule_cost(obj_points, hand_verts, hand_normals, to_hand, target_obj, cfg.capsule)
+    return obj_cost + cfg.hand_weight * hand_cost, cfg.penetration_weight * depth
 
 
 def _perturb(
@@ -211,7 +213,7 @@ def refine(
     with torch.inference_mode(False), torch.enable_grad():  # new tensors: inference-mode inputs cannot enter autograd
         rows = lambda x: x.detach().repeat_interleave(R, 0)  # noqa: E731  (B, ...) -> (B·R, ...)
         orient0, transl0 = _perturb(global_orient, transl, noise, cfg)
-        pose0, betas_r = rows(pose), rows(betas)
+        pose0 = rows(pose)
         pts, nrm, t_hand, t_obj = rows(obj_points), rows(obj_normals), rows(target_hand), rows(target_obj)
         d_orient = torch.zeros_like(orient0, requires_grad=True)
         d_pose = torch.zeros_like(pose0, requires_grad=True)
@@ -220,6 +222,8 @@ def refine(
         centre = pts.mean(1, keepdim=True)
         variables = [d_orient, d_pose, d_transl] + ([d_obj] if cfg.refine_object else [])
         optimizer = torch.optim.Adam(variables, lr=cfg.lr, amsgrad=True)
+        shaped = hand.with_shape(betas.detach().clone())  # betas stay fixed: the shape blend once
+        searches = (NearestSearch(), NearestSearch())
 
         def obj_motion() -> torch.Tensor:
             """(B·R, 4, 4): x -> (x − c) Rᵀ + c + t for the current object offsets."""
@@ -229,10 +233,13 @@ def refine(
             return torch.cat([torch.cat([rot, shift[..., None]], 2), bottom], 1)
 
         def evaluate() -> tuple[torch.Tensor, torch.Tensor, HandOutput, torch.Tensor]:
-            out = hand(orient0 + d_orient, pose0 + d_pose, betas_r, transl0 + cfg.transl_scale * d_transl)
-            T = obj_motion()
-            moved, turned = pts @ T[:, :3, :3].transpose(1, 2) + T[:, None, :3, 3], nrm @ T[:, :3, :3].transpose(1, 2)
-            contact, pen = refine_loss(out.vertices, faces, moved, turned, t_hand, t_obj, cfg)
+            out = shaped(orient0 + d_orient, pose0 + d_pose, transl0 + cfg.transl_scale * d_transl)
+            if cfg.refine_object:
+                T = obj_motion()
+                moved, turned = pts @ T[:, :3, :3].transpose(1, 2) + T[:, None, :3, 3], nrm @ T[:, :3, :3].transpose(1, 2)
+            else:  # the object stays put: its motion is the identity, exactly
+                T, moved, turned = torch.eye(4, dtype=pts.dtype, device=pts.device).expand(B * R, 4, 4), pts, nrm
+            contact, pen = refine_loss(out.vertices, faces, moved, turned, t_hand, t_obj, cfg, searches)
             return contact, pen, out, T
 
         initial = None
