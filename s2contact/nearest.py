@@ -8,15 +8,39 @@ tree pruning boxes farther than the previous call's answers (a bound: the previo
 where it is now). Pruning only skips boxes that provably hold no point as near as the bound, so the
 answer is the exact nearest point whatever the sets did between calls: the argmin of squared
 distances computed in float64, as SciPy's cKDTree computes them; among exactly equal distances the
-lowest index wins. The kernels are compiled with numba (cached on disk) and spread rows over
-torch's thread count.
+lowest index wins. The kernels are compiled with numba (cached on disk); `over_rows` spreads rows
+over torch's thread count with Python threads (the kernels release the GIL), not numba's threading
+layers: its OpenMP one kills any process forked after it ran (the sweep's worker pool forks).
 """
 
 from __future__ import annotations
 
+import functools
+import os
+from collections.abc import Callable
+from concurrent.futures import ThreadPoolExecutor
+
 import numba
 import numpy as np
 import torch
+
+
+@functools.lru_cache(maxsize=4)
+def _pool(threads: int) -> ThreadPoolExecutor:
+    return ThreadPoolExecutor(threads, thread_name_prefix="s2contact-rows")
+
+
+os.register_at_fork(after_in_child=_pool.cache_clear)  # a forked worker has none of the parent's threads
+
+
+def over_rows(kernel: Callable[..., None], rows: int, *args: object) -> None:
+    """``kernel(*args, lo, hi)`` for row ranges covering [0, rows), one per torch thread, in parallel."""
+    threads = max(1, min(torch.get_num_threads(), rows))
+    bounds = np.linspace(0, rows, threads + 1).astype(np.int64)
+    if threads == 1:
+        kernel(*args, 0, rows)
+        return
+    list(_pool(threads).map(lambda t: kernel(*args, bounds[t], bounds[t + 1]), range(threads)))
 
 
 @numba.njit(cache=True)
@@ -53,17 +77,22 @@ def _partition(points: np.ndarray, leaf: int) -> tuple[np.ndarray, np.ndarray, n
     return perm, start, end, depth
 
 
-@numba.njit(parallel=True, cache=True)
+@numba.njit(nogil=True, cache=True)
+def _partition_rows(points, leaf, perm, start, end, lo, hi) -> None:
+    """`_partition` of rows lo..hi − 1 of `points` (B, N, 3) into `perm`, `start`, `end`."""
+    for b in range(lo, hi):
+        perm[b], start[b], end[b], _ = _partition(points[b], leaf)
+
+
 def _partitions(points: np.ndarray, leaf: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, int]:
     """`_partition` of every row of `points` (B, N, 3); every row has the same depth (same N)."""
     B, n, _ = points.shape
-    perm0, start0, end0, depth = _partition(points[0], leaf)
+    depth = 0
+    while -(-n // (1 << depth)) > leaf:
+        depth += 1
     perm = np.empty((B, n), np.int64)
-    start = np.empty((B, start0.shape[0]), np.int64)
-    end = np.empty((B, start0.shape[0]), np.int64)
-    perm[0], start[0], end[0] = perm0, start0, end0
-    for b in numba.prange(1, B):
-        perm[b], start[b], end[b], _ = _partition(points[b], leaf)
+    start, end = np.empty((B, 1 << (depth + 1)), np.int64), np.empty((B, 1 << (depth + 1)), np.int64)
+    over_rows(_partition_rows, B, points, leaf, perm, start, end)
     return perm, start, end, depth
 
 
@@ -104,18 +133,18 @@ def _box_span(lo_a, hi_a, lo_b, hi_b) -> float:
     return total
 
 
-@numba.njit(parallel=True, cache=True)
-def _nearest(query, q_tree, ref, r_tree, previous, out) -> None:
-    """out[b, m] = index of the nearest `ref[b]` point of `query[b, m]` (see the module docstring);
-    `previous` (B, M) are earlier answers used as bounds, or all −1 for none."""
+@numba.njit(nogil=True, cache=True)
+def _nearest(query, q_tree, ref, r_tree, previous, out, lo, hi) -> None:
+    """out[b, m] = index of the nearest `ref[b]` point of `query[b, m]` for rows lo..hi − 1 (see the
+    module docstring); `previous` (B, M) are earlier answers used as bounds, or all −1 for none."""
     q_perm, q_start, q_end, q_depth = q_tree
     r_perm, r_start, r_end, r_depth = r_tree
     warm = previous[0, 0] >= 0
     first_leaf = 1 << r_depth
-    for b in numba.prange(query.shape[0]):
+    for b in range(lo, hi):
         qs, q_lo, q_hi = _refit(query[b], q_perm[b], q_start[b], q_end[b], q_depth)
         rs, r_lo, r_hi = _refit(ref[b], r_perm[b], r_start[b], r_end[b], r_depth)
-        leaves = np.empty(first_leaf, np.int64)
+        leaves, gaps = np.empty(first_leaf, np.int64), np.empty(first_leaf)
         stack = np.empty(2 * r_depth + 2, np.int64)
         bound = np.empty(qs.shape[0])
         for group in range(1 << q_depth, 1 << (q_depth + 1)):
@@ -151,18 +180,21 @@ def _nearest(query, q_tree, ref, r_tree, previous, out) -> None:
                 else:
                     stack[top], stack[top + 1] = 2 * node, 2 * node + 1
                     top += 2
-            gaps = np.empty(count)
-            for t in range(count):
-                gaps[t] = _box_gap(q_lo[group], q_hi[group], r_lo[leaves[t]], r_hi[leaves[t]])
-            order = np.argsort(gaps)
+            for t in range(count):  # insertion sort by the group's gap: few leaves, nearly in order already
+                gap, node = _box_gap(q_lo[group], q_hi[group], r_lo[leaves[t]], r_hi[leaves[t]]), leaves[t]
+                u = t
+                while u > 0 and gaps[u - 1] > gap:
+                    gaps[u], leaves[u] = gaps[u - 1], leaves[u - 1]
+                    u -= 1
+                gaps[u], leaves[u] = gap, node
             for j in range(s, e):
                 x, y, z = qs[j, 0], qs[j, 1], qs[j, 2]
                 best = bound[j]
                 pick = previous[b, q_perm[b, j]] if warm else -1
                 for t in range(count):
-                    if gaps[order[t]] > best:  # the group's gap bounds each query's: all later leaves are farther
+                    if gaps[t] > best:  # the group's gap bounds each query's: all later leaves are farther
                         break
-                    node = leaves[order[t]]
+                    node = leaves[t]
                     gx = max(r_lo[node, 0] - x, 0.0, x - r_hi[node, 0])
                     gy = max(r_lo[node, 1] - y, 0.0, y - r_hi[node, 1])
                     gz = max(r_lo[node, 2] - z, 0.0, z - r_hi[node, 2])
@@ -194,8 +226,7 @@ class NearestSearch:
         if self.trees is None:
             self.trees = (_partitions(q, self.query_leaf), _partitions(r, self.leaf))
             self.previous = -np.ones(q.shape[:2], np.int64)
-        numba.set_num_threads(min(torch.get_num_threads(), numba.config.NUMBA_NUM_THREADS))
         out = np.empty(q.shape[:2], np.int64)
-        _nearest(q, self.trees[0], r, self.trees[1], self.previous, out)
+        over_rows(_nearest, q.shape[0], q, self.trees[0], r, self.trees[1], self.previous, out)
         self.previous = out
         return torch.from_numpy(out).to(query.device)

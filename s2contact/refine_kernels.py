@@ -8,7 +8,8 @@ against the same nearest anchors, and their exact gradients with respect to poin
 normals: the chain rule of those formulas written out (torch's conventions at kinks: clamps pass the
 gradient at their bounds, relu and |x| give 0 at 0, the norm's gradient is 0 at 0). Autograd over
 the same formulas makes ~20 passes over (B, M, 3) tensors forward and ~40 backward, plus a scatter
-for each gather; this is one compiled pass (numba, float64 inside), rows spread over torch's threads.
+for each gather; this is one compiled pass (numba, float64 inside), rows spread over torch's threads
+(`s2contact.nearest.over_rows`).
 """
 
 from __future__ import annotations
@@ -18,18 +19,19 @@ import numpy as np
 import torch
 
 from .contact import Capsule
+from .nearest import over_rows
 
 
-@numba.njit(parallel=True, cache=True)
+@numba.njit(nogil=True, cache=True)
 def _kernel(
-    points, anchors, normals, nearest, target, top, bottom, radius, margin, penetration, point_grads, anchor_grads, cost, pen, grads
+    points, anchors, normals, nearest, target, top, bottom, radius, margin, penetration, point_grads, anchor_grads, cost, pen, grads, lo, hi
 ):
-    """cost, pen (B,) and grads: [contact, penetration] x [points (B, M, 3) (if `point_grads`),
-    anchors (B, N, 3), normals (B, N, 3) (if `anchor_grads`)]; float64 arithmetic."""
+    """Rows lo..hi − 1 of cost, pen (B,) and grads: [contact, penetration] x [points (B, M, 3) (if
+    `point_grads`), anchors (B, N, 3), normals (B, N, 3) (if `anchor_grads`)]; float64 arithmetic."""
     g_cp, g_ca, g_cn, g_pp, g_pa, g_pn = grads
     B, M, _ = points.shape
     length = top + bottom
-    for b in numba.prange(B):
+    for b in range(lo, hi):
         total, depth_total = 0.0, 0.0
         for m in range(M):
             i = nearest[b, m]
@@ -102,34 +104,20 @@ class _CapsuleCost(torch.autograd.Function):
         cost, pen = np.empty(B), np.empty(B)
         p, a, n, t = (x.detach().cpu().float().contiguous().numpy() for x in (points, anchors, normals, target))
         idx = nearest.detach().cpu().contiguous().numpy()
-        numba.set_num_threads(min(torch.get_num_threads(), numba.config.NUMBA_NUM_THREADS))
-        _kernel(
-            p,
-            a,
-            n,
-            idx,
-            t,
-            capsule.top,
-            capsule.bottom,
-            capsule.radius,
-            margin or 0.0,
-            margin is not None,
-            point_grads,
-            anchor_grads,
-            cost,
-            pen,
-            grads,
-        )
+        flags = (margin is not None, point_grads, anchor_grads)
+        over_rows(_kernel, B, p, a, n, idx, t, capsule.top, capsule.bottom, capsule.radius, margin or 0.0, *flags, cost, pen, grads)
         ctx.grads = [torch.from_numpy(g).to(points.device) for g in grads]
-        ctx.flags = (point_grads, anchor_grads, anchor_grads)
+        ctx.flags, ctx.margin = (point_grads, anchor_grads, anchor_grads), margin is not None
         return torch.from_numpy(cost).to(points), torch.from_numpy(pen).to(points)
 
     @staticmethod
     @torch.autograd.function.once_differentiable
     def backward(ctx, g_cost, g_pen):
-        contact, depth = ctx.grads[:3], ctx.grads[3:]
-        g = [g_cost[:, None, None] * c + g_pen[:, None, None] * d if need else None for c, d, need in zip(contact, depth, ctx.flags)]
-        return (*g, None, None, None, None)
+        g_cost, g_pen = g_cost[:, None, None], g_pen[:, None, None]
+        grads = []
+        for contact, depth, needed in zip(ctx.grads[:3], ctx.grads[3:], ctx.flags):  # used once: scaled in place
+            grads.append((contact.mul_(g_cost).add_(depth.mul_(g_pen)) if ctx.margin else contact.mul_(g_cost)) if needed else None)
+        return (*grads, None, None, None, None)
 
 
 def capsule_cost(
@@ -150,10 +138,10 @@ def capsule_cost(
     return _CapsuleCost.apply(points, anchors, normals, nearest, target, capsule, margin)
 
 
-@numba.njit(parallel=True, cache=True)
-def _normals_forward(verts, faces, raw, unit) -> None:
+@numba.njit(nogil=True, cache=True)
+def _normals_forward(verts, faces, raw, unit, lo, hi) -> None:
     """raw (B, V, 3): sums of the incident faces' (v1 − v0) x (v2 − v0); unit: raw / max(|raw|, 1e-12)."""
-    for b in numba.prange(verts.shape[0]):
+    for b in range(lo, hi):
         for f in range(faces.shape[0]):
             i0, i1, i2 = faces[f, 0], faces[f, 1], faces[f, 2]
             ax, ay, az = verts[b, i1, 0] - verts[b, i0, 0], verts[b, i1, 1] - verts[b, i0, 1], verts[b, i1, 2] - verts[b, i0, 2]
@@ -169,10 +157,10 @@ def _normals_forward(verts, faces, raw, unit) -> None:
                 unit[b, v, d] = raw[b, v, d] / norm
 
 
-@numba.njit(parallel=True, cache=True)
-def _normals_backward(verts, faces, raw, unit, grad, out) -> None:
+@numba.njit(nogil=True, cache=True)
+def _normals_backward(verts, faces, raw, unit, grad, out, lo, hi) -> None:
     """out (B, V, 3): the gradient of the unit normals' loss (`grad`) with respect to the vertices."""
-    for b in numba.prange(verts.shape[0]):
+    for b in range(lo, hi):
         g_raw = np.empty((verts.shape[1], 3))
         for v in range(verts.shape[1]):
             norm = np.sqrt(raw[b, v, 0] ** 2 + raw[b, v, 1] ** 2 + raw[b, v, 2] ** 2)
@@ -206,8 +194,7 @@ class _VertexNormals(torch.autograd.Function):
         v = verts.detach().cpu().float().contiguous().numpy()
         f = faces.cpu().contiguous().numpy()
         raw, unit = np.zeros(v.shape, np.float32), np.empty(v.shape, np.float32)
-        numba.set_num_threads(min(torch.get_num_threads(), numba.config.NUMBA_NUM_THREADS))
-        _normals_forward(v, f, raw, unit)
+        over_rows(_normals_forward, v.shape[0], v, f, raw, unit)
         ctx.arrays = (v, f, raw, unit)
         return torch.from_numpy(unit).to(verts.device)
 
@@ -216,7 +203,7 @@ class _VertexNormals(torch.autograd.Function):
     def backward(ctx, grad):
         v, f, raw, unit = ctx.arrays
         out = np.zeros(v.shape, np.float32)
-        _normals_backward(v, f, raw, unit, grad.detach().cpu().float().contiguous().numpy(), out)
+        over_rows(_normals_backward, v.shape[0], v, f, raw, unit, grad.detach().cpu().float().contiguous().numpy(), out)
         return torch.from_numpy(out).to(grad.device), None
 
 

@@ -13,8 +13,12 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from s2contact.data import Sample, build_dataset
+from s2contact.contact import capsule_contact
+from s2contact.data import Sample, build_dataset, vertex_normals
+from s2contact.hand.base import MANO_TO_OPENPOSE
+from s2contact.hand.lbs import SkinnedHand, rodrigues
 from s2contact.io import generation_lock
+from s2contact.refine import contact_cost
 
 BACKBONES: tuple[str, ...] = ("pointnet", "pointnet2", "dgcnn", "gcn_contact", "gcn_contact_combined")
 IN_FEATURES = 25
@@ -113,3 +117,39 @@ def builds_after_the_lock(folder: Path, cache: Path, name: str, split: str) -> S
     ds = build_dataset(name, split, profile="smoke", root=cache, workers=1)
     assert out.strip() == str(len(ds))
     return ds[0]
+
+
+def nearest_reference(query: torch.Tensor, ref: torch.Tensor) -> torch.Tensor:
+    """Exact nearest `ref` index of each query point: float64 distances, the lowest index among ties."""
+    return torch.cdist(query.double(), ref.double(), compute_mode="donot_use_mm_for_euclid_dist").argmin(-1)
+
+
+def reference_loss(verts, faces, pts, nrm, t_hand, t_obj, cfg) -> tuple[torch.Tensor, torch.Tensor]:
+    """refine_loss written the straightforward way: autograd through the formulas, brute-force searches."""
+    to_obj = nearest_reference(verts, pts)
+    hand_c = capsule_contact(verts, pts, nrm, cfg.capsule, to_obj)
+    obj_c = capsule_contact(pts, verts, vertex_normals(verts, faces), cfg.capsule, nearest_reference(pts, verts))
+    contact = contact_cost(t_obj, obj_c) + cfg.hand_weight * contact_cost(t_hand, hand_c)
+    rows = torch.arange(verts.shape[0])[:, None]
+    depth = -((verts - pts[rows, to_obj]) * nrm[rows, to_obj]).sum(-1) - cfg.penetration_margin
+    return contact, cfg.penetration_weight * depth.relu().mean(-1)
+
+
+def lbs_reference(hand: SkinnedHand, go, pose, betas, transl) -> tuple[torch.Tensor, torch.Tensor]:
+    """Linear blend skinning the textbook way: 4 x 4 transforms joint by joint, blended per vertex."""
+    B = pose.shape[0]
+    rot = rodrigues(torch.cat([go, hand.articulation(pose)], -1).view(B, 16, 3))
+    rot = hand.joint_frames @ rot @ hand.joint_frames.transpose(-1, -2)
+    v_shaped = hand.v_template + torch.einsum("vck,bk->bvc", hand.shapedirs, betas)
+    joints = hand.joint_template + torch.einsum("jck,bk->bjc", hand.joint_shapedirs, betas)
+    world = []
+    for j, parent in enumerate(hand.parents):
+        local = torch.eye(4).repeat(B, 1, 1)
+        local[:, :3, :3], local[:, :3, 3] = rot[:, j], joints[:, j] - (joints[:, parent] if parent >= 0 else 0)
+        world.append(local if parent < 0 else world[parent] @ local)
+    G = torch.stack(world, 1)
+    G[..., :3, 3] -= (G[..., :3, :3] @ joints[..., None])[..., 0]
+    T = torch.einsum("vj,bjrc->bvrc", hand.weights, G)
+    verts = (T[..., :3, :3] @ v_shaped[..., None])[..., 0] + T[..., :3, 3] + transl[:, None]
+    posed = torch.stack([w[:, :3, 3] for w in world], 1) + transl[:, None]
+    return verts, torch.cat([posed, verts[:, list(hand.tips)]], 1)[:, list(MANO_TO_OPENPOSE)]

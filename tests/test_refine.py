@@ -10,13 +10,13 @@ import numpy as np
 import pytest
 import torch
 import trimesh
+from _helpers import lbs_reference, nearest_reference, reference_loss
 
 from s2contact import refine_kernels
 from s2contact.contact import capsule_contact, class_to_contact
 from s2contact.data import build_dataset, vertex_normals
 from s2contact.data.batch import ContactBatch, make_batch
 from s2contact.hand import build_hand_model
-from s2contact.hand.base import MANO_TO_OPENPOSE
 from s2contact.hand.lbs import SkinnedHand, rodrigues
 from s2contact.nearest import NearestSearch
 from s2contact.refine import (
@@ -98,22 +98,6 @@ def test_loss_terms(hand: SkinnedHand) -> None:
     assert contact.item() == pytest.approx((obj_c.mean() + cfg.hand_weight * hand_c.mean()).item(), rel=1e-5)
 
 
-def _nearest_reference(query: torch.Tensor, ref: torch.Tensor) -> torch.Tensor:
-    """Exact nearest `ref` index of each query point: float64 distances, the lowest index among ties."""
-    return torch.cdist(query.double(), ref.double(), compute_mode="donot_use_mm_for_euclid_dist").argmin(-1)
-
-
-def reference_loss(verts, faces, pts, nrm, t_hand, t_obj, cfg):
-    """refine_loss written the straightforward way: autograd through the formulas, brute-force searches."""
-    to_obj = _nearest_reference(verts, pts)
-    hand_c = capsule_contact(verts, pts, nrm, cfg.capsule, to_obj)
-    obj_c = capsule_contact(pts, verts, vertex_normals(verts, faces), cfg.capsule, _nearest_reference(pts, verts))
-    contact = contact_cost(t_obj, obj_c) + cfg.hand_weight * contact_cost(t_hand, hand_c)
-    rows = torch.arange(verts.shape[0])[:, None]
-    depth = -((verts - pts[rows, to_obj]) * nrm[rows, to_obj]).sum(-1) - cfg.penetration_margin
-    return contact, cfg.penetration_weight * depth.relu().mean(-1)
-
-
 @pytest.mark.parametrize("move_object", [False, True])
 def test_loss_and_gradients_equal_the_reference(hand: SkinnedHand, smoke: ContactBatch, move_object: bool) -> None:
     """The compiled loss (tracked searches, fused capsule and normal kernels) equals the
@@ -155,7 +139,7 @@ def test_nearest_search_is_exact_as_sets_move() -> None:
         ref_now = ref + 0.2 * step * torch.randn(3, 300, 3, generator=g) if step < 3 else ref.flip(1)
         query_now = query + 0.1 * step * torch.randn(3, 500, 3, generator=g)
         found = search(query_now, ref_now)
-        assert torch.equal(found, _nearest_reference(query_now, ref_now)), step
+        assert torch.equal(found, nearest_reference(query_now, ref_now)), step
 
 
 def test_compiled_vertex_normals_equal_autograd(hand: SkinnedHand) -> None:
@@ -170,33 +154,13 @@ def test_compiled_vertex_normals_equal_autograd(hand: SkinnedHand) -> None:
     torch.testing.assert_close(g_got, g_want, rtol=1e-4, atol=1e-5 * g_want.abs().max().item())
 
 
-def _lbs_reference(hand: SkinnedHand, go, pose, betas, transl) -> tuple[torch.Tensor, torch.Tensor]:
-    """Linear blend skinning the textbook way: 4 x 4 transforms joint by joint, blended per vertex."""
-    B = pose.shape[0]
-    rot = rodrigues(torch.cat([go, hand.articulation(pose)], -1).view(B, 16, 3))
-    rot = hand.joint_frames @ rot @ hand.joint_frames.transpose(-1, -2)
-    v_shaped = hand.v_template + torch.einsum("vck,bk->bvc", hand.shapedirs, betas)
-    joints = hand.joint_template + torch.einsum("jck,bk->bjc", hand.joint_shapedirs, betas)
-    world = []
-    for j, parent in enumerate(hand.parents):
-        local = torch.eye(4).repeat(B, 1, 1)
-        local[:, :3, :3], local[:, :3, 3] = rot[:, j], joints[:, j] - (joints[:, parent] if parent >= 0 else 0)
-        world.append(local if parent < 0 else world[parent] @ local)
-    G = torch.stack(world, 1)
-    G[..., :3, 3] -= (G[..., :3, :3] @ joints[..., None])[..., 0]
-    T = torch.einsum("vj,bjrc->bvrc", hand.weights, G)
-    verts = (T[..., :3, :3] @ v_shaped[..., None])[..., 0] + T[..., :3, 3] + transl[:, None]
-    posed = torch.stack([w[:, :3, 3] for w in world], 1) + transl[:, None]
-    return verts, torch.cat([posed, verts[:, list(hand.tips)]], 1)[:, list(MANO_TO_OPENPOSE)]
-
-
 def test_shaped_hand_equals_textbook_skinning(hand: SkinnedHand) -> None:
     """`with_shape(betas)` posing R = 3 rows per shape (one product per shape, the chain level by
     level) gives the textbook skinning's mesh and joints, and the forward does the same."""
     g = torch.Generator().manual_seed(0)
     betas = torch.randn(2, 10, generator=g)
     go, pose, transl = 0.5 * torch.randn(6, 3, generator=g), torch.randn(6, 15, generator=g), 0.1 * torch.randn(6, 3, generator=g)
-    verts, joints = _lbs_reference(hand, go, pose, betas.repeat_interleave(3, 0), transl)
+    verts, joints = lbs_reference(hand, go, pose, betas.repeat_interleave(3, 0), transl)
     for out in (hand.with_shape(betas)(go, pose, transl), hand(go, pose, betas.repeat_interleave(3, 0), transl)):
         torch.testing.assert_close(out.vertices, verts, rtol=1e-5, atol=1e-6)
         torch.testing.assert_close(out.joints, joints, rtol=1e-5, atol=1e-6)

@@ -4,6 +4,11 @@ A fixed-iteration comparison: B = 16 smoke samples x 8 restarts, 20 Adam iterati
 a full refinement), the same inputs and restart noise for both. `batched` is one (B·R)-row program
 per iteration; `per-sample loop` calls `refine` with B = 1 sixteen times (`refine_loop`, the
 reference). The loop's benchmark records the speed-up (loop min / batched min) in its extra_info.
+
+`test_refine_loss_speed` times one loss evaluation with its backward at the paper's size (32 samples
+x 8 restarts = 256 rows, 2048 object points): `refine_loss` with its searches carried from the
+previous call (as in refinement) against the straightforward form (`_helpers.reference_loss`:
+autograd through the formulas, brute-force float64 searches).
 Run with ``pytest tests/benchmarks/test_speed_refine.py --benchmark-only``.
 """
 
@@ -14,12 +19,14 @@ from dataclasses import fields
 import numpy as np
 import pytest
 import torch
+from _helpers import reference_loss
 
 from s2contact.data import build_dataset
 from s2contact.data.batch import make_batch
 from s2contact.hand import build_hand_model
 from s2contact.hand.lbs import SkinnedHand
-from s2contact.refine import RefineConfig, RefineResult, refine
+from s2contact.nearest import NearestSearch
+from s2contact.refine import RefineConfig, RefineResult, refine, refine_loss
 
 B, CFG = 16, RefineConfig(iterations=20, restarts=8)
 GROUP = f"refine B={B} R={CFG.restarts} {CFG.iterations} iterations"
@@ -68,3 +75,24 @@ def test_refine_per_sample_loop_speed(benchmark, problem) -> None:
         benchmark.extra_info["speedup_vs_batched"] = round(speedup, 2)
         loop = benchmark.stats.stats.min
         print(f"\n{GROUP}: batched {_MIN_TIME['batched']:.2f} s, per-sample loop {loop:.2f} s, speed-up {speedup:.2f}x")
+
+
+@pytest.mark.parametrize("form", ["compiled", "reference"])
+def test_refine_loss_speed(benchmark, problem, form: str) -> None:
+    hand, args = problem
+    rows = [a.repeat_interleave(16, 0) for a in args]  # 16 samples x 16 = 256 rows, the paper's 32 x 8
+    with torch.no_grad():
+        verts = hand(*rows[:4]).vertices
+    verts.requires_grad_()
+    scene = (hand.closed_faces, *rows[4:], RefineConfig())
+    searches = (NearestSearch(), NearestSearch())
+    loss = (lambda: refine_loss(verts, *scene, searches)) if form == "compiled" else (lambda: reference_loss(verts, *scene))
+    loss()  # builds the searches' trees; later calls start from their answers
+
+    def step() -> None:
+        contact, pen = loss()
+        (contact + pen).sum().backward()
+
+    benchmark.group = "refine loss + backward, 256 rows x (778 + 2048) points"
+    benchmark.extra_info.update(form=form, rows=256)
+    benchmark.pedantic(step, rounds=3, warmup_rounds=1)
