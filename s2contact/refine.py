@@ -10,6 +10,12 @@ about the wrist by intrinsic XYZ Euler angles ~ N(0, `restart_rot_deg`) (R_euler
 shifted by N(0, `restart_transl`); per sample the restart with the lowest final loss is kept.
 All B samples x R restarts run as one (B·R)-row program per iteration. See docs/reference.md,
 "Contact-driven pose refinement (DiffContact)".
+
+Speed, same maths: the shape blend is done once (`SkinnedHand.with_shape`), the two nearest-point
+searches per iteration are exact searches that keep their trees and answers from one iteration to
+the next (`s2contact.nearest`), and the capsule contact, penetration and hand normals are compiled
+passes with their gradients written out (`s2contact.refine_kernels`). tests/test_refine.py checks the
+loss and its gradients against the straightforward form.
 """
 
 from __future__ import annotations
