@@ -9,6 +9,7 @@ See `bench.counting` for what each number counts.
 from __future__ import annotations
 
 import argparse
+import math
 import shlex
 import sys
 from collections.abc import Sequence
@@ -23,10 +24,12 @@ from backbones import build_contact_model, list_backbones
 from s2contact.cli import device_name, non_negative_int, output_dir, parse_with_plugins, positive_int
 from s2contact.device import resolve_device
 from s2contact.io import write_text_atomic
+from s2contact.machine import cpu_model, cpu_peak
 from s2contact.runtime import tune_allocator
 
 from .counting import (
     Workload,
+    ceiling_share,
     count_flops,
     count_memory_access,
     gemm_gflops,
@@ -51,8 +54,30 @@ class CostCase:
     cfg: dict[str, Any]
 
 
-def measure(case: CostCase, work: Workload, device: torch.device, repeats: int, gemm: float | None) -> dict[str, Any]:
-    """Every cost column for one configuration; latency columns only when `repeats` > 0."""
+def machine_columns(device: torch.device) -> dict[str, Any]:
+    """What the latency and its ceiling ran on: CPU, vector ISA, threads, theoretical fp32 peak."""
+    peak = cpu_peak(torch.get_num_threads())
+    cols: dict[str, Any] = {
+        "device": str(device),
+        "cpu_model": cpu_model(),
+        "cpu_isa": peak.isa,
+        "threads": peak.threads,
+        "cpu_ghz": peak.ghz,
+        "cpu_ghz_source": peak.ghz_source,
+        "peak_gflops": peak.gflops if device.type == "cpu" else math.nan,
+    }
+    if device.type == "cuda":
+        cols["device"] = f"{device} ({torch.cuda.get_device_name(device)})"
+    return cols
+
+
+def measure(case: CostCase, work: Workload, device: torch.device, repeats: int) -> dict[str, Any]:
+    """Every cost column for one configuration; latency columns only when `repeats` > 0.
+
+    The GEMM ceiling is taken just before and just after this row's latency, on the networks' own
+    thread count, and the better of the two kept, so the share compares like with like on a
+    machine whose load moves.
+    """
     torch.manual_seed(0)
     model = build_contact_model(case.backbone, **case.cfg)
     params = sum(p.numel() for p in model.parameters())
@@ -74,16 +99,23 @@ def measure(case: CostCase, work: Workload, device: torch.device, repeats: int, 
     if repeats > 0:
         model = model.to(device)
         pos, feat = work.inputs(device)
+        machine = machine_columns(device)
+        before = gemm_gflops(device, machine["threads"])
         lat = measure_latency(model, pos, feat, repeats=repeats)
+        ceiling = max(before, gemm_gflops(device, machine["threads"]))
         achieved = 2 * macs / lat.forward_s / 1e9
-        row |= {
-            "device": str(device),
+        share, note = ceiling_share(achieved, ceiling, machine["peak_gflops"])
+        if note:
+            print(f"warning: {case.label}: {note}", file=sys.stderr)
+        row |= machine | {
             "allocator": tune_allocator(),
-            "gemm_gflops_ceiling": gemm,
+            "gemm_gflops_ceiling": ceiling,
             "forward_ms": lat.forward_s * 1e3,
             "train_ms": lat.train_s * 1e3,
             "gflops": achieved,
-            "gemm_fraction": achieved / gemm if gemm else float("nan"),
+            "gemm_fraction": share,
+            "ceiling_of_peak": ceiling / machine["peak_gflops"],
+            "ceiling_note": note,
         }
         if lat.cuda_peak_forward is not None:
             row |= {
@@ -142,6 +174,7 @@ COLUMNS = [
     ("train_ms", "fwd+bwd (ms)", ".0f"),
     ("gflops", "GFLOP/s", ".1f"),
     ("gemm_fraction", "of GEMM", ".1%"),
+    ("gemm_gflops_ceiling", "GEMM GFLOP/s", ".1f"),
     ("params_x", "params ×", ".2f"),
     ("peak_train_mib_x", "memory ×", ".2f"),
     ("train_ms_x", "time ×", ".2f"),
@@ -185,8 +218,8 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
     return args
 
 
-def measure_cases(cases: list[CostCase], work: Workload, device: torch.device, repeats: int, gemm: float | None) -> pd.DataFrame:
-    rows = [measure(c, work, device, repeats, gemm) for c in tqdm(cases, desc="cost", unit="model")]
+def measure_cases(cases: list[CostCase], work: Workload, device: torch.device, repeats: int) -> pd.DataFrame:
+    rows = [measure(c, work, device, repeats) for c in tqdm(cases, desc="cost", unit="model")]
     return pd.DataFrame(rows)
 
 
@@ -197,16 +230,17 @@ def main(argv: Sequence[str] | None = None) -> int:
     allocator = tune_allocator()
     device = resolve_device(args.device)
     work = Workload(batch=args.batch, hand_points=args.hand_points, object_points=args.object_points)
-    gemm = gemm_gflops(device) if args.repeats > 0 else None
     header = f"# batch {work.batch}, N = {work.hand_points} + {work.object_points}, device {device}, allocator {allocator}"
-    if gemm:
-        header += f", fp32 GEMM {gemm:.1f} GFLOP/s"
+    if args.repeats > 0:
+        m = machine_columns(device)
+        peak = f"{m['peak_gflops']:.1f} GFLOP/s" if math.isfinite(m["peak_gflops"]) else "unknown"
+        header += f", {m['cpu_model']} ({m['cpu_isa']}, {m['threads']} threads, {m['cpu_ghz_source']}), theoretical fp32 peak {peak}"
     print(header)
 
     if args.sweep:
         key = args.sweep
         cases = [CostCase(f"gcn_contact {key}={v}", "gcn_contact", {key: v}) for v in SWEEP_VALUES[key]]
-        df = measure_cases(cases, work, device, args.repeats, gemm).assign(commit=commit)
+        df = measure_cases(cases, work, device, args.repeats).assign(commit=commit)
         view, formats = render(df)
         tex = made_by + booktabs(view, f"GCN-Contact cost across {key.upper()} ({header[2:]}).", f"tab:cost_sweep_{key}", formats)
         paths = write_table(df, args.out, f"cost_sweep_{key}", tex)
@@ -215,7 +249,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 0
 
     names = args.backbone_names
-    df = add_ratios(measure_cases([CostCase(n, n, {}) for n in names], work, device, args.repeats, gemm), BASELINE).assign(commit=commit)
+    df = add_ratios(measure_cases([CostCase(n, n, {}) for n in names], work, device, args.repeats), BASELINE).assign(commit=commit)
     d_sweep = None
     if "gcn_contact" in names:
         d_sweep = pd.DataFrame({"d": d, "mac_gb": count_memory_access("gcn_contact", {"d": d}, work) / 1e9} for d in SWEEP_VALUES["d"])

@@ -34,6 +34,7 @@ from torch.utils._python_dispatch import TorchDispatchMode
 from torch.utils._pytree import tree_flatten
 
 from backbones import CONTACT_BINS, ContactModel, build_contact_model
+from s2contact.runtime import torch_threads
 
 
 @dataclass(frozen=True)
@@ -247,14 +248,33 @@ def measure_latency(model: ContactModel, pos: torch.Tensor, feat: torch.Tensor, 
     return Latency(seconds[0], seconds[1], peaks[0], peaks[1])
 
 
-def gemm_gflops(device: torch.device, n: int = 2048, repeats: int = 10) -> float:
-    """fp32 GFLOP/s (2 per multiply-add) of an n x n x n matrix multiply: the machine's ceiling.
+def gemm_gflops(device: torch.device, threads: int, n: int = 2048, repeats: int = 10) -> float:
+    """fp32 GFLOP/s (2 per multiply-add) of an n x n x n matrix multiply on `threads` torch threads:
+    the ceiling for networks that run on as many.
 
     The fastest of `repeats` runs: a ceiling is the best the machine reached, and on a shared
     virtual machine the median of a few runs swung between 138 and 337 GFLOP/s from run to run.
     """
     a = torch.randn(n, n, device=device)
     b = torch.randn(n, n, device=device)
-    median_seconds(lambda: a @ b, device, repeats=1, warmup=1)  # warm up once
-    fastest = min(median_seconds(lambda: a @ b, device, repeats=1, warmup=0) for _ in range(repeats))
+    with torch_threads(threads):
+        median_seconds(lambda: a @ b, device, repeats=1, warmup=1)  # warm up once
+        fastest = min(median_seconds(lambda: a @ b, device, repeats=1, warmup=0) for _ in range(repeats))
     return 2 * n**3 / fastest / 1e9
+
+
+def ceiling_share(achieved: float, ceiling: float, peak: float = math.nan) -> tuple[float, str]:
+    """`achieved` GFLOP/s as a share of the GEMM `ceiling` measured beside it, and a note.
+
+    A share above 1 means the ceiling was taken under other conditions than the network (load on a
+    shared machine moved between the two): no share is reported (NaN) and the note says why. A
+    ceiling above the theoretical `peak` is noted too: the peak's clock or FMA-unit figure is wrong.
+    """
+    notes = []
+    share = achieved / ceiling
+    if share > 1:
+        notes.append(f"forward {achieved:.1f} GFLOP/s beat the GEMM ceiling {ceiling:.1f}: no share reported")
+        share = math.nan
+    if ceiling > peak:  # False for a NaN peak
+        notes.append(f"GEMM ceiling {ceiling:.1f} GFLOP/s above the theoretical peak {peak:.1f}: the peak's figures are wrong")
+    return share, "; ".join(notes)

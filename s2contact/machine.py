@@ -9,21 +9,23 @@ from __future__ import annotations
 
 import functools
 import importlib.metadata
+import math
 import os
 import platform
 import re
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import torch
 
 DISTRIBUTION = "s2contact-bench"
+CPUINFO = Path("/proc/cpuinfo")
 
 
 def cpu_model() -> str:
     """The CPU's model name (``/proc/cpuinfo`` on Linux, else what `platform` knows)."""
-    info = Path("/proc/cpuinfo")
-    lines = info.read_text().splitlines() if info.is_file() else []
+    lines = CPUINFO.read_text().splitlines() if CPUINFO.is_file() else []
     for line in lines:
         if line.startswith("model name"):
             return line.split(":", 1)[1].strip()
@@ -33,6 +35,52 @@ def cpu_model() -> str:
 def cpu_isa() -> str:
     """The widest vector ISA torch dispatches to on this CPU (``AVX512``, ``AVX2``, ``DEFAULT``...)."""
     return torch.backends.cpu.get_cpu_capability()
+
+
+# fp32 lanes per vector and FMA pipes per core for each ISA torch dispatches to: two pipes is the
+# server-core figure (Intel Skylake-SP Gold/Platinum and later, AMD Zen 2 and later); a part with one
+# (Xeon Silver/Bronze AVX-512) has half the peak. DEFAULT (no AVX2) gets no figure.
+ISA_FMA: dict[str, tuple[int, int]] = {"AVX512": (16, 2), "AVX2": (8, 2)}
+MAX_FREQ = Path("/sys/devices/system/cpu/cpu0/cpufreq/cpuinfo_max_freq")
+
+
+def cpu_ghz() -> tuple[float | None, str]:
+    """The core clock in GHz and where it came from: the cpufreq maximum (what ``lscpu`` calls max
+    MHz) when the kernel exposes it, else ``cpu MHz`` of ``/proc/cpuinfo`` (on a virtual machine
+    the host's nominal clock: turbo may exceed it), else (None, "unknown")."""
+    if MAX_FREQ.is_file():
+        return int(MAX_FREQ.read_text()) / 1e6, "cpufreq cpuinfo_max_freq"
+    for line in CPUINFO.read_text().splitlines() if CPUINFO.is_file() else []:
+        if line.startswith("cpu MHz"):
+            return float(line.split(":", 1)[1]) / 1e3, "/proc/cpuinfo cpu MHz"
+    return None, "unknown"
+
+
+@dataclass(frozen=True)
+class CPUPeak:
+    """The theoretical fp32 peak of `threads` cores: FMA pipes x lanes x 2 FLOPs x GHz x threads."""
+
+    isa: str
+    lanes: int | None
+    fma_units: int | None
+    ghz: float | None
+    ghz_source: str
+    threads: int
+
+    @property
+    def gflops(self) -> float:
+        """GFLOP/s, NaN when the ISA or the clock is unknown (never a guess)."""
+        if self.lanes is None or self.fma_units is None or self.ghz is None:
+            return math.nan
+        return self.fma_units * self.lanes * 2 * self.ghz * self.threads
+
+
+def cpu_peak(threads: int) -> CPUPeak:
+    """This CPU's theoretical fp32 peak on `threads` cores, from its ISA (`ISA_FMA`) and `cpu_ghz`."""
+    isa = cpu_isa()
+    lanes, units = ISA_FMA.get(isa, (None, None))
+    ghz, source = cpu_ghz()
+    return CPUPeak(isa, lanes, units, ghz, source, threads)
 
 
 @functools.lru_cache(maxsize=1)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 
 import pandas as pd
@@ -11,9 +12,10 @@ from torch import nn
 
 from backbones import build_contact_model
 from bench import cost
-from bench.counting import MemoryAccessCounter, Workload, count_flops, count_memory_access, peak_memory
+from bench.counting import MemoryAccessCounter, Workload, ceiling_share, count_flops, count_memory_access, peak_memory
 from bench.store import git_commit, short_commit
 from bench.tables import booktabs
+from s2contact import machine
 from s2contact.device import resolve_device
 from s2contact.io import write_bytes_atomic, write_text_atomic
 
@@ -167,3 +169,52 @@ def test_resolve_device() -> None:
     if not torch.cuda.is_available():
         with pytest.raises(RuntimeError, match="no CUDA device"):
             resolve_device("cuda")
+
+
+def test_theoretical_peak_is_units_lanes_two_clock_threads() -> None:
+    assert machine.CPUPeak("AVX512", 16, 2, 2.5, "test", 2).gflops == 2 * 16 * 2 * 2.5 * 2
+    assert math.isnan(machine.CPUPeak("AVX512", 16, 2, None, "unknown", 2).gflops)
+    assert math.isnan(machine.CPUPeak("DEFAULT", None, None, 2.5, "test", 2).gflops)
+    here = machine.cpu_peak(3)
+    assert here.isa == torch.backends.cpu.get_cpu_capability() and here.threads == 3
+
+
+def test_clock_comes_from_cpufreq_then_cpuinfo_else_unknown(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    freq, info = tmp_path / "cpuinfo_max_freq", tmp_path / "cpuinfo"
+    monkeypatch.setattr(machine, "MAX_FREQ", freq)
+    monkeypatch.setattr(machine, "CPUINFO", info)
+    assert machine.cpu_ghz() == (None, "unknown")
+    info.write_text("model name\t: Test CPU\ncpu MHz\t\t: 2600.000\n")
+    assert machine.cpu_ghz() == (2.6, "/proc/cpuinfo cpu MHz") and machine.cpu_model() == "Test CPU"
+    freq.write_text("3500000\n")  # kHz
+    assert machine.cpu_ghz() == (3.5, "cpufreq cpuinfo_max_freq")
+
+
+def test_no_share_above_the_ceiling() -> None:
+    assert ceiling_share(50.0, 100.0) == (0.5, "")
+    share, note = ceiling_share(150.0, 100.0)
+    assert math.isnan(share) and "beat the GEMM ceiling 100.0: no share reported" in note
+    share, note = ceiling_share(50.0, 100.0, peak=80.0)
+    assert share == 0.5 and "above the theoretical peak 80.0" in note
+
+
+def test_timed_row_names_its_machine_and_ceiling(tmp_path: Path) -> None:
+    argv = [
+        "--backbones",
+        "pointnet",
+        "--batch",
+        "1",
+        "--hand-points",
+        "20",
+        "--object-points",
+        "30",
+        "--repeats",
+        "1",
+        "--out",
+        str(tmp_path),
+    ]
+    assert cost.main(argv) == 0
+    row = pd.read_csv(tmp_path / "cost.csv").iloc[0]
+    assert row["cpu_isa"] == torch.backends.cpu.get_cpu_capability() and row["threads"] == torch.get_num_threads()
+    assert row["cpu_model"] == machine.cpu_model() and row["cpu_ghz_source"] == machine.cpu_ghz()[1]
+    assert row["gemm_gflops_ceiling"] > 0 and 0 < row["gemm_fraction"] <= 1
