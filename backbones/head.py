@@ -5,9 +5,10 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import torch
+import torch.nn.functional as F
 from torch import nn
 
-from .layers import LinearBlock
+from .layers import LinearBlock, folded_blocks
 
 CONTACT_BINS = 10
 
@@ -47,4 +48,11 @@ class ContactHead(nn.Module):
         self.cfg = cfg
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
-        return self.layers(x)
+        if self.training or torch.is_grad_enabled():
+            return self.layers(x)
+        # inference: dropout is the identity, each BatchNorm folds into the next Linear
+        *hidden, last = (m for m in self.layers if not isinstance(m, nn.Dropout))
+        a, pending = folded_blocks(hidden, x)
+        if pending is None:
+            return last(a)
+        return F.linear(a, last.weight * pending[0], torch.addmv(last.bias, last.weight, pending[1]))

@@ -13,7 +13,43 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from .ops import gather_points
+from .ops import gather_points, is_concrete
+
+
+def _fusable(x: torch.Tensor) -> bool:
+    """Whether `linear_relu` may use oneDNN's fused kernel: concrete float32 CPU data (traced, fake
+    and meta tensors take the addmm path, which the cost counters see)."""
+    return x.device.type == "cpu" and x.dtype == torch.float32 and torch.backends.mkldnn.is_available() and is_concrete(x)
+
+
+class _OneDNNLinearReLU(torch.autograd.Function):
+    """relu(x Wᵀ + b) by oneDNN with bias and ReLU in the GEMM's epilogue; backward as autograd's
+    for addmm + ReLU (the mask from the output)."""
+
+    @staticmethod
+    def forward(ctx, x: torch.Tensor, weight: torch.Tensor, bias: torch.Tensor) -> torch.Tensor:  # type: ignore[override]
+        out = torch.ops.mkldnn._linear_pointwise(x, weight, bias, "relu", [], "")
+        ctx.save_for_backward(x, weight, out)
+        return out
+
+    @staticmethod
+    def backward(ctx, grad: torch.Tensor) -> tuple[torch.Tensor | None, ...]:  # type: ignore[override]
+        x, weight, out = ctx.saved_tensors
+        g = torch.ops.aten.threshold_backward(grad, out, 0)
+        need_x, need_w, need_b = ctx.needs_input_grad
+        return (g @ weight if need_x else None, g.t() @ x if need_w else None, g.sum(0) if need_b else None)
+
+
+def linear_relu(x: torch.Tensor, weight: torch.Tensor, bias: torch.Tensor) -> torch.Tensor:
+    """``relu(x Wᵀ + b)`` for `x` (M, C_in) -> (M, C_out), a fresh tensor.
+
+    On CPU one oneDNN kernel: addmm first copies the bias into its output and the ReLU then reads
+    and writes it again, two extra passes over a tensor that is memory-bound at edge scale
+    (measured: 2x faster for (452160, 64) x (64, 64), bit-identical). Elsewhere addmm + ReLU.
+    """
+    if _fusable(x):
+        return _OneDNNLinearReLU.apply(x, weight, bias)
+    return F.relu(F.linear(x, weight, bias), inplace=True)
 
 
 class LinearBlock(nn.Module):
@@ -39,15 +75,83 @@ class LinearBlock(nn.Module):
         return x
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
-        flat = self.linear(x.reshape(-1, x.shape[-1]))  # a 2-D GEMM output: a base, not a view
-        return self.post(flat).view(*x.shape[:-1], flat.shape[-1])
+        flat = x.reshape(-1, x.shape[-1])
+        if self.act:
+            out = linear_relu(flat, self.linear.weight, self.linear.bias)
+        else:
+            out = self.linear(flat)
+        if self.bn is not None:
+            out = self.bn(out)
+        return out.view(*x.shape[:-1], out.shape[-1])
+
+
+Affine = tuple[torch.Tensor, torch.Tensor]  # per-channel (scale, shift)
+
+
+def bn_affine(bn: nn.BatchNorm1d) -> Affine:
+    """An eval-mode BatchNorm as ``x * scale + shift`` (C,) from its running statistics."""
+    scale = bn.weight * (bn.running_var + bn.eps).rsqrt()
+    return scale, bn.bias - scale * bn.running_mean
+
+
+def folded_blocks(blocks: Sequence[LinearBlock], x: torch.Tensor, pending: Affine | None = None) -> tuple[torch.Tensor, Affine | None]:
+    """Eval-mode `blocks` on `x` (..., C) with every BatchNorm folded into the next Linear.
+
+    ``Linear(BN(a)) = a (W·diag(s))ᵀ + (b + W t)``: one pass fewer over each activation. `pending`
+    is an affine still owed by `x` (a BatchNorm before the first block). Returns the last
+    activation and the affine it still owes (its block's BatchNorm, or `pending` if there are no
+    blocks), which the caller applies after whatever commutes with it (a max over points).
+    """
+    flat = x.reshape(-1, x.shape[-1])
+    for block in blocks:
+        weight, bias = block.linear.weight, block.linear.bias
+        if pending is not None:
+            bias = torch.addmv(bias, weight, pending[1])
+            weight = weight * pending[0]
+        flat = linear_relu(flat, weight, bias) if block.act else F.linear(flat, weight, bias)
+        pending = bn_affine(block.bn) if block.bn is not None else None
+    return flat.view(*x.shape[:-1], flat.shape[-1]), pending
+
+
+def max_affine(a: torch.Tensor, affine: Affine | None, dim: int) -> torch.Tensor:
+    """``max over dim of (a * scale + shift)`` without forming it: per channel the max of `a` where
+    the scale is >= 0 and its min where it is negative, then the affine on the reduced tensor."""
+    if affine is None:
+        return a.amax(dim)
+    scale, shift = affine
+    return torch.where(scale >= 0, a.amax(dim), a.amin(dim)) * scale + shift
 
 
 class MLP(nn.Sequential):
-    """Stack of `LinearBlock` with widths ``channels[0] -> channels[1] -> ...``."""
+    """Stack of `LinearBlock` with widths ``channels[0] -> channels[1] -> ...``.
+
+    In eval mode without autograd (inference, cost tables) it runs `folded_blocks`: the same
+    function to float rounding, one pass fewer per block. With autograd the blocks run as built.
+    """
 
     def __init__(self, channels: Sequence[int]):
         super().__init__(*(LinearBlock(a, b) for a, b in zip(channels[:-1], channels[1:])))
+
+    def folds(self) -> bool:
+        """Whether this call may fold: eval mode and no autograd."""
+        return not self.training and not torch.is_grad_enabled()
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        if not self.folds():
+            return super().forward(x)
+        a, affine = folded_blocks(list(self), x)
+        return a if affine is None else torch.addcmul(affine[1], a, affine[0])
+
+    def max_pool(self, x: torch.Tensor, dim: int, split_ties: bool = False) -> torch.Tensor:
+        """``max over dim of self(x)``; folded, the last BatchNorm goes after the max (`max_affine`).
+
+        With autograd, `split_ties` picks the gradient at tied maxima: `amax` shares it among the
+        ties, `max` gives it to one (the DGCNN reference's form).
+        """
+        if self.folds():
+            return max_affine(*folded_blocks(list(self), x), dim)
+        h = super().forward(x)
+        return h.amax(dim) if split_ties else h.max(dim).values
 
 
 class EdgeConv(nn.Module):
@@ -55,7 +159,9 @@ class EdgeConv(nn.Module):
 
     The first Linear is applied per point before the gather, using
     ``W [x_i, x_j − x_i] = (W_a − W_b) x_i + W_b x_j``: the same function and parameters as the
-    reference, K times fewer multiply-adds in that layer, and no (B, N, K, 2C) edge tensor.
+    reference, K times fewer multiply-adds in that layer, and no (B, N, K, 2C) edge tensor. In
+    eval mode without autograd the first BatchNorm folds into the next Linear and the last one
+    goes after the max (`folded_blocks`), so no normalised edge tensor is formed.
     Input `x` (B, N, C) and `idx` (B, N, K) -> (B, N, channels[-1]).
     """
 
@@ -67,8 +173,18 @@ class EdgeConv(nn.Module):
 
     def forward(self, x: torch.Tensor, idx: torch.Tensor) -> torch.Tensor:
         w_centre, w_diff = self.first.linear.weight.split(self.in_channels, dim=1)
-        weight = torch.cat([w_centre - w_diff, w_diff], dim=0)
-        bias = torch.cat([self.first.linear.bias, torch.zeros_like(self.first.linear.bias)])
-        centre, nbr = F.linear(x, weight, bias).chunk(2, dim=-1)  # (B, N, C1) each
-        h = self.first.post(gather_points(nbr.contiguous(), idx) + centre.unsqueeze(2))
-        return self.rest(h).max(dim=2).values
+        centre = F.linear(x, w_centre - w_diff, self.first.linear.bias)  # (B, N, C1)
+        h = gather_points(F.linear(x, w_diff), idx) + centre.unsqueeze(2)  # (B, N, K, C1), a base for in-place ReLU
+        return post_mlp_max(self.first, self.rest, h, dim=2)
+
+
+def post_mlp_max(first: LinearBlock, rest: MLP, h: torch.Tensor, dim: int) -> torch.Tensor:
+    """``max over dim of rest(first.post(h))`` for a pre-activation `h` of `first` (fresh, it is
+    overwritten). Folded (eval, no autograd), `first`'s BatchNorm goes into `rest`'s first Linear
+    and the last one after the max, so no normalised tensor of `h`'s size is formed."""
+    if not rest.folds():
+        return rest.max_pool(first.post(h), dim)
+    if first.act:
+        h = F.relu(h, inplace=True)
+    pending = bn_affine(first.bn) if first.bn is not None else None
+    return max_affine(*folded_blocks(list(rest), h, pending), dim)

@@ -34,7 +34,7 @@ class TNet(nn.Module):
         nn.init.zeros_(self.regress[-1].bias)
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
-        t = self.regress(self.encode(x).amax(dim=1)).view(-1, self.k, self.k)
+        t = self.regress(self.encode.max_pool(x, dim=1, split_ties=True)).view(-1, self.k, self.k)
         return t + torch.eye(self.k, device=x.device, dtype=x.dtype)
 
 
@@ -65,7 +65,7 @@ class PointNet(PointBackbone):
             local = local @ t
             eye = torch.eye(t.shape[-1], device=t.device, dtype=t.dtype)
             self.orthogonality_loss = (eye - t @ t.transpose(1, 2)).square().sum((1, 2)).mean()
-        g = self.glob(local).amax(dim=1, keepdim=True)
+        g = self.glob.max_pool(local, dim=1, split_ties=True).unsqueeze(1)
         return torch.cat([local, g.expand(-1, local.shape[1], -1)], dim=-1)
 
 

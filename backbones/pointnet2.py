@@ -12,7 +12,7 @@ from torch import nn
 
 from .base import PointBackbone
 from .head import ContactHeadConfig
-from .layers import MLP, LinearBlock
+from .layers import MLP, LinearBlock, post_mlp_max
 from .ops import KNN_METHODS, KNNMethod, ball_query, farthest_point_sample, gather_points, knn_interpolate
 from .registry import register_backbone
 
@@ -77,7 +77,7 @@ class SetAbstraction(nn.Module):
         w_pos = self.first.linear.weight[:, self.in_features :]
         src = self.first.linear(torch.cat([x, pos], dim=-1))  # (B, N, C1)
         h = gather_points(src, group) - F.linear(centres, w_pos).unsqueeze(2)
-        return centres, self.rest(self.first.post(h)).max(dim=2).values
+        return centres, post_mlp_max(self.first, self.rest, h, dim=2)
 
 
 class PointNet2(PointBackbone):
@@ -106,7 +106,7 @@ class PointNet2(PointBackbone):
         cfg = self.cfg
         pos1, x1 = self.sa1(pos, feat, self._start(pos))
         pos2, x2 = self.sa2(pos1, x1, self._start(pos1))
-        g = self.global_sa(torch.cat([x2, pos2], dim=-1)).amax(dim=1, keepdim=True)  # (B, 1, Cg)
+        g = self.global_sa.max_pool(torch.cat([x2, pos2], dim=-1), dim=1, split_ties=True).unsqueeze(1)  # (B, 1, Cg)
         origin = pos2.new_zeros(pos2.shape[0], 1, 3)  # the global point sits at the origin, as in PyG
         f3 = self.fp3(torch.cat([knn_interpolate(g, origin, pos2, cfg.fp3_k, cfg.knn), x2], dim=-1))
         f2 = self.fp2(torch.cat([knn_interpolate(f3, pos2, pos1, cfg.fp_k, cfg.knn), x1], dim=-1))

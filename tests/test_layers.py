@@ -1,0 +1,71 @@
+"""The fast forms of the building blocks compute what the plain forms do: oneDNN's fused Linear +
+ReLU against addmm + ReLU (values and gradients), and eval-mode BatchNorm folding (into the next
+Linear, through a max) against running every layer as built, for every backbone."""
+
+from __future__ import annotations
+
+import pytest
+import torch
+import torch.nn.functional as F
+from _helpers import BACKBONES, random_cloud
+from torch import nn
+
+from backbones import build_contact_model
+from backbones.layers import _fusable, bn_affine, linear_relu, max_affine
+
+
+def _scramble_norms(model: nn.Module, seed: int = 0) -> None:
+    """Running statistics away from (0, 1) and BatchNorm scales of both signs, so a wrong fold shows."""
+    g = torch.Generator().manual_seed(seed)
+    with torch.no_grad():
+        for m in model.modules():
+            if isinstance(m, nn.BatchNorm1d):
+                for t, lo, hi in ((m.running_mean, -0.5, 0.5), (m.running_var, 0.5, 2.0), (m.weight, -1.5, 1.5), (m.bias, -0.5, 0.5)):
+                    t.copy_(torch.rand(t.shape, generator=g, dtype=t.dtype) * (hi - lo) + lo)
+
+
+def test_fused_linear_relu_matches_addmm_relu() -> None:
+    g = torch.Generator().manual_seed(0)
+    x, w, b = (torch.randn(*s, generator=g) for s in ((500, 24), (40, 24), (40,)))
+    upstream = torch.randn(500, 40, generator=g)
+    assert _fusable(x) == torch.backends.mkldnn.is_available()
+    grads = []
+    for fn in (linear_relu, lambda x, w, b: F.relu(F.linear(x, w, b))):
+        leaves = [t.clone().requires_grad_() for t in (x, w, b)]
+        out = fn(*leaves)
+        out.backward(upstream)
+        grads.append([out.detach(), *(t.grad for t in leaves)])
+    for fast, ref in zip(*grads):
+        torch.testing.assert_close(fast, ref, rtol=1e-5, atol=1e-5)
+    assert not _fusable(x.double()) and not _fusable(torch.empty(2, 2, device="meta"))
+
+
+def test_max_affine_is_max_of_the_affine() -> None:
+    g = torch.Generator().manual_seed(1)
+    a = torch.randn(3, 7, 5, generator=g)
+    scale, shift = torch.tensor([2.0, -1.0, 0.0, -0.5, 1.0]), torch.randn(5, generator=g)
+    torch.testing.assert_close(max_affine(a, (scale, shift), dim=1), (a * scale + shift).amax(1))
+    bn = nn.BatchNorm1d(5).eval()
+    _scramble_norms(bn)
+    s, t = bn_affine(bn)
+    torch.testing.assert_close(a.reshape(-1, 5) * s + t, bn(a.reshape(-1, 5)))
+
+
+@pytest.mark.parametrize("dtype", [torch.float64, torch.float32])
+@pytest.mark.parametrize("name", BACKBONES)
+def test_folded_inference_equals_layers_as_built(name: str, dtype: torch.dtype) -> None:
+    """Eval without autograd folds every BatchNorm; with autograd it runs the layers as built.
+
+    float64 shows the folds are exact algebra; float32 that the fused kernels agree to rounding
+    (DGCNN rebuilds its graph from features, so a rounding-level change may swap a near-tied
+    neighbour: its float32 tolerance is wider).
+    """
+    torch.manual_seed(0)
+    model = build_contact_model(name, **({"fps_start": "first"} if name == "pointnet2" else {})).to(dtype).eval()
+    _scramble_norms(model)
+    pos, feat = random_cloud(2, 300, dtype=dtype)
+    with torch.no_grad():
+        folded = model(pos, feat)
+    as_built = model(pos, feat).detach()
+    tol = {torch.float64: 1e-10, torch.float32: 1e-3 if name == "dgcnn" else 1e-5}[dtype]
+    torch.testing.assert_close(folded, as_built, rtol=tol, atol=tol)
