@@ -5,8 +5,9 @@ it is in the reference set):
 
 - ``brute``: exact pairwise distances (`torch.cdist` without the matrix-multiply shortcut) and one
   `topk` over the whole (B, M, N) matrix. The tested reference; memory O(B·M·N).
-- ``tiled``: squared distances as ``|r|² − 2 q·r`` by `baddbmm` over query tiles of at most
-  `tile_bytes`, `topk` per tile, then the k chosen distances recomputed exactly from the points.
+- ``tiled``: squared distances less |q|², ``|r|² − 2 q·r``, by one `bmm` over query tiles of at
+  most `tile_bytes`, `topk` per tile, then (`knn`) the k chosen distances recomputed exactly from
+  the points; `knn_graph` skips the distances, it needs only the order.
   Memory O(B·M·K) plus one tile; CPU and CUDA.
 - ``kdtree``: SciPy's `cKDTree` per sample on CPU, samples spread over torch's threads. Fastest for 3-D positions
   on CPU (see `tests/benchmarks/test_speed_ops.py`), poor in high dimensions.
@@ -50,25 +51,23 @@ def _brute(query: torch.Tensor, ref: torch.Tensor, k: int) -> tuple[torch.Tensor
     return dist.square(), idx
 
 
-def _tiled(query: torch.Tensor, ref: torch.Tensor, k: int, tile_bytes: int, exact: bool = True) -> tuple[torch.Tensor, torch.Tensor]:
+def _tiled(query: torch.Tensor, ref: torch.Tensor, k: int, tile_bytes: int, exact: bool) -> tuple[torch.Tensor | None, torch.Tensor]:
     B, M, _ = query.shape
     N = ref.shape[1]
     rows = max(1, tile_bytes // (B * N * query.element_size()))
-    ref_sq = ref.square().sum(-1).unsqueeze(1)  # (B, 1, N)
-    ref_t = ref.transpose(1, 2)
-    dist = query.new_empty(B, M, k)
+    # |r|² − 2 q·r as one bmm of [q, 1] with [−2r, |r|²]: no broadcast copy of |r|² into each tile
+    ref_aug = torch.cat([ref * -2.0, ref.square().sum(-1, keepdim=True)], dim=-1).transpose(1, 2)  # (B, C+1, N)
+    query_aug = torch.cat([query, query.new_ones(B, M, 1)], dim=-1)
+    dist = query.new_empty(B, M, k) if exact else None
     idx = torch.empty(B, M, k, dtype=torch.long, device=query.device)
     for s in range(0, M, rows):
-        q = query[:, s : s + rows]
-        part = torch.baddbmm(ref_sq, q, ref_t, alpha=-2.0)  # |r|² − 2 q·r, (B, T, N)
-        v, i = part.topk(k, dim=-1, largest=False, sorted=True)
-        if exact:  # the expansion above cancels badly near 0: recompute the k chosen, re-sort
-            v = (gather_points(ref, i) - q.unsqueeze(2)).square_().sum(-1)
+        key = torch.bmm(query_aug[:, s : s + rows], ref_aug)  # (B, T, N): the distance less |q|², same order
+        i = key.topk(k, dim=-1, largest=False, sorted=True).indices
+        if dist is not None:  # the expansion above cancels badly near 0: recompute the k chosen, re-sort
+            v = (gather_points(ref, i) - query[:, s : s + rows].unsqueeze(2)).square_().sum(-1)
             v, order = v.sort(dim=-1, stable=True)
+            dist[:, s : s + rows] = v
             i = i.gather(-1, order)
-        else:
-            v = v + q.square().sum(-1, keepdim=True)
-        dist[:, s : s + rows] = v
         idx[:, s : s + rows] = i
     return dist, idx
 
@@ -150,4 +149,5 @@ def _knn(
         return _kdtree(query, ref, k)
     if path == "brute":
         return _brute(query, ref, k)
-    return _tiled(query, ref, k, tile_bytes, exact)
+    dist, idx = _tiled(query, ref, k, tile_bytes, exact)
+    return (query.new_empty(0) if dist is None else dist), idx
