@@ -5,7 +5,7 @@ from __future__ import annotations
 import torch
 
 from ._checks import is_concrete
-from .knn import DEFAULT_TILE_BYTES
+from .knn import DEFAULT_TILE_BYTES, _pool
 
 
 @torch.no_grad()
@@ -15,21 +15,38 @@ def farthest_point_sample(pos: torch.Tensor, m: int, start: torch.Tensor | None 
     Sample 0 is `start` (B,) (index 0 when None); each next sample maximises the squared distance to
     those already chosen, ties going to the lowest index, as in PointNet++ and torch_cluster.
     Batched over B in torch, coordinates as (B, 3, N) planes so each step is a few contiguous (B, N)
-    passes: about 0.23 s for B=64, N=2826, m=566 on 2 cores, on par with fpsample's per-sample C
-    loop and 90x faster than reducing over a trailing dimension of 3 (`tests/benchmarks`).
+    passes, 90x faster than reducing over a trailing dimension of 3 (`tests/benchmarks`). On CPU
+    the batch is split over torch's threads, each chunk's loop on one intra-op thread: the m steps
+    are thousands of small ops, and a team of threads meeting at every op was 3.5-5.6x slower on 2
+    shared cores (B = 8 and 64, N = 2826, m = 566).
     """
     B, N, _ = pos.shape
     if not 1 <= m <= N:
         raise ValueError(f"farthest_point_sample: m={m} must be between 1 and N={N}")
-    planes = pos.transpose(1, 2).contiguous()  # (B, 3, N)
     far = torch.zeros(B, dtype=torch.long, device=pos.device) if start is None else start.long()
+    threads = min(torch.get_num_threads(), B)
+    if pos.device.type != "cpu" or threads == 1 or not is_concrete(pos):
+        return _fps(pos, m, far)
+    chunks = torch.arange(B).tensor_split(threads)
+    before = torch.get_num_threads()
+    torch.set_num_threads(1)
+    try:
+        parts = list(_pool(threads).map(lambda c: _fps(pos[c], m, far[c]), chunks))
+    finally:
+        torch.set_num_threads(before)
+    return torch.cat(parts)
+
+
+def _fps(pos: torch.Tensor, m: int, far: torch.Tensor) -> torch.Tensor:
+    B, N, _ = pos.shape
+    planes = pos.transpose(1, 2).contiguous()  # (B, 3, N)
     far = far.view(B, 1, 1)
     idx = torch.empty(B, m, dtype=torch.long, device=pos.device)
     dist = torch.full((B, N), float("inf"), dtype=pos.dtype, device=pos.device)
     for s in range(m):
         idx[:, s] = far.view(B)
         centre = planes.gather(2, far.expand(B, 3, 1))  # (B, 3, 1)
-        dist = torch.minimum(dist, (planes - centre).square_().sum(1))
+        torch.minimum(dist, (planes - centre).square_().sum(1), out=dist)
         far = dist.argmax(-1).view(B, 1, 1)
     return idx
 
