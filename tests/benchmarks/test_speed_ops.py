@@ -1,6 +1,7 @@
-"""Speed of the point ops at batch 64, N = 2826: each K-NN path, FPS and ball query.
+"""Speed of the point ops at batch 64, N = 2826: each K-NN path, FPS and ball query; and the fused
+Linear + ReLU of the edge layers against addmm + ReLU.
 
-The numbers justify `knn(method="auto")`: K-D tree for 3-D positions on CPU, tiled `baddbmm` + `topk`
+The numbers justify `knn(method="auto")`: K-D tree for 3-D positions on CPU, tiled `bmm` + `topk`
 for features; ``brute`` is the full-matrix reference. fpsample (a C implementation of FPS) is timed
 beside the batched torch FPS when it is installed.
 """
@@ -11,6 +12,7 @@ import numpy as np
 import pytest
 import torch
 
+from backbones.layers import linear_relu
 from backbones.ops import ball_query, farthest_point_sample, knn
 from bench.counting import Workload
 
@@ -60,3 +62,14 @@ def test_ball_query_speed(benchmark, points) -> None:
     benchmark.group = f"ball query B={B}"
     idx = benchmark.pedantic(ball_query, args=(pos, centres, 0.1, 64), rounds=3, warmup_rounds=1)
     assert idx.shape == (B, 566, 64)
+
+
+@pytest.mark.parametrize("form", ["onednn_fused", "addmm_relu"])
+def test_linear_relu_speed(benchmark, form: str) -> None:
+    """An EdgeConv edge layer at batch 16 (E = 16 x 2826 x 10 edges, 64 -> 64): fused vs addmm + ReLU."""
+    g = torch.Generator().manual_seed(0)
+    x, w, b = torch.randn(16 * 2826 * 10, 64, generator=g), torch.randn(64, 64, generator=g), torch.randn(64, generator=g)
+    fn = linear_relu if form == "onednn_fused" else lambda x, w, b: torch.relu_(torch.nn.functional.linear(x, w, b))
+    benchmark.group = "linear+relu (452160, 64) x (64, 64)"
+    out = benchmark.pedantic(fn, args=(x, w, b), rounds=5, warmup_rounds=1)
+    assert out.shape == (x.shape[0], 64)
