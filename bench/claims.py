@@ -359,10 +359,9 @@ def _columns(per_sample: Mapping[str, list], key: str) -> list[str]:
 
 def _side_values(records: dict[str, list[dict]], exp: str, side: Side) -> tuple[np.ndarray, list[str]]:
     """(seeds, samples, columns) of one side, and the sample ids."""
-    if side.row not in get_row_names(exp):
-        raise ValueError(
-            f"claim refers to row {side.row!r}, which experiment {exp!r} does not have; its rows: {', '.join(get_row_names(exp))}"
-        )
+    rows = [v.name for v in get_experiment(exp).variants]
+    if side.row not in rows:
+        raise ValueError(f"claim refers to row {side.row!r}, which experiment {exp!r} does not have; its rows: {', '.join(rows)}")
     runs = records.get(side.row, [])
     if not runs:
         raise NotTestable(f"{exp}: row {side.row!r} not run")
@@ -380,11 +379,6 @@ def _side_values(records: dict[str, list[dict]], exp: str, side: Side) -> tuple[
             raise NotTestable(f"{exp}: the seeds of {side.row!r} were evaluated on different samples")
         arrays.append(np.array([[np.nan if v is None else v for v in per[c]] for c in cols], dtype=float).T)
     return np.stack(arrays), ids
-
-
-def get_row_names(exp: str) -> list[str]:
-    e = get_experiment(exp)
-    return [v.name for v in e.variants]
 
 
 def _accepted_labels(records: dict[str, list[dict]], claim: Claim) -> None:
