@@ -114,11 +114,13 @@ def _pick(columns: Mapping[str, str], *metrics: str) -> dict[str, str]:
     return {m: columns[m] for m in metrics}
 
 
+# Table 1 and Table 4's ContactPose columns are hand errors without alignment (the paper's 82.947 mm
+# start is the unaligned error); the image-based tables' are Procrustes-aligned (its datasets paragraph).
 _T1 = {
-    "perturbed_joint_mm": "perturbed_joint",
-    "perturbed_mesh_mm": "perturbed_mesh",
-    "contactpose_joint_mm": "contactpose_joint",
-    "contactpose_mesh_mm": "contactpose_mesh",
+    "perturbed_joint_unaligned_mm": "perturbed_joint",
+    "perturbed_mesh_unaligned_mm": "perturbed_mesh",
+    "contactpose_joint_unaligned_mm": "contactpose_joint",
+    "contactpose_mesh_unaligned_mm": "contactpose_mesh",
 }
 _T2 = {
     "ho3d_joint_mm": "joint",
@@ -128,7 +130,7 @@ _T2 = {
     "ho3d_intersection_cm3": "intersection_mean",
 }
 _T3 = {k.replace("ho3d", "dexycb"): v for k, v in _T2.items()}
-_T4 = {"contactpose_joint_mm": "contactpose_joint", "ho3d_joint_mm": "ho3d_joint"}
+_T4 = {"contactpose_joint_unaligned_mm": "contactpose_joint", "ho3d_joint_mm": "ho3d_joint"}
 
 CLAIMS: tuple[Claim, ...] = (
     # Table 1 (Sec. 5.2): "our method consistently outperforms baseline and DGCNN"
@@ -214,8 +216,8 @@ CLAIMS: tuple[Claim, ...] = (
         "the combined K-NN (4c, K* = 10) performs similarly to DGCNN (Table 1), ContactPose joints",
         344,
         "ablation_combined",
-        Side("K*=10", "contactpose_joint_mm", ("K*=10", "contactpose_joint")),
-        Side("DGCNN", "contactpose_joint_mm", ("DGCNN", "contactpose_joint")),
+        Side("K*=10", "contactpose_joint_unaligned_mm", ("K*=10", "contactpose_joint")),
+        Side("DGCNN", "contactpose_joint_unaligned_mm", ("DGCNN", "contactpose_joint")),
         True,
         ("~", 0.0),
         b_experiment="contactpose",

@@ -77,16 +77,20 @@ SWEEP_PROFILES = {
 
 @dataclass(frozen=True)
 class EvalSet:
-    """A dataset split to evaluate on; `image` sets use the profile's image-based evaluation."""
+    """A dataset split to evaluate on; `image` sets use the profile's image-based evaluation;
+    `refine` overrides its refinement settings (`RefineConfig` fields)."""
 
     dataset: str
     split: str
     image: bool = False
+    refine: Mapping[str, Any] = field(default_factory=dict)
 
 
 EVAL_SETS = {
     "perturbed": EvalSet("synth_perturbed_contactpose", "test"),
-    "contactpose": EvalSet("synth_contactpose", "test"),
+    # ContactPose refines the true grasp (the paper's mm-scale refinement; ContactOpt's ContactPose
+    # evaluation starts from the captured pose): the first restart starts from it, unperturbed
+    "contactpose": EvalSet("synth_contactpose", "test", refine={"perturb_first": False}),
     "ho3d": EvalSet("synth_ho3d", "evaluation", image=True),
     "dexycb": EvalSet("synth_dexycb", "s0_test", image=True),
 }
@@ -118,6 +122,7 @@ class Column:
     header: str
     published: str | None = None
     better: str = "min"
+    beside: bool = False  # the other alignment convention, shown next to the headline hand error
 
 
 @dataclass(frozen=True)
@@ -156,18 +161,23 @@ def run_config(variant: Variant, profile: SweepProfile, eval_sets: tuple[str, ..
         eval_sets={name: (s.dataset, s.split) for name, s in zip(eval_sets, sets)},
         image_eval=profile.image_eval if image else None,
         image_eval_sets=tuple(image),
+        eval_set_refine={name: dict(s.refine) for name, s in zip(eval_sets, sets) if s.refine},
         semi=None if variant.semi is None else with_overrides(profile.semi, variant.semi),
         semi_train=None if variant.semi is None else profile.semi_train,
         unlabelled_set=None if variant.semi is None else UNLABELLED_SET,
     )
 
 
-def _hand_columns(prefix: str, paper_prefix: str, label: str) -> tuple[Column, ...]:
-    sep = "_" if paper_prefix else ""
-    return (
-        Column(f"{prefix}_joint_mm", f"{label} joint".strip(), f"{paper_prefix}{sep}joint"),
-        Column(f"{prefix}_mesh_mm", f"{label} mesh".strip(), f"{paper_prefix}{sep}mesh"),
+def _hand_columns(prefix: str, paper_prefix: str, label: str, unaligned: bool = False) -> tuple[Column, ...]:
+    """Joint and mesh error beside the paper's; `unaligned`: the headline is without Procrustes
+    alignment (the paper's ContactPose convention) and the aligned errors follow as `beside` columns."""
+    sep, headline = ("_" if paper_prefix else ""), ("_unaligned" if unaligned else "")
+    cols = tuple(
+        Column(f"{prefix}_{part}{headline}_mm", f"{label} {part}".strip(), f"{paper_prefix}{sep}{part}") for part in ("joint", "mesh")
     )
+    if unaligned:
+        cols += tuple(Column(f"{prefix}_{part}_mm", f"{label} {part} (PA)".strip(), None, beside=True) for part in ("joint", "mesh"))
+    return cols
 
 
 _HO3D_COLUMNS = (*_hand_columns("ho3d", "ho3d", "HO-3D"), Column("ho3d_add_avg", "HO-3D ADD-0.1D", "ho3d_add_avg", better="max"))
@@ -194,7 +204,7 @@ def _image_columns(prefix: str) -> tuple[Column, ...]:
 
 
 _CONTACT_F1 = Column("contactpose_contact_f1", "contact F1", None, better="max")  # measured only: the contact map itself
-_ABLATION_COLUMNS = (*_hand_columns("contactpose", "contactpose", "ContactPose"), _CONTACT_F1, *_HO3D_COLUMNS)
+_ABLATION_COLUMNS = (*_hand_columns("contactpose", "contactpose", "ContactPose", unaligned=True), _CONTACT_F1, *_HO3D_COLUMNS)
 
 
 def _ablation(name: str, letter: str, what: str, variants: tuple[Variant, ...]) -> Experiment:
@@ -203,7 +213,8 @@ def _ablation(name: str, letter: str, what: str, variants: tuple[Variant, ...]) 
         f"Table 4{letter}: GCN-Contact {what}",
         f"table4{letter}_{name}",
         "table4_ablation",
-        f"GCN-Contact design choices (Table 4{letter}): {what}. Hand errors in mm after Procrustes alignment.",
+        f"GCN-Contact design choices (Table 4{letter}): {what}. Hand errors in mm: ContactPose without alignment (the paper's "
+        "Table 1 convention; Procrustes-aligned (PA) beside), HO-3D after Procrustes alignment.",
         (*variants, ORACLE),
         _ABLATION_COLUMNS,
         ("contactpose", "ho3d"),
@@ -227,7 +238,9 @@ register(
         "Table 1: contact models + refinement on (Perturbed) ContactPose",
         "table1_contactpose",
         "table1_contactpose",
-        "Hand error (mm, Procrustes-aligned) after contact-driven refinement (Table 1).",
+        "Hand error (mm) after contact-driven refinement (Table 1), without alignment as the paper reports it (its 82.947 mm "
+        "Perturbed ContactPose start is the unaligned error); Procrustes-aligned (PA) beside. ContactPose refines the true "
+        "grasp, its first restart unperturbed: the error is how far refinement moves a correct hand.",
         (
             Variant("Baseline", "pointnet2", published_row="Baseline"),
             Variant("DGCNN", "dgcnn", published_row="DGCNN"),
@@ -236,9 +249,12 @@ register(
             Variant("GCN-Contact combined", "gcn_contact_combined"),
             ORACLE,
         ),
-        (*_hand_columns("perturbed", "perturbed", "Perturbed"), *_hand_columns("contactpose", "contactpose", "ContactPose")),
+        (
+            *_hand_columns("perturbed", "perturbed", "Perturbed", unaligned=True),
+            *_hand_columns("contactpose", "contactpose", "ContactPose", unaligned=True),
+        ),
         ("perturbed", "contactpose"),
-        reference_rows=(("before refinement", None),),
+        reference_rows=(("before refinement", "before refinement"),),
         transpose=True,
     )
 )

@@ -1,43 +1,90 @@
 """Where the pseudo-label filters' thresholds fall on a dataset: `python -m bench.filter_stats`.
 
-Scores every frame of a video split twice, at its ground-truth pose and at the estimator's initial
-pose, with each filter of `s2contact.filters` (and the SSIM filter on the whole frame too), and
-writes the 10th / 50th / 90th percentiles and the share each threshold keeps to
-``results/filter_stats.csv`` (the measurements behind the units chosen for t_dist and t_pen; README
-"Semi-supervised S2Contact").
+Scores every frame of a video split three times, at its ground-truth pose, at the estimator's
+initial pose, and at that estimate refined towards the frame's true contact with the semi-supervised
+stage's refinement (`SemiConfig.refine`: what a perfect teacher's pseudo label would be; the synthetic
+world knows the contact of its "unlabelled" frames), with each filter of `s2contact.filters` (and the
+SSIM filter on the whole frame too). Writes the 10th / 50th / 90th percentiles and the share each
+threshold keeps to ``<out>/filter_stats.csv``, and for the refined poses whether each filter keeps
+the better labels: the mean joint error (mm, unaligned) of the poses it keeps and of those it
+rejects (``kept_hand_mm`` / ``rejected_hand_mm``). These are the measurements behind the units
+chosen for t_dist and t_pen (README "Semi-supervised S2Contact").
 """
 
 from __future__ import annotations
 
 import argparse
 import logging
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
+import torch
 
 from s2contact.cli import parse_logged
-from s2contact.data import build_dataset
-from s2contact.data.batch import hand_faces
+from s2contact.data import SampleDataset, build_dataset
+from s2contact.data.batch import BatchConfig, hand_faces
 from s2contact.filters import FILTERS, FilterConfig, PoseCandidate
 from s2contact.io import write_text_atomic
 from s2contact.logs import progress
+from s2contact.metrics import joint_error_mm
+from s2contact.pipeline import predict_and_refine
+from s2contact.refine import RefineConfig
+from s2contact.semi import SemiConfig
 
+from .experiments import SWEEP_PROFILES
 from .store import git_commit, short_commit
 
 log = logging.getLogger(__name__)
 
 
-def filter_stats(dataset: str, split: str, profile: str, cfg: FilterConfig = FilterConfig(), root: Path | None = None) -> pd.DataFrame:
-    """One row per (filter, pose): percentiles of the score and the share kept by its threshold
-    (`root`: a real dataset's folder or a synthetic cache)."""
+REFINED = "refined (true contact)"
+
+
+def refined_poses(ds: SampleDataset, refine: RefineConfig, batch_cfg: BatchConfig, batch_size: int, seed: int = 0) -> list[tuple]:
+    """Per frame (hand vertices (778, 3), object vertices (V, 3), hand joints (21, 3)): the initial
+    estimate refined towards the frame's true contact (`hidden_contact` on splits without labels)."""
+    g = torch.Generator().manual_seed(seed)
+    out = []
+    for start in progress(range(0, len(ds), batch_size), desc=f"refining {ds.name} {ds.split}", leave=False):
+        samples = []
+        for i in range(start, min(start + batch_size, len(ds))):
+            s = ds[i]
+            if s.hand_contact is None and hasattr(ds, "hidden_contact"):
+                hand_c, obj_c = ds.hidden_contact(i)
+                s = replace(s, hand_contact=hand_c, obj_contact=obj_c)
+            samples.append(s)
+        step = predict_and_refine(None, samples, batch_cfg, refine, torch.device("cpu"), g, seed)
+        r = step.result
+        for b, s in enumerate(samples):
+            obj = r.move_object(b, torch.as_tensor(s.input_obj_verts)).numpy()
+            out.append((r.vertices[b].numpy(), obj, r.joints[b].numpy()))
+    return out
+
+
+def filter_stats(
+    dataset: str, split: str, profile: str, cfg: FilterConfig = FilterConfig(), root: Path | None = None, semi: SemiConfig = SemiConfig()
+) -> pd.DataFrame:
+    """One row per (filter, pose): percentiles of the score, the share kept by its threshold and, on
+    refined poses, the hand error of the kept and the rejected ones (`root`: a real dataset's folder
+    or a synthetic cache; `semi`: the refinement and teacher input of the semi-supervised stage)."""
     ds = build_dataset(dataset, split, profile=profile, root=root)
     full = FilterConfig(**{**cfg.__dict__, "ssim_crop": False})
+    refined = refined_poses(ds, semi.refine, semi.batch_config(), semi.label_batch_size)
     rows: dict[tuple[str, str], list[float]] = {}
+    errors: list[float] = []  # refined poses' joint error, frame by frame
     for i in progress(range(len(ds)), desc=f"scoring {dataset} {split}"):
         s = ds[i]
         faces = hand_faces((s.init_hand_params or s.hand_params).model).numpy()
-        poses = {"ground truth": (s.hand_verts, s.obj_verts), "initial estimate": (s.input_hand[0], s.input_obj_verts)}
+        hand_r, obj_r, joints_r = refined[i]
+        poses = {
+            "ground truth": (s.hand_verts, s.obj_verts),
+            "initial estimate": (s.input_hand[0], s.input_obj_verts),
+            REFINED: (hand_r, obj_r),
+        }
+        if s.hand_joints is not None:
+            errors.append(float(joint_error_mm(joints_r[None], s.hand_joints[None], aligned=False)[0]))
         for pose, (hand, obj) in poses.items():
             c = PoseCandidate(s, hand, faces, obj)
             for f in FILTERS.values():
@@ -47,20 +94,15 @@ def filter_stats(dataset: str, split: str, profile: str, cfg: FilterConfig = Fil
     for (name, pose), values in rows.items():
         f, v = FILTERS[name.split()[0]], np.asarray(values)
         threshold = getattr(cfg, f.threshold)
+        kept = v <= threshold
         p10, p50, p90 = np.percentile(v, [10, 50, 90])
-        out.append(
-            {
-                "filter": name,
-                "unit": f.unit,
-                "pose": pose,
-                "frames": len(v),
-                "p10": p10,
-                "p50": p50,
-                "p90": p90,
-                "threshold": threshold,
-                "kept_pct": float(np.mean(v <= threshold) * 100),
-            }
-        )
+        row = {"filter": name, "unit": f.unit, "pose": pose, "frames": len(v), "p10": p10, "p50": p50, "p90": p90}
+        row |= {"threshold": threshold, "kept_pct": float(np.mean(kept) * 100)}
+        if pose == REFINED and len(errors) == len(v):
+            e = np.asarray(errors)
+            row |= {"kept_hand_mm": float(e[kept].mean()) if kept.any() else np.nan}
+            row |= {"rejected_hand_mm": float(e[~kept].mean()) if (~kept).any() else np.nan}
+        out.append(row)
     return pd.DataFrame(out)
 
 
@@ -68,10 +110,11 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--dataset", default="synth_ho3d")
     ap.add_argument("--split", default="train")
-    ap.add_argument("--profile", default="quick")
+    ap.add_argument("--profile", default="quick", choices=sorted(SWEEP_PROFILES), help="sweep profile: data size and refinement")
     ap.add_argument("--out", type=Path, default=Path("results"))
     args = parse_logged(ap, argv)
-    df = filter_stats(args.dataset, args.split, args.profile).assign(commit=short_commit(git_commit()))
+    semi = SWEEP_PROFILES[args.profile].semi  # the sweep profile's refinement and teacher input
+    df = filter_stats(args.dataset, args.split, SWEEP_PROFILES[args.profile].data, semi=semi).assign(commit=short_commit(git_commit()))
     path = write_text_atomic(args.out / "filter_stats.csv", df.to_csv(index=False))
     print(df.to_string(index=False, float_format=lambda x: f"{x:.3f}"))
     log.info("wrote %s", path)

@@ -36,10 +36,21 @@ def _split(metric: str) -> tuple[str, str]:
     return prefix, rest
 
 
-def _label(rest: str, header: str) -> tuple[str, str]:
-    """(group header, column header) of a metric, units typeset."""
-    if rest in ("joint_mm", "mesh_mm"):
-        return r"Hand error (mm)", rest[:-3] + r" $\downarrow$"
+_HAND = {
+    "joint_mm": ("joint", "PA"),
+    "mesh_mm": ("mesh", "PA"),
+    "joint_unaligned_mm": ("joint", "unaligned"),
+    "mesh_unaligned_mm": ("mesh", "unaligned"),
+}
+
+
+def _label(rest: str, c: Column) -> tuple[str, str]:
+    """(group header, column header) of column `c` (metric without its set prefix: `rest`), units
+    typeset; a `beside` hand error names its alignment convention."""
+    header = c.header
+    if rest in _HAND:
+        part, convention = _HAND[rest]
+        return r"Hand error (mm)", part + (f" ({convention})" if c.beside else "") + r" $\downarrow$"
     if rest.startswith("add_"):
         return r"Object ADD-0.1D (\%) $\uparrow$", latex_escape(
             header.removeprefix("ADD ").removeprefix("HO-3D ").replace("ADD-0.1D", "avg")
@@ -103,7 +114,7 @@ def paper_cells(exp: Experiment, df: pd.DataFrame, synthetic: bool = True) -> pd
         gap = NOT_RUN if name in models else "--"
         for c in exp.columns:
             prefix, rest = _split(c.metric)
-            group, header = _label(rest, c.header)
+            group, header = _label(rest, c)
             digits = _decimals(exp, c)
             if exp.transpose:  # Table 1: datasets as rows, models as column groups; models ranked within a row
                 row_label, col = dataset_label(prefix, synthetic), (label, header)

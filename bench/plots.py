@@ -60,7 +60,7 @@ matplotlib.rcParams.update(PRINT_STYLE)
 log = logging.getLogger(__name__)
 
 
-def _save(fig: plt.Figure, path: Path, provenance: str) -> Path:
+def save_figure(fig: plt.Figure, path: Path, provenance: str) -> Path:
     """Write `fig` as ``path`` (PNG, `DPI`) and beside it as PDF, with its provenance (command,
     profile, seeds, commits) in a footer and in each file's metadata; returns the PNG's path."""
     fig.text(0.0, -0.02, provenance, fontsize=5, color="grey", ha="left", va="top")
@@ -117,7 +117,7 @@ def plot_ablation(store: RunStore, experiment: str, profile: SweepProfile, seeds
         ax.grid(alpha=0.3)
         ax.legend(fontsize=7)
     fig.suptitle(f"profile {profile.name}, {seeds} seed(s)", fontsize=8)
-    return _save(fig, out / "figures" / f"{experiment}.png", _provenance(profile, seeds, [r for _, r in pairs]))
+    return save_figure(fig, out / "figures" / f"{experiment}.png", _provenance(profile, seeds, [r for _, r in pairs]))
 
 
 def backbone_label(model: str, config: object = None) -> str:
@@ -146,7 +146,7 @@ def plot_cost(cost_csv: Path, out: Path) -> Path | None:
         ax.grid(axis="y", alpha=0.3)
     fig.suptitle(f"batch {df['batch'].iloc[0]}, {df['points'].iloc[0]} points, {df['device'].iloc[0]} ({cost_csv.name})")
     fig.tight_layout()
-    return _save(fig, out / "figures" / "cost.png", f"python -m bench.cost (read from {cost_csv.name})")
+    return save_figure(fig, out / "figures" / "cost.png", f"python -m bench.cost (read from {cost_csv.name})")
 
 
 def plot_training(store: RunStore, experiment: str, profile: SweepProfile, seeds: int, out: Path) -> Path | None:
@@ -168,7 +168,7 @@ def plot_training(store: RunStore, experiment: str, profile: SweepProfile, seeds
     for ax in (ax_t, ax_v):
         ax.grid(alpha=0.3)
     ax_v.legend(fontsize=6)
-    return _save(fig, out / "figures" / f"training_{experiment}.png", _provenance(profile, seeds, [r for _, r in pairs]))
+    return save_figure(fig, out / "figures" / f"training_{experiment}.png", _provenance(profile, seeds, [r for _, r in pairs]))
 
 
 def plot_pseudo_labels(store: RunStore, experiment: str, profile: SweepProfile, seeds: int, out: Path) -> Path | None:
@@ -200,7 +200,7 @@ def plot_pseudo_labels(store: RunStore, experiment: str, profile: SweepProfile, 
     handles += [plt.Line2D([], [], color=c, marker=".", ls="--", label=f"rejected by {n}") for n, c in FILTER_COLORS.items()]
     fig.legend(handles=handles, loc="lower center", ncol=len(handles), bbox_to_anchor=(0.5, -0.08), frameon=False)
     fig.tight_layout()
-    return _save(fig, out / "figures" / f"pseudo_labels_{experiment}.png", _provenance(profile, seeds, [r for _, r in pairs]))
+    return save_figure(fig, out / "figures" / f"pseudo_labels_{experiment}.png", _provenance(profile, seeds, [r for _, r in pairs]))
 
 
 def plot_qualitative(out: Path, experiment: str, profile: SweepProfile, frames: int = 2) -> Path | None:
@@ -271,7 +271,7 @@ def plot_qualitative(out: Path, experiment: str, profile: SweepProfile, frames: 
     ]
     fig.legend(handles=handles, loc="lower center", ncol=3, frameon=False, bbox_to_anchor=(0.45, -0.04))
     fig.suptitle(f"{experiment}: {dataset} {split}, profile {profile.name}", y=1.03)
-    return _save(fig, out / "figures" / f"qualitative_{experiment}.png", _provenance(profile, 1, [store.read(s) for s in specs]))
+    return save_figure(fig, out / "figures" / f"qualitative_{experiment}.png", _provenance(profile, 1, [store.read(s) for s in specs]))
 
 
 def write_figures(out: Path, profile: SweepProfile, seeds: int) -> list[Path]:

@@ -154,8 +154,10 @@ PAPER_LABELS: dict[tuple[str, str], str] = {
     ("table5_ablation_ssl", "w/o L_SSIM"): "w/o $\\mathcal{L}_{SSIM}$",
 }
 
-# From the text of Sec. 5.2, not a table: mean joint end-point error of Perturbed ContactPose before refinement.
-PERTURBED_CONTACTPOSE_INITIAL_JOINT_MM = 82.947
+# Numbers the paper gives in its text, not in a table, as (table, row, column, printed): Sec. 5.2's mean
+# joint end-point error of Perturbed ContactPose before refinement, shown in Table 1's "before refinement" row.
+TEXT_VALUES: tuple[tuple[str, str, str, str], ...] = (("table1_contactpose", "before refinement", "perturbed_joint", "82.947"),)
+PERTURBED_CONTACTPOSE_INITIAL_JOINT_MM = float(TEXT_VALUES[0][3])
 
 
 def _entries() -> tuple[Published, ...]:
@@ -169,7 +171,7 @@ def _entries() -> tuple[Published, ...]:
                 cells += inter.split("±") if inter != "-" else ["-", "-"]
             assert len(cells) == len(columns), (table, row)
             out += [Published(table, row, c, float(t), t) for c, t in zip(columns, cells) if t != "-"]
-    return tuple(out)
+    return tuple(out) + tuple(Published(table, row, c, float(t), t) for table, row, c, t in TEXT_VALUES)
 
 
 PUBLISHED: tuple[Published, ...] = _entries()
@@ -184,7 +186,7 @@ def _check(table: str) -> str:
 def published(table: str) -> pd.DataFrame:
     """One table: index ``row`` (the paper's order), columns `COLUMNS[table]`, NaN where the paper has "-"."""
     _check(table)
-    rows = list(_GRID[table])
+    rows = list(dict.fromkeys([*_GRID[table], *(row for t, row, _, _ in TEXT_VALUES if t == table)]))
     df = pd.DataFrame(math.nan, index=pd.Index(rows, name="row"), columns=list(COLUMNS[table]), dtype=float)
     for p in PUBLISHED:
         if p.table == table:

@@ -25,7 +25,7 @@ import dataclasses
 import types
 import typing
 from collections.abc import Mapping, Sequence
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import Any, Literal
 
@@ -33,7 +33,7 @@ import yaml
 
 from backbones import get_backbone_spec
 from backbones.registry import check_values
-from s2contact.configs import from_dict
+from s2contact.configs import from_dict, with_overrides
 from s2contact.data.registry import DATA_PROFILES, SampleDataset, build_dataset, list_datasets, real_for
 from s2contact.evaluate import EvalConfig
 from s2contact.refine import RefineConfig
@@ -60,6 +60,7 @@ class RunConfig:
     eval_sets: Mapping[str, tuple[str, str]]
     image_eval: EvalConfig | None = None
     image_eval_sets: tuple[str, ...] = ()
+    eval_set_refine: Mapping[str, Mapping[str, Any]] = field(default_factory=dict)  # set -> RefineConfig overrides
     semi: SemiConfig | None = None
     semi_train: TrainConfig | None = None
     unlabelled_set: tuple[str, str] | None = None
@@ -77,11 +78,15 @@ class RunConfig:
         return list(dict.fromkeys(out))
 
     def eval_config(self, set_name: str) -> EvalConfig:
-        """The evaluation settings of one of the run's sets (image-based ones for image sets)."""
+        """The evaluation settings of one of the run's sets (image-based ones for image sets), with
+        the set's own refinement overrides (`eval_set_refine`) on top."""
         if set_name in self.image_eval_sets:
             assert self.image_eval is not None
-            return self.image_eval
-        return self.eval
+            base = self.image_eval
+        else:
+            base = self.eval
+        refine = self.eval_set_refine.get(set_name)
+        return replace(base, refine=with_overrides(base.refine, dict(refine))) if refine else base
 
     def to_json(self) -> dict[str, Any]:
         """Plain JSON data (the run store's hash input); stages a run does not have are left out."""
@@ -97,6 +102,8 @@ class RunConfig:
         if self.image_eval is not None:
             out["image_eval"] = asdict(self.image_eval)
             out["image_eval_sets"] = list(self.image_eval_sets)
+        if self.eval_set_refine:
+            out["eval_set_refine"] = {k: dict(v) for k, v in self.eval_set_refine.items()}
         if self.semi is not None:
             out["semi"] = asdict(self.semi)
             out["semi_train"] = None if self.semi_train is None else asdict(self.semi_train)
@@ -133,6 +140,7 @@ class RunConfig:
             eval_sets={k: tuple(v) for k, v in data["eval_sets"].items()},
             image_eval=stage(EvalConfig, "image_eval"),
             image_eval_sets=tuple(data.get("image_eval_sets") or ()),
+            eval_set_refine={k: dict(v) for k, v in (data.get("eval_set_refine") or {}).items()},
             semi=stage(SemiConfig, "semi"),
             semi_train=stage(TrainConfig, "semi_train"),
             unlabelled_set=pair("unlabelled_set"),

@@ -19,21 +19,24 @@ import io
 import logging
 import math
 import time
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import Protocol
 
+import numpy as np
 import torch
 import torch.nn.functional as F
 
 from backbones import CONTACT_BINS
 
-from .contact import class_weights, contact_to_class, histogram
+from .contact import class_to_contact, class_weights, contact_to_class, histogram
 from .data.batch import BatchConfig, ContactBatch, make_batch
 from .data.registry import SampleDataset
 from .io import write_bytes_atomic
 from .logs import progress
+from .metrics import contact_prf
+from .schedules import LR_SCHEDULES, lr_at
 from .seeding import seed_for
 
 log = logging.getLogger(__name__)
@@ -48,14 +51,25 @@ class TrainConfig:
     epochs: int = 100
     batch_size: int = 32
     lr: float = 1e-3
-    lr_decay_epoch: int | None = None  # multiply the lr by `lr_decay` from this epoch on
+    lr_schedule: str = "step"  # `s2contact.schedules.LR_SCHEDULES`
+    lr_decay_epoch: int | None = None  # "step": multiply the lr by `lr_decay` from this epoch on
     lr_decay: float = 0.1
+    warmup_steps: int = 0  # linear warm-up from lr / warmup_steps
+    min_lr_ratio: float = 0.01  # "cosine": the last step's lr / lr
     obj_points: int = 2048
     random_rotation: bool = True
     object_jitter: float = 0.0005  # m, training only
     hand_weight: float = 1.0
     obj_weight: float = 1.0
     max_steps_per_epoch: int | None = None  # cap for small profiles; None = the whole set
+
+    def __post_init__(self) -> None:
+        if self.lr_schedule not in LR_SCHEDULES:
+            raise ValueError(f"TrainConfig.lr_schedule must be one of {', '.join(LR_SCHEDULES)}, got {self.lr_schedule!r}")
+        if self.warmup_steps < 0 or not 0.0 <= self.min_lr_ratio <= 1.0:
+            raise ValueError(
+                f"TrainConfig needs warmup_steps >= 0 and 0 <= min_lr_ratio <= 1, got {self.warmup_steps}, {self.min_lr_ratio}"
+            )
 
     def batch_config(self, train: bool) -> BatchConfig:
         jitter = self.object_jitter if train else 0.0
@@ -223,25 +237,28 @@ class Trainer:
             self.net = self.model
         self.optimizer = torch.optim.Adam(self.model.parameters(), lr=cfg.lr)
 
-    def _lr(self, epoch: int) -> float:
-        decayed = self.cfg.lr_decay_epoch is not None and epoch >= self.cfg.lr_decay_epoch
-        return self.cfg.lr * (self.cfg.lr_decay if decayed else 1.0)
-
     def fit(
-        self, train: SampleDataset, objective: Objective, val: SampleDataset | None = None, val_objective: SupervisedObjective | None = None
+        self,
+        train: SampleDataset,
+        objective: Objective,
+        val: SampleDataset | None = None,
+        val_objective: SupervisedObjective | None = None,
+        probe: Callable[[torch.nn.Module, int], dict[str, float]] | None = None,
     ) -> TrainResult:
         """Train for the configured epochs (resuming from a checkpoint), validating on `val` with
-        `val_objective` (default: `objective`, which must then be supervised)."""
+        `val_objective` (default: `objective`, which must then be supervised). `probe(model, epoch)`,
+        if given, runs after each epoch's validation and its values join the epoch's `val` record
+        (e.g. the refined hand error of a convergence study, `bench.convergence`)."""
         if val is not None and val_objective is None:
             if not isinstance(objective, SupervisedObjective):
                 raise ValueError("validation needs a SupervisedObjective: pass val_objective")
             val_objective = objective
         result = TrainResult()
         start = self._resume(result, objective)
+        per_epoch = self._steps(train)
+        total = per_epoch * self.cfg.epochs
         for epoch in range(start, self.cfg.epochs):
             t0 = time.perf_counter()
-            for group in self.optimizer.param_groups:
-                group["lr"] = self._lr(epoch)
             stage = objective.start_epoch(self.model, epoch)
             torch.manual_seed(seed_for("dropout", self.seed, epoch))
             self.model.train()
@@ -254,6 +271,8 @@ class Trainer:
                 total=self._steps(train),
             )
             for batch in bar:
+                for group in self.optimizer.param_groups:
+                    group["lr"] = lr_at(self.cfg, epoch * per_epoch + steps, per_epoch, total)
                 terms = (
                     objective.losses(self.net, batch) if self.world == 1 else objective.shard_losses(self.net, batch, self.rank, self.world)
                 )
@@ -273,6 +292,8 @@ class Trainer:
                 time.perf_counter() - t0,
                 stage,
             )
+            if probe is not None:
+                entry.val.update(probe(self.model, epoch))
             result.history.append(entry)
             if self.rank == 0:
                 val_text = f", val loss {entry.val['loss']:.4f}" if "loss" in entry.val else ""
@@ -300,7 +321,8 @@ class Trainer:
 
     @torch.no_grad()
     def validate(self, dataset: SampleDataset, objective: SupervisedObjective) -> dict[str, float]:
-        """Mean loss terms and contact-bin accuracy on `dataset` (fixed draws: comparable epochs)."""
+        """Mean loss terms, contact-bin accuracy and contact F1 (argmax bin centres, per sample, as
+        `s2contact.evaluate` scores it) on `dataset` (fixed draws: comparable epochs)."""
         self.model.eval()
         sums: dict[str, float] = {}
         n = 0
@@ -308,11 +330,13 @@ class Trainer:
             logits = self.model(batch.pos, batch.feat)
             terms = objective.terms(logits, batch)
             pred = logits.argmax(-1)
-            target = torch.cat([contact_to_class(batch.hand_contact), contact_to_class(batch.obj_contact)], 1)
+            true = torch.cat([batch.hand_contact, batch.obj_contact], 1)
+            f1 = [contact_prf(p, t)[2] for p, t in zip(class_to_contact(pred).cpu().numpy(), true.cpu().numpy())]
             values = {
                 "loss": float(sum(terms.values())),
                 **{k: float(v) for k, v in terms.items()},
-                "bin_accuracy": float((pred == target).float().mean()),
+                "bin_accuracy": float((pred == contact_to_class(true)).float().mean()),
+                "contact_f1": float(np.mean(f1)),
             }
             for k, v in values.items():
                 sums[k] = sums.get(k, 0.0) + v * len(batch.samples)

@@ -31,9 +31,9 @@ def write_ablation_d(out: Path, mean: dict[int, float], noise: float, seeds: int
             continue
         d = spec.config["model"]["d"]
         values = difficulty - difficulty.mean() + mean[d] + rng.normal(0, noise, N)
-        per = {"id": ids, "joint_mm": values.tolist()} if semi else None
+        per = {"id": ids, "joint_unaligned_mm": values.tolist()} if semi else None
         extra = {"per_sample": {"contactpose": per}} if per else {}
-        store.write(spec, {"contactpose_joint_mm": float(values.mean())}, {"total_s": 1.0}, extra)
+        store.write(spec, {"contactpose_joint_unaligned_mm": float(values.mean())}, {"total_s": 1.0}, extra)
 
 
 def status(df: pd.DataFrame, key: str) -> str:
@@ -60,25 +60,25 @@ def test_bootstrap_interval_covers_a_known_effect() -> None:
 def test_verdicts_on_constructed_records(tmp_path: Path) -> None:
     write_ablation_d(tmp_path / "a", {2: 6.0, 4: 5.0, 6: 5.02}, noise=0.2)
     df = check_claims(tmp_path / "a", SMOKE, 2)
-    assert status(df, "t4b-d2:contactpose_joint_mm") == HOLDS  # d=4 beats d=2 by 1 mm
-    assert status(df, "t4b-d6:contactpose_joint_mm") == INCONCLUSIVE  # 0.02 mm with 0.2 mm noise on 60 samples
-    row = df.loc[df["key"] == "t4b-d2:contactpose_joint_mm"].iloc[0]
+    assert status(df, "t4b-d2:contactpose_joint_unaligned_mm") == HOLDS  # d=4 beats d=2 by 1 mm
+    assert status(df, "t4b-d6:contactpose_joint_unaligned_mm") == INCONCLUSIVE  # 0.02 mm with 0.2 mm noise on 60 samples
+    row = df.loc[df["key"] == "t4b-d2:contactpose_joint_unaligned_mm"].iloc[0]
     assert row["low"] < 1.0 < row["high"] and row["seeds"] == "2/2" and row["samples"] == N
     write_ablation_d(tmp_path / "b", {2: 4.0, 4: 5.0, 6: 5.02}, noise=0.2)
-    assert status(check_claims(tmp_path / "b", SMOKE, 2), "t4b-d2:contactpose_joint_mm") == CONTRADICTED
+    assert status(check_claims(tmp_path / "b", SMOKE, 2), "t4b-d2:contactpose_joint_unaligned_mm") == CONTRADICTED
     # not testable: rows not run, records without per-sample values, no cost table
-    assert status(df, "t4a-k10:contactpose_joint_mm") == NOT_TESTABLE
-    assert "not run" in df.loc[df["key"] == "t4a-k10:contactpose_joint_mm", "why"].item()
+    assert status(df, "t4a-k10:contactpose_joint_unaligned_mm") == NOT_TESTABLE
+    assert "not run" in df.loc[df["key"] == "t4a-k10:contactpose_joint_unaligned_mm", "why"].item()
     assert status(df, "cost-params-half") == NOT_TESTABLE
     write_ablation_d(tmp_path / "c", {2: 6.0, 4: 5.0, 6: 5.02}, noise=0.2, semi=False)
     old = check_claims(tmp_path / "c", SMOKE, 2)
     assert (
-        status(old, "t4b-d2:contactpose_joint_mm") == NOT_TESTABLE
-        and "predate per-sample" in old.loc[old["key"] == "t4b-d2:contactpose_joint_mm", "why"].item()
+        status(old, "t4b-d2:contactpose_joint_unaligned_mm") == NOT_TESTABLE
+        and "predate per-sample" in old.loc[old["key"] == "t4b-d2:contactpose_joint_unaligned_mm", "why"].item()
     )
     assert main(["--profile", "smoke", "--seeds", "2", "--out", str(tmp_path / "a")]) == 0
     md = (tmp_path / "a" / "claims.md").read_text()
-    assert "| d = 4 improves on d = 2 (Table 4b) | 341 | `contactpose_joint_mm` | effect > 0 | **holds** |" in md
+    assert "| d = 4 improves on d = 2 (Table 4b) | 341 | `contactpose_joint_unaligned_mm` | effect > 0 | **holds** |" in md
 
 
 def test_magnitude_bounds() -> None:
@@ -103,8 +103,8 @@ def test_semi_supervised_claims_need_accepted_pseudo_labels(tmp_path: Path) -> N
 
 def test_on_paper() -> None:
     df = check_on_paper()
-    assert status(df, "t1-baseline:perturbed_joint_mm") == HOLDS
-    assert df.loc[df["key"] == "t1-baseline:perturbed_joint_mm", "paper"].item() == "29.442 vs 32.988"
+    assert status(df, "t1-baseline:perturbed_joint_unaligned_mm") == HOLDS
+    assert df.loc[df["key"] == "t1-baseline:perturbed_joint_unaligned_mm", "paper"].item() == "29.442 vs 32.988"
     assert status(df, "t1-refines") == HOLDS  # 29.442 against the text's 82.947 mm
     # the paper's own Table 5 contradicts "more than 5 % for contact coverage" for L_SDF (19.2 vs 14.7)
     assert status(df, "t5-geom-cover-SDF:ho3d_coverage") == CONTRADICTED
@@ -114,7 +114,15 @@ def test_on_paper() -> None:
 
 
 def test_unknown_row_raises(tmp_path: Path) -> None:
-    typo = Claim("typo", "a typo", 1, "ablation_d", Side("d=4", "contactpose_joint_mm"), Side("d = 2", "contactpose_joint_mm"), True)
+    typo = Claim(
+        "typo",
+        "a typo",
+        1,
+        "ablation_d",
+        Side("d=4", "contactpose_joint_unaligned_mm"),
+        Side("d = 2", "contactpose_joint_unaligned_mm"),
+        True,
+    )
     write_ablation_d(tmp_path, {2: 6.0, 4: 5.0, 6: 5.02}, noise=0.2)
     with pytest.raises(ValueError, match=r"row 'd = 2', which experiment 'ablation_d' does not have; its rows: d=2, d=4, d=6"):
         evaluate_claim(typo, RunStore(tmp_path / "runs"), SMOKE, 2)

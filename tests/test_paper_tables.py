@@ -56,6 +56,12 @@ def test_table1_transposed_with_the_typo_marked(tmp_path: Path) -> None:
     assert cells.loc[row, ("Ours", r"joint $\downarrow$", MEASURED)] == r"\textbf{5.000}"
     assert cells.loc[row, ("DGCNN [Wang et al.]", r"joint $\downarrow$", MEASURED)] == r"\textbf{5.000}"
     assert cells.loc[row, ("Baseline", r"joint $\downarrow$", MEASURED)] == "7.000"
+    # the paper's convention (unaligned) is the headline, the Procrustes-aligned errors beside it (measured only)
+    headers = list(dict.fromkeys(cells.columns.get_level_values(1)))
+    assert headers == [r"joint $\downarrow$", r"mesh $\downarrow$", r"joint (PA) $\downarrow$", r"mesh (PA) $\downarrow$"]
+    assert ("Ours", r"joint (PA) $\downarrow$", PAPER) not in cells.columns
+    # the paper's "before refinement" (Sec. 5.2's 82.947 mm) beside the measured start
+    assert cells.loc["synthetic Perturbed ContactPose-like", ("before refinement", r"joint $\downarrow$", PAPER)] == "82.947"
 
 
 def test_captions_and_units(tmp_path: Path) -> None:

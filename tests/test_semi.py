@@ -264,9 +264,17 @@ def test_semi_stage_resumes_after_a_kill(data: dict, supervised: SupervisedObjec
 
 
 def test_filter_stats_separate_true_from_estimated_poses(data: dict) -> None:
-    from bench.filter_stats import filter_stats
+    from bench.experiments import SWEEP_PROFILES
+    from bench.filter_stats import REFINED, filter_stats
 
-    df = filter_stats("synth_ho3d", "evaluation", "smoke", root=data["evaluation"].folder.parent).set_index(["filter", "pose"])
-    assert len(df) == 8 and (df["frames"] == len(data["evaluation"])).all() and df["kept_pct"].between(0, 100).all()
+    semi = SWEEP_PROFILES["smoke"].semi
+    df = filter_stats("synth_ho3d", "evaluation", "smoke", root=data["evaluation"].folder.parent, semi=semi).set_index(["filter", "pose"])
+    assert len(df) == 12 and (df["frames"] == len(data["evaluation"])).all() and df["kept_pct"].between(0, 100).all()
+    # refined poses: each filter's kept and rejected labels' hand error, where it keeps some and rejects some
+    refined = df.xs(REFINED, level="pose")
+    for name, row in refined.iterrows():
+        share = row["kept_pct"]
+        assert np.isnan(row["kept_hand_mm"]) == (share == 0) and np.isnan(row["rejected_hand_mm"]) == (share == 100), name
+    assert df.xs("ground truth", level="pose")["kept_hand_mm"].isna().all()  # judged on refined poses only
     assert df.loc[("ssim", "ground truth"), "p50"] < 0.25 < df.loc[("ssim", "initial estimate"), "p50"]
     assert df.loc[("ssim full frame", "initial estimate"), "p50"] < df.loc[("ssim", "initial estimate"), "p50"]

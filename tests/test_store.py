@@ -321,7 +321,7 @@ def test_published_spot_checks() -> None:
 
 
 EXPECTED_ROWS = {
-    "table1_contactpose": ["Baseline", "DGCNN", "GCN-Contact"],
+    "table1_contactpose": ["Baseline", "DGCNN", "GCN-Contact", "before refinement"],
     "table2_ho3d": ["Initial Pose", "ContactOpt", "Liu et al.", "S2Contact"],
     "table3_dexycb": ["w/o semi-supervised", "semi-supervised"],
     "table4_ablation": ["K=5", "K=10", "K=15", "d=2", "d=4", "d=6", "K*=5", "K*=10", "K*=25"],
@@ -335,7 +335,10 @@ EXPECTED_COLUMNS = {
     "table4_ablation": ["contactpose_joint", "contactpose_mesh", "ho3d_joint", "ho3d_mesh", "ho3d_add_avg"],
     "table5_ablation_ssl": ["joint", "mesh", "add_avg", "coverage", "intersection_mean", "intersection_std"],
 }
-MISSING = {"table2_ho3d": 9}  # "-" cells: 6 per-object ADD, Liu et al. coverage and intersection (mean, std)
+MISSING = {
+    "table2_ho3d": 9,
+    "table1_contactpose": 3,
+}  # "-" cells: 6 per-object ADD, Liu et al. coverage and intersection (mean, std); the before row's 3
 
 
 @pytest.mark.parametrize("table", list(pub.TABLES))

@@ -11,7 +11,7 @@ import torch
 
 from backbones import build_contact_model
 from s2contact.contact import class_weights
-from s2contact.data import build_dataset
+from s2contact.data import FirstSamples, build_dataset
 from s2contact.data.batch import BatchConfig, make_batch
 from s2contact.data.sample import Sample
 from s2contact.evaluate import EvalConfig, evaluate
@@ -82,22 +82,9 @@ def test_training_reduces_the_loss(data, tmp_path_factory: pytest.TempPathFactor
     train = build_dataset("synth_contactpose", "train", profile="smoke", root=data[0].folder.root.parent)
     objective = SupervisedObjective(class_weights(training_histogram(train, 128)))
     cfg = TrainConfig(epochs=30, batch_size=4, obj_points=128, max_steps_per_epoch=1, lr=3e-3, random_rotation=False, object_jitter=0.0)
-    result = _trainer(cfg=cfg).fit(_First(train, 4), objective)
+    result = _trainer(cfg=cfg).fit(FirstSamples(train, 4), objective)
     losses = np.array([h.train["loss"] for h in result.history])
     assert losses[-5:].mean() < 0.85 * losses[0]  # measured 0.77; the object points are redrawn each epoch: compare a window
-
-
-class _First(torch.utils.data.Dataset):
-    """The first n samples only: one fixed batch to fit."""
-
-    def __init__(self, base, n: int):
-        self.base, self.n, self.name, self.split = base, n, base.name, base.split
-
-    def __len__(self) -> int:
-        return self.n
-
-    def __getitem__(self, i: int) -> Sample:
-        return self.base[i]
 
 
 def test_resume_after_a_kill_ends_where_an_uninterrupted_run_ends(tmp_path: Path, data) -> None:

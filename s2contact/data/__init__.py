@@ -7,12 +7,13 @@ cached on disk) and readers of the real datasets and of grasp folders (`root=` r
 from . import grasp_folder, pseudo_folder, real, synthetic, video  # noqa: F401  (register datasets)
 from .features import NUM_FEATURES, FeatureConfig, build_features, contact_frame, vertex_normals
 from .perturb import PerturbConfig, perturb_hand
-from .registry import DATA_PROFILES, SampleDataset, build_dataset, get_dataset_spec, list_datasets, register_dataset
+from .registry import DATA_PROFILES, FirstSamples, SampleDataset, build_dataset, get_dataset_spec, list_datasets, register_dataset
 from .sample import BACKGROUND, HAND, OBJECT, Camera, HandParams, Sample
 
 __all__ = [
     "BACKGROUND",
     "HAND",
+    "FirstSamples",
     "NUM_FEATURES",
     "OBJECT",
     "DATA_PROFILES",

@@ -89,10 +89,13 @@ def _hand_model_name(sample: Sample) -> str:
 def _surface_points(vertices: int, faces: torch.Tensor, count: int, generator: torch.Generator | None) -> torch.Tensor:
     """`count` object vertex ids drawn uniformly with replacement among the vertices some face uses:
     a vertex outside the surface has no normal (and no contact). With every vertex used the draw is
-    ``randint(vertices)`` itself."""
-    used = torch.unique(faces)
-    if len(used) == vertices:
+    ``randint(vertices)`` itself. (The used set is a boolean mask: ``torch.unique`` sorts every
+    index and took 0.2 s per ~19k-face object, a sixth of a training step.)"""
+    mask = np.zeros(vertices, dtype=bool)
+    mask[faces.numpy().ravel()] = True
+    if mask.all():
         return torch.randint(vertices, (count,), generator=generator)
+    used = torch.from_numpy(np.flatnonzero(mask))
     return used[torch.randint(len(used), (count,), generator=generator)]
 
 

@@ -36,6 +36,23 @@ class SampleDataset(Dataset):
         return f"{type(self).__name__}(name={self.name!r}, split={self.split!r}, samples={len(self)})"
 
 
+class FirstSamples(SampleDataset):
+    """The first `n` samples of a dataset, in order (all of them if it has fewer): a fixed subset
+    that every model sees the same (e.g. the probe set of `bench.convergence`)."""
+
+    def __init__(self, dataset: SampleDataset, n: int):
+        self.base, self.n = dataset, min(n, len(dataset))
+        self.name, self.split = dataset.name, dataset.split
+
+    def __len__(self) -> int:
+        return self.n
+
+    def __getitem__(self, index: int) -> Sample:
+        if not 0 <= index < self.n:
+            raise IndexError(f"{self!r}: index {index} out of range")
+        return self.base[index]
+
+
 Builder = Callable[..., SampleDataset]
 
 

@@ -1,0 +1,68 @@
+"""bench.convergence: the study's config, the plateau rule, a smoke study end to end and its resume."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pandas as pd
+import pytest
+
+from bench import convergence
+from bench.experiments import SWEEP_PROFILES
+
+pytestmark = pytest.mark.usefixtures("sweep_cache")
+
+
+def test_study_config_is_constant_lr_in_chunks_with_overrides() -> None:
+    cfg = convergence.study_config(SWEEP_PROFILES["quick"], 600, 100, {"lr": 0.003, "warmup_steps": 20})
+    assert (cfg.epochs, cfg.max_steps_per_epoch, cfg.lr, cfg.warmup_steps) == (6, 100, 0.003, 20)
+    assert cfg.lr_schedule == "step" and cfg.lr_decay_epoch is None
+    with pytest.raises(ValueError, match="not a multiple"):
+        convergence.study_config(SWEEP_PROFILES["quick"], 250, 100, {})
+
+
+def test_plateau_is_the_first_step_after_which_nothing_improves_by_more_than_the_tolerance() -> None:
+    steps = [100, 200, 300, 400, 500]
+    assert convergence.plateau_step(steps, [1.0, 0.8, 0.7, 0.69, 0.695], 0.02) == 300
+    assert convergence.plateau_step(steps, [1.0, 0.8, 0.7, 0.6, 0.5], 0.02) == 500  # still falling: the last step
+    assert convergence.plateau_step(steps, [0.9, 0.9, 0.9, 0.9, 0.9], 0.02) == 100
+
+
+def test_a_smoke_study_writes_its_table_and_figure_and_reads_back_finished_runs(tmp_path: Path, capsys) -> None:
+    argv = [
+        "--profile",
+        "smoke",
+        "--backbones",
+        "pointnet",
+        "--steps",
+        "4",
+        "--every",
+        "2",
+        "--probe-samples",
+        "2",
+        "--out",
+        str(tmp_path),
+        "-q",
+    ]
+    assert convergence.main(argv) == 0
+    root = tmp_path / "convergence" / "smoke"
+    df = pd.read_csv(root / "convergence.csv")
+    assert list(df["step"]) == [2, 4] and set(df["backbone"]) == {"pointnet"}
+    assert df["val_nll_share_of_chance"].between(0.1, 3).all() and df["val_contact_f1"].between(0, 1).all()
+    assert (df["refined_joint_unaligned_mm"] > 0).all() and (df["before_joint_unaligned_mm"] > 0).all()
+    assert (root / "figures" / "convergence.png").is_file() and (root / "figures" / "convergence.pdf").is_file()
+    assert "pointnet: NLL/chance" in capsys.readouterr().out
+    (done,) = root.glob("pointnet-s0-*/rows.json")
+    rows = json.loads(done.read_text())
+    rows[0]["val_contact_f1"] = 0.123  # a finished study is read back, not retrained
+    done.write_text(json.dumps(rows))
+    assert convergence.main(argv) == 0
+    assert pd.read_csv(root / "convergence.csv")["val_contact_f1"].iloc[0] == 0.123
+
+
+def test_bad_arguments_are_refused(tmp_path: Path) -> None:
+    with pytest.raises(SystemExit):
+        convergence.main(["--backbones", "nope", "--out", str(tmp_path)])
+    with pytest.raises(SystemExit):
+        convergence.main(["model.k=5", "--out", str(tmp_path)])
