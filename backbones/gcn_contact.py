@@ -16,7 +16,7 @@ import torch
 
 from .base import PointBackbone
 from .head import ContactHeadConfig
-from .layers import MLP, EdgeConv
+from .layers import MLP, EdgeConv, Impl, impl_knn
 from .ops import KNN_METHODS, KNNMethod
 from .ops.dilation import EDGE_SLICE_DILATION, PAPER_DILATION, DilationRule, GraphPairs
 from .registry import register_backbone
@@ -32,7 +32,9 @@ class GCNContactConfig:
     `d` dilates the xyz graph, `d_prime` the feature graph (None: same as `d`). `dilation="paper"`
     keeps every d-th of the K·d nearest (K neighbours each); ``"edge_slice"`` is the public code's
     every-d-th edge of the flat K-NN list (about K/d neighbours each). `graph="combined"` uses one
-    K-NN on [xyz, features] for every branch.
+    K-NN on [xyz, features] for every branch. `impl="reference"` computes as the public code does
+    (dense distance matrices, concatenated edge messages: `EdgeConv.concatenated`), with the same
+    parameters, for cost comparisons.
     """
 
     in_features: int = 25
@@ -45,6 +47,7 @@ class GCNContactConfig:
     feat_channels: tuple[int, ...] = (64, 64)
     embed_dim: int = 1024
     knn: KNNMethod = "auto"
+    impl: Impl = "default"
 
     def __post_init__(self) -> None:
         if self.k < 1 or self.d < 1 or (self.d_prime is not None and self.d_prime < 1):
@@ -57,6 +60,12 @@ class GCNContactConfig:
             raise ValueError(f"knn must be one of {KNN_METHODS}, got {self.knn!r}")
         if self.dilation == "edge_slice" and max(self.dilations) > self.k:
             raise ValueError(f"edge_slice dilation needs d <= k, got k={self.k}, d={self.dilations}")
+        impl_knn(self.impl, self.knn)
+
+    @property
+    def knn_method(self) -> KNNMethod:
+        """The K-NN path of the graphs (`impl_knn`)."""
+        return impl_knn(self.impl, self.knn)
 
     @property
     def dilations(self) -> tuple[int, int]:
@@ -78,16 +87,16 @@ class GCNContact(PointBackbone):
         self.in_features = cfg.in_features
         self.out_channels = cfg.embed_dim
         self.min_points = cfg.rule.span(cfg.k, cfg.dilations)
-        self.xyz_dense = EdgeConv(3, cfg.xyz_channels)
-        self.xyz_dilated = EdgeConv(3, cfg.xyz_channels)
-        self.feat_dense = EdgeConv(cfg.in_features, cfg.feat_channels)
-        self.feat_dilated = EdgeConv(cfg.in_features, cfg.feat_channels)
+        self.xyz_dense = EdgeConv(3, cfg.xyz_channels, cfg.impl)
+        self.xyz_dilated = EdgeConv(3, cfg.xyz_channels, cfg.impl)
+        self.feat_dense = EdgeConv(cfg.in_features, cfg.feat_channels, cfg.impl)
+        self.feat_dilated = EdgeConv(cfg.in_features, cfg.feat_channels, cfg.impl)
         width = 2 * cfg.xyz_channels[-1] + 2 * cfg.feat_channels[-1]
         self.embed = MLP([width, cfg.embed_dim])
 
     def graphs(self, x: torch.Tensor, dilations: tuple[int, ...]) -> GraphPairs:
         """From one K-NN of `x` (B, N, C): a (dense, dilated) index pair (B, N, K') per dilation."""
-        return self.cfg.rule.graphs(x, self.cfg.k, dilations, self.cfg.knn)
+        return self.cfg.rule.graphs(x, self.cfg.k, dilations, self.cfg.knn_method)
 
     def forward_features(self, pos: torch.Tensor, feat: torch.Tensor) -> torch.Tensor:
         d, d_prime = self.cfg.dilations

@@ -8,12 +8,13 @@ all points and neighbours.
 from __future__ import annotations
 
 from collections.abc import Sequence
+from typing import Literal
 
 import torch
 import torch.nn.functional as F
 from torch import nn
 
-from .ops import gather_points, is_concrete
+from .ops import KNNMethod, gather_points, is_concrete
 
 
 def _fusable(x: torch.Tensor) -> bool:
@@ -154,28 +155,70 @@ class MLP(nn.Sequential):
         return h.amax(dim) if split_ties else h.max(dim).values
 
 
+Impl = Literal["default", "reference"]
+IMPLS: tuple[str, ...] = ("default", "reference")
+
+
+def impl_knn(impl: Impl, knn: KNNMethod) -> KNNMethod:
+    """The K-NN path of an EdgeConv network in form `impl` whose config asks for `knn`.
+
+    The default form takes `knn`; the reference form builds its graphs as the public code does,
+    from the dense (B, N, N) distance matrix (``"dense"``), so `knn` must be ``"auto"`` or
+    ``"dense"``. Raises ValueError naming the field otherwise.
+    """
+    if impl not in IMPLS:
+        raise ValueError(f"impl must be one of {IMPLS}, got {impl!r}")
+    if impl == "default":
+        return knn
+    if knn not in ("auto", "dense"):
+        raise ValueError(
+            f"impl='reference' builds its K-NN graphs from dense distance matrices: knn must be 'auto' or 'dense', got {knn!r}"
+        )
+    return "dense"
+
+
 class EdgeConv(nn.Module):
     """EdgeConv (Wang et al. 2019): ``max_j MLP([x_i, x_j − x_i])`` over a given K-NN graph.
 
-    The first Linear is applied per point before the gather, using
-    ``W [x_i, x_j − x_i] = (W_a − W_b) x_i + W_b x_j``: the same function and parameters as the
-    reference, K times fewer multiply-adds in that layer, and no (B, N, K, 2C) edge tensor. In
-    eval mode without autograd the first BatchNorm folds into the next Linear and the last one
-    goes after the max (`folded_blocks`), so no normalised edge tensor is formed.
-    Input `x` (B, N, C) and `idx` (B, N, K) -> (B, N, channels[-1]).
+    Input `x` (B, N, C) and `idx` (B, N, K) -> (B, N, channels[-1]). Two forms of one function
+    and one set of parameters (`impl`), so the same weights load into either:
+
+    - ``"default"`` (`factorised`): the first Linear is applied per point before the gather, using
+      ``W [x_i, x_j − x_i] = (W_a − W_b) x_i + W_b x_j``: K times fewer multiply-adds in that
+      layer and no (B, N, K, 2C) edge tensor. In eval mode without autograd the first BatchNorm
+      folds into the next Linear and the last one goes after the max (`folded_blocks`), so no
+      normalised edge tensor is formed.
+    - ``"reference"`` (`concatenated`): as the public code (PyG's EdgeConv, the DGCNN reference)
+      computes it, for cost comparisons.
     """
 
-    def __init__(self, in_channels: int, channels: Sequence[int]):
+    def __init__(self, in_channels: int, channels: Sequence[int], impl: Impl = "default"):
         super().__init__()
+        impl_knn(impl, "auto")  # validates impl
         self.in_channels = in_channels
+        self.impl = impl
         self.first = LinearBlock(2 * in_channels, channels[0])
         self.rest = MLP(channels)
 
     def forward(self, x: torch.Tensor, idx: torch.Tensor) -> torch.Tensor:
+        return self.concatenated(x, idx) if self.impl == "reference" else self.factorised(x, idx)
+
+    def factorised(self, x: torch.Tensor, idx: torch.Tensor) -> torch.Tensor:
+        """The default form: first Linear per point, then gather (see the class docstring)."""
         w_centre, w_diff = self.first.linear.weight.split(self.in_channels, dim=1)
         centre = F.linear(x, w_centre - w_diff, self.first.linear.bias)  # (B, N, C1)
         h = gather_points(F.linear(x, w_diff), idx) + centre.unsqueeze(2)  # (B, N, K, C1), a base for in-place ReLU
         return post_mlp_max(self.first, self.rest, h, dim=2)
+
+    def concatenated(self, x: torch.Tensor, idx: torch.Tensor) -> torch.Tensor:
+        """The reference form: the (B, N, K, 2C) messages ``[x_i, x_j − x_i]`` through every block
+        as built (Linear, then ReLU and BatchNorm: no factorisation, fusion or folding), max over K
+        (`max`, the gradient to one of tied maxima, as the default form's)."""
+        centre = x.unsqueeze(2).expand(*idx.shape, x.shape[-1])
+        h = torch.cat([centre, gather_points(x, idx) - centre], dim=-1)  # (B, N, K, 2C)
+        for block in (self.first, *self.rest):
+            h = block.post(block.linear(h))
+        return h.max(dim=2).values
 
 
 def post_mlp_max(first: LinearBlock, rest: MLP, h: torch.Tensor, dim: int) -> torch.Tensor:

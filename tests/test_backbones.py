@@ -134,6 +134,10 @@ def test_head_override_applies() -> None:
         ("gcn_contact", {"dilation": "edge_slice", "k": 4, "d": 5}, "edge_slice dilation needs d <= k"),
         ("dgcnn", {"k": 0}, "k=0 is invalid: expected a whole number >= 1"),
         ("dgcnn", {"knn": "x"}, "knn='x' is invalid"),
+        ("dgcnn", {"impl": "fast"}, r"impl='fast' is invalid: expected one of \('default', 'reference'\)"),
+        ("gcn_contact", {"impl": 1}, r"impl=1 is invalid: expected one of"),
+        ("dgcnn", {"impl": "reference", "knn": "kdtree"}, "impl='reference' builds its K-NN graphs from dense distance matrices"),
+        ("gcn_contact", {"impl": "reference", "knn": "tiled"}, "knn must be 'auto' or 'dense', got 'tiled'"),
         ("pointnet2", {"knn": "x"}, "knn='x' is invalid"),
         ("pointnet2", {"fps_start": "x"}, "fps_start='x' is invalid"),
         ("pointnet2", {"sa1_ratio": 0.0}, "sa1_ratio"),
@@ -462,13 +466,13 @@ def test_pointnet2_random_start_depends_on_seed() -> None:
 
 @pytest.mark.parametrize("name", ["gcn_contact", "gcn_contact_combined", "dgcnn", "pointnet2"])
 def test_knn_method_does_not_change_results(name: str) -> None:
-    """kdtree, tiled and brute K-NN give the same outputs (same weights, eval mode).
+    """kdtree, tiled, brute and dense K-NN give the same outputs (same weights, eval mode).
 
     float64, so that the paths' different distance formulas cannot flip near-tied neighbours.
     """
     pos, feat = random_cloud(B, 200, seed=15, dtype=torch.float64)
     extra = {"fps_start": "first"} if name == "pointnet2" else {}
-    methods = ("kdtree", "tiled", "brute") if name != "dgcnn" else ("tiled", "brute")
+    methods = ("kdtree", "tiled", "brute", "dense") if name != "dgcnn" else ("tiled", "brute", "dense")
     ref_model = _eval_model(name, pos, feat, knn=methods[0], **extra)
     with torch.no_grad():
         ref = ref_model(pos, feat)

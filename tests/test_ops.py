@@ -57,11 +57,11 @@ def test_brute_matches_float64_argsort(C: int) -> None:
     np.testing.assert_allclose(dist.numpy(), ref_d, rtol=1e-10, atol=1e-12)
 
 
-@pytest.mark.parametrize("method", ["tiled", "tiled_small", "kdtree"])
+@pytest.mark.parametrize("method", ["tiled", "tiled_small", "dense", "kdtree"])
 @pytest.mark.parametrize("C", [3, 25])
 @pytest.mark.parametrize("M", [300, 137])
 def test_knn_methods_match_brute(method: str, C: int, M: int) -> None:
-    """tiled (one or many tiles) and kdtree give brute's neighbours, in 3-D and 25-D, M == or != N.
+    """tiled (one or many tiles), dense and kdtree give brute's neighbours, in 3-D and 25-D, M == or != N.
 
     float64 inputs, so that the |r|²−2q·r form of ``tiled`` cannot reorder near-equal distances.
     """
@@ -117,7 +117,7 @@ def _kdtree_in_child(ref: torch.Tensor, out: multiprocessing.Queue) -> None:
     out.put(_knn(ref, ref, 3, "kdtree")[1].numpy())
 
 
-@pytest.mark.parametrize("method", ["brute", "tiled", "kdtree"])
+@pytest.mark.parametrize("method", ["brute", "tiled", "dense", "kdtree"])
 def test_knn_float32_matches_brute_distances(method: str) -> None:
     """In float32 every path returns the k smallest distances (up to rounding), nearest first."""
     x = random_points(2, 400, 3, seed=4)
@@ -127,7 +127,7 @@ def test_knn_float32_matches_brute_distances(method: str) -> None:
     assert bool((d[..., 1:] >= d[..., :-1] - 1e-6).all()), "distances must be sorted nearest first"
 
 
-@pytest.mark.parametrize("method", ["brute", "tiled", "tiled_small", "kdtree"])
+@pytest.mark.parametrize("method", ["brute", "tiled", "tiled_small", "dense", "kdtree"])
 @pytest.mark.parametrize("C", [3, 25])
 def test_knn_with_ties(method: str, C: int) -> None:
     """Duplicate points (exact ties): sorted distances equal brute's, and each index has its distance.
@@ -150,7 +150,7 @@ def test_knn_with_ties(method: str, C: int) -> None:
     assert bool((s[..., 1:] != s[..., :-1]).all())
 
 
-@pytest.mark.parametrize("method", ["brute", "tiled", "kdtree", "auto"])
+@pytest.mark.parametrize("method", ["brute", "tiled", "dense", "kdtree", "auto"])
 def test_knn_self_is_nearest(method: str) -> None:
     """knn(x, x): every point is its own nearest neighbour, at distance exactly 0 on every path
     (``tiled`` recomputes the chosen distances from the points, so no |r|²−2q·r+|q|² rounding)."""
@@ -160,11 +160,30 @@ def test_knn_self_is_nearest(method: str) -> None:
     torch.testing.assert_close(d[..., 0], torch.zeros(2, 250), rtol=0, atol=0)
 
 
-@pytest.mark.parametrize("method", ["brute", "tiled", "kdtree"])
+@pytest.mark.parametrize("method", ["brute", "tiled", "dense", "kdtree"])
 def test_knn_graph_matches_knn(method: str) -> None:
     """knn_graph(x, k) gives knn(x, x, k)'s neighbours (it only skips the exact distances)."""
     x = random_points(2, 200, 3, seed=21, dtype=torch.float64)
     torch.testing.assert_close(knn_graph(x, 7, method), knn(x, x, 7, method)[1])
+
+
+@pytest.mark.parametrize(("method", "rows"), [("dense", 700), ("tiled", 599)])
+def test_dense_knn_forms_the_whole_matrix(method: str, rows: int) -> None:
+    """``dense`` (the public code's K-NN) computes the whole (B, M, N) matrix in one bmm; ``tiled``
+    never holds more than `DEFAULT_TILE_BYTES` of it (here 599 of the 700 query rows)."""
+    x = random_points(10, 700, 25, seed=22)
+    shapes: list[tuple[int, ...]] = []
+    real = torch.bmm
+
+    def bmm(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
+        out = real(a, b)
+        shapes.append(tuple(out.shape))
+        return out
+
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(torch, "bmm", bmm)
+        knn_graph(x, 5, method)
+    assert max(s[1] for s in shapes) == rows and all(s[0] == 10 and s[2] == 700 for s in shapes)
 
 
 def test_resolve_auto() -> None:

@@ -9,6 +9,10 @@ it is in the reference set):
   most `tile_bytes`, `topk` per tile, then (`knn`) the k chosen distances recomputed exactly from
   the points; `knn_graph` skips the distances, it needs only the order.
   Memory O(B·M·K) plus one tile; CPU and CUDA.
+- ``dense``: the public DGCNN and S2Contact code's way: the whole (B, M, N) matrix of
+  ``|r|² − 2 q·r`` by one `bmm` and one `topk` over it (the tiled path with a single tile; |q|² is
+  constant along each row, so the order does not need it). Memory O(B·M·N): 2 GB at B = 64,
+  N = 2826. The form the ``impl="reference"`` backbones use, for cost comparisons.
 - ``kdtree``: SciPy's `cKDTree` per sample on CPU, samples spread over torch's threads. Fastest for 3-D positions
   on CPU (see `tests/benchmarks/test_speed_ops.py`), poor in high dimensions.
 - ``auto``: ``kdtree`` for concrete CPU tensors of dimension <= 3, ``tiled`` otherwise.
@@ -28,8 +32,8 @@ from scipy.spatial import cKDTree
 from ._checks import is_concrete
 from .gather import gather_points
 
-KNNMethod = Literal["auto", "brute", "tiled", "kdtree"]
-KNN_METHODS: tuple[str, ...] = ("auto", "brute", "tiled", "kdtree")
+KNNMethod = Literal["auto", "brute", "tiled", "dense", "kdtree"]
+KNN_METHODS: tuple[str, ...] = ("auto", "brute", "tiled", "dense", "kdtree")
 DEFAULT_TILE_BYTES = 16 * 2**20  # fastest of 1-256 MiB for B=16, N=2826 on 2 cores (10-25 % over 64 MiB)
 KDTREE_MAX_DIM = 3
 
@@ -149,5 +153,7 @@ def _knn(
         return _kdtree(query, ref, k)
     if path == "brute":
         return _brute(query, ref, k)
+    if path == "dense":  # one tile: the whole matrix
+        tile_bytes = query.shape[0] * query.shape[1] * ref.shape[1] * query.element_size()
     dist, idx = _tiled(query, ref, k, tile_bytes, exact)
     return (query.new_empty(0) if dist is None else dist), idx
