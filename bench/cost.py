@@ -3,6 +3,10 @@
 Writes ``cost.csv`` / ``cost.tex`` (and ``cost_claims.csv``) under ``--out`` and prints the table with
 ratios against the PointNet++ baseline, plus the paper's cost claims as measured ratios.
 ``--sweep k|d`` reports GCN-Contact across K or d instead (``cost_sweep_k.*`` / ``cost_sweep_d.*``).
+``--impl default,reference`` adds rows (and sweep rows) for the backbones that have a reference form (DGCNN and
+GCN-Contact computed as the public code does: dense distance matrices, concatenated edge messages;
+`backbones.layers.EdgeConv`), labelled ``<name> (reference)``, and reports the GCN-Contact / DGCNN
+claims for both forms: as this harness runs them and as the authors' code ran.
 See `bench.counting` for what each number counts.
 """
 
@@ -20,7 +24,8 @@ from typing import Any
 import pandas as pd
 import torch
 
-from backbones import build_contact_model, list_backbones
+from backbones import build_contact_model, get_backbone_spec, list_backbones
+from backbones.layers import IMPLS
 from s2contact.cli import device_name, non_negative_int, output_dir, parse_with_plugins, positive_int
 from s2contact.device import resolve_device
 from s2contact.io import write_text_atomic
@@ -44,6 +49,10 @@ BASELINE = "pointnet2"
 SWEEP_VALUES: dict[str, tuple[int, ...]] = {"k": (5, 10, 15, 20, 25), "d": (1, 2, 4, 6, 8)}
 MAC_FLAT_TOLERANCE = 0.05  # "constant in d": largest / smallest MAC over the d sweep within 5 %
 MiB = 2**20
+FORMS: dict[str, tuple[str, str]] = {  # impl -> (row label suffix, what its claims describe)
+    "default": ("", "as this harness runs"),
+    "reference": (" (reference)", "as the authors' code ran"),
+}
 
 
 log = logging.getLogger(__name__)
@@ -129,6 +138,23 @@ def measure(case: CostCase, work: Workload, device: torch.device, repeats: int) 
     return row
 
 
+def form_cfg(impl: str) -> dict[str, str]:
+    """Config overrides of form `impl`: none for the default (its rows keep an empty `config`,
+    which `bench.claims` reads as each backbone's default row)."""
+    return {} if impl == "default" else {"impl": impl}
+
+
+def cases_for(names: Sequence[str], impls: Sequence[str]) -> list[CostCase]:
+    """One row per backbone and form: `impls` for the backbones whose config has `impl`, the
+    default form for the others (PointNet, PointNet++ have one form)."""
+    cases = []
+    for name in names:
+        has_impl = "impl" in get_backbone_spec(name).config_keys()
+        for impl in impls if has_impl else ("default",):
+            cases.append(CostCase(name + FORMS[impl][0], name, form_cfg(impl)))
+    return cases
+
+
 def add_ratios(df: pd.DataFrame, reference: str) -> pd.DataFrame:
     """Columns ``<col>_x``: each row's value over the `reference` row's, for the main cost columns."""
     ref = df.loc[df["model"] == reference]
@@ -140,29 +166,46 @@ def add_ratios(df: pd.DataFrame, reference: str) -> pd.DataFrame:
     return df
 
 
-def claims(df: pd.DataFrame, d_sweep: pd.DataFrame | None) -> pd.DataFrame:
-    """The paper's cost claims, each with the measured value and whether it holds here."""
+EFFICIENCY = (("gmacs", "multiply-adds"), ("mac_gb", "memory access"), ("forward_ms", "eval forward time"), ("train_ms", "train step time"))
+
+
+def claims(df: pd.DataFrame, d_sweeps: dict[str, pd.DataFrame]) -> pd.DataFrame:
+    """The paper's cost claims, each with the measured value and whether it holds here.
+
+    The GCN-Contact / DGCNN claims (memory: the paper's; multiply-adds, memory access and latency:
+    its "computationally efficient network") are made once per form present in `df` (`FORMS`);
+    `d_sweeps` maps a form to GCN-Contact's memory access across d.
+    """
     by = df.set_index("model")
     rows = []
 
-    def add(claim: str, measured: float, bound: str, holds: bool | None) -> None:
+    def add(claim: str, measured: float, bound: str, holds: bool | None, form: str = "") -> None:
         status = "not run" if holds is None else ("holds" if holds else "does not hold")
-        rows.append({"claim": claim, "measured": measured, "bound": bound, "status": status})
+        rows.append({"claim": claim, "form": form, "measured": measured, "bound": bound, "status": status})
 
     if {"gcn_contact", BASELINE} <= set(by.index):
         r = by.at[BASELINE, "params"] / by.at["gcn_contact", "params"]
         add("GCN-Contact has >= 2.4x fewer parameters than the PointNet++ baseline", r, ">= 2.4", bool(r >= 2.4))
-    if {"gcn_contact", "dgcnn"} <= set(by.index):
+    for suffix, form in FORMS.values():
+        gcn, dgcnn = "gcn_contact" + suffix, "dgcnn" + suffix
+        if not {gcn, dgcnn} <= set(by.index):
+            continue
+        batch = int(by.at[dgcnn, "batch"])
         for col, what in (("peak_train_mib", "train forward+backward"), ("peak_forward_mib", "eval forward")):
-            r = by.at["gcn_contact", col] / by.at["dgcnn", col]
-            add(f"GCN-Contact peak memory <= 0.5x DGCNN's at batch {int(by.at['dgcnn', 'batch'])} ({what})", r, "<= 0.5", bool(r <= 0.5))
-    if d_sweep is not None:
-        r = d_sweep["mac_gb"].max() / d_sweep["mac_gb"].min()
+            r = by.at[gcn, col] / by.at[dgcnn, col]
+            add(f"GCN-Contact peak memory <= 0.5x DGCNN's at batch {batch} ({what})", r, "<= 0.5", bool(r <= 0.5), form)
+        for col, what in EFFICIENCY:
+            if col in by and pd.notna(by.at[gcn, col]):
+                r = by.at[gcn, col] / by.at[dgcnn, col]
+                add(f"GCN-Contact costs less than DGCNN at batch {batch} ({what})", r, "< 1", bool(r < 1), form)
+    for impl, sweep in d_sweeps.items():
+        r = sweep["mac_gb"].max() / sweep["mac_gb"].min()
         add(
             f"GCN-Contact memory access cost constant in d (max/min over d={','.join(map(str, SWEEP_VALUES['d']))})",
             r,
             f"<= {1 + MAC_FLAT_TOLERANCE}",
             bool(r <= 1 + MAC_FLAT_TOLERANCE),
+            FORMS[impl][1],
         )
     return pd.DataFrame(rows)
 
@@ -210,6 +253,11 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
     p.add_argument("--repeats", type=non_negative_int, default=3, help="timed runs per latency (0: skip latency)")
     p.add_argument("--sweep", choices=sorted(SWEEP_VALUES), help="GCN-Contact across K or d instead")
     p.add_argument(
+        "--impl",
+        default="default",
+        help="comma-separated forms: default (this harness) and/or reference (as the public code computes; DGCNN and GCN-Contact)",
+    )
+    p.add_argument(
         "--out", type=output_dir, default=USER_DIR, help="where to write (default: your own store, outputs/; results: the reference)"
     )
     args = parse_with_plugins(p, argv)
@@ -219,6 +267,10 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
     unknown = sorted(set(args.backbone_names) - set(list_backbones()))
     if unknown:
         p.error(f"unknown backbone(s) {', '.join(unknown)}; registered: {', '.join(list_backbones())}")
+    args.impls = [n.strip() for n in args.impl.split(",") if n.strip()]
+    bad = sorted(set(args.impls) - set(IMPLS)) or ([] if args.impls else [repr(args.impl)])
+    if bad:
+        p.error(f"--impl: unknown form(s) {', '.join(bad)}; choose from {', '.join(IMPLS)}")
     return args
 
 
@@ -243,7 +295,11 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     if args.sweep:
         key = args.sweep
-        cases = [CostCase(f"gcn_contact {key}={v}", "gcn_contact", {key: v}) for v in SWEEP_VALUES[key]]
+        cases = [
+            CostCase(f"gcn_contact{FORMS[impl][0]} {key}={v}", "gcn_contact", {**form_cfg(impl), key: v})
+            for impl in args.impls
+            for v in SWEEP_VALUES[key]
+        ]
         df = measure_cases(cases, work, device, args.repeats).assign(commit=commit)
         view, formats = render(df)
         tex = made_by + booktabs(view, f"GCN-Contact cost across {key.upper()} ({header[2:]}).", f"tab:cost_sweep_{key}", formats)
@@ -253,11 +309,14 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 0
 
     names = args.backbone_names
-    df = add_ratios(measure_cases([CostCase(n, n, {}) for n in names], work, device, args.repeats), BASELINE).assign(commit=commit)
-    d_sweep = None
+    df = add_ratios(measure_cases(cases_for(names, args.impls), work, device, args.repeats), BASELINE).assign(commit=commit)
+    d_sweeps = {}
     if "gcn_contact" in names:
-        d_sweep = pd.DataFrame({"d": d, "mac_gb": count_memory_access("gcn_contact", {"d": d}, work) / 1e9} for d in SWEEP_VALUES["d"])
-    claim_df = claims(df, d_sweep).assign(commit=commit)
+        for impl in args.impls:
+            d_sweeps[impl] = pd.DataFrame(
+                {"d": d, "mac_gb": count_memory_access("gcn_contact", {**form_cfg(impl), "d": d}, work) / 1e9} for d in SWEEP_VALUES["d"]
+            )
+    claim_df = claims(df, d_sweeps).assign(commit=commit)
     view, formats = render(df)
     tex = made_by + booktabs(
         view,
@@ -270,11 +329,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     paths = [*write_table(df, args.out, "cost", tex)]
     paths.append(write_text_atomic(args.out / "cost_claims.csv", claim_df.to_csv(index=False)))
     print_table(df)
-    if d_sweep is not None:
-        print("\nGCN-Contact memory access (GB) by d: " + ", ".join(f"d={int(r.d)}: {r.mac_gb:.2f}" for r in d_sweep.itertuples()))
+    for impl, sweep in d_sweeps.items():
+        by_d = ", ".join(f"d={int(r.d)}: {r.mac_gb:.2f}" for r in sweep.itertuples())
+        print(f"\nGCN-Contact{FORMS[impl][0]} memory access (GB) by d: {by_d}")
     print("\nPaper cost claims, measured:")
     for r in claim_df.itertuples():
-        print(f"  [{r.status}] {r.claim}: {r.measured:.3f} (bound {r.bound})")
+        form = f" [{r.form}]" if r.form else ""
+        print(f"  [{r.status}] {r.claim}{form}: {r.measured:.3f} (bound {r.bound})")
     log.info("wrote %s", " ".join(map(str, paths)))
     return 0
 

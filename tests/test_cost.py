@@ -103,8 +103,50 @@ def test_cli_writes_tables(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -
     assert tex.splitlines()[0] == f"% python -m bench.cost {' '.join(argv)}; commit {commit}"
     assert r"\toprule" in tex and r"\bottomrule" in tex and r"gcn\_contact" in tex
     claims = pd.read_csv(tmp_path / "cost_claims.csv")
-    assert len(claims) == 4 and set(claims["status"]) <= {"holds", "does not hold"}
+    assert set(claims["status"]) <= {"holds", "does not hold"}
+    # parameters, 2 peak memories + multiply-adds + memory access (GCN-Contact / DGCNN), MAC over d; no latency at --repeats 0
+    assert len(claims) == 6 and set(claims["form"].dropna()) == {"as this harness runs"}
     assert "Paper cost claims" in capsys.readouterr().out
+
+
+def _edge_conv_macs_gap(points: int, convs: list[tuple[int, int, int]]) -> int:
+    """Multiply-adds the reference EdgeConv does beyond the factorised one, per sample, for each
+    (C, C1, K): its first Linear on N·K messages of 2C against two per-point Linears of C, and
+    a gather of C instead of C1 channels per edge (fvcore counts elementwise ops as zero)."""
+    return sum(points * k * 2 * c * c1 - 2 * points * c * c1 + points * k * (c - c1) for c, c1, k in convs)
+
+
+def test_cli_reference_rows(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """--impl default,reference: a reference row beside each backbone that has one, with the same
+    parameters, exactly the extra multiply-adds of its unfactorised edge layers, more memory, and
+    the GCN-Contact / DGCNN claims made for both forms."""
+    argv = ["--backbones", "pointnet2,dgcnn,gcn_contact", "--impl", "default,reference", "--batch", "2"]
+    argv += ["--hand-points", "50", "--object-points", "100", "--repeats", "0", "--out", str(tmp_path)]
+    assert cost.main(argv) == 0
+    df = pd.read_csv(tmp_path / "cost.csv").set_index("model")
+    assert list(df.index) == ["pointnet2", "dgcnn", "dgcnn (reference)", "gcn_contact", "gcn_contact (reference)"]
+    assert df.loc["dgcnn (reference)", "config"] == "impl=reference" and pd.isna(df.loc["dgcnn", "config"])
+    N = SMALL.points
+    gaps = {
+        "dgcnn": _edge_conv_macs_gap(N, [(28, 64, 15), (64, 64, 15), (64, 64, 15)]),
+        "gcn_contact": _edge_conv_macs_gap(N, [(3, 64, 10), (3, 64, 10), (25, 64, 10), (25, 64, 10)]),
+    }
+    for name, gap in gaps.items():
+        ref, default = df.loc[f"{name} (reference)"], df.loc[name]
+        assert ref["params"] == default["params"]
+        assert ref["gmacs"] * 1e9 == pytest.approx(default["gmacs"] * 1e9 + 2 * gap, abs=1)
+        assert ref["peak_train_mib"] > default["peak_train_mib"] and ref["mac_gb"] > default["mac_gb"]
+    claims = pd.read_csv(tmp_path / "cost_claims.csv")
+    for form in ("as this harness runs", "as the authors' code ran"):
+        assert (claims["form"] == form).sum() == 5  # 2 peak memories, multiply-adds, memory access, MAC over d
+    out = capsys.readouterr().out
+    assert "dgcnn (reference)" in out and "[as the authors' code ran]" in out
+
+
+def test_cli_rejects_unknown_impl(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    with pytest.raises(SystemExit) as exit_:
+        cost.main(["--impl", "default,fast", "--repeats", "0", "--out", str(tmp_path)])
+    assert exit_.value.code == 2 and "--impl: unknown form(s) fast; choose from default, reference" in capsys.readouterr().err
 
 
 def test_cli_sweep_d(tmp_path: Path) -> None:
@@ -115,6 +157,18 @@ def test_cli_sweep_d(tmp_path: Path) -> None:
     assert df["params"].nunique() == 1
 
 
+def test_cli_sweep_d_both_forms(tmp_path: Path) -> None:
+    """--impl applies to the sweep too: each d once per form, the reference rows costing more."""
+    argv = ["--sweep", "d", "--impl", "default,reference", "--batch", "1", "--hand-points", "50", "--object-points", "100"]
+    assert cost.main([*argv, "--repeats", "0", "--out", str(tmp_path)]) == 0
+    df = pd.read_csv(tmp_path / "cost_sweep_d.csv")
+    ds = cost.SWEEP_VALUES["d"]
+    assert list(df["config"]) == [f"d={d}" for d in ds] + [f"impl=reference,d={d}" for d in ds]
+    assert list(df["model"])[len(ds)] == "gcn_contact (reference) d=1"
+    default, reference = df.iloc[: len(ds)], df.iloc[len(ds) :]
+    assert (reference["gmacs"].to_numpy() > default["gmacs"].to_numpy()).all()
+
+
 def test_cli_rejects_unknown_backbone(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     with pytest.raises(SystemExit) as exit_:
         cost.main(["--backbones", "nope", "--repeats", "0", "--out", str(tmp_path)])
@@ -122,19 +176,27 @@ def test_cli_rejects_unknown_backbone(tmp_path: Path, capsys: pytest.CaptureFixt
     assert not (tmp_path / "cost.csv").exists()
 
 
-def test_claims_do_not_hold_on_constructed_rows() -> None:
+def test_claims_on_constructed_rows() -> None:
+    """Each claim's verdict follows its bound; the GCN-Contact / DGCNN claims are made per form."""
     df = pd.DataFrame(
         {
-            "model": ["pointnet2", "gcn_contact", "dgcnn"],
-            "params": [1000, 500, 400],
+            "model": ["pointnet2", "gcn_contact", "dgcnn", "gcn_contact (reference)", "dgcnn (reference)"],
+            "params": [1000, 500, 400, 500, 400],
             "batch": 64,
-            "peak_train_mib": [10.0, 9.0, 10.0],
-            "peak_forward_mib": [5.0, 2.0, 5.0],
+            "peak_train_mib": [10.0, 9.0, 10.0, 4.0, 10.0],
+            "peak_forward_mib": [5.0, 2.0, 5.0, 2.0, 5.0],
+            "gmacs": [3.0, 2.0, 3.0, 2.5, 2.0],
+            "mac_gb": [3.0, 2.0, 3.0, 2.0, 3.0],
+            "forward_ms": [1.0, 1.0, 2.0, 3.0, 2.0],
+            "train_ms": [1.0, 1.0, 2.0, 1.0, 2.0],
         }
     )
     d_sweep = pd.DataFrame({"d": [1, 2], "mac_gb": [10.0, 12.0]})
-    status = cost.claims(df, d_sweep).set_index("claim")["status"]
-    assert list(status) == ["does not hold", "does not hold", "holds", "does not hold"]
+    table = cost.claims(df, {"default": d_sweep})
+    assert list(table["form"]) == [""] + ["as this harness runs"] * 6 + ["as the authors' code ran"] * 6 + ["as this harness runs"]
+    assert list(table["status"].iloc[:7]) == ["does not hold", "does not hold", "holds", "holds", "holds", "holds", "holds"]
+    assert list(table["status"].iloc[7:]) == ["holds", "holds", "does not hold", "holds", "does not hold", "holds", "does not hold"]
+    assert table["measured"].iloc[9] == 2.5 / 2.0 and table["measured"].iloc[11] == 3.0 / 2.0
 
 
 def test_booktabs_bolds_best_and_escapes() -> None:
