@@ -194,7 +194,8 @@ class EdgeConv(nn.Module):
 
     def __init__(self, in_channels: int, channels: Sequence[int], impl: Impl = "default"):
         super().__init__()
-        impl_knn(impl, "auto")  # validates impl
+        if impl not in IMPLS:
+            raise ValueError(f"EdgeConv impl must be one of {IMPLS}, got {impl!r}")
         self.in_channels = in_channels
         self.impl = impl
         self.first = LinearBlock(2 * in_channels, channels[0])
