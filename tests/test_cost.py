@@ -11,6 +11,7 @@ import torch
 from torch import nn
 
 from backbones import build_contact_model
+from bench import claims as paper_claims
 from bench import cost
 from bench.counting import MemoryAccessCounter, Workload, ceiling_share, count_flops, count_memory_access, peak_memory
 from bench.store import git_commit, short_commit
@@ -141,6 +142,10 @@ def test_cli_reference_rows(tmp_path: Path, capsys: pytest.CaptureFixture[str]) 
         assert (claims["form"] == form).sum() == 5  # 2 peak memories, multiply-adds, memory access, MAC over d
     out = capsys.readouterr().out
     assert "dgcnn (reference)" in out and "[as the authors' code ran]" in out
+    # bench.claims reads each backbone's default row, not its reference row
+    memory = next(c for c in paper_claims.COST_CLAIMS if c.key == "cost-memory-dgcnn")
+    verdict = paper_claims.evaluate_cost_claim(memory, pd.read_csv(tmp_path / "cost.csv"))
+    assert verdict["effect"] == df.loc["dgcnn", "peak_train_mib"] / df.loc["gcn_contact", "peak_train_mib"]
 
 
 def test_cli_rejects_unknown_impl(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
