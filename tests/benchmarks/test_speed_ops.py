@@ -2,7 +2,8 @@
 Linear + ReLU of the edge layers against addmm + ReLU.
 
 The numbers justify `knn(method="auto")`: K-D tree for 3-D positions on CPU, tiled `bmm` + `topk`
-for features; ``brute`` is the full-matrix reference. fpsample (a C implementation of FPS) is timed
+for features; ``brute`` is the full-matrix reference, ``dense`` the public code's whole-matrix
+``bmm`` + ``topk`` (the reference forms' K-NN). fpsample (a C implementation of FPS) is timed
 beside the batched torch FPS when it is installed.
 """
 
@@ -24,7 +25,7 @@ def points() -> tuple[torch.Tensor, torch.Tensor]:
     return Workload(batch=B).inputs()
 
 
-@pytest.mark.parametrize("method", ["brute", "tiled", "kdtree"])
+@pytest.mark.parametrize("method", ["brute", "tiled", "dense", "kdtree"])
 @pytest.mark.parametrize("space", ["xyz", "features"])
 def test_knn_speed(benchmark, points, method: str, space: str) -> None:
     x = points[0] if space == "xyz" else points[1]
