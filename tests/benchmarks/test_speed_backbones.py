@@ -4,7 +4,7 @@ Run with ``pytest --benchmark`` (JSON in results/benchmarks/). Inputs are the co
 `bench.counting` (N = 778 + 2048, 25 features). Batch 64 uses few rounds: one DGCNN training step
 takes tens of seconds on 2 cores. The reference forms of DGCNN and GCN-Contact (``impl="reference"``:
 dense distance matrices and concatenated edge messages, as the public code computes) run beside
-them at batch 8, in the same groups; at batch 64 DGCNN's would hold about 12 GB of live tensors.
+them at batch 8, in the same groups; at batch 64 DGCNN's would hold about 12 GiB of live tensors.
 So do their PyG forms (`bench.pyg`: PyG's EdgeConv on this project's K-NN graphs) where
 torch_geometric is installed.
 """
