@@ -26,7 +26,7 @@ import torch
 
 from backbones import build_contact_model, get_backbone_spec, list_backbones
 from backbones.layers import IMPLS
-from s2contact.cli import device_name, non_negative_int, output_dir, parse_with_plugins, positive_int
+from s2contact.cli import device_name, non_negative_int, output_dir, parse_with_plugins
 from s2contact.device import resolve_device
 from s2contact.io import write_text_atomic
 from s2contact.logs import progress
@@ -246,9 +246,7 @@ def print_table(df: pd.DataFrame) -> None:
 def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
     p = argparse.ArgumentParser(prog="python -m bench.cost", description=__doc__.splitlines()[0])
     p.add_argument("--backbones", default=",".join(list_backbones()), help="comma-separated registered names")
-    p.add_argument("--batch", type=positive_int, default=64)
-    p.add_argument("--hand-points", type=positive_int, default=778)
-    p.add_argument("--object-points", type=positive_int, default=2048)
+    Workload.add_arguments(p, batch=64)
     p.add_argument("--device", type=device_name, default="auto", help="auto | cpu | cuda | cuda:N")
     p.add_argument("--repeats", type=non_negative_int, default=3, help="timed runs per latency (0: skip latency)")
     p.add_argument("--sweep", choices=sorted(SWEEP_VALUES), help="GCN-Contact across K or d instead")
@@ -285,7 +283,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     made_by = f"% python -m bench.cost {shlex.join(sys.argv[1:] if argv is None else argv)}; commit {commit}\n"  # first line of each .tex
     allocator = tune_allocator()
     device = resolve_device(args.device)
-    work = Workload(batch=args.batch, hand_points=args.hand_points, object_points=args.object_points)
+    work = Workload.from_args(args)
     header = f"# batch {work.batch}, N = {work.hand_points} + {work.object_points}, device {device}, allocator {allocator}"
     if args.repeats > 0:
         m = machine_columns(device)

@@ -16,6 +16,7 @@ Conventions
 
 from __future__ import annotations
 
+import argparse
 import math
 import statistics
 import time
@@ -34,6 +35,7 @@ from torch.utils._python_dispatch import TorchDispatchMode
 from torch.utils._pytree import tree_flatten
 
 from backbones import CONTACT_BINS, ContactModel, build_contact_model
+from s2contact.cli import positive_int
 from s2contact.runtime import torch_threads
 
 
@@ -49,6 +51,17 @@ class Workload:
     @property
     def points(self) -> int:
         return self.hand_points + self.object_points
+
+    @staticmethod
+    def add_arguments(p: argparse.ArgumentParser, batch: int) -> None:
+        """``--batch`` (default `batch`), ``--hand-points`` and ``--object-points``: the workload a cost command times."""
+        p.add_argument("--batch", type=positive_int, default=batch)
+        p.add_argument("--hand-points", type=positive_int, default=778)
+        p.add_argument("--object-points", type=positive_int, default=2048)
+
+    @classmethod
+    def from_args(cls, args: argparse.Namespace) -> Workload:
+        return cls(batch=args.batch, hand_points=args.hand_points, object_points=args.object_points)
 
     def inputs(self, device: torch.device | str = "cpu", batch: int | None = None) -> tuple[torch.Tensor, torch.Tensor]:
         """Random (pos, feat) at hand-object scale: points in a 20 cm cube, features ~ N(0, 1)."""

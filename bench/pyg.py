@@ -147,9 +147,7 @@ def compare(name: str, work: Workload, repeats: int) -> list[dict[str, Any]]:
 def main(argv: Sequence[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="python -m bench.pyg", description=__doc__.splitlines()[0])
     p.add_argument("--backbones", default="dgcnn,gcn_contact", help="comma-separated names of backbones with an impl field")
-    p.add_argument("--batch", type=positive_int, default=8)
-    p.add_argument("--hand-points", type=positive_int, default=778)
-    p.add_argument("--object-points", type=positive_int, default=2048)
+    Workload.add_arguments(p, batch=8)
     p.add_argument("--repeats", type=positive_int, default=3, help="interleaved timed runs per form")
     p.add_argument("--out", type=output_dir, default=USER_DIR)
     args = parse_with_plugins(p, argv)
@@ -162,7 +160,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     except ImportError:
         p.error("torch_geometric is not installed: pip install -e '.[pyg]'")
     allocator = tune_allocator()
-    work = Workload(batch=args.batch, hand_points=args.hand_points, object_points=args.object_points)
+    work = Workload.from_args(args)
     print(
         f"# {cpu_model()} ({cpu_isa()}, {torch.get_num_threads()} threads), allocator {allocator}, batch {work.batch}, "
         f"N = {work.points}, torch_geometric {torch_geometric.__version__}; {KNN_NOTE}"
