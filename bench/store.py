@@ -222,6 +222,14 @@ def git_commit(where: str | os.PathLike[str] | None = None) -> str:
     return head + ("+dirty" if dirty else "")
 
 
+@functools.cache
+def running_commit() -> str:
+    """The commit of the code this process runs: `git_commit()` when first asked (every `RunStore`
+    asks when it is opened, before any run), so a commit made while a long sweep runs is not
+    claimed by the records of code loaded before it."""
+    return git_commit()
+
+
 def short_commit(commit: str) -> str:
     """A record's commit as tables print it: 12 hex characters, ``+dirty`` kept."""
     return commit[:12] + ("+dirty" if commit.endswith("+dirty") else "")
@@ -232,6 +240,7 @@ class RunStore:
 
     def __init__(self, root: str | os.PathLike[str]) -> None:
         self.root = Path(root)
+        self.commit = running_commit()  # what this process's records name as their code
 
     def __repr__(self) -> str:
         return f"RunStore({str(self.root)!r})"
@@ -278,7 +287,7 @@ class RunStore:
             "timings": _numbers(timings, f"timings of {spec.run_id}"),
             "extra": _plain({} if extra is None else extra, f"extra of {spec.run_id}"),
             "versions": versions(),
-            "commit": git_commit(),
+            "commit": self.commit,
             "finished": datetime.now(UTC).isoformat(timespec="seconds"),
         }
         text = json.dumps(record, indent=2, allow_nan=False, ensure_ascii=False) + "\n"

@@ -439,3 +439,19 @@ def test_two_sweeps_on_one_store_run_each_run_once(tmp_path: Path, monkeypatch: 
         assert todo
     with store.claim(spec()) as todo:
         assert not todo
+
+
+def test_records_name_the_commit_of_the_code_that_ran(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """A commit made while a sweep runs is not claimed by records of code loaded before it."""
+    import bench.store as store_mod
+
+    monkeypatch.setattr(store_mod, "git_commit", lambda where=None: "a" * 40)
+    store_mod.running_commit.cache_clear()
+    try:
+        store = RunStore(tmp_path / "runs")
+        monkeypatch.setattr(store_mod, "git_commit", lambda where=None: "b" * 40)  # HEAD moves mid-sweep
+        spec = RunSpec("exp", "row", {"x": 1}, 0)
+        store.write(spec, {"m": 1.0}, {"total_s": 1.0})
+        assert store.read(spec)["commit"] == "a" * 40
+    finally:
+        store_mod.running_commit.cache_clear()
