@@ -38,12 +38,13 @@ from s2contact.data import FirstSamples, SampleDataset, build_dataset
 from s2contact.device import resolve_device
 from s2contact.evaluate import evaluate
 from s2contact.io import write_text_atomic
+from s2contact.machine import cpu_model
 from s2contact.trainer import SupervisedObjective, Trainer
 
 from .experiments import EVAL_SETS, SWEEP_PROFILES, TRAIN_SET, SweepProfile
 from .plots import save_figure
 from .run_config import VAL_SPLIT, parse_overrides
-from .store import USER_DIR, git_commit, short_commit
+from .store import USER_DIR, git_commit, running_commit, short_commit
 
 log = logging.getLogger(__name__)
 CHANCE_NLL = math.log(10)  # class-weighted NLL of a uniform prediction over the 10 bins, per term
@@ -113,6 +114,8 @@ def run_one(backbone: str, seed: int, cfg, profile: SweepProfile, probe_set: Sam
                 **{f"refined_{k}": v[k] for k in ("joint_unaligned_mm", "joint_mm")},
                 **{k: v[k] for k in ("before_joint_unaligned_mm", "before_joint_mm")},
                 "seconds": h.seconds,
+                "commit": running_commit(),
+                "cpu": cpu_model(),
             }
         )
     write_text_atomic(done, json.dumps(rows, indent=1))

@@ -89,24 +89,24 @@ def test_valid_keys_cover_every_stage() -> None:
 def test_a_sweep_with_overrides_records_them_apart(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     """The same row with and without an override: two records, each with its own config, and the
     table's command line names the override."""
-    args = ["ablation_d", "--profile", "smoke", "--out", str(tmp_path)]
-    exp = get_experiment("ablation_d")
-    one_row = {"variants": exp.variants[1:2], "eval_sets": ("contactpose",)}
-    EXPERIMENTS["ablation_d"] = type(exp)(**{**exp.__dict__, **one_row})
+    args = ["contactpose", "--profile", "smoke", "--out", str(tmp_path)]
+    exp = get_experiment("contactpose")
+    one_row = {"variants": exp.variants[2:3], "eval_sets": ("contactpose",)}  # GCN-Contact
+    EXPERIMENTS["contactpose"] = type(exp)(**{**exp.__dict__, **one_row})
     try:
         assert sweep.main(args) == 0
         assert sweep.main([*args, "train.lr=0.005"]) == 0
     finally:
-        EXPERIMENTS["ablation_d"] = exp
-    records = RunStore(tmp_path / "runs").records("ablation_d")
+        EXPERIMENTS["contactpose"] = exp
+    records = RunStore(tmp_path / "runs").records("contactpose")
     assert sorted(r["config"]["train"]["lr"] for r in records) == [0.001, 0.005] and len({r["run_id"] for r in records}) == 2
     assert (
-        (tmp_path / "table4b_ablation_d.tex")
+        (tmp_path / "table1_contactpose.tex")
         .read_text()
-        .startswith("% python -m bench.sweep ablation_d --profile smoke --seeds 1 train.lr=0.005")
+        .startswith("% python -m bench.sweep contactpose --profile smoke --seeds 1 train.lr=0.005")
     )
     printed = capsys.readouterr()  # the user's table (stdout) beside the maintainers' reference, named in the log (stderr)
-    assert "ContactPose joint (reference)" in printed.out and "table4b_ablation_d.csv at the profile" in printed.err
+    assert "ContactPose joint (reference)" in printed.out and "table1_contactpose.csv at the profile" in printed.err
     with pytest.raises(SystemExit):
         sweep.main([*args, "train.epoch=2"])
     assert "unknown override 'train.epoch'" in capsys.readouterr().err
