@@ -1,7 +1,7 @@
 """``python -m bench.ceiling``: what limits refinement towards the true contact (the oracle).
 
 Refines the first ``--samples`` samples of an evaluation set (default: the Perturbed ContactPose-like
-test set of a sweep profile) towards their true contact, for each named input (which parts of the
+test set of a sweep profile; the image-based sets with the ``image`` setting) towards their true contact, for each named input (which parts of the
 perturbation are kept: `INPUTS`) and each named refinement setting (`SETTINGS`), and reports joint
 error before and after (unaligned and Procrustes-aligned) and the final refinement loss. Comparing
 the loss found with the loss *at the truth* (input ``truth``, setting ``start``) tells an objective
@@ -53,6 +53,7 @@ SETTINGS: dict[str, RefineConfig] = {
     "unperturbed first restart": replace(PAPER, perturb_first=False),
     "no penetration": replace(PAPER, penetration_weight=0.0),
     "1000 iterations": replace(PAPER, iterations=1000),
+    "image": REFINE_CONFIGS["image"],  # the image-based setting (HO-3D, DexYCB): hand and object, one restart
 }
 
 
@@ -92,7 +93,7 @@ def measure(ds: SampleDataset, inputs: list[str], settings: list[str], device: t
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="python -m bench.ceiling", description=__doc__.splitlines()[0], formatter_class=HelpFormatter)
-    ap.add_argument("--set", default="perturbed", choices=[k for k, v in EVAL_SETS.items() if not v.image])
+    ap.add_argument("--set", default="perturbed", choices=sorted(EVAL_SETS), help="an evaluation set (image sets: use --settings image)")
     ap.add_argument("--profile", default="quick", choices=sorted(SWEEP_PROFILES), help="the data profile of the set")
     ap.add_argument("--samples", type=positive_int, default=32, help="the set's first N samples")
     ap.add_argument("--inputs", default="as is,truth", help=f"comma-separated, of: {', '.join(INPUTS)}")
