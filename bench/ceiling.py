@@ -1,8 +1,9 @@
 """``python -m bench.ceiling``: what limits refinement towards the true contact (the oracle).
 
 Refines the first ``--samples`` samples of an evaluation set (default: the Perturbed ContactPose-like
-test set of a sweep profile; the image-based sets with the ``image`` setting) towards their true contact, for each named input (which parts of the
-perturbation are kept: `INPUTS`) and each named refinement setting (`SETTINGS`), and reports joint
+test set of a sweep profile; the image-based sets with the ``image`` setting) towards their true
+contact, for each named input (which parts of the perturbation are kept: `INPUTS`) and each named
+refinement setting (`SETTINGS`), and reports joint
 error before and after (unaligned and Procrustes-aligned) and the final refinement loss. Comparing
 the loss found with the loss *at the truth* (input ``truth``, setting ``start``) tells an objective
 whose minimum is not the true pose from an optimiser that does not reach it. Writes
