@@ -36,11 +36,11 @@ def test_a_smoke_study_writes_its_table_and_figure_and_reads_back_finished_runs(
         "--backbones",
         "pointnet",
         "--steps",
-        "4",
+        "2",
         "--every",
-        "2",
+        "1",
         "--probe-samples",
-        "2",
+        "1",
         "--out",
         str(tmp_path),
         "-q",
@@ -48,7 +48,7 @@ def test_a_smoke_study_writes_its_table_and_figure_and_reads_back_finished_runs(
     assert convergence.main(argv) == 0
     root = tmp_path / "convergence" / "smoke"
     df = pd.read_csv(root / "convergence.csv")
-    assert list(df["step"]) == [2, 4] and set(df["backbone"]) == {"pointnet"}
+    assert list(df["step"]) == [1, 2] and set(df["backbone"]) == {"pointnet"}
     assert df["val_nll_share_of_chance"].between(0.1, 3).all() and df["val_contact_f1"].between(0, 1).all()
     assert (df["refined_joint_unaligned_mm"] > 0).all() and (df["before_joint_unaligned_mm"] > 0).all()
     assert (root / "figures" / "convergence.png").is_file() and (root / "figures" / "convergence.pdf").is_file()

@@ -169,24 +169,24 @@ def test_table_mean_and_std_over_seeds(tmp_path: Path) -> None:
         store.write(
             spec,
             {
-                "contactpose_joint_mm": v,
-                "contactpose_mesh_mm": v + 1,
-                "contactpose_before_joint_mm": 9.0,  # the input: worse than every model
-                "contactpose_before_mesh_mm": 9.5,
+                "contactpose_joint_unaligned_mm": v,  # Table 4's ContactPose headline: unaligned
+                "contactpose_mesh_unaligned_mm": v + 1,
+                "contactpose_before_joint_unaligned_mm": 9.0,  # the input: worse than every model
+                "contactpose_before_mesh_unaligned_mm": 9.5,
             },
             {"total_s": 1.0},
         )
     df = build_table(exp, profile, 2, store).set_index("row")
-    assert df.loc["d=2", "contactpose_joint_mm"] == pytest.approx(7.0)
-    assert df.loc["d=2", "contactpose_joint_mm_std"] == pytest.approx(np.std([6.0, 8.0], ddof=1))
-    assert df.loc["d=4", "contactpose_joint_mm_paper"] == pytest.approx(5.878)
+    assert df.loc["d=2", "contactpose_joint_unaligned_mm"] == pytest.approx(7.0)
+    assert df.loc["d=2", "contactpose_joint_unaligned_mm_std"] == pytest.approx(np.std([6.0, 8.0], ddof=1))
+    assert df.loc["d=4", "contactpose_joint_unaligned_mm_paper"] == pytest.approx(5.878)
     assert np.isnan(df.loc["d=4", "ho3d_joint_mm"])
     tex = latex(exp, df.reset_index(), profile, 2)
     assert r"\textbf{5.250 $\pm$ 0.354}" in tex and "7.000 $\\pm$ 1.414" in tex  # Table 4's 3 printed decimals
     # a row that prints the best mean is bold too (ties at printed precision): 5.2504 and 5.25
     for spec in exp.specs(profile, 2):
         if spec.name == "d=6":
-            store.write(spec, {"contactpose_joint_mm": 5.2504, "contactpose_mesh_mm": 9.0}, {"total_s": 1.0})
+            store.write(spec, {"contactpose_joint_unaligned_mm": 5.2504, "contactpose_mesh_unaligned_mm": 9.0}, {"total_s": 1.0})
     tex = latex(exp, build_table(exp, profile, 2, store), profile, 2)
     assert r"d=6 & \textbf{5.250 $\pm$ 0.000}" in tex and r"\textbf{5.250 $\pm$ 0.354}" in tex
 
