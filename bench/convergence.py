@@ -39,7 +39,7 @@ from s2contact.device import resolve_device
 from s2contact.evaluate import evaluate
 from s2contact.io import write_text_atomic
 from s2contact.machine import cpu_model
-from s2contact.trainer import SupervisedObjective, Trainer
+from s2contact.trainer import SupervisedObjective, TrainConfig, Trainer
 
 from .experiments import EVAL_SETS, SWEEP_PROFILES, TRAIN_SET, SweepProfile
 from .plots import save_figure
@@ -48,10 +48,9 @@ from .store import USER_DIR, git_commit, running_commit, short_commit
 
 log = logging.getLogger(__name__)
 CHANCE_NLL = math.log(10)  # class-weighted NLL of a uniform prediction over the 10 bins, per term
-BACKBONES = ("pointnet", "pointnet2", "dgcnn", "gcn_contact", "gcn_contact_combined")
 
 
-def study_config(profile: SweepProfile, steps: int, every: int, overrides: dict) -> object:
+def study_config(profile: SweepProfile, steps: int, every: int, overrides: dict) -> TrainConfig:
     """The training config of the study: the profile's, ``steps`` steps in epochs of ``every``,
     constant lr (after any warm-up), then `overrides` (``{"lr": ...}``)."""
     if steps % every:
@@ -70,7 +69,9 @@ def plateau_step(steps: Sequence[int], nll_share: Sequence[float], tolerance: fl
     return int(steps[-1])
 
 
-def run_one(backbone: str, seed: int, cfg, profile: SweepProfile, probe_set: SampleDataset, out: Path, device: torch.device) -> list[dict]:
+def run_one(
+    backbone: str, seed: int, cfg: TrainConfig, profile: SweepProfile, probe_set: SampleDataset, out: Path, device: torch.device
+) -> list[dict]:
     """Train one backbone with `cfg`, probing after every chunk; its rows (resumes, reads back)."""
     key = {
         "backbone": backbone,
@@ -145,7 +146,7 @@ def plot(df: pd.DataFrame, path: Path, provenance: str) -> Path:
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="python -m bench.convergence", description=__doc__.splitlines()[0], formatter_class=HelpFormatter)
     ap.add_argument("overrides", nargs="*", metavar="train.KEY=VALUE", help="training overrides, e.g. train.lr=0.003 train.warmup_steps=50")
-    ap.add_argument("--backbones", default=",".join(BACKBONES), help="comma-separated registered backbones")
+    ap.add_argument("--backbones", default=",".join(list_backbones()), help="comma-separated registered backbones (default: all)")
     ap.add_argument("--profile", default="quick", choices=sorted(SWEEP_PROFILES))
     ap.add_argument("--steps", type=positive_int, default=1200, help="training steps per backbone")
     ap.add_argument("--every", type=positive_int, default=100, help="steps between probes")
