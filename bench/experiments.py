@@ -2,7 +2,8 @@
 
 A run is one (model variant, training, evaluation, seed); its config is plain JSON data (the run
 store hashes it). Sizes come from a sweep profile (`SWEEP_PROFILES`): `smoke` for CI (seconds), `quick`
-for the README's main job (minutes on 2 cores), `paper` for the paper's settings. A variant with
+for the README's main job (minutes on 2 cores), `converged` for the committed tables (trained to the
+measured plateau, the paper's refinement), `paper` for the paper's settings. A variant with
 `semi` set is pre-trained like the others, then trained semi-supervised (`s2contact.semi`) with the
 profile's `SemiConfig` plus the variant's overrides (e.g. a filter switched off) on the unlabelled
 HO-3D-like training frames. Image-based evaluation sets (HO-3D-, DexYCB-like) use the profile's
@@ -62,6 +63,17 @@ SWEEP_PROFILES = {
         TrainConfig(epochs=2, batch_size=16, obj_points=512, max_steps_per_epoch=20),
         SemiConfig(refine=_image(100), obj_points=512),
         EvalConfig(batch_size=32, obj_points=512, refine=_image(100), hand_object_metrics=True),
+    ),
+    # trains to the plateau of the convergence study (bench.convergence: 400 steps at the paper's
+    # lr 1e-3, warm-up + cosine) on the quick world, and refines with the paper's settings
+    "converged": SweepProfile(
+        "converged",
+        "quick",
+        TrainConfig(epochs=16, batch_size=16, obj_points=512, max_steps_per_epoch=25, lr_schedule="cosine", warmup_steps=20),
+        EvalConfig(batch_size=32, obj_points=512, refine=REFINE_CONFIGS["contactpose"]),
+        TrainConfig(epochs=4, batch_size=16, obj_points=512, max_steps_per_epoch=25),
+        SemiConfig(obj_points=512),
+        EvalConfig(batch_size=32, obj_points=512, refine=REFINE_CONFIGS["image"], hand_object_metrics=True),
     ),
     "paper": SweepProfile(
         "paper",

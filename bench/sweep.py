@@ -1,4 +1,4 @@
-"""``python -m bench.sweep NAME [KEY=VALUE ...] [--data NAME=FOLDER] [--profile smoke|quick|paper]
+"""``python -m bench.sweep NAME [KEY=VALUE ...] [--data NAME=FOLDER] [--profile smoke|quick|converged|paper]
 [--seeds N] [--device auto|cpu|cuda] [--force] [--out results/] [--executor local|process|ray|slurm ...]
 [--import MODULE]``, or ``--list``; ``NAME = all`` runs every experiment, then the cost table
 (`bench.cost`), the figures (`bench.plots`) and the claims report (`bench.claims`). ``KEY=VALUE``
@@ -53,7 +53,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("name", nargs="?", help="experiment (see --list), or all")
     add_run_arguments(ap)
     ap.add_argument("--list", action="store_true", help="list the experiments, one line each")
-    ap.add_argument("--profile", default="quick", choices=sorted(SWEEP_PROFILES), help="sweep size: smoke (CI), quick (minutes), paper")
+    ap.add_argument("--profile", default="quick", choices=sorted(SWEEP_PROFILES), help="sweep size: smoke (CI), quick (minutes), converged (the committed tables), paper")
     ap.add_argument("--seeds", type=positive_int, default=1, help="seeds 0 .. N-1 per variant")
     ap.add_argument("--device", type=device_name, default="auto", help="auto | cpu | cuda | cuda:N")
     ap.add_argument("--force", action="store_true", help="rerun runs that are already recorded")
