@@ -53,7 +53,12 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("name", nargs="?", help="experiment (see --list), or all")
     add_run_arguments(ap)
     ap.add_argument("--list", action="store_true", help="list the experiments, one line each")
-    ap.add_argument("--profile", default="quick", choices=sorted(SWEEP_PROFILES), help="sweep size: smoke (CI), quick (minutes), converged (the committed tables), paper")
+    ap.add_argument(
+        "--profile",
+        default="quick",
+        choices=sorted(SWEEP_PROFILES),
+        help="sweep size: smoke (CI), quick (minutes), converged (the committed tables), paper",
+    )
     ap.add_argument("--seeds", type=positive_int, default=1, help="seeds 0 .. N-1 per variant")
     ap.add_argument("--device", type=device_name, default="auto", help="auto | cpu | cuda | cuda:N")
     ap.add_argument("--force", action="store_true", help="rerun runs that are already recorded")

@@ -29,7 +29,8 @@ RECIPE = TrainConfig(epochs=20, batch_size=4, obj_points=256, max_steps_per_epoc
 
 @pytest.fixture(scope="module")
 def world(tmp_path_factory: pytest.TempPathFactory) -> tuple[GraspDataset, GraspDataset]:
-    folder = generate_contactpose(ContactPoseProfile(participants=10, objects=("mug", "apple")), root=Path(tmp_path_factory.mktemp("cache")))
+    profile = ContactPoseProfile(participants=10, objects=("mug", "apple"))
+    folder = generate_contactpose(profile, root=Path(tmp_path_factory.mktemp("cache")))
     return GraspDataset(folder, "train", "learning"), GraspDataset(folder, "test", "learning")
 
 
@@ -37,7 +38,8 @@ def test_a_few_hundred_steps_take_the_validation_nll_clearly_below_chance(world)
     train, test = world
     assert (len(train), len(test)) == (32, 8)
     torch.manual_seed(0)
-    model = build_contact_model("pointnet", local_channels=(32, 32), global_channels=(32, 64, 128), head={"hidden": (64, 32), "dropout": 0.0})
+    narrow = {"local_channels": (32, 32), "global_channels": (32, 64, 128)}
+    model = build_contact_model("pointnet", **narrow, head={"hidden": (64, 32), "dropout": 0.0})
     trainer = Trainer(model, RECIPE, torch.device("cpu"), seed=0)
     objective = SupervisedObjective.for_training_set(train, RECIPE)
     untrained = trainer.validate(test, objective)["loss"] / CHANCE
