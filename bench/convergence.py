@@ -110,6 +110,7 @@ def run_one(
                 "val_hand_nll": v["hand_nll"],
                 "val_obj_nll": v["obj_nll"],
                 "val_nll_share_of_chance": (v["hand_nll"] + v["obj_nll"]) / (2 * CHANCE_NLL),
+                "val_nll_median_share_of_chance": v["loss_median"] / (2 * CHANCE_NLL),  # robust to one exploding sample
                 "val_bin_accuracy": v["bin_accuracy"],
                 "val_contact_f1": v["contact_f1"],
                 **{f"refined_{k}": v[k] for k in ("joint_unaligned_mm", "joint_mm")},

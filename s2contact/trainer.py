@@ -322,13 +322,20 @@ class Trainer:
     @torch.no_grad()
     def validate(self, dataset: SampleDataset, objective: SupervisedObjective) -> dict[str, float]:
         """Mean loss terms, contact-bin accuracy and contact F1 (argmax bin centres, per sample, as
-        `s2contact.evaluate` scores it) on `dataset` (fixed draws: comparable epochs)."""
+        `s2contact.evaluate` scores it) on `dataset` (fixed draws: comparable epochs), and
+        ``loss_median``, the median over samples of each sample's own loss: one sample whose logits
+        explode (a BatchNorm far outside its training range) can move the mean by tens of times chance."""
         self.model.eval()
         sums: dict[str, float] = {}
         n = 0
+        per_sample: list[float] = []
         for batch in _batches(dataset, replace(self.cfg, max_steps_per_epoch=None), self.seed, 0, False, self.device):
             logits = self.model(batch.pos, batch.feat)
             terms = objective.terms(logits, batch)
+            per_sample += [
+                float(sum(objective.contact_terms(logits[i : i + 1], batch.hand_contact[i : i + 1], batch.obj_contact[i : i + 1]).values()))
+                for i in range(len(batch.samples))
+            ]
             pred = logits.argmax(-1)
             true = torch.cat([batch.hand_contact, batch.obj_contact], 1)
             f1 = [contact_prf(p, t)[2] for p, t in zip(class_to_contact(pred).cpu().numpy(), true.cpu().numpy())]
@@ -341,7 +348,7 @@ class Trainer:
             for k, v in values.items():
                 sums[k] = sums.get(k, 0.0) + v * len(batch.samples)
             n += len(batch.samples)
-        return {k: v / max(n, 1) for k, v in sums.items()}
+        return {k: v / max(n, 1) for k, v in sums.items()} | {"loss_median": float(np.median(per_sample)) if per_sample else math.nan}
 
     # ---------------------------------------------------------------- checkpoints
     def _save(self, epoch: int, history: list[EpochLog], objective: Objective) -> None:

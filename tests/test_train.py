@@ -191,3 +191,25 @@ def test_the_oracle_refines_towards_the_true_contact(data) -> None:
     unlabelled = batch.samples[0].replace(hand_contact=None, obj_contact=None)
     with pytest.raises(ValueError, match="the oracle refines towards the true contact, and sample .* has no contact labels"):
         oracle_targets(make_batch([unlabelled], BatchConfig(64), torch.Generator().manual_seed(0)))
+
+
+def test_the_validation_median_ignores_one_exploding_sample(data) -> None:
+    train, _ = data
+
+    class Uniform(torch.nn.Module):  # uniform logits, except one confidently wrong sample in the first batch
+        def __init__(self):
+            super().__init__()
+            self.calls, self.p = 0, torch.nn.Parameter(torch.zeros(()))
+
+        def forward(self, pos, feat):
+            logits = torch.zeros(*pos.shape[:2], 10) + 0 * self.p
+            if self.calls == 0:
+                logits[0, :, 5] = 50.0
+            self.calls += 1
+            return logits
+
+    objective = SupervisedObjective(class_weights(training_histogram(train, 128)))
+    val = Trainer(Uniform(), SMALL, CPU).validate(train, objective)
+    assert len(train) >= 3
+    assert val["loss_median"] == pytest.approx(2 * math.log(10), rel=1e-5)  # every other sample is uniform
+    assert val["loss"] > 1.5 * val["loss_median"]  # the mean moves with the one sample
