@@ -37,7 +37,7 @@ from .io import write_bytes_atomic
 from .logs import progress
 from .metrics import contact_prf
 from .schedules import LR_SCHEDULES, lr_at
-from .seeding import seed_for
+from .seeding import seed_for, seeded_global_rng
 
 log = logging.getLogger(__name__)
 
@@ -322,15 +322,17 @@ class Trainer:
     @torch.no_grad()
     def validate(self, dataset: SampleDataset, objective: SupervisedObjective) -> dict[str, float]:
         """Mean loss terms, contact-bin accuracy and contact F1 (argmax bin centres, per sample, as
-        `s2contact.evaluate` scores it) on `dataset` (fixed draws: comparable epochs), and
+        `s2contact.evaluate` scores it) on `dataset` (fixed draws and network randomness: comparable
+        epochs, the caller's global RNG untouched), and
         ``loss_median``, the median over samples of each sample's own loss: one sample whose logits
         explode (a BatchNorm far outside its training range) can move the mean by tens of times chance."""
         self.model.eval()
         sums: dict[str, float] = {}
         n = 0
         per_sample: list[float] = []
-        for batch in _batches(dataset, replace(self.cfg, max_steps_per_epoch=None), self.seed, 0, False, self.device):
-            logits = self.model(batch.pos, batch.feat)
+        for i, batch in enumerate(_batches(dataset, replace(self.cfg, max_steps_per_epoch=None), self.seed, 0, False, self.device)):
+            with seeded_global_rng(seed_for("val network", self.seed, i), self.device):  # PointNet++'s FPS start
+                logits = self.model(batch.pos, batch.feat)
             terms = objective.terms(logits, batch)
             per_sample += [
                 float(sum(objective.contact_terms(logits[i : i + 1], batch.hand_contact[i : i + 1], batch.obj_contact[i : i + 1]).values()))

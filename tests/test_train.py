@@ -213,3 +213,20 @@ def test_the_validation_median_ignores_one_exploding_sample(data) -> None:
     assert len(train) >= 3
     assert val["loss_median"] == pytest.approx(2 * math.log(10), rel=1e-5)  # every other sample is uniform
     assert val["loss"] > 1.5 * val["loss_median"]  # the mean moves with the one sample
+
+
+def test_validation_does_not_depend_on_the_global_rng(data) -> None:
+    """PointNet++ draws its FPS start from torch's global RNG; `validate` seeds it per batch and
+    restores it, so two validations of one model agree whatever ran before."""
+    _, test = data
+    torch.manual_seed(0)
+    trainer = Trainer(build_contact_model("pointnet2"), SMALL, CPU)
+    objective = SupervisedObjective(class_weights(training_histogram(test, 128)))
+    got = []
+    for state in (1, 2):
+        torch.manual_seed(state)
+        got.append(trainer.validate(test, objective))
+        after = torch.rand(3)
+        torch.manual_seed(state)
+        assert torch.equal(after, torch.rand(3))
+    assert got[0] == got[1]
