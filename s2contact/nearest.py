@@ -8,39 +8,17 @@ tree pruning boxes farther than the previous call's answers (a bound: the previo
 where it is now). Pruning only skips boxes that provably hold no point as near as the bound, so the
 answer is the exact nearest point whatever the sets did between calls: the argmin of squared
 distances computed in float64, as SciPy's cKDTree computes them; among exactly equal distances the
-lowest index wins. The kernels are compiled with numba (cached on disk); `over_rows` spreads rows
-over torch's thread count with Python threads (the kernels release the GIL), not numba's threading
-layers: its OpenMP one kills any process forked after it ran (the sweep's worker pool forks).
+lowest index wins. The kernels are compiled with numba (cached on disk); `over_rows`
+(`backbones.ops.threads`) spreads rows over torch's thread count (the kernels release the GIL).
 """
 
 from __future__ import annotations
-
-import functools
-import os
-from collections.abc import Callable
-from concurrent.futures import ThreadPoolExecutor
 
 import numba
 import numpy as np
 import torch
 
-
-@functools.lru_cache(maxsize=4)
-def _pool(threads: int) -> ThreadPoolExecutor:
-    return ThreadPoolExecutor(threads, thread_name_prefix="s2contact-rows")
-
-
-os.register_at_fork(after_in_child=_pool.cache_clear)  # a forked worker has none of the parent's threads
-
-
-def over_rows(kernel: Callable[..., None], rows: int, *args: object) -> None:
-    """``kernel(*args, lo, hi)`` for row ranges covering [0, rows), one per torch thread, in parallel."""
-    threads = max(1, min(torch.get_num_threads(), rows))
-    bounds = np.linspace(0, rows, threads + 1).astype(np.int64)
-    if threads == 1:
-        kernel(*args, 0, rows)
-        return
-    list(_pool(threads).map(lambda t: kernel(*args, bounds[t], bounds[t + 1]), range(threads)))
+from backbones.ops.threads import over_rows
 
 
 @numba.njit(cache=True)

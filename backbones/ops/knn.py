@@ -21,8 +21,6 @@ it is in the reference set):
 from __future__ import annotations
 
 import functools
-import os
-from concurrent.futures import ThreadPoolExecutor
 from typing import Literal
 
 import numpy as np
@@ -31,6 +29,7 @@ from scipy.spatial import cKDTree
 
 from ._checks import is_concrete
 from .gather import gather_points
+from .threads import pool
 
 KNNMethod = Literal["auto", "brute", "tiled", "dense", "kdtree"]
 KNN_METHODS: tuple[str, ...] = ("auto", "brute", "tiled", "dense", "kdtree")
@@ -76,14 +75,6 @@ def _tiled(query: torch.Tensor, ref: torch.Tensor, k: int, tile_bytes: int, exac
     return dist, idx
 
 
-@functools.lru_cache(maxsize=4)
-def _pool(threads: int) -> ThreadPoolExecutor:
-    return ThreadPoolExecutor(threads, thread_name_prefix="knn-kdtree")
-
-
-os.register_at_fork(after_in_child=_pool.cache_clear)  # a forked worker has none of the parent's threads
-
-
 def _kdtree(query: torch.Tensor, ref: torch.Tensor, k: int) -> tuple[torch.Tensor, torch.Tensor]:
     """One `cKDTree` per sample. Several samples are built and queried on torch's thread count,
     one sample per thread (SciPy releases the GIL): at refinement's (128, 778) x (128, 2048) that
@@ -101,7 +92,7 @@ def _kdtree(query: torch.Tensor, ref: torch.Tensor, k: int) -> tuple[torch.Tenso
         dist[b], idx[b] = d.reshape(M, k), i.reshape(M, k)
 
     if B > 1 and threads > 1:
-        list(_pool(min(threads, B)).map(functools.partial(one, workers=1), range(B)))
+        list(pool(min(threads, B)).map(functools.partial(one, workers=1), range(B)))
     else:  # one sample (SciPy threads its query) or one thread
         for b in range(B):
             one(b, threads)

@@ -5,7 +5,8 @@ from __future__ import annotations
 import torch
 
 from ._checks import is_concrete
-from .knn import DEFAULT_TILE_BYTES, _pool
+from .knn import DEFAULT_TILE_BYTES
+from .threads import pool
 
 
 @torch.no_grad()
@@ -31,7 +32,7 @@ def farthest_point_sample(pos: torch.Tensor, m: int, start: torch.Tensor | None 
     before = torch.get_num_threads()
     torch.set_num_threads(1)
     try:
-        parts = list(_pool(threads).map(lambda c: _fps(pos[c], m, far[c]), chunks))
+        parts = list(pool(threads).map(lambda c: _fps(pos[c], m, far[c]), chunks))
     finally:
         torch.set_num_threads(before)
     return torch.cat(parts)
