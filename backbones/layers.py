@@ -15,6 +15,7 @@ import torch.nn.functional as F
 from torch import nn
 
 from .ops import KNNMethod, gather_points, is_concrete
+from .ops.edge_mlp import edge_mlp_max
 
 
 def _fusable(x: torch.Tensor) -> bool:
@@ -205,11 +206,29 @@ class EdgeConv(nn.Module):
         return self.concatenated(x, idx) if self.impl == "reference" else self.factorised(x, idx)
 
     def factorised(self, x: torch.Tensor, idx: torch.Tensor) -> torch.Tensor:
-        """The default form: first Linear per point, then gather (see the class docstring)."""
+        """The default form: first Linear per point, then gather (see the class docstring). In
+        training on CPU a two-block MLP runs as compiled passes (`edge_mlp_max`): no edge tensor
+        but its two GEMMs' operands."""
         w_centre, w_diff = self.first.linear.weight.split(self.in_channels, dim=1)
         centre = F.linear(x, w_centre - w_diff, self.first.linear.bias)  # (B, N, C1)
-        h = gather_points(F.linear(x, w_diff), idx) + centre.unsqueeze(2)  # (B, N, K, C1), a base for in-place ReLU
+        src = F.linear(x, w_diff)
+        if self.compiled_training(x):
+            return edge_mlp_max(centre, src, idx, self.first.bn, self.rest[0].linear, self.rest[0].bn)
+        h = gather_points(src, idx) + centre.unsqueeze(2)  # (B, N, K, C1), a base for in-place ReLU
         return post_mlp_max(self.first, self.rest, h, dim=2)
+
+    def compiled_training(self, x: torch.Tensor) -> bool:
+        """Whether `edge_mlp_max` computes this call: concrete CPU data, an MLP of two Linear ->
+        ReLU -> BatchNorm blocks with batch statistics (every EdgeConv of DGCNN and GCN-Contact in
+        training), and autograd on (without it, training-mode BatchNorm still runs the chain)."""
+        blocks = (self.first, *self.rest)
+        return (
+            torch.is_grad_enabled()
+            and x.device.type == "cpu"
+            and is_concrete(x)
+            and len(blocks) == 2
+            and all(b.act and b.bn is not None and b.bn.training and b.bn.affine and b.bn.track_running_stats for b in blocks)
+        )
 
     def concatenated(self, x: torch.Tensor, idx: torch.Tensor) -> torch.Tensor:
         """The reference form: the (B, N, K, 2C) messages ``[x_i, x_j − x_i]`` through every block

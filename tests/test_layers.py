@@ -4,6 +4,8 @@ Linear, through a max) against running every layer as built, for every backbone.
 
 from __future__ import annotations
 
+import copy
+
 import pytest
 import torch
 import torch.nn.functional as F
@@ -11,7 +13,7 @@ from _helpers import BACKBONES, random_cloud
 from torch import nn
 
 from backbones import build_contact_model
-from backbones.layers import _fusable, bn_affine, linear_relu, max_affine
+from backbones.layers import EdgeConv, _fusable, bn_affine, linear_relu, max_affine
 
 
 def _scramble_norms(model: nn.Module, seed: int = 0) -> None:
@@ -69,3 +71,51 @@ def test_folded_inference_equals_layers_as_built(name: str, dtype: torch.dtype) 
     as_built = model(pos, feat).detach()
     tol = {torch.float64: 1e-10, torch.float32: 1e-3 if name == "dgcnn" else 1e-5}[dtype]
     torch.testing.assert_close(folded, as_built, rtol=tol, atol=tol)
+
+
+def _edgeconv_step(conv: EdgeConv, x: torch.Tensor, idx: torch.Tensor, compiled: bool, grad: torch.Tensor) -> tuple:
+    """Output, input gradient, parameter gradients and BatchNorm buffers of one training step."""
+    conv = copy.deepcopy(conv).train()
+    x = x.clone().requires_grad_(True)
+    if not compiled:
+        conv.compiled_training = lambda x: False
+    assert conv.compiled_training(x) is compiled
+    out = conv(x, idx)
+    out.backward(grad)
+    return out.detach(), x.grad, [p.grad for p in conv.parameters()], [b.clone() for b in conv.buffers()]
+
+
+@pytest.mark.parametrize("negative_bn", [False, True])
+def test_compiled_edgeconv_training_equals_autograd_on_the_edges(negative_bn: bool) -> None:
+    """`edge_mlp_max` against the module chain on the (B, N, K, C) edge tensor, float64: values,
+    gradients of the input and of every parameter, running statistics. A negative BN2 weight takes
+    the max through the min over K; repeated neighbours give exact ties."""
+    torch.manual_seed(0)
+    B, N, K, C = 2, 60, 6, 5
+    conv = EdgeConv(C, (16, 12)).double()
+    with torch.no_grad():
+        for p in conv.parameters():
+            p.copy_(torch.randn_like(p))
+        if negative_bn:
+            conv.rest[0].bn.weight[::2] *= -1
+    x = torch.randn(B, N, C, dtype=torch.float64)
+    idx = torch.randint(N, (B, N, K))
+    idx[:, :, 1] = idx[:, :, 0]  # a neighbour twice: tied edges
+    grad = torch.randn(B, N, 12, dtype=torch.float64)
+    got, want = (_edgeconv_step(conv, x, idx, compiled, grad) for compiled in (True, False))
+    torch.testing.assert_close(got[0], want[0], rtol=1e-10, atol=1e-12)
+    torch.testing.assert_close(got[1], want[1], rtol=1e-9, atol=1e-11)
+    for g, w in zip(got[2], want[2]):
+        torch.testing.assert_close(g, w, rtol=1e-9, atol=1e-10)
+    for g, w in zip(got[3], want[3]):
+        torch.testing.assert_close(g, w, rtol=1e-10, atol=1e-12)
+
+
+def test_compiled_edgeconv_only_in_cpu_training_with_autograd() -> None:
+    conv = EdgeConv(5, (16, 12))
+    x = torch.randn(1, 8, 5)
+    assert conv.train().compiled_training(x)
+    assert not conv.eval().compiled_training(x)  # running statistics: the folded path
+    with torch.no_grad():
+        assert not conv.train().compiled_training(x)
+    assert not EdgeConv(5, (16,)).train().compiled_training(x)  # one block: the chain
