@@ -15,7 +15,6 @@ from __future__ import annotations
 import argparse
 import json
 import logging
-import sys
 import time
 from collections.abc import Callable
 from dataclasses import replace
@@ -29,12 +28,12 @@ from s2contact.cli import HelpFormatter, device_name, output_dir, parse_with_plu
 from s2contact.data import FirstSamples, HandParams, Sample, SampleDataset, build_dataset
 from s2contact.device import resolve_device
 from s2contact.evaluate import EvalConfig, evaluate
-from s2contact.io import write_text_atomic
 from s2contact.pipeline import hand_model_for
 from s2contact.refine import REFINE_CONFIGS, RefineConfig
 
 from .experiments import EVAL_SETS, SWEEP_PROFILES
-from .store import USER_DIR, git_commit, short_commit
+from .store import USER_DIR
+from .tables import write_study
 
 log = logging.getLogger(__name__)
 
@@ -109,10 +108,8 @@ def main(argv: list[str] | None = None) -> int:
             ap.error(f"{what}: unknown {bad[0]!r}; known: {', '.join(known)}")
     spec = EVAL_SETS[args.set]
     ds = FirstSamples(build_dataset(spec.dataset, spec.split, profile=SWEEP_PROFILES[args.profile].data), args.samples)
-    df = measure(ds, inputs, settings, resolve_device(args.device)).assign(commit=short_commit(git_commit()))
-    path = write_text_atomic(Path(args.out) / "ceiling" / f"{args.set}.csv", df.to_csv(index=False))
-    print(df.to_string(index=False, float_format=lambda x: f"{x:.2f}"))
-    print(f"wrote {path} ({' '.join(['python -m bench.ceiling', *(sys.argv[1:] if argv is None else argv)])})")
+    df = measure(ds, inputs, settings, resolve_device(args.device))
+    write_study(df, Path(args.out) / "ceiling" / f"{args.set}.csv", "python -m bench.ceiling", argv)
     return 0
 
 

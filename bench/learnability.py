@@ -21,7 +21,6 @@ from __future__ import annotations
 import argparse
 import logging
 import math
-import sys
 from pathlib import Path
 
 import pandas as pd
@@ -33,11 +32,11 @@ from s2contact.contact import class_weights, contact_to_class
 from s2contact.data import SampleDataset, build_dataset
 from s2contact.data.batch import BatchConfig, make_batch
 from s2contact.hand.base import HAND_VERTICES
-from s2contact.io import write_text_atomic
 from s2contact.logs import progress
 
 from .experiments import SWEEP_PROFILES
-from .store import USER_DIR, git_commit, short_commit
+from .store import USER_DIR
+from .tables import write_study
 
 log = logging.getLogger(__name__)
 
@@ -130,10 +129,7 @@ def main(argv: list[str] | None = None) -> int:
     args = parse_with_plugins(ap, argv)
     data = SWEEP_PROFILES[args.profile].data
     df = measure(args.set, data, args.train_samples, args.test_samples, args.obj_points, args.steps)
-    df = df.assign(commit=short_commit(git_commit()))
-    path = write_text_atomic(Path(args.out) / "learnability" / f"{args.set}.csv", df.to_csv(index=False))
-    print(df.to_string(index=False, float_format=lambda x: f"{x:.3f}"))
-    print(f"wrote {path} ({' '.join(['python -m bench.learnability', *(sys.argv[1:] if argv is None else argv)])})")
+    write_study(df, Path(args.out) / "learnability" / f"{args.set}.csv", "python -m bench.learnability", argv, digits=3)
     return 0
 
 

@@ -2,12 +2,15 @@
 
 from __future__ import annotations
 
+import sys
 from collections.abc import Sequence
 from pathlib import Path
 
 import pandas as pd
 
 from s2contact.io import write_text_atomic
+
+from .store import git_commit, short_commit
 
 _LATEX_ESCAPES = {
     "\\": r"\textbackslash{}",
@@ -77,3 +80,13 @@ def write_table(df: pd.DataFrame, out_dir: str | Path, stem: str, latex: str) ->
     csv = write_text_atomic(out_dir / f"{stem}.csv", df.to_csv(index=False))
     tex = write_text_atomic(out_dir / f"{stem}.tex", latex)
     return csv, tex
+
+
+def write_study(df: pd.DataFrame, path: Path, prog: str, argv: Sequence[str] | None, digits: int = 2) -> Path:
+    """A measurement tool's result: `df` with the running commit as CSV at `path` (atomic), printed
+    with the command that made it (`argv`: the tool's arguments, None for the command line's)."""
+    df = df.assign(commit=short_commit(git_commit()))
+    written = write_text_atomic(path, df.to_csv(index=False))
+    print(df.to_string(index=False, float_format=lambda x: f"{x:.{digits}f}"))
+    print(f"wrote {written} ({' '.join([prog, *(sys.argv[1:] if argv is None else argv)])})")
+    return written
