@@ -3,11 +3,11 @@
 The smoke world (6 training grasps) is too small to generalise from: the networks memorise its
 grasps and stay near chance on the held-out participant. This test generates its own small
 ContactPose-like world (10 participants × 2 objects × 2 intents: 32 training grasps of 8
-participants, 8 test grasps of 2 unseen ones, about 15 s on 2 cores) and trains a narrow PointNet
+participants, 8 test grasps of 2 unseen ones; generated in 27 s here beside other jobs) and trains a narrow PointNet
 on the unperturbed grasps, where contact is predictable from the input geometry. Measured here
-(AVX-512 Xeon, 2 cores): 0.85 × chance after 200 steps, 0.82 after 300; the untrained network is
-at 1.0. A label/point misalignment, a broken loss or a gradient that does not reach the
-backbone leaves it at chance.
+(AVX-512 Xeon, 2 cores, commit de6a056): validation NLL 1.00 × chance untrained, 0.937 after 100
+steps, 0.858 after 200 (contact F1 0.15), the 200 steps in about 40 s. A label/point
+misalignment, a broken loss or a gradient that does not reach the backbone leaves it at chance.
 """
 
 from __future__ import annotations
