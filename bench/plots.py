@@ -164,7 +164,8 @@ def plot_training(store: RunStore, experiment: str, profile: SweepProfile, seeds
         if r["extra"].get("semi_history"):
             ax_t.axvline(len(r["extra"]["history"]) + 0.5, color="grey", lw=0.5)
     ax_t.set(xlabel="epoch", ylabel="training loss (sum of terms)", title=f"{experiment}: training")
-    ax_v.set(xlabel="epoch", ylabel="validation loss", title="validation (labelled test split)")
+    # log scale: one run whose mean is carried by an exploding sample (Trainer.validate's loss_median) hides the rest
+    ax_v.set(xlabel="epoch", ylabel="validation loss (mean, log scale)", title="validation (labelled test split)", yscale="log")
     for ax in (ax_t, ax_v):
         ax.grid(alpha=0.3)
     ax_v.legend(fontsize=6)
