@@ -335,8 +335,8 @@ class Trainer:
                 logits = self.model(batch.pos, batch.feat)
             terms = objective.terms(logits, batch)
             per_sample += [
-                float(sum(objective.contact_terms(logits[i : i + 1], batch.hand_contact[i : i + 1], batch.obj_contact[i : i + 1]).values()))
-                for i in range(len(batch.samples))
+                float(sum(objective.contact_terms(logits[j : j + 1], batch.hand_contact[j : j + 1], batch.obj_contact[j : j + 1]).values()))
+                for j in range(len(batch.samples))
             ]
             pred = logits.argmax(-1)
             true = torch.cat([batch.hand_contact, batch.obj_contact], 1)

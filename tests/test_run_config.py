@@ -24,9 +24,11 @@ def test_every_run_config_round_trips_through_json(profile: str) -> None:
 
 
 def test_committed_records_keep_their_run_ids() -> None:
-    """Every record under results/runs is still in its experiment's default quick grid."""
+    """Every record under results/runs is still in its experiment's default grid at the profile it was
+    made at (quick, or converged with up to 3 seeds)."""
     store = RunStore(Path(__file__).resolve().parents[1] / "results" / "runs")
-    ids = {s.run_id for e in EXPERIMENTS.values() for s in e.specs(SWEEP_PROFILES["quick"], 1)}
+    grids = ((SWEEP_PROFILES["quick"], 1), (SWEEP_PROFILES["converged"], 3))
+    ids = {s.run_id for e in EXPERIMENTS.values() for profile, seeds in grids for s in e.specs(profile, seeds)}
     recorded = {r["run_id"] for e in EXPERIMENTS for r in store.records(e)}
     assert recorded and recorded <= ids
 
