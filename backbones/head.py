@@ -8,7 +8,7 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from .layers import LinearBlock, folded_blocks
+from .layers import Dropout, LinearBlock, folded_blocks
 
 CONTACT_BINS = 10
 
@@ -42,7 +42,7 @@ class ContactHead(nn.Module):
         layers: list[nn.Module] = []
         for i, (a, b) in enumerate(zip(widths[:-1], widths[1:])):
             act = cfg.last_hidden_act or i < len(cfg.hidden) - 1
-            layers += [LinearBlock(a, b, act=act, norm=cfg.norm), nn.Dropout(cfg.dropout)]
+            layers += [LinearBlock(a, b, act=act, norm=cfg.norm), Dropout(cfg.dropout)]
         layers.append(nn.Linear(widths[-1], cfg.bins))
         self.layers = nn.Sequential(*layers)
         self.cfg = cfg

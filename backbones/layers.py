@@ -14,7 +14,7 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from .ops import KNNMethod, gather_points, is_concrete
+from .ops import KNNMethod, dropout, gather_points, is_concrete
 from .ops.edge_mlp import edge_mlp_max
 
 
@@ -85,6 +85,14 @@ class LinearBlock(nn.Module):
         if self.bn is not None:
             out = self.bn(out)
         return out.view(*x.shape[:-1], out.shape[-1])
+
+
+class Dropout(nn.Dropout):
+    """`nn.Dropout` with the compiled hash mask on CPU (`backbones.ops.dropout`): the same
+    distribution and state, another random stream."""
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return dropout(x, self.p, self.training)
 
 
 Affine = tuple[torch.Tensor, torch.Tensor]  # per-channel (scale, shift)

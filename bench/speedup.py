@@ -3,14 +3,16 @@
 On a shared machine a before/after ratio means something only when both sides run in one process,
 interleaved, on the same inputs and weights. The `backbones` package of REV is extracted with
 ``git archive`` into a temporary folder and imported under another name; each pair of models gets
-the same state dict, their outputs and gradients are compared (same seed, so the same dropout
-masks), then eval forwards and training steps of the two alternate `--repeats` times. Writes
+the same state dict, their outputs and gradients are compared (gradients with dropout off: the two
+sides may draw their masks from different random streams), then eval forwards and training steps
+of the two alternate `--repeats` times. Writes
 ``speedup.csv`` under ``--out`` and prints medians and ratios (before / after).
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import importlib
 import io
 import logging
@@ -20,7 +22,7 @@ import sys
 import tarfile
 import tempfile
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from pathlib import Path
 from types import ModuleType
 from typing import Any
@@ -79,6 +81,20 @@ def forward(model: ContactModel, pos: torch.Tensor, feat: torch.Tensor) -> torch
     return model.eval()(pos, feat)
 
 
+@contextlib.contextmanager
+def dropout_off(*models: torch.nn.Module) -> Iterator[None]:
+    """Every dropout layer of `models` at p = 0 inside (restored after)."""
+    layers = [m for model in models for m in model.modules() if isinstance(m, torch.nn.Dropout)]
+    before = [m.p for m in layers]
+    for m in layers:
+        m.p = 0.0
+    try:
+        yield
+    finally:
+        for m, p in zip(layers, before):
+            m.p = p
+
+
 def max_relative_gap(a: Sequence[torch.Tensor], b: Sequence[torch.Tensor]) -> float:
     """Largest ``|a − b| / max|b|`` over pairs of tensors: 0 when the two sides agree exactly."""
     return max(float((x - y).abs().max() / y.abs().max().clamp_min(1e-30)) for x, y in zip(a, b))
@@ -92,8 +108,9 @@ def compare(name: str, before: ModuleType, work: Workload, repeats: int) -> dict
     old.load_state_dict(new.state_dict())
     pos, feat = work.inputs()
     gaps = {"forward_gap": max_relative_gap([forward(new, pos, feat)], [forward(old, pos, feat)])}
-    train_step(new, pos, feat)
-    train_step(old, pos, feat)
+    with dropout_off(new, old):
+        train_step(new, pos, feat)
+        train_step(old, pos, feat)
     gaps["grad_gap"] = max_relative_gap([p.grad for p in new.parameters()], [p.grad for p in old.parameters()])
     times: dict[str, list[tuple[float, float]]] = {f"{side}_{step}": [] for step in ("forward", "train") for side in ("before", "after")}
     for _ in range(repeats):

@@ -19,11 +19,14 @@ from _helpers import (
     naive_knn,
     random_points,
     sq_dists,
+    torch_threads,
 )
 
+from backbones.layers import Dropout
 from backbones.ops import (
     ball_query,
     dilated_graphs,
+    dropout,
     edge_slice,
     edge_sliced_graphs,
     farthest_point_sample,
@@ -33,6 +36,7 @@ from backbones.ops import (
     knn_interpolate,
     resolve_knn_method,
 )
+from backbones.ops.knn import smallest_k
 
 FAST_METHODS = ("tiled", "kdtree")
 
@@ -83,13 +87,9 @@ def test_kdtree_threading_paths_match_brute(B: int, threads: int) -> None:
     sample's query: every path gives brute's neighbours, and torch's thread count is left as it was."""
     ref = random_points(B, 200, 3, seed=4, dtype=torch.float64)
     query = random_points(B, 90, 3, seed=5, dtype=torch.float64)
-    before = torch.get_num_threads()
-    torch.set_num_threads(threads)
-    try:
+    with torch_threads(threads):
         d_m, i_m = _knn(query, ref, 4, "kdtree")
         assert torch.get_num_threads() == threads
-    finally:
-        torch.set_num_threads(before)
     d_b, i_b = knn(query, ref, 4, "brute")
     torch.testing.assert_close(i_m, i_b, rtol=0, atol=0)
     torch.testing.assert_close(d_m, d_b, rtol=1e-9, atol=1e-10)
@@ -184,6 +184,31 @@ def test_dense_knn_forms_the_whole_matrix(method: str, rows: int) -> None:
         mp.setattr(torch, "bmm", bmm)
         knn_graph(x, 5, method)
     assert max(s[1] for s in shapes) == rows and all(s[0] == 10 and s[2] == 700 for s in shapes)
+
+
+@pytest.mark.parametrize("dtype", [torch.float32, torch.float64])
+@pytest.mark.parametrize(("shape", "k"), [((3, 7, 300), 15), ((2, 50), 1), ((4, 40), 40), ((5, 130), 64)])
+@pytest.mark.parametrize("threads", [1, 2])
+def test_smallest_k_matches_topk(shape: tuple[int, ...], k: int, dtype: torch.dtype, threads: int) -> None:
+    """The compiled selection gives `topk`'s indices, smallest first, on distinct keys: k = 1,
+    k = N, k above half of N, and rows split over 1 or 2 threads."""
+    key = torch.randn(shape, generator=torch.Generator().manual_seed(k), dtype=dtype)
+    with torch_threads(threads):
+        got = smallest_k(key, k)
+    want = key.topk(k, dim=-1, largest=False, sorted=True).indices
+    torch.testing.assert_close(got, want)
+    assert bool((key.gather(-1, got).diff(dim=-1) >= 0).all())
+
+
+def test_smallest_k_ties_take_the_lower_index_and_views_work() -> None:
+    """Tied keys: the lower index first (stable). A non-contiguous view gives its own rows'
+    selection, and a meta tensor takes `topk` (shapes only)."""
+    key = torch.tensor([[2.0, 1.0, 1.0, 0.0, 1.0, 2.0], [5.0, 5.0, 5.0, 5.0, 5.0, 5.0]])
+    assert smallest_k(key, 3).tolist() == [[3, 1, 2], [0, 1, 2]]
+    base = torch.randn(6, 20, generator=torch.Generator().manual_seed(2))
+    view = base.t()  # (20, 6), not contiguous
+    torch.testing.assert_close(smallest_k(view, 4), view.topk(4, dim=-1, largest=False).indices)
+    assert smallest_k(torch.empty(2, 9, 30, device="meta"), 5).shape == (2, 9, 5)
 
 
 def test_resolve_auto() -> None:
@@ -425,3 +450,60 @@ def test_gather_points_backward() -> None:
     gather_points(x, idx).sum().backward()
     assert x.grad is not None
     torch.testing.assert_close(x.grad[0, :, 0], torch.tensor([3.0, 0.0, 0.0, 1.0, 1.0]))
+
+
+# ----------------------------------------------------------------------------------------- dropout
+
+
+@pytest.mark.parametrize("p", [0.5, 0.2, 0.9])
+def test_dropout_keeps_the_right_share_scaled(p: float) -> None:
+    """Kept entries are x / (1 − p), the others 0, and the kept share is 1 − p within 5 binomial
+    standard deviations over 200,000 entries."""
+    x = torch.rand(500, 400) + 0.5  # never 0, so a zero output means dropped
+    torch.manual_seed(0)
+    y = dropout(x, p, True)
+    kept = y != 0
+    n = x.numel()
+    assert abs(float(kept.float().mean()) - (1 - p)) < 5 * math.sqrt(p * (1 - p) / n)
+    torch.testing.assert_close(y[kept], x[kept] / (1 - p))
+
+
+def test_dropout_is_seeded_by_torch_and_independent_of_threads() -> None:
+    """The same torch seed gives the same mask at 1 and 2 threads; another seed another mask;
+    consecutive calls differ."""
+    x = torch.rand(300, 64) + 0.5
+    outs = []
+    for threads, seed in ((1, 7), (2, 7), (2, 8)):
+        with torch_threads(threads):
+            torch.manual_seed(seed)
+            outs.append((dropout(x, 0.5, True), dropout(x, 0.5, True)))
+    torch.testing.assert_close(outs[0][0], outs[1][0], rtol=0, atol=0)
+    assert not torch.equal(outs[0][0], outs[2][0]) and not torch.equal(outs[0][0], outs[0][1])
+
+
+def test_dropout_backward_uses_the_forward_mask() -> None:
+    """The gradient is the forward's mask times 1 / (1 − p) (gradcheck in float64), for a
+    (B, N, C) input."""
+    x = (torch.rand(2, 30, 8, dtype=torch.float64) + 0.5).requires_grad_()
+    torch.manual_seed(1)
+    y = dropout(x, 0.25, True)
+    (grad,) = torch.autograd.grad(y, x, torch.ones_like(y))
+    torch.testing.assert_close(grad, (y != 0).double() / 0.75)
+
+    def fixed_seed(t: torch.Tensor) -> torch.Tensor:
+        torch.manual_seed(2)
+        return dropout(t, 0.25, True)
+
+    assert torch.autograd.gradcheck(fixed_seed, (x,))
+
+
+def test_dropout_identity_fallback_and_errors() -> None:
+    """Identity outside training and at p = 0; meta tensors take F.dropout (shapes); p outside
+    [0, 1) is refused; the module form follows train/eval."""
+    x = torch.rand(10, 4)
+    assert dropout(x, 0.5, False) is x and dropout(x, 0.0, True) is x
+    assert dropout(torch.empty(3, 5, device="meta"), 0.5, True).shape == (3, 5)
+    with pytest.raises(ValueError, match=r"dropout probability must be in \[0, 1\), got 1.0"):
+        dropout(x, 1.0, True)
+    module = Dropout(0.5)
+    assert bool((module(x) == 0).any()) and module.eval()(x) is x

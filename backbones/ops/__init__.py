@@ -1,7 +1,9 @@
-"""Point-cloud ops shared by the backbones: K-NN, dilation, FPS, ball query, gather, interpolation."""
+"""Point-cloud ops shared by the backbones: K-NN, dilation, FPS, ball query, gather, interpolation,
+dropout."""
 
 from ._checks import is_concrete
 from .dilation import DilationRule, dilated_graphs, edge_slice, edge_sliced_graphs
+from .dropout import dropout
 from .gather import gather_points
 from .interpolate import knn_interpolate
 from .knn import (
@@ -21,6 +23,7 @@ __all__ = [
     "ball_query",
     "DilationRule",
     "dilated_graphs",
+    "dropout",
     "edge_slice",
     "edge_sliced_graphs",
     "farthest_point_sample",

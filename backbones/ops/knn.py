@@ -6,12 +6,12 @@ it is in the reference set):
 - ``brute``: exact pairwise distances (`torch.cdist` without the matrix-multiply shortcut) and one
   `topk` over the whole (B, M, N) matrix. The tested reference; memory O(B·M·N).
 - ``tiled``: squared distances less |q|², ``|r|² − 2 q·r``, by one `bmm` over query tiles of at
-  most `tile_bytes`, `topk` per tile, then (`knn`) the k chosen distances recomputed exactly from
-  the points; `knn_graph` skips the distances, it needs only the order.
+  most `tile_bytes`, the k smallest per tile row (`smallest_k`), then (`knn`) the k chosen distances
+  recomputed exactly from the points; `knn_graph` skips the distances, it needs only the order.
   Memory O(B·M·K) plus one tile; CPU and CUDA.
 - ``dense``: the public DGCNN and S2Contact code's way: the whole (B, M, N) matrix of
-  ``|r|² − 2 q·r`` by one `bmm` and one `topk` over it (the tiled path with a single tile; |q|² is
-  constant along each row, so the order does not need it). Memory O(B·M·N): 2 GB at B = 64,
+  ``|r|² − 2 q·r`` by one `bmm` and one `topk` over it (the tiled path with a single tile and
+  `topk`; |q|² is constant along each row, so the order does not need it). Memory O(B·M·N): 2 GB at B = 64,
   N = 2826. The form the ``impl="reference"`` backbones use, for cost comparisons.
 - ``kdtree``: SciPy's `cKDTree` per sample on CPU, samples spread over torch's threads. Fastest for 3-D positions
   on CPU (see `tests/benchmarks/test_speed_ops.py`), poor in high dimensions.
@@ -21,15 +21,17 @@ it is in the reference set):
 from __future__ import annotations
 
 import functools
+from collections.abc import Callable
 from typing import Literal
 
+import numba
 import numpy as np
 import torch
 from scipy.spatial import cKDTree
 
 from ._checks import is_concrete
 from .gather import gather_points
-from .threads import pool
+from .threads import over_rows, pool
 
 KNNMethod = Literal["auto", "brute", "tiled", "dense", "kdtree"]
 KNN_METHODS: tuple[str, ...] = ("auto", "brute", "tiled", "dense", "kdtree")
@@ -54,7 +56,61 @@ def _brute(query: torch.Tensor, ref: torch.Tensor, k: int) -> tuple[torch.Tensor
     return dist.square(), idx
 
 
-def _tiled(query: torch.Tensor, ref: torch.Tensor, k: int, tile_bytes: int, exact: bool) -> tuple[torch.Tensor | None, torch.Tensor]:
+@numba.njit(nogil=True, cache=True)
+def _select_smallest(key, k, out, lo, hi):
+    """out[r] = the indices of the k smallest entries of key[r] (N,), smallest first, for rows
+    lo..hi − 1: one pass per row keeping a sorted buffer of k, so an entry costs one comparison
+    unless it enters the buffer (about k·(1 + ln(N/k)) of the N do). Ties: the lower index first."""
+    N = key.shape[1]
+    best = np.empty(k, key.dtype)
+    at = np.empty(k, np.int64)
+    for r in range(lo, hi):
+        row = key[r]
+        for t in range(k):
+            best[t] = row[t]
+            at[t] = t
+        for t in range(1, k):  # insertion-sort the first k
+            v, j, u = best[t], at[t], t
+            while u > 0 and best[u - 1] > v:
+                best[u] = best[u - 1]
+                at[u] = at[u - 1]
+                u -= 1
+            best[u], at[u] = v, j
+        worst = best[k - 1]
+        for j in range(k, N):
+            v = row[j]
+            if v < worst:
+                u = k - 1
+                while u > 0 and best[u - 1] > v:
+                    best[u] = best[u - 1]
+                    at[u] = at[u - 1]
+                    u -= 1
+                best[u], at[u] = v, j
+                worst = best[k - 1]
+        for t in range(k):
+            out[r, t] = at[t]
+
+
+def smallest_k(key: torch.Tensor, k: int) -> torch.Tensor:
+    """Indices (..., k) of the k smallest entries along the last dimension of `key` (..., N),
+    smallest first. On concrete CPU tensors a compiled selection (`_select_smallest`, rows over
+    torch's threads): 1.5-1.9x faster than `topk` at the K-NN tiles of DGCNN and GCN-Contact
+    (tests/benchmarks/test_speed_ops.py). Elsewhere `topk`. NaN keys are not supported."""
+    if key.device.type != "cpu" or not is_concrete(key) or key.dtype not in (torch.float32, torch.float64):
+        return _topk_smallest(key, k)
+    rows = key.reshape(-1, key.shape[-1]).contiguous()
+    out = torch.empty(rows.shape[0], k, dtype=torch.long)
+    over_rows(_select_smallest, rows.shape[0], rows.detach().numpy(), k, out.numpy())
+    return out.view(*key.shape[:-1], k)
+
+
+def _topk_smallest(key: torch.Tensor, k: int) -> torch.Tensor:
+    return key.topk(k, dim=-1, largest=False, sorted=True).indices
+
+
+def _tiled(
+    query: torch.Tensor, ref: torch.Tensor, k: int, tile_bytes: int, exact: bool, select: Callable[[torch.Tensor, int], torch.Tensor]
+) -> tuple[torch.Tensor | None, torch.Tensor]:
     B, M, _ = query.shape
     N = ref.shape[1]
     rows = max(1, tile_bytes // (B * N * query.element_size()))
@@ -65,7 +121,7 @@ def _tiled(query: torch.Tensor, ref: torch.Tensor, k: int, tile_bytes: int, exac
     idx = torch.empty(B, M, k, dtype=torch.long, device=query.device)
     for s in range(0, M, rows):
         key = torch.bmm(query_aug[:, s : s + rows], ref_aug)  # (B, T, N): the distance less |q|², same order
-        i = key.topk(k, dim=-1, largest=False, sorted=True).indices
+        i = select(key, k)
         if dist is not None:  # the expansion above cancels badly near 0: recompute the k chosen, re-sort
             v = (gather_points(ref, i) - query[:, s : s + rows].unsqueeze(2)).square_().sum(-1)
             v, order = v.sort(dim=-1, stable=True)
@@ -144,7 +200,9 @@ def _knn(
         return _kdtree(query, ref, k)
     if path == "brute":
         return _brute(query, ref, k)
-    if path == "dense":  # one tile: the whole matrix
-        tile_bytes = query.shape[0] * query.shape[1] * ref.shape[1] * query.element_size()
-    dist, idx = _tiled(query, ref, k, tile_bytes, exact)
+    if path == "dense":  # one tile, the whole matrix, and topk: as the public code computes
+        whole = query.shape[0] * query.shape[1] * ref.shape[1] * query.element_size()
+        dist, idx = _tiled(query, ref, k, whole, exact, _topk_smallest)
+    else:
+        dist, idx = _tiled(query, ref, k, tile_bytes, exact, smallest_k)
     return (query.new_empty(0) if dist is None else dist), idx

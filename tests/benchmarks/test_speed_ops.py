@@ -1,8 +1,9 @@
-"""Speed of the point ops at batch 64, N = 2826: each K-NN path, FPS and ball query; and the fused
-Linear + ReLU of the edge layers against addmm + ReLU.
+"""Speed of the point ops at batch 64, N = 2826: each K-NN path, FPS and ball query; the fused
+Linear + ReLU of the edge layers against addmm + ReLU; the compiled k-smallest selection against
+`topk`; the hash-mask dropout against `F.dropout`.
 
-The numbers justify `knn(method="auto")`: K-D tree for 3-D positions on CPU, tiled `bmm` + `topk`
-for features; ``brute`` is the full-matrix reference, ``dense`` the public code's whole-matrix
+The numbers justify `knn(method="auto")`: K-D tree for 3-D positions on CPU, tiled `bmm` +
+`smallest_k` for features; ``brute`` is the full-matrix reference, ``dense`` the public code's whole-matrix
 ``bmm`` + ``topk`` (the reference forms' K-NN). fpsample (a C implementation of FPS) is timed
 beside the batched torch FPS when it is installed.
 """
@@ -14,7 +15,8 @@ import pytest
 import torch
 
 from backbones.layers import linear_relu
-from backbones.ops import ball_query, farthest_point_sample, knn
+from backbones.ops import ball_query, dropout, farthest_point_sample, knn
+from backbones.ops.knn import smallest_k
 from bench.counting import Workload
 
 B, K = 64, 10
@@ -74,3 +76,25 @@ def test_linear_relu_speed(benchmark, form: str) -> None:
     benchmark.group = "linear+relu (452160, 64) x (64, 64)"
     out = benchmark.pedantic(fn, args=(x, w, b), rounds=5, warmup_rounds=1)
     assert out.shape == (x.shape[0], 64)
+
+
+@pytest.mark.parametrize("form", ["smallest_k", "topk"])
+@pytest.mark.parametrize("k", [15, 40])
+def test_select_speed(benchmark, form: str, k: int) -> None:
+    """One K-NN tile of DGCNN (k = 15) and GCN-Contact's feature graph (k = K·d = 40) at batch 16,
+    N = 2826: the k smallest of each of 16 x 92 rows."""
+    key = torch.randn(16, 92, 2826, generator=torch.Generator().manual_seed(0))
+    fn = smallest_k if form == "smallest_k" else lambda t, k: t.topk(k, dim=-1, largest=False, sorted=True).indices
+    benchmark.group = f"k smallest of (16, 92, 2826), k={k}"
+    idx = benchmark.pedantic(fn, args=(key, k), rounds=5, warmup_rounds=1)
+    assert idx.shape == (16, 92, k)
+
+
+@pytest.mark.parametrize("form", ["hash", "F.dropout"])
+def test_dropout_speed(benchmark, form: str) -> None:
+    """The head's first dropout at batch 16, N = 2826: (45216, 256), p = 0.5."""
+    x = torch.randn(16 * 2826, 256, generator=torch.Generator().manual_seed(0))
+    fn = dropout if form == "hash" else torch.nn.functional.dropout
+    benchmark.group = "dropout (45216, 256)"
+    out = benchmark.pedantic(fn, args=(x, 0.5, True), rounds=5, warmup_rounds=1)
+    assert out.shape == x.shape
