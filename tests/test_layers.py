@@ -13,7 +13,8 @@ from _helpers import BACKBONES, random_cloud
 from torch import nn
 
 from backbones import build_contact_model
-from backbones.layers import EdgeConv, _fusable, bn_affine, linear_relu, max_affine
+from backbones.layers import EdgeConv, bn_affine, max_affine
+from backbones.ops.linear import _fusable, linear_relu
 
 
 def _scramble_norms(model: nn.Module, seed: int = 0) -> None:

@@ -10,7 +10,7 @@ Here each direction is two compiled passes (numba, the GIL released, rows spread
 around the GEMMs, which stay torch's:
 
 - forward: gather + add + ReLU + BN1's sums -> r; BN1 folds into Linear2 with its batch statistics
-  (``W·diag(s1)``, ``b + W·t1``), as inference folds it; then BN2's sums + the max over K of
+  (``W·diag(s1)``, ``b + W·t1``), as inference folds it, one oneDNN GEMM with the ReLU; then BN2's sums + the max over K of
   ``y = ReLU(z)`` in one pass. BN2 is an affine ``s2·y + t2`` per channel, so its max is
   ``s2·max_k y + t2`` (``min_k`` where s2 < 0, i.e. where BN2's weight is negative).
 - backward: BN2's gradient is dense over the edges but its upstream part sparse (one edge per point
@@ -27,34 +27,36 @@ from __future__ import annotations
 import numba
 import numpy as np
 import torch
-import torch.nn.functional as F
 from torch import nn
 
+from .linear import linear_relu
 from .threads import over_rows
 
 
 @numba.njit(nogil=True, cache=True)
 def _gather_relu_sums(a, c, gi, per_sample, r, s, q, lo, hi):
-    """r[p·K + k] = relu(a[p] + c[gi[p, k]]) for the points of samples lo..hi − 1; s, q (P, C):
-    per-point sums of r and r² over k (float64)."""
+    """r[p·K + k] = relu(a[p] + c[gi[p, k]]) for the points of samples lo..hi − 1; s, q (B, C):
+    per-sample sums of r and r² (float64)."""
     K, C = gi.shape[1], a.shape[1]
     for p in range(lo * per_sample, hi * per_sample):
+        b = p // per_sample
         for k in range(K):
             j = gi[p, k]
             e = p * K + k
             for ch in range(C):
                 v = max(a[p, ch] + c[j, ch], 0.0)
                 r[e, ch] = v
-                s[p, ch] += v
-                q[p, ch] += v * v
+                s[b, ch] += v
+                q[b, ch] += v * v
 
 
 @numba.njit(nogil=True, cache=True)
 def _sums_and_extreme(y, K, per_sample, down, s, q, chosen, chosen_k, lo, hi):
-    """Per-point sums of y and y² (P, C) and, per point and channel, the max of y over its K edges
-    (the min where `down`) with the first edge reaching it."""
+    """Per-sample sums of y and y² (B, C) and, per point and channel, the max of y over its K
+    edges (the min where `down`) with the first edge reaching it."""
     C = y.shape[1]
     for p in range(lo * per_sample, hi * per_sample):
+        b = p // per_sample
         for ch in range(C):
             chosen[p, ch] = y[p * K, ch]
             chosen_k[p, ch] = 0
@@ -62,8 +64,8 @@ def _sums_and_extreme(y, K, per_sample, down, s, q, chosen, chosen_k, lo, hi):
             e = p * K + k
             for ch in range(C):
                 v = y[e, ch]
-                s[p, ch] += v
-                q[p, ch] += v * v
+                s[b, ch] += v
+                q[b, ch] += v * v
                 if (v < chosen[p, ch]) if down[ch] else (v > chosen[p, ch]):
                     chosen[p, ch] = v
                     chosen_k[p, ch] = k
@@ -71,9 +73,10 @@ def _sums_and_extreme(y, K, per_sample, down, s, q, chosen, chosen_k, lo, hi):
 
 @numba.njit(nogil=True, cache=True)
 def _bn2_backward(y, K, per_sample, chosen_k, sparse, alpha, beta, dz, dz_sum, lo, hi):
-    """dz = [y > 0]·(alpha + beta·y + sparse at the chosen edge), and its per-point sums over k."""
+    """dz = [y > 0]·(alpha + beta·y + sparse at the chosen edge), and its per-sample sums (B, C)."""
     C = y.shape[1]
     for p in range(lo * per_sample, hi * per_sample):
+        b = p // per_sample
         for k in range(K):
             e = p * K + k
             for ch in range(C):
@@ -84,19 +87,20 @@ def _bn2_backward(y, K, per_sample, chosen_k, sparse, alpha, beta, dz, dz_sum, l
                     if chosen_k[p, ch] == k:
                         d += sparse[p, ch]
                 dz[e, ch] = d
-                dz_sum[p, ch] += d
+                dz_sum[b, ch] += d
 
 
 @numba.njit(nogil=True, cache=True)
 def _bn1_sums(dr1, r, K, per_sample, s, sr, lo, hi):
-    """Per-point sums over k of dr1 and dr1·r."""
+    """Per-sample sums (B, C) of dr1 and dr1·r."""
     C = r.shape[1]
     for p in range(lo * per_sample, hi * per_sample):
+        b = p // per_sample
         for k in range(K):
             e = p * K + k
             for ch in range(C):
-                s[p, ch] += dr1[e, ch]
-                sr[p, ch] += dr1[e, ch] * r[e, ch]
+                s[b, ch] += dr1[e, ch]
+                sr[b, ch] += dr1[e, ch] * r[e, ch]
 
 
 @numba.njit(nogil=True, cache=True)
@@ -122,7 +126,7 @@ def _np(t: torch.Tensor) -> np.ndarray:
 
 
 def _stats(s: torch.Tensor, q: torch.Tensor, count: int, bn: nn.BatchNorm1d, dtype: torch.dtype) -> tuple[torch.Tensor, torch.Tensor]:
-    """(mean, 1/std) from per-point float64 sums, and `bn`'s running statistics updated as
+    """(mean, 1/std) from per-sample float64 sums, and `bn`'s running statistics updated as
     `nn.BatchNorm1d` updates them (unbiased variance)."""
     mean = s.sum(0) / count
     var = (q.sum(0) / count - mean.square()).clamp_(min=0.0)
@@ -141,14 +145,14 @@ class _EdgeMLPMax(torch.autograd.Function):
         E, C1, per = P * K, a.shape[1], P // samples
         f64 = {"dtype": torch.float64}
         r = a.new_empty(E, C1)
-        s, q = torch.zeros(P, C1, **f64), torch.zeros(P, C1, **f64)
+        s, q = torch.zeros(samples, C1, **f64), torch.zeros(samples, C1, **f64)
         over_rows(_gather_relu_sums, samples, _np(a), _np(c), _np(gi), per, _np(r), _np(s), _np(q))
         mu1, inv1 = _stats(s, q, E, bn1, a.dtype)
         s1 = g1 * inv1
         t1 = b1 - mu1 * s1
-        y = F.relu(torch.addmm(torch.addmv(bias, weight, t1), r, (weight * s1).t()), inplace=True)  # (E, C2)
+        y = linear_relu(r, weight * s1, torch.addmv(bias, weight, t1))  # (E, C2)
         C2 = y.shape[1]
-        s, q = torch.zeros(P, C2, **f64), torch.zeros(P, C2, **f64)
+        s, q = torch.zeros(samples, C2, **f64), torch.zeros(samples, C2, **f64)
         chosen, chosen_k = a.new_empty(P, C2), torch.empty(P, C2, dtype=torch.int64)
         down = (g2 < 0).detach().numpy()
         over_rows(_sums_and_extreme, samples, _np(y), K, per, down, _np(s), _np(q), _np(chosen), _np(chosen_k))
@@ -170,7 +174,7 @@ class _EdgeMLPMax(torch.autograd.Function):
         d_g2 = (grad * (chosen - mu2) * inv2).sum(0)
         m1, m2 = g2 * d_b2 / E, g2 * d_g2 / E  # edge means of dL/dx̂2 and of dL/dx̂2 · x̂2
         alpha, beta = inv2 * (mu2 * inv2 * m2 - m1), -inv2 * inv2 * m2
-        dz, dz_sum = torch.empty_like(y), torch.zeros(P, C2, dtype=torch.float64)
+        dz, dz_sum = torch.empty_like(y), torch.zeros(samples, C2, dtype=torch.float64)
         sparse = (grad * g2 * inv2).contiguous()
         over_rows(_bn2_backward, samples, _np(y), K, per, _np(chosen_k), _np(sparse), _np(alpha), _np(beta), _np(dz), _np(dz_sum))
         d_bias = dz_sum.sum(0).to(y.dtype)
@@ -178,7 +182,7 @@ class _EdgeMLPMax(torch.autograd.Function):
         d_weight = torch.addr(torch.mm(dz.t(), r) * s1, d_bias, t1)
         dr1 = dz @ weight  # (E, C1)
         # BN1
-        s, sr = torch.zeros(P, C1, dtype=torch.float64), torch.zeros(P, C1, dtype=torch.float64)
+        s, sr = torch.zeros(samples, C1, dtype=torch.float64), torch.zeros(samples, C1, dtype=torch.float64)
         over_rows(_bn1_sums, samples, _np(dr1), _np(r), K, per, _np(s), _np(sr))
         d_b1 = s.sum(0).to(r.dtype)
         d_g1 = (sr.sum(0).to(r.dtype) - mu1 * d_b1) * inv1

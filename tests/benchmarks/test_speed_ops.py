@@ -14,9 +14,9 @@ import numpy as np
 import pytest
 import torch
 
-from backbones.layers import linear_relu
 from backbones.ops import ball_query, dropout, farthest_point_sample, knn
 from backbones.ops.knn import smallest_k
+from backbones.ops.linear import linear_relu
 from bench.counting import Workload
 
 B, K = 64, 10
