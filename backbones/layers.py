@@ -186,22 +186,13 @@ class EdgeConv(nn.Module):
         centre = F.linear(x, w_centre - w_diff, self.first.linear.bias)  # (B, N, C1)
         src = F.linear(x, w_diff)
         if self.compiled_training(x):
-            return edge_mlp_max(centre, src, idx, self.first.bn, self.rest[0].linear, self.rest[0].bn)
+            return edge_mlp_max(centre, src, idx, self.first.bn, [(b.linear, b.bn) for b in self.rest])
         h = gather_points(src, idx) + centre.unsqueeze(2)  # (B, N, K, C1), a base for in-place ReLU
         return post_mlp_max(self.first, self.rest, h, dim=2)
 
     def compiled_training(self, x: torch.Tensor) -> bool:
-        """Whether `edge_mlp_max` computes this call: concrete CPU data, an MLP of two Linear ->
-        ReLU -> BatchNorm blocks with batch statistics (every EdgeConv of DGCNN and GCN-Contact in
-        training), and autograd on (without it, training-mode BatchNorm still runs the chain)."""
-        blocks = (self.first, *self.rest)
-        return (
-            torch.is_grad_enabled()
-            and x.device.type == "cpu"
-            and is_concrete(x)
-            and len(blocks) == 2
-            and all(b.act and b.bn is not None and b.bn.training and b.bn.affine and b.bn.track_running_stats for b in blocks)
-        )
+        """Whether `edge_mlp_max` computes this call (`compiled_edge_training`)."""
+        return compiled_edge_training(x, self.first, self.rest)
 
     def concatenated(self, x: torch.Tensor, idx: torch.Tensor) -> torch.Tensor:
         """The reference form: the (B, N, K, 2C) messages ``[x_i, x_j − x_i]`` through every block
@@ -212,6 +203,21 @@ class EdgeConv(nn.Module):
         for block in (self.first, *self.rest):
             h = block.post(block.linear(h))
         return h.max(dim=2).values
+
+
+def compiled_edge_training(x: torch.Tensor, first: LinearBlock, rest: MLP) -> bool:
+    """Whether `edge_mlp_max` computes ``max(rest(first.post(h)))`` on gathered edges of `x`:
+    concrete CPU data, autograd on (without it, training-mode BatchNorm still runs the chain), and
+    two or more Linear -> ReLU -> BatchNorm blocks with batch statistics (every EdgeConv of DGCNN
+    and GCN-Contact and PointNet++'s set abstractions, in training)."""
+    blocks = (first, *rest)
+    return (
+        torch.is_grad_enabled()
+        and x.device.type == "cpu"
+        and is_concrete(x)
+        and len(blocks) >= 2
+        and all(b.act and b.bn is not None and b.bn.training and b.bn.affine and b.bn.track_running_stats for b in blocks)
+    )
 
 
 def post_mlp_max(first: LinearBlock, rest: MLP, h: torch.Tensor, dim: int) -> torch.Tensor:

@@ -12,8 +12,9 @@ from torch import nn
 
 from .base import PointBackbone
 from .head import ContactHeadConfig
-from .layers import MLP, LinearBlock, post_mlp_max
+from .layers import MLP, LinearBlock, compiled_edge_training, post_mlp_max
 from .ops import KNN_METHODS, KNNMethod, ball_query, farthest_point_sample, gather_points, knn_interpolate
+from .ops.edge_mlp import edge_mlp_max
 from .registry import register_backbone
 
 
@@ -60,7 +61,8 @@ class SetAbstraction(nn.Module):
 
     The first Linear is applied per source point before grouping:
     ``W [x_j, pos_j − pos_i] = W [x_j, pos_j] − W_pos pos_i``, the reference's function and
-    parameters with ~`max_neighbors` times fewer multiply-adds in that layer.
+    parameters with ~`max_neighbors` times fewer multiply-adds in that layer. In CPU training the
+    grouped MLP and its max run as compiled passes (`backbones.ops.edge_mlp`).
     """
 
     def __init__(self, in_features: int, channels: tuple[int, ...], ratio: float, radius: float, max_neighbors: int):
@@ -76,6 +78,8 @@ class SetAbstraction(nn.Module):
         group = ball_query(pos, centres, self.radius, self.max_neighbors)  # (B, m, S)
         w_pos = self.first.linear.weight[:, self.in_features :]
         src = self.first.linear(torch.cat([x, pos], dim=-1))  # (B, N, C1)
+        if compiled_edge_training(x, self.first, self.rest):
+            return centres, edge_mlp_max(-F.linear(centres, w_pos), src, group, self.first.bn, [(b.linear, b.bn) for b in self.rest])
         h = gather_points(src, group) - F.linear(centres, w_pos).unsqueeze(2)
         return centres, post_mlp_max(self.first, self.rest, h, dim=2)
 

@@ -6,10 +6,8 @@ ops in `backbones.ops` rather than repeat them.
 
 from __future__ import annotations
 
-import contextlib
 import subprocess
 import sys
-from collections.abc import Iterator
 from pathlib import Path
 
 import numpy as np
@@ -28,17 +26,6 @@ IN_FEATURES = 25
 
 def generator(seed: int) -> torch.Generator:
     return torch.Generator().manual_seed(seed)
-
-
-@contextlib.contextmanager
-def torch_threads(threads: int) -> Iterator[None]:
-    """torch's thread count set to `threads` inside, restored after."""
-    before = torch.get_num_threads()
-    torch.set_num_threads(threads)
-    try:
-        yield
-    finally:
-        torch.set_num_threads(before)
 
 
 def random_points(B: int, N: int, C: int = 3, seed: int = 0, dtype: torch.dtype = torch.float32) -> torch.Tensor:

@@ -12,9 +12,11 @@ import torch.nn.functional as F
 from _helpers import BACKBONES, random_cloud
 from torch import nn
 
-from backbones import build_contact_model
+from backbones import build_contact_model, pointnet2
 from backbones.layers import EdgeConv, bn_affine, max_affine
+from backbones.ops.edge_mlp import edge_mlp_max
 from backbones.ops.linear import _fusable, linear_relu
+from backbones.pointnet2 import SetAbstraction
 
 
 def _scramble_norms(model: nn.Module, seed: int = 0) -> None:
@@ -110,6 +112,50 @@ def test_compiled_edgeconv_training_equals_autograd_on_the_edges(negative_bn: bo
         torch.testing.assert_close(g, w, rtol=1e-9, atol=1e-10)
     for g, w in zip(got[3], want[3]):
         torch.testing.assert_close(g, w, rtol=1e-10, atol=1e-12)
+
+
+@pytest.mark.parametrize("negative_bn", [False, True])
+def test_compiled_set_abstraction_training_equals_autograd(negative_bn: bool, monkeypatch: pytest.MonkeyPatch) -> None:
+    """PointNet++'s set abstraction (three blocks, ball-query groups padded with repeated points,
+    so exact ties) through `edge_mlp_max` against the module chain, float64: output, gradients of
+    the input features and of every parameter, running statistics."""
+    torch.manual_seed(1)
+    B, N, F_in = 2, 120, 4
+    sa = SetAbstraction(F_in, (16, 12, 10), ratio=0.25, radius=0.3, max_neighbors=12).double()
+    with torch.no_grad():
+        for p in sa.parameters():
+            p.copy_(torch.randn_like(p))
+        if negative_bn:
+            sa.rest[-1].bn.weight[::2] *= -1
+            sa.rest[0].bn.weight[1::3] *= -1
+    pos = torch.rand(B, N, 3, dtype=torch.float64)
+    x = torch.randn(B, N, F_in, dtype=torch.float64)
+    grad = torch.randn(B, 30, 10, dtype=torch.float64)
+
+    def step(compiled: bool) -> tuple:
+        module = copy.deepcopy(sa).train()
+        feats = x.clone().requires_grad_(True)
+        with monkeypatch.context() as mp:
+            if not compiled:
+                mp.setattr(pointnet2, "compiled_edge_training", lambda *args: False)
+            assert pointnet2.compiled_edge_training(feats, module.first, module.rest) is compiled
+            _, out = module(pos, feats, None)
+        out.backward(grad)
+        return out.detach(), feats.grad, [p.grad for p in module.parameters()], [b.clone() for b in module.buffers()]
+
+    got, want = step(True), step(False)
+    torch.testing.assert_close(got[0], want[0], rtol=1e-10, atol=1e-12)
+    torch.testing.assert_close(got[1], want[1], rtol=1e-9, atol=1e-11)
+    for g, w in zip(got[2], want[2]):
+        torch.testing.assert_close(g, w, rtol=1e-9, atol=1e-10)
+    for g, w in zip(got[3], want[3]):
+        torch.testing.assert_close(g, w, rtol=1e-10, atol=1e-12)
+
+
+def test_edge_mlp_max_needs_a_second_block() -> None:
+    bn = nn.BatchNorm1d(4)
+    with pytest.raises(ValueError, match="at least one \\(Linear, BatchNorm\\) block"):
+        edge_mlp_max(torch.zeros(1, 3, 4), torch.zeros(1, 3, 4), torch.zeros(1, 3, 2, dtype=torch.long), bn, [])
 
 
 def test_compiled_edgeconv_only_in_cpu_training_with_autograd() -> None:

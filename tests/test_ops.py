@@ -19,7 +19,6 @@ from _helpers import (
     naive_knn,
     random_points,
     sq_dists,
-    torch_threads,
 )
 
 from backbones.layers import Dropout
@@ -37,6 +36,7 @@ from backbones.ops import (
     resolve_knn_method,
 )
 from backbones.ops.knn import smallest_k
+from s2contact.runtime import torch_threads
 
 FAST_METHODS = ("tiled", "kdtree")
 

@@ -1,28 +1,35 @@
-"""A two-layer EdgeConv MLP and its max over neighbours in training, in compiled passes.
+"""An edge MLP and its max over neighbours in training, in compiled passes.
 
-``max_k BN2(ReLU(Linear2(BN1(ReLU(a_i + c_j)))))`` over the K neighbours j of each point i, both
-BatchNorms in training mode (batch statistics; running statistics updated as `nn.BatchNorm1d`
-updates them), where ``a_i + c_j`` is the factorised first Linear of `backbones.layers.EdgeConv`.
-Autograd on the module chain makes about 20 element-wise passes over (B·N·K, C) edge tensors per
+``max_k BN_L(ReLU(Linear_L(... BN_1(ReLU(Linear_1(BN_0(ReLU(a_i + c_j))))) ...)))`` over the K
+neighbours j of each point i, every BatchNorm in training mode (batch statistics; running
+statistics updated as `nn.BatchNorm1d` updates them), where ``a_i + c_j`` is a factorised first
+Linear: EdgeConv's ``(W_a − W_b) x_i + W_b x_j`` (`backbones.layers.EdgeConv`, two blocks) and
+PointNet++'s set abstraction's ``W [x_j, pos_j] − W_pos pos_i`` (three blocks). Autograd on the
+module chain makes about ten element-wise passes per block over the (B·M·K, C) edge tensors of a
 training step (gather, ReLU, each BatchNorm's statistics, normalisation and backward, the max and
-its backward), and those passes, not the multiply-adds, take most of DGCNN's and GCN-Contact's step.
-Here each direction is two compiled passes (numba, the GIL released, rows spread over torch's threads)
-around the GEMMs, which stay torch's:
+its backward), and those passes, not the multiply-adds, took most of those networks' steps. Here
+each block is one compiled pass per direction (numba, the GIL released, rows spread over torch's
+threads) beside its GEMMs, which stay oneDNN's:
 
-- forward: gather + add + ReLU + BN1's sums -> r; BN1 folds into Linear2 with its batch statistics
-  (``W·diag(s1)``, ``b + W·t1``), as inference folds it, one oneDNN GEMM with the ReLU; then BN2's sums + the max over K of
-  ``y = ReLU(z)`` in one pass. BN2 is an affine ``s2·y + t2`` per channel, so its max is
-  ``s2·max_k y + t2`` (``min_k`` where s2 < 0, i.e. where BN2's weight is negative).
-- backward: BN2's gradient is dense over the edges but its upstream part sparse (one edge per point
-  and channel), so ``dz = [y > 0]·(α + β·y + sparse)`` with per-channel α, β, in one pass with its
-  sums; the GEMMs; then BN1's two sums, and one pass for ``dr = [r > 0]·(s1·dr1 + u·r + v)``, summed
-  over K into a_i and scattered into c_j. The gradient at tied maxima goes to the first, as
-  `torch.max`'s does (ties at 0 are masked by the ReLU).
+- forward: gather + add + ReLU + BN_0's sums -> r; each BatchNorm folds into the next Linear with
+  its batch statistics (``W·diag(s)``, ``b + W·t``), as inference folds it, in one oneDNN GEMM with
+  the ReLU, then one pass for the next BatchNorm's sums; the last block's pass also takes the max
+  over K. The last BatchNorm is an affine ``s·y + t`` per channel, so its max is ``s·max_k y + t``
+  (``min_k`` where s < 0, i.e. where its weight is negative).
+- backward: the last BatchNorm's gradient is dense over the edges but its upstream part sparse (one
+  edge per point and channel), so ``dz = [y > 0]·(α + β·y + sparse)`` with per-channel α, β, in one
+  pass with its sums; then per block the GEMMs, the BatchNorm's two sums and one pass for
+  ``dz = [y > 0]·(s·dy + u·y + v)``, the first block's summed over K into a_i and scattered into
+  c_j. The gradient at tied maxima goes to the first, as `torch.max`'s does (ties at 0 are masked
+  by the ReLU).
 
-Rows are split by sample (a sample's neighbours are its own points), so the scatter has no races.
+Rows are split by sample (a sample's neighbours are its own points), so the scatter has no races;
+every sum is per sample, so the result does not depend on the thread count.
 """
 
 from __future__ import annotations
+
+from collections.abc import Sequence
 
 import numba
 import numpy as np
@@ -51,6 +58,19 @@ def _gather_relu_sums(a, c, gi, per_sample, r, s, q, lo, hi):
 
 
 @numba.njit(nogil=True, cache=True)
+def _sums(y, K, per_sample, s, q, lo, hi):
+    """Per-sample sums of y and y² (B, C) over the edges of samples lo..hi − 1."""
+    C = y.shape[1]
+    for p in range(lo * per_sample, hi * per_sample):
+        b = p // per_sample
+        for e in range(p * K, (p + 1) * K):
+            for ch in range(C):
+                v = y[e, ch]
+                s[b, ch] += v
+                q[b, ch] += v * v
+
+
+@numba.njit(nogil=True, cache=True)
 def _sums_and_extreme(y, K, per_sample, down, s, q, chosen, chosen_k, lo, hi):
     """Per-sample sums of y and y² (B, C) and, per point and channel, the max of y over its K
     edges (the min where `down`) with the first edge reaching it."""
@@ -72,7 +92,7 @@ def _sums_and_extreme(y, K, per_sample, down, s, q, chosen, chosen_k, lo, hi):
 
 
 @numba.njit(nogil=True, cache=True)
-def _bn2_backward(y, K, per_sample, chosen_k, sparse, alpha, beta, dz, dz_sum, lo, hi):
+def _bn_max_backward(y, K, per_sample, chosen_k, sparse, alpha, beta, dz, dz_sum, lo, hi):
     """dz = [y > 0]·(alpha + beta·y + sparse at the chosen edge), and its per-sample sums (B, C)."""
     C = y.shape[1]
     for p in range(lo * per_sample, hi * per_sample):
@@ -91,22 +111,37 @@ def _bn2_backward(y, K, per_sample, chosen_k, sparse, alpha, beta, dz, dz_sum, l
 
 
 @numba.njit(nogil=True, cache=True)
-def _bn1_sums(dr1, r, K, per_sample, s, sr, lo, hi):
-    """Per-sample sums (B, C) of dr1 and dr1·r."""
-    C = r.shape[1]
+def _bn_sums(dy, y, K, per_sample, s, sy, lo, hi):
+    """Per-sample sums (B, C) of dy and dy·y."""
+    C = y.shape[1]
     for p in range(lo * per_sample, hi * per_sample):
         b = p // per_sample
-        for k in range(K):
-            e = p * K + k
+        for e in range(p * K, (p + 1) * K):
             for ch in range(C):
-                s[b, ch] += dr1[e, ch]
-                sr[b, ch] += dr1[e, ch] * r[e, ch]
+                s[b, ch] += dy[e, ch]
+                sy[b, ch] += dy[e, ch] * y[e, ch]
 
 
 @numba.njit(nogil=True, cache=True)
-def _bn1_backward(dr1, r, gi, per_sample, s1, u, v, da, dc, lo, hi):
-    """dr = [r > 0]·(s1·dr1 + u·r + v) per edge, summed over k into da and scattered into dc."""
-    K, C = gi.shape[1], r.shape[1]
+def _bn_relu_backward(dy, y, K, per_sample, scale, u, v, dz, dz_sum, lo, hi):
+    """dz = [y > 0]·(scale·dy + u·y + v) per edge, and its per-sample sums (B, C)."""
+    C = y.shape[1]
+    for p in range(lo * per_sample, hi * per_sample):
+        b = p // per_sample
+        for e in range(p * K, (p + 1) * K):
+            for ch in range(C):
+                x = y[e, ch]
+                d = 0.0
+                if x > 0:
+                    d = scale[ch] * dy[e, ch] + u[ch] * x + v[ch]
+                dz[e, ch] = d
+                dz_sum[b, ch] += d
+
+
+@numba.njit(nogil=True, cache=True)
+def _bn_relu_scatter_backward(dy, y, gi, per_sample, scale, u, v, da, dc, lo, hi):
+    """dz = [y > 0]·(scale·dy + u·y + v) per edge, summed over k into da and scattered into dc."""
+    K, C = gi.shape[1], y.shape[1]
     for p in range(lo * per_sample, hi * per_sample):
         for ch in range(C):
             da[p, ch] = 0.0
@@ -114,9 +149,9 @@ def _bn1_backward(dr1, r, gi, per_sample, s1, u, v, da, dc, lo, hi):
             j = gi[p, k]
             e = p * K + k
             for ch in range(C):
-                x = r[e, ch]
+                x = y[e, ch]
                 if x > 0:
-                    d = s1[ch] * dr1[e, ch] + u[ch] * x + v[ch]
+                    d = scale[ch] * dy[e, ch] + u[ch] * x + v[ch]
                     da[p, ch] += d
                     dc[j, ch] += d
 
@@ -125,9 +160,16 @@ def _np(t: torch.Tensor) -> np.ndarray:
     return t.detach().numpy()
 
 
-def _stats(s: torch.Tensor, q: torch.Tensor, count: int, bn: nn.BatchNorm1d, dtype: torch.dtype) -> tuple[torch.Tensor, torch.Tensor]:
-    """(mean, 1/std) from per-sample float64 sums, and `bn`'s running statistics updated as
-    `nn.BatchNorm1d` updates them (unbiased variance)."""
+def _zeros(samples: int, channels: int) -> torch.Tensor:
+    return torch.zeros(samples, channels, dtype=torch.float64)
+
+
+def _affine(
+    s: torch.Tensor, q: torch.Tensor, count: int, bn: nn.BatchNorm1d, weight: torch.Tensor, bias: torch.Tensor, dtype: torch.dtype
+) -> tuple[torch.Tensor, ...]:
+    """(mean, 1/std, scale, shift) of a training-mode BatchNorm from per-sample float64 sums of its
+    input and its square over `count` rows, ``scale·y + shift`` being its output; `bn`'s running
+    statistics updated as `nn.BatchNorm1d` updates them (unbiased variance)."""
     mean = s.sum(0) / count
     var = (q.sum(0) / count - mean.square()).clamp_(min=0.0)
     with torch.no_grad():
@@ -135,77 +177,104 @@ def _stats(s: torch.Tensor, q: torch.Tensor, count: int, bn: nn.BatchNorm1d, dty
         m = bn.momentum if bn.momentum is not None else 1.0 / float(bn.num_batches_tracked)
         bn.running_mean.mul_(1 - m).add_(mean.to(bn.running_mean.dtype), alpha=m)
         bn.running_var.mul_(1 - m).add_((var * count / max(count - 1, 1)).to(bn.running_var.dtype), alpha=m)
-    return mean.to(dtype), (var + bn.eps).rsqrt().to(dtype)
+    mean, inv = mean.to(dtype), (var + bn.eps).rsqrt().to(dtype)
+    scale = weight * inv
+    return mean, inv, scale, bias - mean * scale
 
 
 class _EdgeMLPMax(torch.autograd.Function):
+    """`params`: BN_0's weight and bias, then per following block its Linear's weight and bias and
+    its BatchNorm's weight and bias; `bns`: the blocks' BatchNorm modules (running statistics)."""
+
     @staticmethod
-    def forward(ctx, a, c, gi, samples, g1, b1, weight, bias, g2, b2, bn1, bn2):  # type: ignore[override]
+    def forward(ctx, a, c, gi, samples, bns, *params):  # type: ignore[override]
         P, K = gi.shape
-        E, C1, per = P * K, a.shape[1], P // samples
-        f64 = {"dtype": torch.float64}
-        r = a.new_empty(E, C1)
-        s, q = torch.zeros(samples, C1, **f64), torch.zeros(samples, C1, **f64)
-        over_rows(_gather_relu_sums, samples, _np(a), _np(c), _np(gi), per, _np(r), _np(s), _np(q))
-        mu1, inv1 = _stats(s, q, E, bn1, a.dtype)
-        s1 = g1 * inv1
-        t1 = b1 - mu1 * s1
-        y = linear_relu(r, weight * s1, torch.addmv(bias, weight, t1))  # (E, C2)
-        C2 = y.shape[1]
-        s, q = torch.zeros(samples, C2, **f64), torch.zeros(samples, C2, **f64)
-        chosen, chosen_k = a.new_empty(P, C2), torch.empty(P, C2, dtype=torch.int64)
-        down = (g2 < 0).detach().numpy()
-        over_rows(_sums_and_extreme, samples, _np(y), K, per, down, _np(s), _np(q), _np(chosen), _np(chosen_k))
-        mu2, inv2 = _stats(s, q, E, bn2, a.dtype)
-        s2 = g2 * inv2
-        ctx.save_for_backward(r, y, gi, weight, mu1, inv1, s1, t1, g2, mu2, inv2, chosen, chosen_k)
-        ctx.samples = samples
-        return chosen * s2 + (b2 - mu2 * s2)
+        E, per = P * K, P // samples
+        layers = [params[2 + 4 * i : 6 + 4 * i] for i in range(len(bns) - 1)]
+        x = a.new_empty(E, a.shape[1])
+        s, q = _zeros(samples, a.shape[1]), _zeros(samples, a.shape[1])
+        over_rows(_gather_relu_sums, samples, _np(a), _np(c), _np(gi), per, _np(x), _np(s), _np(q))
+        affines = [_affine(s, q, E, bns[0], params[0], params[1], a.dtype)]
+        acts = [x]
+        for i, (weight, bias, g, b) in enumerate(layers):
+            scale, shift = affines[-1][2:]
+            y = linear_relu(x, weight * scale, torch.addmv(bias, weight, shift))  # (E, C)
+            s, q = _zeros(samples, y.shape[1]), _zeros(samples, y.shape[1])
+            if i < len(layers) - 1:
+                over_rows(_sums, samples, _np(y), K, per, _np(s), _np(q))
+            else:
+                chosen, chosen_k = y.new_empty(P, y.shape[1]), torch.empty(P, y.shape[1], dtype=torch.int64)
+                down = (g < 0).detach().numpy()
+                over_rows(_sums_and_extreme, samples, _np(y), K, per, down, _np(s), _np(q), _np(chosen), _np(chosen_k))
+            affines.append(_affine(s, q, E, bns[i + 1], g, b, a.dtype))
+            acts.append(y)
+            x = y
+        weights = [layer[0] for layer in layers]
+        ctx.save_for_backward(gi, chosen, chosen_k, layers[-1][2], *acts, *weights, *(t for aff in affines for t in aff))
+        ctx.samples, ctx.blocks, ctx.sources = samples, len(bns), c.shape[0]
+        _, _, scale, shift = affines[-1]
+        return chosen * scale + shift
 
     @staticmethod
     def backward(ctx, grad):  # type: ignore[override]
-        r, y, gi, weight, mu1, inv1, s1, t1, g2, mu2, inv2, chosen, chosen_k = ctx.saved_tensors
-        samples = ctx.samples
+        L, samples = ctx.blocks, ctx.samples
+        gi, chosen, chosen_k, g_last, *saved = ctx.saved_tensors
+        acts, weights, flat = saved[:L], saved[L : 2 * L - 1], saved[2 * L - 1 :]
+        affines = [flat[4 * i : 4 * i + 4] for i in range(L)]
         P, K = gi.shape
-        E, C1, C2, per = P * K, r.shape[1], y.shape[1], P // samples
+        E, per = P * K, P // samples
         grad = grad.contiguous()
-        # BN2: the output is s2·(y* − mu2) + b2 at the chosen edge y* of each point and channel
-        d_b2 = grad.sum(0)
-        d_g2 = (grad * (chosen - mu2) * inv2).sum(0)
-        m1, m2 = g2 * d_b2 / E, g2 * d_g2 / E  # edge means of dL/dx̂2 and of dL/dx̂2 · x̂2
-        alpha, beta = inv2 * (mu2 * inv2 * m2 - m1), -inv2 * inv2 * m2
-        dz, dz_sum = torch.empty_like(y), torch.zeros(samples, C2, dtype=torch.float64)
-        sparse = (grad * g2 * inv2).contiguous()
-        over_rows(_bn2_backward, samples, _np(y), K, per, _np(chosen_k), _np(sparse), _np(alpha), _np(beta), _np(dz), _np(dz_sum))
-        d_bias = dz_sum.sum(0).to(y.dtype)
-        # Linear2 on the BN1-normalised edges r1 = r·s1 + t1
-        d_weight = torch.addr(torch.mm(dz.t(), r) * s1, d_bias, t1)
-        dr1 = dz @ weight  # (E, C1)
-        # BN1
-        s, sr = torch.zeros(samples, C1, dtype=torch.float64), torch.zeros(samples, C1, dtype=torch.float64)
-        over_rows(_bn1_sums, samples, _np(dr1), _np(r), K, per, _np(s), _np(sr))
-        d_b1 = s.sum(0).to(r.dtype)
-        d_g1 = (sr.sum(0).to(r.dtype) - mu1 * d_b1) * inv1
-        n1, nx = d_b1 / E, d_g1 / E
-        u = -s1 * nx * inv1
-        v = s1 * (nx * inv1 * mu1 - n1)
-        da, dc = r.new_empty(P, C1), r.new_zeros(P, C1)
-        over_rows(_bn1_backward, samples, _np(dr1), _np(r), _np(gi), per, _np(s1), _np(u), _np(v), _np(da), _np(dc))
-        return da, dc, None, None, d_g1, d_b1, d_weight, d_bias, d_g2, d_b2, None, None
+        # the last BatchNorm: the output is g·inv·(y* − mean) + b at the chosen edge y* of each point and channel
+        mean, inv, _, _ = affines[-1]
+        d_b = grad.sum(0)
+        d_g = (grad * (chosen - mean) * inv).sum(0)
+        m1, m2 = g_last * d_b / E, g_last * d_g / E  # edge means of dL/dx̂ and of dL/dx̂ · x̂
+        alpha, beta = inv * (mean * inv * m2 - m1), -inv * inv * m2
+        y = acts[-1]
+        dz, dz_sum = torch.empty_like(y), _zeros(samples, y.shape[1])
+        sparse = (grad * g_last * inv).contiguous()
+        over_rows(_bn_max_backward, samples, _np(y), K, per, _np(chosen_k), _np(sparse), _np(alpha), _np(beta), _np(dz), _np(dz_sum))
+        grads: list[torch.Tensor] = [d_b, d_g]  # parameter gradients, last first
+        for i in reversed(range(L - 1)):  # block i + 1: acts[i] -> BN_i -> Linear -> ReLU -> acts[i + 1]
+            r = acts[i]
+            mean, inv, scale, shift = affines[i]
+            d_bias = dz_sum.sum(0).to(r.dtype)
+            d_weight = torch.addr(torch.mm(dz.t(), r) * scale, d_bias, shift)
+            dy = dz @ weights[i]  # (E, C_i): the gradient at BN_i's output
+            s, sy = _zeros(samples, r.shape[1]), _zeros(samples, r.shape[1])
+            over_rows(_bn_sums, samples, _np(dy), _np(r), K, per, _np(s), _np(sy))
+            d_b = s.sum(0).to(r.dtype)
+            d_g = (sy.sum(0).to(r.dtype) - mean * d_b) * inv
+            n1, nx = d_b / E, d_g / E
+            u, v = -scale * nx * inv, scale * (nx * inv * mean - n1)
+            grads += [d_bias, d_weight, d_b, d_g]
+            if i > 0:
+                dz, dz_sum = torch.empty_like(r), _zeros(samples, r.shape[1])
+                over_rows(_bn_relu_backward, samples, _np(dy), _np(r), K, per, _np(scale), _np(u), _np(v), _np(dz), _np(dz_sum))
+        r = acts[0]
+        da, dc = r.new_empty(P, r.shape[1]), r.new_zeros(ctx.sources, r.shape[1])
+        over_rows(_bn_relu_scatter_backward, samples, _np(dy), _np(r), _np(gi), per, _np(scale), _np(u), _np(v), _np(da), _np(dc))
+        return da, dc, None, None, None, *reversed(grads)
 
 
 def edge_mlp_max(
-    a: torch.Tensor, c: torch.Tensor, idx: torch.Tensor, bn1: nn.BatchNorm1d, linear: nn.Linear, bn2: nn.BatchNorm1d
+    a: torch.Tensor, c: torch.Tensor, idx: torch.Tensor, first_bn: nn.BatchNorm1d, layers: Sequence[tuple[nn.Linear, nn.BatchNorm1d]]
 ) -> torch.Tensor:
-    """``max_k BN2(ReLU(linear(BN1(ReLU(a_i + c_idx[i,k])))))`` -> (B, N, C2), in training mode.
+    """``max_k BN_L(ReLU(Linear_L(... BN_0(ReLU(a_i + c_idx[i,k])))))`` -> (B, M, C_L), in training mode.
 
-    `a` (B, N, C1) per-point terms (bias included), `c` (B, N, C1) the terms gathered at `idx`
-    (B, N, K) among the same sample's points; CPU tensors. The same values, gradients and running
-    statistics as autograd on the module chain, to float rounding (tests/test_reference_impl.py).
+    `a` (B, M, C0): the per-point terms (bias included) of the M points that aggregate; `c` (B, N,
+    C0): the terms gathered at `idx` (B, M, K) among the same sample's N points; `first_bn` the
+    first block's BatchNorm, then at least one (Linear, BatchNorm) block; CPU tensors. The same
+    values, gradients and running statistics as autograd on the module chain, to float rounding
+    (tests/test_layers.py, tests/test_reference_impl.py).
     """
-    B, N, K = idx.shape
+    if not layers:
+        raise ValueError("edge_mlp_max needs at least one (Linear, BatchNorm) block after the first BatchNorm")
+    B, M, K = idx.shape
+    N = c.shape[1]
     offset = torch.arange(B, device=idx.device).mul_(N).view(B, 1, 1)
-    gi = (idx + offset).reshape(B * N, K).contiguous()
-    flat = [t.reshape(B * N, -1).contiguous() for t in (a, c)]
-    out = _EdgeMLPMax.apply(*flat, gi, B, bn1.weight, bn1.bias, linear.weight, linear.bias, bn2.weight, bn2.bias, bn1, bn2)
-    return out.view(B, N, -1)
+    gi = (idx + offset).reshape(B * M, K).contiguous()
+    params = [first_bn.weight, first_bn.bias, *(t for linear, bn in layers for t in (linear.weight, linear.bias, bn.weight, bn.bias))]
+    bns = (first_bn, *(bn for _, bn in layers))
+    out = _EdgeMLPMax.apply(a.reshape(B * M, -1).contiguous(), c.reshape(B * N, -1).contiguous(), gi, B, bns, *params)
+    return out.view(B, M, -1)
