@@ -5,7 +5,7 @@ from __future__ import annotations
 import torch
 
 from ._checks import is_concrete
-from .knn import DEFAULT_TILE_BYTES
+from .knn import DEFAULT_TILE_BYTES, smallest_k
 from .threads import pool
 
 
@@ -81,7 +81,7 @@ def ball_query(
         c = centres[:, s : s + rows]
         d2 = torch.baddbmm(pos_sq, c, pos_t, alpha=-2.0).add_(c.square().sum(-1, keepdim=True))
         key = torch.where(d2 <= r2, order, far)  # index if inside the ball, N otherwise
-        first = key.topk(take, dim=-1, largest=False, sorted=True).values
+        first = key.gather(-1, smallest_k(key, take))
         out[:, s : s + rows] = torch.where(first < N, first, first[..., :1]).long()
     if is_concrete(out) and bool((out[..., 0] >= N).any()):
         raise ValueError(f"ball_query: some centres have no point of pos within radius {radius}")
