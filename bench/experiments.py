@@ -259,6 +259,8 @@ register(
             Variant("GCN-Contact", "gcn_contact", published_row="GCN-Contact"),
             Variant("PointNet", "pointnet"),
             Variant("GCN-Contact combined", "gcn_contact_combined"),
+            # the floor a trained row must clear: the same network with its initial weights (issue 10's 3-sigma check)
+            Variant("untrained GCN-Contact", "gcn_contact", trained=False),
             ORACLE,
         ),
         (
