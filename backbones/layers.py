@@ -15,7 +15,7 @@ import torch.nn.functional as F
 from torch import nn
 
 from .ops import KNNMethod, dropout, gather_points, is_concrete
-from .ops.edge_mlp import edge_mlp_max
+from .ops.edge_mlp import edge_mlp_max, gather_relu, signed_max
 from .ops.linear import linear_relu
 
 
@@ -90,11 +90,12 @@ def folded_blocks(blocks: Sequence[LinearBlock], x: torch.Tensor, pending: Affin
 
 def max_affine(a: torch.Tensor, affine: Affine | None, dim: int) -> torch.Tensor:
     """``max over dim of (a * scale + shift)`` without forming it: per channel the max of `a` where
-    the scale is >= 0 and its min where it is negative, then the affine on the reduced tensor."""
+    the scale is >= 0 and its min where it is negative (`signed_max`, one pass), then the affine on
+    the reduced tensor."""
     if affine is None:
         return a.amax(dim)
     scale, shift = affine
-    return torch.where(scale >= 0, a.amax(dim), a.amin(dim)) * scale + shift
+    return signed_max(a, scale >= 0, dim) * scale + shift
 
 
 class MLP(nn.Sequential):
@@ -185,10 +186,12 @@ class EdgeConv(nn.Module):
         w_centre, w_diff = self.first.linear.weight.split(self.in_channels, dim=1)
         centre = F.linear(x, w_centre - w_diff, self.first.linear.bias)  # (B, N, C1)
         src = F.linear(x, w_diff)
+        if self.rest.folds():
+            return folded_edge_max(self.first, self.rest, centre, src, idx)
         if self.compiled_training(x):
             return edge_mlp_max(centre, src, idx, self.first.bn, [(b.linear, b.bn) for b in self.rest])
-        h = gather_points(src, idx) + centre.unsqueeze(2)  # (B, N, K, C1), a base for in-place ReLU
-        return post_mlp_max(self.first, self.rest, h, dim=2)
+        h = gather_points(src, idx) + centre.unsqueeze(2)  # (B, N, K, C1), a fresh base for the in-place ReLU
+        return self.rest.max_pool(self.first.post(h), dim=2)
 
     def compiled_training(self, x: torch.Tensor) -> bool:
         """Whether `edge_mlp_max` computes this call (`compiled_edge_training`)."""
@@ -220,13 +223,12 @@ def compiled_edge_training(x: torch.Tensor, first: LinearBlock, rest: MLP) -> bo
     )
 
 
-def post_mlp_max(first: LinearBlock, rest: MLP, h: torch.Tensor, dim: int) -> torch.Tensor:
-    """``max over dim of rest(first.post(h))`` for a pre-activation `h` of `first` (fresh, it is
-    overwritten). Folded (eval, no autograd), `first`'s BatchNorm goes into `rest`'s first Linear
-    and the last one after the max, so no normalised tensor of `h`'s size is formed."""
-    if not rest.folds():
-        return rest.max_pool(first.post(h), dim)
-    if first.act:
-        h = F.relu(h, inplace=True)
+def folded_edge_max(first: LinearBlock, rest: MLP, a: torch.Tensor, c: torch.Tensor, idx: torch.Tensor) -> torch.Tensor:
+    """Inference (eval, no autograd) of ``max_k rest(first.post(a_i + c_idx[i,k]))`` -> (B, M, C):
+    `a` (B, M, C1) and `c` (B, N, C1) the factorised first Linear (`EdgeConv`, set abstraction),
+    `idx` (B, M, K). `first`'s BatchNorm folds into `rest`'s first Linear and the last one goes after
+    the max, so no normalised edge tensor is formed; the gather + add + ReLU and the max are one
+    compiled pass each on CPU (`gather_relu`, `signed_max`)."""
+    h = gather_relu(a, c, idx) if first.act else gather_points(c, idx) + a.unsqueeze(2)
     pending = bn_affine(first.bn) if first.bn is not None else None
-    return max_affine(*folded_blocks(list(rest), h, pending), dim)
+    return max_affine(*folded_blocks(list(rest), h, pending), dim=2)

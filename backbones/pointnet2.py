@@ -12,7 +12,7 @@ from torch import nn
 
 from .base import PointBackbone
 from .head import ContactHeadConfig
-from .layers import MLP, LinearBlock, compiled_edge_training, post_mlp_max
+from .layers import MLP, LinearBlock, compiled_edge_training, folded_edge_max
 from .ops import KNN_METHODS, KNNMethod, ball_query, farthest_point_sample, gather_points, knn_interpolate
 from .ops.edge_mlp import edge_mlp_max
 from .registry import register_backbone
@@ -78,10 +78,13 @@ class SetAbstraction(nn.Module):
         group = ball_query(pos, centres, self.radius, self.max_neighbors)  # (B, m, S)
         w_pos = self.first.linear.weight[:, self.in_features :]
         src = self.first.linear(torch.cat([x, pos], dim=-1))  # (B, N, C1)
+        centre = -F.linear(centres, w_pos)  # (B, m, C1): W [x_j, pos_j] + centre is the first Linear of the edge
+        if self.rest.folds():
+            return centres, folded_edge_max(self.first, self.rest, centre, src, group)
         if compiled_edge_training(x, self.first, self.rest):
-            return centres, edge_mlp_max(-F.linear(centres, w_pos), src, group, self.first.bn, [(b.linear, b.bn) for b in self.rest])
-        h = gather_points(src, group) - F.linear(centres, w_pos).unsqueeze(2)
-        return centres, post_mlp_max(self.first, self.rest, h, dim=2)
+            return centres, edge_mlp_max(centre, src, group, self.first.bn, [(b.linear, b.bn) for b in self.rest])
+        h = gather_points(src, group) + centre.unsqueeze(2)  # a fresh base for the in-place ReLU
+        return centres, self.rest.max_pool(self.first.post(h), dim=2)
 
 
 class PointNet2(PointBackbone):

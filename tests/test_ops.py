@@ -35,6 +35,7 @@ from backbones.ops import (
     knn_interpolate,
     resolve_knn_method,
 )
+from backbones.ops.edge_mlp import gather_relu, signed_max
 from backbones.ops.knn import smallest_k
 from s2contact.runtime import torch_threads
 
@@ -507,3 +508,30 @@ def test_dropout_identity_fallback_and_errors() -> None:
         dropout(x, 1.0, True)
     module = Dropout(0.5)
     assert bool((module(x) == 0).any()) and module.eval()(x) is x
+
+
+# ------------------------------------------------------------------------ compiled inference passes
+
+
+@pytest.mark.parametrize("threads", [1, 2])
+def test_gather_relu_matches_torch(threads: int) -> None:
+    """relu(a_i + c_idx) by the compiled pass equals gather + add + ReLU exactly, for M != N."""
+    g = torch.Generator().manual_seed(3)
+    a, c = torch.randn(3, 7, 5, generator=g), torch.randn(3, 11, 5, generator=g)
+    idx = torch.randint(11, (3, 7, 4), generator=g)
+    with torch_threads(threads):
+        got = gather_relu(a, c, idx)
+    torch.testing.assert_close(got, torch.relu(gather_points(c, idx) + a.unsqueeze(2)), rtol=0, atol=0)
+
+
+@pytest.mark.parametrize(("shape", "dim"), [((2, 9, 6, 5), 2), ((3, 40, 7), 1), ((4, 6), 0)])
+def test_signed_max_is_max_or_min_per_channel(shape: tuple[int, ...], dim: int) -> None:
+    """The max over `dim` on channels flagged up and the min elsewhere, in any position of `dim`
+    but the channel one; with autograd on it is the torch form (gradients flow)."""
+    x = torch.randn(shape, generator=torch.Generator().manual_seed(len(shape)))
+    up = torch.arange(shape[-1]) % 3 != 1
+    want = torch.where(up, x.amax(dim), x.amin(dim))
+    torch.testing.assert_close(signed_max(x, up, dim), want, rtol=0, atol=0)
+    xg = x.clone().requires_grad_()
+    signed_max(xg, up, dim).sum().backward()
+    assert xg.grad is not None and float(xg.grad.abs().sum()) > 0

@@ -25,6 +25,11 @@ threads) beside its GEMMs, which stay oneDNN's:
 
 Rows are split by sample (a sample's neighbours are its own points), so the scatter has no races;
 every sum is per sample, so the result does not depend on the thread count.
+
+At inference the BatchNorms fold with their running statistics (`backbones.layers.folded_edge_max`),
+and two compiled passes here replace five torch passes over the edge tensor: `gather_relu`
+(gather + add + ReLU) and `signed_max` (the max over K, the min on the channels whose folded scale
+is negative: one pass where ``where(up, amax, amin)`` made two reductions and a select).
 """
 
 from __future__ import annotations
@@ -34,8 +39,11 @@ from collections.abc import Sequence
 import numba
 import numpy as np
 import torch
+import torch.nn.functional as F
 from torch import nn
 
+from ._checks import is_concrete
+from .gather import gather_points
 from .linear import linear_relu
 from .threads import over_rows
 
@@ -154,6 +162,69 @@ def _bn_relu_scatter_backward(dy, y, gi, per_sample, scale, u, v, da, dc, lo, hi
                     d = scale[ch] * dy[e, ch] + u[ch] * x + v[ch]
                     da[p, ch] += d
                     dc[j, ch] += d
+
+
+@numba.njit(nogil=True, cache=True)
+def _gather_relu(a, c, gi, r, lo, hi):
+    """r[p·K + k] = relu(a[p] + c[gi[p, k]]) for rows lo..hi − 1 of a."""
+    K, C = gi.shape[1], a.shape[1]
+    for p in range(lo, hi):
+        for k in range(K):
+            j = gi[p, k]
+            e = p * K + k
+            for ch in range(C):
+                r[e, ch] = max(a[p, ch] + c[j, ch], 0.0)
+
+
+@numba.njit(nogil=True, cache=True)
+def _signed_extreme(x, down, out, lo, hi):
+    """out[r] = max over k of x[r, k] per channel (the min where down) for rows lo..hi − 1 of (R, K, C)."""
+    K, C = x.shape[1], x.shape[2]
+    for r in range(lo, hi):
+        for ch in range(C):
+            out[r, ch] = x[r, 0, ch]
+        for k in range(1, K):
+            for ch in range(C):
+                v = x[r, k, ch]
+                if (v < out[r, ch]) if down[ch] else (v > out[r, ch]):
+                    out[r, ch] = v
+
+
+def _compiled(*tensors: torch.Tensor) -> bool:
+    """Whether the compiled passes may run: concrete CPU float data outside autograd."""
+    return all(t.device.type == "cpu" and is_concrete(t) and not t.requires_grad for t in tensors) and tensors[0].dtype in (
+        torch.float32,
+        torch.float64,
+    )
+
+
+def gather_relu(a: torch.Tensor, c: torch.Tensor, idx: torch.Tensor) -> torch.Tensor:
+    """``relu(a_i + c_idx[i,k])`` -> (B, M, K, C), a fresh tensor, for `a` (B, M, C), `c` (B, N, C)
+    and `idx` (B, M, K) into the same sample's N points. One compiled pass on concrete CPU tensors
+    without autograd; torch's gather, add and in-place ReLU elsewhere (the path cost counters see)."""
+    B, M, K = idx.shape
+    if not _compiled(a, c) or a.dtype != c.dtype:
+        return F.relu(gather_points(c, idx) + a.unsqueeze(2), inplace=True)
+    N, C = c.shape[1], c.shape[2]
+    gi = (idx + torch.arange(B).mul_(N).view(B, 1, 1)).reshape(B * M, K).contiguous()
+    r = a.new_empty(B * M * K, C)
+    over_rows(_gather_relu, B * M, _np(a.reshape(B * M, C).contiguous()), _np(c.reshape(B * N, C).contiguous()), _np(gi), _np(r))
+    return r.view(B, M, K, C)
+
+
+def signed_max(x: torch.Tensor, up: torch.Tensor, dim: int) -> torch.Tensor:
+    """Per channel (the last dimension, `up` (C,) bool) the max over `dim` of `x` where `up` and the
+    min elsewhere: ``where(up, x.amax(dim), x.amin(dim))``, in one compiled pass on concrete CPU
+    tensors without autograd."""
+    dim = dim % x.dim()
+    if not _compiled(x) or dim == x.dim() - 1:
+        return torch.where(up, x.amax(dim), x.amin(dim))
+    shape = x.shape[:dim] + x.shape[dim + 1 :]
+    rows = x.reshape(int(np.prod(x.shape[:dim], dtype=np.int64)), x.shape[dim], -1).contiguous()
+    down = (~up).repeat(rows.shape[2] // x.shape[-1])  # one flag per element of the trailing dimensions
+    out = x.new_empty(rows.shape[0], rows.shape[2])
+    over_rows(_signed_extreme, rows.shape[0], _np(rows), down.numpy(), _np(out))
+    return out.view(shape)
 
 
 def _np(t: torch.Tensor) -> np.ndarray:
