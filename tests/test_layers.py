@@ -88,6 +88,16 @@ def _edgeconv_step(conv: EdgeConv, x: torch.Tensor, idx: torch.Tensor, compiled:
     return out.detach(), x.grad, [p.grad for p in conv.parameters()], [b.clone() for b in conv.buffers()]
 
 
+def _assert_same_step(got: tuple, want: tuple) -> None:
+    """Output, input gradient, parameter gradients and BatchNorm buffers agree to float64 rounding."""
+    torch.testing.assert_close(got[0], want[0], rtol=1e-10, atol=1e-12)
+    torch.testing.assert_close(got[1], want[1], rtol=1e-9, atol=1e-11)
+    for g, w in zip(got[2], want[2]):
+        torch.testing.assert_close(g, w, rtol=1e-9, atol=1e-10)
+    for g, w in zip(got[3], want[3]):
+        torch.testing.assert_close(g, w, rtol=1e-10, atol=1e-12)
+
+
 @pytest.mark.parametrize("negative_bn", [False, True])
 def test_compiled_edgeconv_training_equals_autograd_on_the_edges(negative_bn: bool) -> None:
     """`edge_mlp_max` against the module chain on the (B, N, K, C) edge tensor, float64: values,
@@ -106,12 +116,7 @@ def test_compiled_edgeconv_training_equals_autograd_on_the_edges(negative_bn: bo
     idx[:, :, 1] = idx[:, :, 0]  # a neighbour twice: tied edges
     grad = torch.randn(B, N, 12, dtype=torch.float64)
     got, want = (_edgeconv_step(conv, x, idx, compiled, grad) for compiled in (True, False))
-    torch.testing.assert_close(got[0], want[0], rtol=1e-10, atol=1e-12)
-    torch.testing.assert_close(got[1], want[1], rtol=1e-9, atol=1e-11)
-    for g, w in zip(got[2], want[2]):
-        torch.testing.assert_close(g, w, rtol=1e-9, atol=1e-10)
-    for g, w in zip(got[3], want[3]):
-        torch.testing.assert_close(g, w, rtol=1e-10, atol=1e-12)
+    _assert_same_step(got, want)
 
 
 @pytest.mark.parametrize("negative_bn", [False, True])
@@ -144,12 +149,7 @@ def test_compiled_set_abstraction_training_equals_autograd(negative_bn: bool, mo
         return out.detach(), feats.grad, [p.grad for p in module.parameters()], [b.clone() for b in module.buffers()]
 
     got, want = step(True), step(False)
-    torch.testing.assert_close(got[0], want[0], rtol=1e-10, atol=1e-12)
-    torch.testing.assert_close(got[1], want[1], rtol=1e-9, atol=1e-11)
-    for g, w in zip(got[2], want[2]):
-        torch.testing.assert_close(g, w, rtol=1e-9, atol=1e-10)
-    for g, w in zip(got[3], want[3]):
-        torch.testing.assert_close(g, w, rtol=1e-10, atol=1e-12)
+    _assert_same_step(got, want)
 
 
 def test_edge_mlp_max_needs_a_second_block() -> None:

@@ -66,19 +66,6 @@ def _gather_relu_sums(a, c, gi, per_sample, r, s, q, lo, hi):
 
 
 @numba.njit(nogil=True, cache=True)
-def _sums(y, K, per_sample, s, q, lo, hi):
-    """Per-sample sums of y and y² (B, C) over the edges of samples lo..hi − 1."""
-    C = y.shape[1]
-    for p in range(lo * per_sample, hi * per_sample):
-        b = p // per_sample
-        for e in range(p * K, (p + 1) * K):
-            for ch in range(C):
-                v = y[e, ch]
-                s[b, ch] += v
-                q[b, ch] += v * v
-
-
-@numba.njit(nogil=True, cache=True)
 def _sums_and_extreme(y, K, per_sample, down, s, q, chosen, chosen_k, lo, hi):
     """Per-sample sums of y and y² (B, C) and, per point and channel, the max of y over its K
     edges (the min where `down`) with the first edge reaching it."""
@@ -119,15 +106,16 @@ def _bn_max_backward(y, K, per_sample, chosen_k, sparse, alpha, beta, dz, dz_sum
 
 
 @numba.njit(nogil=True, cache=True)
-def _bn_sums(dy, y, K, per_sample, s, sy, lo, hi):
-    """Per-sample sums (B, C) of dy and dy·y."""
+def _pair_sums(x, y, K, per_sample, s, sy, lo, hi):
+    """Per-sample sums (B, C) of x and x·y over the edges of samples lo..hi − 1 (x = y: the sums of
+    y and y² a BatchNorm's statistics need; x = dL/dy: those of its backward)."""
     C = y.shape[1]
     for p in range(lo * per_sample, hi * per_sample):
         b = p // per_sample
         for e in range(p * K, (p + 1) * K):
             for ch in range(C):
-                s[b, ch] += dy[e, ch]
-                sy[b, ch] += dy[e, ch] * y[e, ch]
+                s[b, ch] += x[e, ch]
+                sy[b, ch] += x[e, ch] * y[e, ch]
 
 
 @numba.njit(nogil=True, cache=True)
@@ -272,7 +260,7 @@ class _EdgeMLPMax(torch.autograd.Function):
             y = linear_relu(x, weight * scale, torch.addmv(bias, weight, shift))  # (E, C)
             s, q = _zeros(samples, y.shape[1]), _zeros(samples, y.shape[1])
             if i < len(layers) - 1:
-                over_rows(_sums, samples, _np(y), K, per, _np(s), _np(q))
+                over_rows(_pair_sums, samples, _np(y), _np(y), K, per, _np(s), _np(q))
             else:
                 chosen, chosen_k = y.new_empty(P, y.shape[1]), torch.empty(P, y.shape[1], dtype=torch.int64)
                 down = (g < 0).detach().numpy()
@@ -313,7 +301,7 @@ class _EdgeMLPMax(torch.autograd.Function):
             d_weight = torch.addr(torch.mm(dz.t(), r) * scale, d_bias, shift)
             dy = dz @ weights[i]  # (E, C_i): the gradient at BN_i's output
             s, sy = _zeros(samples, r.shape[1]), _zeros(samples, r.shape[1])
-            over_rows(_bn_sums, samples, _np(dy), _np(r), K, per, _np(s), _np(sy))
+            over_rows(_pair_sums, samples, _np(dy), _np(r), K, per, _np(s), _np(sy))
             d_b = s.sum(0).to(r.dtype)
             d_g = (sy.sum(0).to(r.dtype) - mean * d_b) * inv
             n1, nx = d_b / E, d_g / E

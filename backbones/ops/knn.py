@@ -66,27 +66,17 @@ def _select_smallest(key, k, out, lo, hi):
     at = np.empty(k, np.int64)
     for r in range(lo, hi):
         row = key[r]
-        for t in range(k):
-            best[t] = row[t]
-            at[t] = t
-        for t in range(1, k):  # insertion-sort the first k
-            v, j, u = best[t], at[t], t
-            while u > 0 and best[u - 1] > v:
-                best[u] = best[u - 1]
-                at[u] = at[u - 1]
-                u -= 1
-            best[u], at[u] = v, j
-        worst = best[k - 1]
-        for j in range(k, N):
+        n = 0  # entries in the buffer
+        for j in range(N):
             v = row[j]
-            if v < worst:
-                u = k - 1
+            if n < k or v < best[k - 1]:
+                u = n if n < k else k - 1  # the free slot, or the dropped worst
                 while u > 0 and best[u - 1] > v:
                     best[u] = best[u - 1]
                     at[u] = at[u - 1]
                     u -= 1
                 best[u], at[u] = v, j
-                worst = best[k - 1]
+                n = min(n + 1, k)
         for t in range(k):
             out[r, t] = at[t]
 
