@@ -153,3 +153,10 @@ def lbs_reference(hand: SkinnedHand, go, pose, betas, transl) -> tuple[torch.Ten
     verts = (T[..., :3, :3] @ v_shaped[..., None])[..., 0] + T[..., :3, 3] + transl[:, None]
     posed = torch.stack([w[:, :3, 3] for w in world], 1) + transl[:, None]
     return verts, torch.cat([posed, verts[:, list(hand.tips)]], 1)[:, list(MANO_TO_OPENPOSE)]
+
+
+def save_checkpoint(model: torch.nn.Module, path: Path) -> Path:
+    """`model`'s weights as a trainer checkpoint at `path` (what a recorded run's model folder holds)."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    torch.save({"model": model.state_dict(), "optimizer": {}, "epoch": 1, "config": {}, "history": []}, path)
+    return path

@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 import torch
 import trimesh
+from _helpers import save_checkpoint
 
 from backbones import build_contact_model
 from bench import predict
@@ -23,12 +24,6 @@ from s2contact.trainer import CHECKPOINT
 
 pytestmark = pytest.mark.usefixtures("sweep_cache")
 FAST = ["refine.iterations=3", "refine.restarts=1", "--obj-points", "128"]
-
-
-def save_checkpoint(model: torch.nn.Module, path: Path) -> Path:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    torch.save({"model": model.state_dict(), "optimizer": {}, "epoch": 1, "config": {}, "history": []}, path)
-    return path
 
 
 @pytest.fixture(scope="module")
