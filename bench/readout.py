@@ -17,7 +17,7 @@ of the readouts in `READOUTS`:
   split, so fitting t there would score it on the samples it was fitted on).
 
 Points are drawn with the run's evaluation settings (`EvalConfig.batch_config`) from this tool's own
-seed. Writes ``<out>/readout/<run name>.csv``; README "Can the inputs predict contact?" quotes it.
+seed. Writes ``<out>/readout/<experiment>__<run name>__<set>.csv``; README "Can the inputs predict contact?" quotes it.
 """
 
 from __future__ import annotations
@@ -135,7 +135,7 @@ def main(argv: list[str] | None = None) -> int:
         ap.error(f"{args.run} is the oracle: it has no network to read out")
     torch.manual_seed(spec.seed)  # an untrained row's weights, as the sweep draws them
     df = measure(trained_model(args.store, spec), cfg, args.set, args.samples, args.fit_samples, spec.seed).assign(run=args.run)
-    stem = args.run.replace("/", "__")
+    stem = f"{args.run.replace('/', '__')}__{args.set}"
     write_study(df, Path(args.out) / "readout" / f"{stem}.csv", "python -m bench.readout", argv, digits=3)
     return 0
 

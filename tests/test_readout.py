@@ -64,7 +64,7 @@ def test_readout_of_a_smoke_run(tmp_path: Path) -> None:
     runs.write(specs["ground-truth contact (oracle)"], {}, {})
     argv = [spec.run_id, "--store", str(tmp_path), "--samples", "2", "--fit-samples", "2", "--out", str(tmp_path / "o")]
     assert readout.main(argv) == 0
-    df = pd.read_csv(tmp_path / "o" / "readout" / f"{spec.run_id.replace('/', '__')}.csv")
+    df = pd.read_csv(tmp_path / "o" / "readout" / f"{spec.run_id.replace('/', '__')}__perturbed.csv")
     assert list(df["readout"][:3]) == ["argmax", "expected", "prior-corrected argmax"] and len(df) == 4
     fitted = float(df["readout"][3].split("> ")[1].split(" ")[0])
     assert fitted in readout.THRESHOLDS
