@@ -59,7 +59,7 @@ def test_real_data_sweep(real_roots, tmp_path: Path, monkeypatch: pytest.MonkeyP
     out = tmp_path / "out"
     assert sweep.main(["contactpose", "--profile", "smoke", "--out", str(out), *data_args(real_roots)]) == 0
     records = RunStore(out / "runs").records("contactpose")
-    assert len(records) == 6  # five models and the oracle
+    assert len(records) == 7  # five models, the untrained reference and the oracle
     for r in records:
         assert set(r["extra"]["data"]) >= {"perturbed_contactpose/test", "contactpose/test"}
         assert r["config"]["data_roots"]["contactpose"] == str(real_roots["contactpose"].resolve())
