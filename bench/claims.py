@@ -33,7 +33,7 @@ from s2contact.cli import HelpFormatter, output_dir, parse_with_plugins
 from s2contact.io import write_text_atomic
 
 from .bootstrap import Interval, improvement, paired_bootstrap
-from .experiments import SWEEP_PROFILES, SweepProfile, get_experiment
+from .experiments import SWEEP_PROFILES, SweepProfile, get_experiment, recorded_rows
 from .published import PERTURBED_CONTACTPOSE_INITIAL_JOINT_MM, published
 from .store import USER_DIR, RunStore
 from .tables import booktabs
@@ -342,15 +342,6 @@ class NotTestable(Exception):
     """A precondition of a claim failed; the message says which."""
 
 
-def _records(store: RunStore, exp_name: str, profile: SweepProfile, seeds: int) -> dict[str, list[dict]]:
-    """The experiment's records at `profile` for seeds < `seeds`, by row."""
-    out: dict[str, list[dict]] = {}
-    for spec in get_experiment(exp_name).specs(profile, seeds):
-        if store.has(spec):
-            out.setdefault(spec.name, []).append(store.read(spec))
-    return out
-
-
 def _columns(per_sample: Mapping[str, list], key: str) -> list[str]:
     """The per-sample columns a metric averages: ``add_avg`` is the mean of the per-object ADDs."""
     if key.endswith("add_avg"):
@@ -412,9 +403,9 @@ def evaluate_claim(claim: Claim, store: RunStore, profile: SweepProfile, seeds: 
     """One claim against the records: its interval and verdict (or why it is not testable)."""
     row = {"claim": claim.text, "key": claim.key, "line": claim.line, "metric": claim.a.metric, "bound": _describe(claim.bound)}
     try:
-        rec_a = _records(store, claim.experiment, profile, seeds)
+        rec_a = recorded_rows(store, claim.experiment, profile, seeds)
         b_exp = claim.b_experiment or claim.experiment
-        rec_b = rec_a if b_exp == claim.experiment else _records(store, b_exp, profile, seeds)
+        rec_b = rec_a if b_exp == claim.experiment else recorded_rows(store, b_exp, profile, seeds)
         a, ids_a = _side_values(rec_a, claim.experiment, claim.a)
         b, ids_b = _side_values(rec_b, b_exp, claim.b)
         if ids_a != ids_b:

@@ -23,7 +23,7 @@ from s2contact.semi import SemiConfig
 from s2contact.trainer import TRAIN_PRESETS, TrainConfig
 
 from .run_config import RunConfig, check_model_keys
-from .store import RunSpec
+from .store import RunSpec, RunStore
 
 
 @dataclass(frozen=True)
@@ -371,7 +371,16 @@ def get_experiment(name: str) -> Experiment:
         raise KeyError(f"unknown experiment {name!r}; available: {', '.join(EXPERIMENTS)} (python -m bench.sweep --list)") from None
 
 
+def recorded_rows(store: RunStore, name: str, profile: SweepProfile, seeds: int) -> dict[str, list[dict]]:
+    """Experiment `name`'s records in `store` at `profile` for seeds < `seeds`, by row, in seed order."""
+    out: dict[str, list[dict]] = {}
+    for spec in get_experiment(name).specs(profile, seeds):
+        if store.has(spec):
+            out.setdefault(spec.name, []).append(store.read(spec))
+    return out
+
+
 __all__ = [
     *("EVAL_SETS", "EXPERIMENTS", "ORACLE", "SWEEP_PROFILES", "Column", "EvalSet", "Experiment", "SweepProfile", "Variant"),
-    *("get_experiment", "register", "run_config"),
+    *("get_experiment", "recorded_rows", "register", "run_config"),
 ]
