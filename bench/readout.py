@@ -106,7 +106,8 @@ def measure(model: torch.nn.Module, cfg: RunConfig, eval_set: str, samples: int 
     test = test if samples is None else FirstSamples(test, samples)
     model.eval()
     fit_logits, fit_truth = predict(model, FirstSamples(train, fit_samples), cfg, cfg.eval.batch_size, seed + 1)
-    best = max(THRESHOLDS, key=lambda t: scores(fit_logits, fit_truth, thresholded(t), log_w)[2])
+    fit_p = [contact_probability(x, log_w).numpy() for x in fit_logits]  # once, not per threshold
+    best = max(THRESHOLDS, key=lambda t: np.mean([contact_prf((p > t).astype(np.float32), y.numpy())[2] for p, y in zip(fit_p, fit_truth)]))
     logits, truth = predict(model, test, cfg, cfg.eval.batch_size, seed)
     rows = []
     for label, readout in (*READOUTS.items(), (f"P(contact) > {best:g} (fitted on training samples)", thresholded(best))):

@@ -43,7 +43,7 @@ import torch.nn.functional as F
 from torch import nn
 
 from ._checks import is_concrete
-from .gather import gather_points
+from .gather import flat_index, gather_points
 from .linear import linear_relu
 from .threads import over_rows
 
@@ -194,7 +194,7 @@ def gather_relu(a: torch.Tensor, c: torch.Tensor, idx: torch.Tensor) -> torch.Te
     if not _compiled(a, c) or a.dtype != c.dtype:
         return F.relu(gather_points(c, idx) + a.unsqueeze(2), inplace=True)
     N, C = c.shape[1], c.shape[2]
-    gi = (idx + torch.arange(B).mul_(N).view(B, 1, 1)).reshape(B * M, K).contiguous()
+    gi = flat_index(idx, N).reshape(B * M, K).contiguous()
     r = a.new_empty(B * M * K, C)
     over_rows(_gather_relu, B * M, _np(a.reshape(B * M, C).contiguous()), _np(c.reshape(B * N, C).contiguous()), _np(gi), _np(r))
     return r.view(B, M, K, C)
@@ -331,8 +331,7 @@ def edge_mlp_max(
         raise ValueError("edge_mlp_max needs at least one (Linear, BatchNorm) block after the first BatchNorm")
     B, M, K = idx.shape
     N = c.shape[1]
-    offset = torch.arange(B, device=idx.device).mul_(N).view(B, 1, 1)
-    gi = (idx + offset).reshape(B * M, K).contiguous()
+    gi = flat_index(idx, N).reshape(B * M, K).contiguous()
     params = [first_bn.weight, first_bn.bias, *(t for linear, bn in layers for t in (linear.weight, linear.bias, bn.weight, bn.bias))]
     bns = (first_bn, *(bn for _, bn in layers))
     out = _EdgeMLPMax.apply(a.reshape(B * M, -1).contiguous(), c.reshape(B * N, -1).contiguous(), gi, B, bns, *params)

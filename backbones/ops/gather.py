@@ -12,6 +12,11 @@ def gather_points(x: torch.Tensor, idx: torch.Tensor) -> torch.Tensor:
     CPU than `torch.gather` on an expanded index.
     """
     B, N, C = x.shape
-    offset = torch.arange(B, device=idx.device).mul_(N).view(B, *([1] * (idx.dim() - 1)))
-    flat = (idx + offset).reshape(-1)
-    return x.reshape(B * N, C).index_select(0, flat).view(*idx.shape, C)
+    return x.reshape(B * N, C).index_select(0, flat_index(idx, N).reshape(-1)).view(*idx.shape, C)
+
+
+def flat_index(idx: torch.Tensor, points: int) -> torch.Tensor:
+    """Indices `idx` (B, ...) into each sample's `points` rows -> indices into the (B·points) rows
+    of the flattened batch, same shape."""
+    B = idx.shape[0]
+    return idx + torch.arange(B, device=idx.device).mul_(points).view(B, *([1] * (idx.dim() - 1)))
