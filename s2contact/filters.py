@@ -37,8 +37,8 @@ similar (measured by ``python -m bench.filter_stats``).
 
 from __future__ import annotations
 
-from collections.abc import Callable
-from dataclasses import dataclass
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, replace
 
 import numpy as np
 import torch
@@ -195,3 +195,26 @@ def judge(c: PoseCandidate, cfg: FilterConfig = FilterConfig()) -> Verdict:
         if scores[f.name] > getattr(cfg, f.threshold):
             rejected.append(f.name)
     return Verdict(scores, tuple(rejected))
+
+
+def calibrated(cfg: FilterConfig, scores: Mapping[str, Sequence[float]], keep: float = 0.5) -> FilterConfig:
+    """`cfg` with each enabled filter's threshold placed on refined candidates: a threshold that keeps
+    fewer than the share `keep` of the candidates' `scores` (filter name → one score per candidate,
+    in the threshold's unit) is raised to their `keep`-quantile; one that keeps more stays as it is.
+
+    Why: the paper's thresholds are constants of its data; where one rejects nearly every candidate
+    of this world (L_SDF and SSIM on the teacher's refined HO-3D-like frames), it no longer filters
+    but stops the stage. Placed at the median, a filter rejects the worse half by its own measure.
+    """
+    if not 0.0 < keep <= 1.0:
+        raise ValueError(f"keep must lie in (0, 1], got {keep}")
+    changes = {}
+    for f in FILTERS.values():
+        if not getattr(cfg, f.enabled):
+            continue
+        if f.name not in scores or len(scores[f.name]) == 0:
+            raise ValueError(f"no scores of the enabled filter {f.name!r} to calibrate its threshold {f.threshold} on")
+        v = np.asarray(scores[f.name], dtype=np.float64)
+        if np.mean(v <= getattr(cfg, f.threshold)) < keep:
+            changes[f.threshold] = float(np.quantile(v, keep, method="inverted_cdf"))
+    return replace(cfg, **changes)

@@ -15,7 +15,7 @@ from s2contact.contact import class_weights
 from s2contact.data import build_dataset
 from s2contact.data.batch import hand_faces, make_batch
 from s2contact.data.sample import SAMPLE_FIELDS, HandParams
-from s2contact.filters import FilterConfig, PoseCandidate, chamfer_distance, judge, object_penetration, ssim_loss
+from s2contact.filters import FilterConfig, PoseCandidate, calibrated, chamfer_distance, judge, object_penetration, ssim_loss
 from s2contact.pseudo import export_pseudo_labels, make_pseudo_labels
 from s2contact.refine import IMAGE_REFINE
 from s2contact.semi import (
@@ -118,6 +118,23 @@ def test_each_filter_accepts_and_rejects_on_the_right_side(data: dict) -> None:
     both = judge(moved, FilterConfig(t_dist=1e9))
     assert set(both.scores) == {"chamfer", "penetration", "ssim"} and "ssim" in both.rejected_by
     assert judge(moved, NO_FILTERS).scores == {} and judge(moved, NO_FILTERS).accepted
+
+
+def test_calibrated_thresholds_keep_at_least_the_share() -> None:
+    scores = {"chamfer": [0.1, 0.2, 0.3, 0.4], "penetration": [10.0, 20.0, 30.0, 40.0], "ssim": [0.3, 0.4, 0.5, 0.6]}
+    cal = calibrated(FilterConfig(), scores, keep=0.5)
+    # the paper's t_dist 0.7 keeps all four: unchanged; t_pen 6 and t_SSIM 0.25 keep none: raised to the median
+    assert cal.t_dist == 0.7 and cal.t_pen == 20.0 and cal.t_ssim == 0.4
+    assert calibrated(FilterConfig(), scores, keep=0.75).t_pen == 30.0 and calibrated(FilterConfig(), scores, keep=1.0).t_ssim == 0.6
+    for f, t in (("penetration", cal.t_pen), ("ssim", cal.t_ssim)):
+        assert np.mean(np.asarray(scores[f]) <= t) >= 0.5
+    # a switched-off filter keeps its threshold and needs no scores; an enabled one without scores is an error
+    off = calibrated(FilterConfig(ssim=False), {k: v for k, v in scores.items() if k != "ssim"})
+    assert off.t_ssim == 0.25 and off.t_pen == 20.0
+    with pytest.raises(ValueError, match="'ssim'.*t_ssim"):
+        calibrated(FilterConfig(), {k: v for k, v in scores.items() if k != "ssim"})
+    with pytest.raises(ValueError, match="keep must lie"):
+        calibrated(FilterConfig(), scores, keep=0.0)
 
 
 # ---------------------------------------------------------------------------- consistency
@@ -278,3 +295,20 @@ def test_filter_stats_separate_true_from_estimated_poses(data: dict) -> None:
     assert df.xs("ground truth", level="pose")["kept_hand_mm"].isna().all()  # judged on refined poses only
     assert df.loc[("ssim", "ground truth"), "p50"] < 0.25 < df.loc[("ssim", "initial estimate"), "p50"]
     assert df.loc[("ssim full frame", "initial estimate"), "p50"] < df.loc[("ssim", "initial estimate"), "p50"]
+
+
+def test_filter_stats_with_a_teacher_report_label_quality_and_calibrate(data: dict) -> None:
+    from bench.experiments import SWEEP_PROFILES
+    from bench.filter_stats import TEACHER, filter_stats
+
+    semi = SWEEP_PROFILES["smoke"].semi
+    root = data["evaluation"].folder.parent
+    df = filter_stats("synth_ho3d", "train", "smoke", root=root, semi=semi, teacher=_model(), keep=0.5).set_index(["filter", "pose"])
+    refined = df.xs(TEACHER, level="pose")
+    assert len(refined) == 4 and (refined["frames"] == len(data["unlabelled"])).all()
+    assert refined["rejected_contact_f1"].notna().any() or refined["kept_contact_f1"].notna().all()
+    for name in ("chamfer", "penetration", "ssim"):
+        row = refined.loc[name]
+        assert row["calibrated"] >= row["threshold"] or row["kept_pct"] >= 50.0  # raised only where it kept under half
+        assert row["calibrated"] == row["threshold"] or row["p10"] <= row["calibrated"] <= row["p90"]
+    assert np.isnan(refined.loc["ssim full frame", "calibrated"])
