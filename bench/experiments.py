@@ -18,6 +18,7 @@ from typing import Any
 
 from s2contact.configs import with_overrides
 from s2contact.evaluate import EvalConfig
+from s2contact.filters import FilterConfig
 from s2contact.refine import REFINE_CONFIGS
 from s2contact.semi import SemiConfig
 from s2contact.trainer import TRAIN_PRESETS, TrainConfig
@@ -45,6 +46,12 @@ def _image(iterations: int) -> object:
     return replace(REFINE_CONFIGS["image"], iterations=iterations)
 
 
+# The paper's t_dist (it keeps 79 % of the converged seed-0 teacher's 48 refined HO-3D-like candidates);
+# its t_pen and t_SSIM keep 2 and 1 of them, so they are raised to the candidates' median (rounded up),
+# `s2contact.filters.calibrated`: python -m bench.filter_stats --profile converged --teacher
+# ho3d/GCN-Contact-w-o-semi-s0-c7bb6b54a7 (commit 183c9ee, results/filter_stats_converged_teacher.csv)
+CONVERGED_FILTERS = FilterConfig(t_pen=28.96, t_ssim=0.454)
+
 SWEEP_PROFILES = {
     "smoke": SweepProfile(
         "smoke",
@@ -65,14 +72,15 @@ SWEEP_PROFILES = {
         EvalConfig(batch_size=32, obj_points=512, refine=_image(100), hand_object_metrics=True),
     ),
     # trains to the plateau of the convergence study (bench.convergence: 400 steps at the paper's
-    # lr 1e-3, warm-up + cosine) on the quick world, and refines with the paper's settings
+    # lr 1e-3, warm-up + cosine) on the quick world, and refines with the paper's settings; the
+    # pseudo-label thresholds are placed on the teacher's refined candidates (CONVERGED_FILTERS)
     "converged": SweepProfile(
         "converged",
         "quick",
         TrainConfig(epochs=16, batch_size=16, obj_points=512, max_steps_per_epoch=25, lr_schedule="cosine", warmup_steps=20),
         EvalConfig(batch_size=32, obj_points=512, refine=REFINE_CONFIGS["contactpose"]),
         TrainConfig(epochs=4, batch_size=16, obj_points=512, max_steps_per_epoch=25),
-        SemiConfig(obj_points=512),
+        SemiConfig(obj_points=512, filters=CONVERGED_FILTERS),
         EvalConfig(batch_size=32, obj_points=512, refine=REFINE_CONFIGS["image"], hand_object_metrics=True),
     ),
     "paper": SweepProfile(
