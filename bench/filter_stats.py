@@ -42,9 +42,8 @@ from s2contact.refine import RefineConfig
 from s2contact.semi import SemiConfig
 
 from .experiments import SWEEP_PROFILES
-from .run_config import RunConfig
-from .runner import trained_model
-from .store import REFERENCE_DIR, RunSpec, RunStore, git_commit, short_commit
+from .runner import recorded_network
+from .store import REFERENCE_DIR, git_commit, short_commit
 
 log = logging.getLogger(__name__)
 
@@ -168,14 +167,11 @@ def main(argv: list[str] | None = None) -> int:
     semi = profile.semi  # the sweep profile's refinement, teacher input and thresholds
     teacher, seed, stem = None, 0, "filter_stats"
     if args.teacher is not None:
-        runs = RunStore(args.store / "runs")
-        if not runs.has(args.teacher):
-            ap.error(f"--teacher {args.teacher}: no such run recorded in {args.store / 'runs'}")
-        record = runs.read(args.teacher)
-        spec = RunSpec(record["experiment"], record["name"], record["config"], record["seed"])
-        if RunConfig.from_json(spec.config).backbone is None:
-            ap.error(f"--teacher {args.teacher} is the oracle: it has no network to label with")
-        teacher, seed, stem = trained_model(args.store, spec), spec.seed, f"filter_stats_{args.profile}_teacher"
+        try:
+            teacher, spec = recorded_network(args.store, args.teacher)
+        except ValueError as err:
+            ap.error(f"--teacher: {err}")
+        seed, stem = spec.seed, f"filter_stats_{args.profile}_teacher"
     df = filter_stats(args.dataset, args.split, profile.data, semi.filters, semi=semi, teacher=teacher, seed=seed, keep=args.keep)
     df = df.assign(teacher=args.teacher or "", commit=short_commit(git_commit()))
     path = write_text_atomic(args.out / f"{stem}.csv", df.to_csv(index=False))

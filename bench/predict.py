@@ -44,7 +44,7 @@ from s2contact.refine import REFINE_CONFIGS
 from s2contact.trainer import load_checkpoint
 
 from .run_config import check_key, parse_overrides
-from .store import REFERENCE_DIR, USER_DIR, RunSpec, RunStore
+from .store import REFERENCE_DIR, USER_DIR, RunStore
 
 HAND_FILE_KEYS = ("model", "ncomps", "flat_hand_mean", "fingertips", *HAND_PARAM_FIELDS)
 
@@ -102,10 +102,9 @@ def load_model(model: str, store: Path | None, backbone: str | None, model_overr
     for out in stores:
         runs = RunStore(out / "runs")
         if runs.has(model):
-            record = runs.read(model)
-            spec = RunSpec(record["experiment"], record["name"], record["config"], record["seed"])
+            spec = runs.spec(model)
             try:
-                return trained_model(out, spec), f"run {model} ({record['config']['backbone']}) of {out}"
+                return trained_model(out, spec), f"run {model} ({spec.config['backbone']}) of {out}"
             except FileNotFoundError as err:
                 raise FileNotFoundError(f"run {model} is recorded in {out} but its trained model is not there ({err})") from None
     raise FileNotFoundError(f"{model}: neither a checkpoint file nor a run id recorded in {', '.join(map(str, stores))}")

@@ -41,8 +41,8 @@ from s2contact.seeding import seed_for, seeded_global_rng
 from s2contact.trainer import training_histogram
 
 from .run_config import RunConfig
-from .runner import trained_model
-from .store import REFERENCE_DIR, USER_DIR, RunSpec, RunStore
+from .runner import recorded_network
+from .store import REFERENCE_DIR, USER_DIR
 from .tables import write_study
 
 log = logging.getLogger(__name__)
@@ -126,16 +126,12 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--fit-samples", type=positive_int, default=64, help="training samples the threshold is fitted on")
     ap.add_argument("--out", type=output_dir, default=USER_DIR)
     args = parse_with_plugins(ap, argv)
-    runs = RunStore(args.store / "runs")
-    if not runs.has(args.run):
-        ap.error(f"{args.run}: no such run recorded in {args.store / 'runs'}")
-    record = runs.read(args.run)
-    spec = RunSpec(record["experiment"], record["name"], record["config"], record["seed"])
+    try:
+        model, spec = recorded_network(args.store, args.run)
+    except ValueError as err:
+        ap.error(str(err))
     cfg = RunConfig.from_json(spec.config)
-    if cfg.backbone is None:
-        ap.error(f"{args.run} is the oracle: it has no network to read out")
-    torch.manual_seed(spec.seed)  # an untrained row's weights, as the sweep draws them
-    df = measure(trained_model(args.store, spec), cfg, args.set, args.samples, args.fit_samples, spec.seed).assign(run=args.run)
+    df = measure(model, cfg, args.set, args.samples, args.fit_samples, spec.seed).assign(run=args.run)
     stem = f"{args.run.replace('/', '__')}__{args.set}"
     write_study(df, Path(args.out) / "readout" / f"{stem}.csv", "python -m bench.readout", argv, digits=3)
     return 0

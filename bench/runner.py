@@ -29,7 +29,7 @@ from s2contact.semi import EMATeacher, SemiSupervisedObjective
 from s2contact.trainer import CHECKPOINT, SupervisedObjective, Trainer, load_checkpoint
 
 from .run_config import VAL_SPLIT, RunConfig
-from .store import RunSpec
+from .store import RunSpec, RunStore
 
 
 def _digest(data: dict) -> str:
@@ -62,6 +62,18 @@ def trained_model(out: Path, spec: RunSpec) -> torch.nn.Module:
         folder = semi_dir(out, spec) if cfg.semi is not None else model_dir(out, spec)
         model.load_state_dict(load_checkpoint(folder / CHECKPOINT)["model"])
     return model.eval()
+
+
+def recorded_network(out: Path, run_id: str) -> tuple[torch.nn.Module, RunSpec]:
+    """The network of the run `run_id` recorded under `out` (its runs/ and models/) as it was
+    evaluated, and its spec; an untrained row's weights drawn from its seed as the sweep draws them.
+    ValueError for a run that is not recorded there or has no network (the oracle)."""
+    runs = RunStore(out / "runs")
+    if not runs.has(run_id):
+        raise ValueError(f"{run_id}: no such run recorded in {out / 'runs'}")
+    spec = runs.spec(run_id)
+    torch.manual_seed(spec.seed)
+    return trained_model(out, spec), spec
 
 
 def training_sets(spec: RunSpec) -> tuple[SampleDataset, SampleDataset]:

@@ -293,6 +293,11 @@ class RunStore:
         text = json.dumps(record, indent=2, allow_nan=False, ensure_ascii=False) + "\n"
         return write_text_atomic(self.path(spec), text)
 
+    def spec(self, run_id: str) -> RunSpec:
+        """The spec of the recorded run `run_id` (to rebuild its network or rerun it)."""
+        record = self.read(run_id)
+        return RunSpec(record["experiment"], record["name"], record["config"], record["seed"])
+
     def read(self, spec_or_id: RunSpec | str) -> dict[str, Any]:
         """The record of `spec_or_id`; FileNotFoundError or `RecordError`, naming the file, otherwise.
         ``null`` metrics and timings come back as NaN."""

@@ -312,3 +312,14 @@ def test_filter_stats_with_a_teacher_report_label_quality_and_calibrate(data: di
         assert row["calibrated"] >= row["threshold"] or row["kept_pct"] >= 50.0  # raised only where it kept under half
         assert row["calibrated"] == row["threshold"] or row["p10"] <= row["calibrated"] <= row["p90"]
     assert np.isnan(refined.loc["ssim full frame", "calibrated"])
+
+
+def test_filter_stats_command_refuses_bad_teachers_and_shares(tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
+    from bench import filter_stats
+
+    with pytest.raises(SystemExit):
+        filter_stats.main(["--teacher", "ho3d/nope-s0-0000000000", "--store", str(tmp_path), "--out", str(tmp_path)])
+    assert "--teacher: ho3d/nope-s0-0000000000: no such run recorded" in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        filter_stats.main(["--keep", "1.5", "--out", str(tmp_path)])
+    assert "--keep must lie in (0, 1]" in capsys.readouterr().err
