@@ -21,6 +21,7 @@ import torch
 
 ENV_OPT_OUT = "S2CONTACT_MALLOC"  # set to "default" to leave the allocator alone
 _M_TRIM_THRESHOLD, _M_TOP_PAD, _M_MMAP_MAX = -1, -2, -4
+_NEVER = -1  # as M_TRIM_THRESHOLD: glibc converts the int to size_t, so the threshold is never reached
 _state: str | None = None
 
 
@@ -39,9 +40,12 @@ def preloaded_allocator() -> str | None:
 def tune_allocator() -> str:
     """Keep freed tensor memory in this process (glibc only); returns what the allocator now is.
 
-    Sets ``M_MMAP_MAX=0`` (no per-allocation mmap), ``M_TRIM_THRESHOLD`` to 2 GiB and ``M_TOP_PAD``
-    to 1 GiB. Leaves a preloaded tcmalloc/jemalloc alone, and does nothing when the environment
-    variable ``S2CONTACT_MALLOC=default`` is set. Idempotent.
+    Sets ``M_MMAP_MAX=0`` (no per-allocation mmap), ``M_TRIM_THRESHOLD`` to −1 (glibc reads it as
+    SIZE_MAX: the heap is never trimmed) and ``M_TOP_PAD`` to 1 GiB. With a finite threshold (it was
+    2 GiB, the largest positive int) every training step at batch 64 handed its activations back to
+    the kernel and faulted them in again, which on this project's VMs costs seconds per step.
+    Leaves a preloaded tcmalloc/jemalloc alone, and does nothing when the environment variable
+    ``S2CONTACT_MALLOC=default`` is set. Idempotent.
     """
     global _state
     if _state is not None:
@@ -53,7 +57,7 @@ def tune_allocator() -> str:
         _state = f"glibc default ({ENV_OPT_OUT}=default)"
     elif platform.system() == "Linux" and platform.libc_ver()[0] == "glibc":
         libc = ctypes.CDLL("libc.so.6")
-        ok = all(libc.mallopt(opt, value) for opt, value in ((_M_MMAP_MAX, 0), (_M_TRIM_THRESHOLD, 2**31 - 1), (_M_TOP_PAD, 2**30)))
+        ok = all(libc.mallopt(opt, value) for opt, value in ((_M_MMAP_MAX, 0), (_M_TRIM_THRESHOLD, _NEVER), (_M_TOP_PAD, 2**30)))
         _state = "glibc, freed memory kept (mallopt)" if ok else "glibc default (mallopt refused)"
     else:
         _state = "system default"

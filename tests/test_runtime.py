@@ -26,6 +26,34 @@ def test_tunes_glibc_and_is_idempotent() -> None:
     assert out.stdout.strip() == "glibc, freed memory kept (mallopt)"
 
 
+KEEP_PROBE = """
+import resource, torch
+from s2contact.runtime import tune_allocator
+tune_allocator()
+def rss():  # resident bytes now (the second field of statm, in pages)
+    return int(open("/proc/self/statm").read().split()[1]) * resource.getpagesize()
+base = rss()  # read once first, so reading again allocates nothing above the block and it borders the heap's top
+block = torch.empty(int(2.2 * 2**30), dtype=torch.uint8).fill_(1)  # above the old 2 GiB trim threshold
+held = rss() - base
+del block
+print((rss() - base) / held)
+"""
+
+
+@pytest.mark.skipif(platform.libc_ver()[0] != "glibc" or not Path("/proc/self/statm").exists(), reason="glibc on Linux only")
+def test_freed_memory_stays_with_the_process() -> None:
+    """Tuned, a freed 2.2 GiB block stays resident (the heap is never trimmed, so the next step does not
+    fault it in again); glibc's default hands it back at once."""
+    env = {k: v for k, v in os.environ.items() if k != "S2CONTACT_MALLOC"}
+
+    def kept(**extra: str) -> float:
+        out = subprocess.run([sys.executable, "-c", KEEP_PROBE], env={**env, **extra}, capture_output=True, text=True, check=True)
+        return float(out.stdout.strip().splitlines()[-1])
+
+    assert kept() > 0.9
+    assert kept(S2CONTACT_MALLOC="default") < 0.5
+
+
 def test_opt_out() -> None:
     assert _run(S2CONTACT_MALLOC="default") == "glibc default (S2CONTACT_MALLOC=default)"
 
