@@ -63,7 +63,8 @@ log = logging.getLogger(__name__)
 def save_figure(fig: plt.Figure, path: Path, provenance: str) -> Path:
     """Write `fig` as ``path`` (PNG, `DPI`) and beside it as PDF, with its provenance (command,
     profile, seeds, commits) in a footer and in each file's metadata; returns the PNG's path."""
-    fig.text(0.0, -0.02, provenance, fontsize=5, color="grey", ha="left", va="top")
+    lowest = fig.get_tightbbox(fig.canvas.get_renderer()).y0 / fig.get_figheight()  # below every legend and label
+    fig.text(0.0, min(lowest, 0.0) - 0.01, provenance, fontsize=5, color="grey", ha="left", va="top")
     for suffix, meta in (
         (".pdf", {"Creator": "s2contact-bench", "Subject": provenance}),
         (".png", {"Software": "s2contact-bench", "Description": provenance}),

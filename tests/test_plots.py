@@ -8,7 +8,17 @@ from pathlib import Path
 from PIL import Image
 
 from bench.experiments import SWEEP_PROFILES, get_experiment
-from bench.plots import DPI, FILTER_COLORS, backbone_label, plot_ablation, plot_cost, plot_pseudo_labels, plot_training, write_figures
+from bench.plots import (
+    DPI,
+    FILTER_COLORS,
+    backbone_label,
+    plot_ablation,
+    plot_cost,
+    plot_pseudo_labels,
+    plot_training,
+    save_figure,
+    write_figures,
+)
 from bench.store import RunStore
 from s2contact.filters import FILTERS
 
@@ -59,3 +69,20 @@ def test_one_colour_per_filter_and_readable_cost_labels(tmp_path: Path) -> None:
     assert png.is_file() and png.with_suffix(".pdf").is_file()
     assert backbone_label("pointnet2") == "PointNet++" and backbone_label("gcn_contact", "d=2") == "GCN-Contact\nd=2"
     assert backbone_label("my_mlp") == "my_mlp"  # a plug-in keeps its registry id
+
+
+def test_the_provenance_footer_sits_below_a_bottom_legend(tmp_path: Path) -> None:
+    """The footer goes under the lowest artist, so a figure-level legend below the axes (the
+    pseudo-label and qualitative figures put theirs there) does not cover it."""
+    import matplotlib.pyplot as plt
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+
+    fig, ax = plt.subplots(figsize=(3, 2))
+    ax.plot([0, 1], [0, 1], label="a line")
+    legend = fig.legend(loc="lower center", bbox_to_anchor=(0.5, -0.12), frameon=False)
+    save_figure(fig, tmp_path / "f.png", "python -m bench.plots --profile smoke")
+    renderer = FigureCanvasAgg(fig).get_renderer()  # the figure is closed: measure on a fresh canvas
+    footer = fig.texts[-1]
+    assert footer.get_text().startswith("python -m bench.plots")
+    assert footer.get_window_extent(renderer).y1 <= legend.get_window_extent(renderer).y0
+    assert (tmp_path / "f.png").is_file() and (tmp_path / "f.pdf").is_file()
