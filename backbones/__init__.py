@@ -4,8 +4,10 @@
 >>> model = build_contact_model("gcn_contact", k=10, d=4)   # logits = model(pos, feat)
 """
 
+from . import _openmp  # noqa: F401, I001  (first: sets OpenMP's idle spin before anything loads torch)
+
 # registration order is listing order: the baselines first, then the graph networks
-from . import pointnet, pointnet2, dgcnn, gcn_contact  # noqa: F401, I001
+from . import pointnet, pointnet2, dgcnn, gcn_contact  # noqa: F401
 from .base import PointBackbone, check_points
 from .head import CONTACT_BINS, ContactHead, ContactHeadConfig
 from .model import ContactModel, build_contact_model

@@ -31,7 +31,7 @@ from s2contact.device import resolve_device
 from s2contact.io import write_text_atomic
 from s2contact.logs import progress
 from s2contact.machine import cpu_model, cpu_peak
-from s2contact.runtime import tune_allocator
+from s2contact.runtime import openmp_spin, tune_allocator
 
 from .counting import (
     Workload,
@@ -103,6 +103,7 @@ def measure(case: CostCase, work: Workload, device: torch.device, repeats: int) 
         "config": ",".join(f"{k}={v}" for k, v in case.cfg.items()),
         "batch": work.batch,
         "points": work.points,
+        "inputs": work.source,
         "params": params,
         "gmacs": macs / 1e9,
         "mac_gb": count_memory_access(case.backbone, case.cfg, work) / 1e9,
@@ -122,6 +123,7 @@ def measure(case: CostCase, work: Workload, device: torch.device, repeats: int) 
             log.warning("%s: %s", case.label, note)
         row |= machine | {
             "allocator": tune_allocator(),
+            "openmp": openmp_spin(),
             "gemm_gflops_ceiling": ceiling,
             "forward_ms": lat.forward_s * 1e3,
             "train_ms": lat.train_s * 1e3,
@@ -284,7 +286,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     allocator = tune_allocator()
     device = resolve_device(args.device)
     work = Workload.from_args(args)
-    header = f"# batch {work.batch}, N = {work.hand_points} + {work.object_points}, device {device}, allocator {allocator}"
+    header = (
+        f"# batch {work.batch}, N = {work.hand_points} + {work.object_points} ({work.source} inputs), "
+        f"device {device}, allocator {allocator}, {openmp_spin()}"
+    )
     if args.repeats > 0:
         m = machine_columns(device)
         peak = f"{m['peak_gflops']:.1f} GFLOP/s" if math.isfinite(m["peak_gflops"]) else "unknown"

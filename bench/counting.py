@@ -23,7 +23,7 @@ import time
 from collections import Counter
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, Literal
 
 import torch
 import torch.nn.functional as F
@@ -36,17 +36,41 @@ from torch.utils._pytree import tree_flatten
 
 from backbones import CONTACT_BINS, ContactModel, build_contact_model
 from s2contact.cli import positive_int
+from s2contact.data.features import NUM_FEATURES
+from s2contact.hand.base import HAND_VERTICES
 from s2contact.runtime import torch_threads
+
+InputSource = Literal["random", "world"]
+INPUT_SOURCES: tuple[str, ...] = ("random", "world")
+WORLD_DATASET = "synth_perturbed_contactpose"  # the world's Table 1 test set
 
 
 @dataclass(frozen=True)
 class Workload:
-    """One cost measurement's input: batch B of N = hand + object points with F features."""
+    """One cost measurement's input: batch B of N = hand + object points with F features.
+
+    `source` ``"random"``: uniform points in a 20 cm cube and N(0, 1) features, the same on every
+    machine and for any N. ``"world"``: the first B test samples of the embedded
+    `synth_perturbed_contactpose` world (778 hand points and `object_points` drawn object points,
+    ContactOpt's 25 features), the inputs the sweeps train on. The two differ in what
+    data-dependent ops cost (K-NN selection, ball queries, K-D trees): real clouds are stored in
+    spatial order and their neighbours cluster in index.
+    """
 
     batch: int = 64
     hand_points: int = 778
     object_points: int = 2048
     features: int = 25
+    source: InputSource = "random"
+
+    def __post_init__(self) -> None:
+        if self.source not in INPUT_SOURCES:
+            raise ValueError(f"Workload source must be one of {INPUT_SOURCES}, got {self.source!r}")
+        if self.source == "world" and (self.hand_points != HAND_VERTICES or self.features != NUM_FEATURES):
+            raise ValueError(
+                f"world inputs have {HAND_VERTICES} hand points and {NUM_FEATURES} features; "
+                f"got hand_points={self.hand_points}, features={self.features}"
+            )
 
     @property
     def points(self) -> int:
@@ -54,22 +78,40 @@ class Workload:
 
     @staticmethod
     def add_arguments(p: argparse.ArgumentParser, batch: int) -> None:
-        """``--batch`` (default `batch`), ``--hand-points`` and ``--object-points``: the workload a cost command times."""
+        """``--batch`` (default `batch`), ``--hand-points``, ``--object-points`` and ``--inputs``: the
+        workload a cost command times."""
         p.add_argument("--batch", type=positive_int, default=batch)
-        p.add_argument("--hand-points", type=positive_int, default=778)
+        p.add_argument("--hand-points", type=positive_int, default=HAND_VERTICES)
         p.add_argument("--object-points", type=positive_int, default=2048)
+        p.add_argument(
+            "--inputs", choices=INPUT_SOURCES, default="random", help=f"random clouds, or the first test samples of {WORLD_DATASET}"
+        )
 
     @classmethod
     def from_args(cls, args: argparse.Namespace) -> Workload:
-        return cls(batch=args.batch, hand_points=args.hand_points, object_points=args.object_points)
+        return cls(batch=args.batch, hand_points=args.hand_points, object_points=args.object_points, source=args.inputs)
 
     def inputs(self, device: torch.device | str = "cpu", batch: int | None = None) -> tuple[torch.Tensor, torch.Tensor]:
-        """Random (pos, feat) at hand-object scale: points in a 20 cm cube, features ~ N(0, 1)."""
+        """(pos, feat) of shapes (B, N, 3) and (B, N, F), from `source`; the same on every call."""
         b = self.batch if batch is None else batch
         gen = torch.Generator().manual_seed(0)
-        pos = torch.rand(b, self.points, 3, generator=gen) * 0.2
-        feat = torch.randn(b, self.points, self.features, generator=gen)
+        if self.source == "world":
+            pos, feat = world_inputs(b, self.object_points, gen)
+        else:
+            pos = torch.rand(b, self.points, 3, generator=gen) * 0.2
+            feat = torch.randn(b, self.points, self.features, generator=gen)
         return pos.to(device), feat.to(device)
+
+
+def world_inputs(batch: int, object_points: int, generator: torch.Generator) -> tuple[torch.Tensor, torch.Tensor]:
+    """The network inputs of the first `batch` test samples of `WORLD_DATASET` (quick profile),
+    cycling through the set when it has fewer: (B, 778 + object_points, 3) and (B, N, 25)."""
+    from s2contact.data.batch import BatchConfig, make_batch
+    from s2contact.data.registry import build_dataset
+
+    ds = build_dataset(WORLD_DATASET, "test")
+    b = make_batch([ds[i % len(ds)] for i in range(batch)], BatchConfig(obj_points=object_points), generator)
+    return b.pos, b.feat
 
 
 # ---------------------------------------------------------------- FLOPs (fvcore + handlers)

@@ -30,7 +30,7 @@ from backbones.layers import MLP, EdgeConv, LinearBlock
 from s2contact.cli import output_dir, parse_with_plugins, positive_int
 from s2contact.io import write_text_atomic
 from s2contact.machine import cpu_isa, cpu_model
-from s2contact.runtime import tune_allocator
+from s2contact.runtime import openmp_spin, tune_allocator
 
 from .counting import Workload
 from .speedup import forward, max_relative_gap, seconds, train_step
@@ -133,6 +133,7 @@ def compare(name: str, work: Workload, repeats: int) -> list[dict[str, Any]]:
             "model": name,
             "form": f,
             "batch": work.batch,
+            "inputs": work.source,
             "forward_gap": max_relative_gap([outs[f]], [outs["default"]]),
             "grad_gap": max_relative_gap(grads[f], grads["default"]),
             "forward_ms": median[f]["forward"] * 1e3,
@@ -162,8 +163,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     allocator = tune_allocator()
     work = Workload.from_args(args)
     print(
-        f"# {cpu_model()} ({cpu_isa()}, {torch.get_num_threads()} threads), allocator {allocator}, batch {work.batch}, "
-        f"N = {work.points}, torch_geometric {torch_geometric.__version__}; {KNN_NOTE}"
+        f"# {cpu_model()} ({cpu_isa()}, {torch.get_num_threads()} threads), allocator {allocator}, {openmp_spin()}, batch {work.batch}, "
+        f"N = {work.points} ({work.source} inputs), torch_geometric {torch_geometric.__version__}; {KNN_NOTE}"
     )
     df = pd.DataFrame([row for n in names for row in compare(n, work, args.repeats)])
     print(df.to_string(index=False, float_format=lambda v: f"{v:.3g}"))

@@ -34,7 +34,7 @@ from backbones import ContactModel, build_contact_model, list_backbones
 from s2contact.cli import output_dir, parse_with_plugins, positive_int
 from s2contact.io import write_text_atomic
 from s2contact.machine import cpu_isa, cpu_model
-from s2contact.runtime import tune_allocator
+from s2contact.runtime import openmp_spin, tune_allocator
 
 from .counting import Workload, contact_loss
 from .store import USER_DIR
@@ -119,7 +119,7 @@ def compare(name: str, before: ModuleType, work: Workload, repeats: int) -> dict
             times[f"{side}_train"].append(seconds(train_step, model, pos, feat))
     wall = {k: statistics.median(w for w, _ in v) for k, v in times.items()}
     cpu = {k: statistics.median(c for _, c in v) for k, v in times.items()}
-    row: dict[str, Any] = {"model": name, "batch": work.batch, **gaps}
+    row: dict[str, Any] = {"model": name, "batch": work.batch, "inputs": work.source, **gaps}
     for step in ("forward", "train"):
         row |= {
             f"before_{step}_ms": wall[f"before_{step}"] * 1e3,
@@ -140,7 +140,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = parse_with_plugins(p, argv)
     allocator = tune_allocator()
     work = Workload.from_args(args)
-    print(f"# {cpu_model()} ({cpu_isa()}, {torch.get_num_threads()} threads), allocator {allocator}, batch {work.batch}, N = {work.points}")
+    print(
+        f"# {cpu_model()} ({cpu_isa()}, {torch.get_num_threads()} threads), allocator {allocator}, {openmp_spin()}, "
+        f"batch {work.batch}, N = {work.points} ({work.source} inputs)"
+    )
     with tempfile.TemporaryDirectory() as tmp:
         before = import_backbones_at(args.before, Path(tmp))
         rows = [compare(n.strip(), before, work, args.repeats) for n in args.backbones.split(",") if n.strip()]

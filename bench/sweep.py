@@ -24,7 +24,7 @@ import pandas as pd
 
 from s2contact.cli import HelpFormatter, device_name, non_negative_int, output_dir, parse_with_plugins, positive_int
 from s2contact.device import resolve_device
-from s2contact.runtime import tune_allocator
+from s2contact.runtime import openmp_spin, tune_allocator
 
 from .executors import EXECUTORS, ExecutorConfig, run_specs
 from .experiments import EXPERIMENTS, SWEEP_PROFILES, Experiment, SweepProfile, get_experiment
@@ -98,7 +98,7 @@ def main(argv: list[str] | None = None) -> int:
         check_real_data(configs, overrides)
     except ValueError as err:
         ap.error(str(err))
-    log.info("allocator: %s; device: %s; executor: %s", tune_allocator(), resolve_device(args.device), args.executor)
+    log.info("allocator: %s; %s; device: %s; executor: %s", tune_allocator(), openmp_spin(), resolve_device(args.device), args.executor)
     profile = SWEEP_PROFILES[args.profile]
     executor = (
         args.executor,

@@ -6,6 +6,7 @@ that cost more time than the arithmetic: a DGCNN training step at batch 16 took 
 default allocator, 3.7 s with glibc told to keep freed memory (and 3.8 s with tcmalloc preloaded).
 `tune_allocator` does that for the current process; the price is a higher resident high-water mark
 (5.6 GB instead of 3.7 GB in that run). It is never applied on import, only by the commands.
+`openmp_spin` reports the other process setting, OpenMP's idle spin, which `backbones` sets on import.
 """
 
 from __future__ import annotations
@@ -18,6 +19,8 @@ from contextlib import contextmanager
 from pathlib import Path
 
 import torch
+
+from backbones import _openmp
 
 ENV_OPT_OUT = "S2CONTACT_MALLOC"  # set to "default" to leave the allocator alone
 _M_TRIM_THRESHOLD, _M_TOP_PAD, _M_MMAP_MAX = -1, -2, -4
@@ -62,6 +65,13 @@ def tune_allocator() -> str:
     else:
         _state = "system default"
     return _state
+
+
+def openmp_spin() -> str:
+    """How idle OpenMP threads wait in this process: set when `backbones` was first imported
+    (`backbones._openmp`; it must precede torch's loading, so unlike the allocator it is applied on
+    import). Commands print it beside the allocator."""
+    return _openmp.STATE
 
 
 @contextmanager

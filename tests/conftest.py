@@ -14,7 +14,7 @@ from pathlib import Path
 
 import pytest
 
-from s2contact.runtime import tune_allocator
+from s2contact.runtime import openmp_spin, tune_allocator
 
 BENCHMARK_JSON = Path(__file__).resolve().parent.parent / "results" / "benchmarks" / "benchmarks.json"
 
@@ -24,6 +24,7 @@ ALLOCATOR = pytest.StashKey[str]()
 
 def pytest_benchmark_update_machine_info(config: pytest.Config, machine_info: dict) -> None:
     machine_info["allocator"] = config.stash.get(ALLOCATOR, "glibc default")
+    machine_info["openmp"] = openmp_spin()
 
 
 def pytest_addoption(parser: pytest.Parser) -> None:

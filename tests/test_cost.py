@@ -53,6 +53,27 @@ def test_flops_are_linear_in_batch() -> None:
     assert three == 3 * one
 
 
+def test_world_inputs_are_the_worlds_test_samples() -> None:
+    """``source="world"``: the embedded world's first test samples as the network sees them (hand
+    first, contact frame), the same on every call, and the same network inputs a sweep batch of
+    those samples gives; shapes the world cannot fill are refused by name."""
+    from s2contact.data.batch import BatchConfig, make_batch
+    from s2contact.data.registry import build_dataset
+
+    work = Workload(batch=3, object_points=64, source="world")
+    pos, feat = work.inputs()
+    assert pos.shape == (3, 778 + 64, 3) and feat.shape == (3, 778 + 64, 25)
+    again = work.inputs()
+    assert torch.equal(pos, again[0]) and torch.equal(feat, again[1])
+    ds = build_dataset("synth_perturbed_contactpose", "test")
+    want = make_batch([ds[i] for i in range(3)], BatchConfig(obj_points=64), torch.Generator().manual_seed(0))
+    assert torch.equal(pos, want.pos) and torch.equal(feat, want.feat)
+    with pytest.raises(ValueError, match="hand_points=50"):
+        Workload(hand_points=50, source="world")
+    with pytest.raises(ValueError, match="source must be one of"):
+        Workload(source="real")  # type: ignore[arg-type]
+
+
 def test_memory_access_of_a_linear_layer() -> None:
     """y = x Wᵀ + b reads x, W, b and writes y; the reshape views around it cost nothing."""
     lin = nn.Linear(8, 16)
@@ -97,6 +118,7 @@ def test_cli_writes_tables(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -
     df = pd.read_csv(tmp_path / "cost.csv")
     assert list(df["model"]) == ["pointnet2", "gcn_contact", "dgcnn"]
     assert list(df["params"]) == [1_424_138, 587_658, 530_442]
+    assert set(df["inputs"]) == {"random"}
     assert df.loc[df["model"] == "pointnet2", "params_x"].item() == 1.0
     commit = short_commit(git_commit())
     assert set(df["commit"]) == {commit}  # every file names the command and commit that made it

@@ -212,6 +212,25 @@ def test_smallest_k_ties_take_the_lower_index_and_views_work() -> None:
     assert smallest_k(torch.empty(2, 9, 30, device="meta"), 5).shape == (2, 9, 5)
 
 
+@pytest.mark.parametrize("order", ["decreasing", "increasing", "clustered", "few values"])
+@pytest.mark.parametrize("k", [1, 7, 40, 100])
+def test_smallest_k_is_the_stable_order_on_structured_rows(order: str, k: int) -> None:
+    """Rows whose entries fall, rise, cluster in index (a point cloud in spatial order) or repeat
+    a few values: the compiled selection's bound on the k-th smallest must never drop one of them,
+    and ties go to the lower index, as a stable sort orders them."""
+    g = torch.Generator().manual_seed(k)
+    N = 300
+    base = torch.rand(6, N, generator=g)
+    key = {
+        "decreasing": base.sort(dim=-1, descending=True).values,
+        "increasing": base.sort(dim=-1).values,
+        "clustered": (torch.arange(N) - torch.randint(0, N, (6, 1), generator=g)).abs().float() + base,
+        "few values": torch.randint(0, 4, (6, N), generator=g).float(),
+    }[order]
+    want = key.argsort(dim=-1, stable=True)[..., :k]
+    assert smallest_k(key, k).tolist() == want.tolist()
+
+
 def test_resolve_auto() -> None:
     """auto takes the K-D tree for concrete CPU 3-D data, the tiled path in 25-D or on meta tensors."""
     assert resolve_knn_method(torch.rand(1, 10, 3), "auto") == "kdtree"

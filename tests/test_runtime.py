@@ -97,3 +97,29 @@ def test_worker_tasks_run_on_one_thread_and_leave_none_behind(tmp_path: Path, mo
         assert (tmp_path / "00000" / "FAILED").is_file()  # the task still wrote its (stubbed) result
     finally:
         torch.set_num_threads(original)
+
+
+SPIN_PROBE = "import os, {first}; from backbones import _openmp; print(_openmp.STATE); print(os.environ.get('GOMP_SPINCOUNT'))"
+OPENMP_VARS = ("GOMP_SPINCOUNT", "OMP_WAIT_POLICY", "S2CONTACT_OMP_SPIN")
+
+
+@pytest.mark.parametrize(
+    ("first", "env", "state", "spin"),
+    [
+        ("s2contact", {}, "GOMP_SPINCOUNT=10000", "10000"),  # any of the three packages, before torch
+        ("bench", {}, "GOMP_SPINCOUNT=10000", "10000"),
+        ("torch", {}, "OpenMP default (torch was imported before backbones, too late to set GOMP_SPINCOUNT)", "None"),
+        ("s2contact", {"GOMP_SPINCOUNT": "77"}, "GOMP_SPINCOUNT=77 (from the environment)", "77"),
+        ("s2contact", {"OMP_WAIT_POLICY": "PASSIVE"}, "OMP_WAIT_POLICY=PASSIVE (from the environment)", "None"),
+        ("s2contact", {"S2CONTACT_OMP_SPIN": "default"}, "OpenMP default (S2CONTACT_OMP_SPIN=default)", "None"),
+    ],
+)
+def test_openmp_spin_is_set_before_torch_loads(first: str, env: dict[str, str], state: str, spin: str) -> None:
+    """Importing a package of the harness first caps OpenMP's idle spin in the environment, where
+    GNU OpenMP reads it as torch loads; a user's own setting, the opt-out and a torch imported
+    earlier (too late) leave it alone, and the state says which."""
+    base = {k: v for k, v in os.environ.items() if k not in OPENMP_VARS}
+    out = subprocess.run(
+        [sys.executable, "-c", SPIN_PROBE.format(first=first)], env={**base, **env}, capture_output=True, text=True, check=True
+    )
+    assert out.stdout.splitlines() == [state, spin]

@@ -56,20 +56,46 @@ def _brute(query: torch.Tensor, ref: torch.Tensor, k: int) -> tuple[torch.Tensor
     return dist.square(), idx
 
 
+@numba.njit(nogil=True, cache=True, fastmath=True)
+def _interleaved_minima(row, mins):
+    """mins[t] = the smallest of row[t], row[t + m], row[t + 2m], ... (m = len(mins) <= len(row)):
+    one vectorised pass. Interleaved rather than contiguous blocks, so that a row whose small
+    entries cluster in index (a point cloud stored in spatial order) still spreads them over blocks."""
+    m, N = mins.shape[0], row.shape[0]
+    mins[:] = row[:m]
+    c = m
+    while c + m <= N:
+        for t in range(m):
+            mins[t] = min(mins[t], row[c + t])
+        c += m
+    for t in range(N - c):
+        mins[t] = min(mins[t], row[c + t])
+
+
 @numba.njit(nogil=True, cache=True)
 def _select_smallest(key, k, out, lo, hi):
     """out[r] = the indices of the k smallest entries of key[r] (N,), smallest first, for rows
-    lo..hi − 1: one pass per row keeping a sorted buffer of k, so an entry costs one comparison
-    unless it enters the buffer (about k·(1 + ln(N/k)) of the N do). Ties: the lower index first."""
+    lo..hi − 1. Ties: the lower index first (the order of a stable sort).
+
+    The k-th smallest of the minima of m = min(N, 2k) disjoint blocks bounds the row's k-th
+    smallest from above (k distinct entries are at or below it), so the pass that keeps a sorted
+    buffer of k skips every entry above that bound and inserts about 1.4k candidates (54 of 2826
+    at k = 40), where a plain buffer inserts about k·(1 + ln(N/k)), and every entry when they fall
+    along the row. Against the plain buffer, same indices: 2.1x at GCN-Contact's K·d = 40 and 1.3x
+    at k = 10 on the embedded world's inputs, 1.0-1.4x on random keys, 10-15x on rows sorted
+    along the index (scratch runs, 2-core Xeon)."""
     N = key.shape[1]
     best = np.empty(k, key.dtype)
     at = np.empty(k, np.int64)
+    mins = np.empty(min(N, 2 * k), key.dtype)
     for r in range(lo, hi):
         row = key[r]
+        _interleaved_minima(row, mins)
+        bound = np.partition(mins, k - 1)[k - 1]
         n = 0  # entries in the buffer
         for j in range(N):
             v = row[j]
-            if n < k or v < best[k - 1]:
+            if v <= bound and (n < k or v < best[k - 1]):
                 u = n if n < k else k - 1  # the free slot, or the dropped worst
                 while u > 0 and best[u - 1] > v:
                     best[u] = best[u - 1]
@@ -84,7 +110,7 @@ def _select_smallest(key, k, out, lo, hi):
 def smallest_k(key: torch.Tensor, k: int) -> torch.Tensor:
     """Indices (..., k) of the k smallest entries along the last dimension of `key` (..., N),
     smallest first. On concrete CPU tensors a compiled selection (`_select_smallest`, rows over
-    torch's threads): 1.5-1.9x faster than `topk` at the K-NN tiles of DGCNN and GCN-Contact
+    torch's threads): 1.6-2.4x faster than `topk` at the K-NN tiles of DGCNN and GCN-Contact
     (tests/benchmarks/test_speed_ops.py). Elsewhere `topk`. NaN keys are not supported."""
     if key.device.type != "cpu" or not is_concrete(key) or key.dtype not in (torch.float32, torch.float64):
         return _topk_smallest(key, k)
