@@ -1,12 +1,12 @@
 """How long idle OpenMP threads spin, set before torch loads (GNU OpenMP reads it once, at load).
 
 torch's CPU ops run on GNU OpenMP threads, which busy-wait after each parallel region so that the
-next one starts at once: ``GOMP_SPINCOUNT`` rounds, 300,000 by default, about 16 ms at the
-~140-cycle ``pause`` of recent Xeons. This package's compiled kernels (K-NN selection, the edge
+next one starts at once: ``GOMP_SPINCOUNT`` rounds, 300,000 by default (about 16 ms if ``pause``
+takes the ~140 cycles documented for Skylake-generation Xeons). This package's compiled kernels (K-NN selection, the edge
 passes, K-D trees) run on their own Python threads (`backbones.ops.threads`) right after such
 regions, and where there are as many cores as threads the spinning threads take the cores from
 them: on the 2-core development machine the K-NN selection of GCN-Contact's feature graph ran 2x
-slower behind its distance tiles. 10,000 rounds (well under a millisecond) keeps back-to-back torch
+slower behind its distance tiles. 10,000 rounds (a thirtieth of the default) keeps back-to-back torch
 ops warm and gives the cores back to the kernels. Measured there in seven alternating pairs of
 fresh processes at the sweep's training shape (batch 16, N = 1290), mean forward / training step:
 DGCNN 1.29x / 1.23x, GCN-Contact 1.20x / 1.14x, PointNet++ 1.17x / 1.06x, PointNet 1.03x / 1.04x
