@@ -58,9 +58,9 @@ class Workload:
     """
 
     batch: int = 64
-    hand_points: int = 778
+    hand_points: int = HAND_VERTICES
     object_points: int = 2048
-    features: int = 25
+    features: int = NUM_FEATURES
     source: InputSource = "random"
 
     def __post_init__(self) -> None:
@@ -81,8 +81,8 @@ class Workload:
         """``--batch`` (default `batch`), ``--hand-points``, ``--object-points`` and ``--inputs``: the
         workload a cost command times."""
         p.add_argument("--batch", type=positive_int, default=batch)
-        p.add_argument("--hand-points", type=positive_int, default=HAND_VERTICES)
-        p.add_argument("--object-points", type=positive_int, default=2048)
+        p.add_argument("--hand-points", type=positive_int, default=Workload.hand_points)
+        p.add_argument("--object-points", type=positive_int, default=Workload.object_points)
         p.add_argument(
             "--inputs", choices=INPUT_SOURCES, default="random", help=f"random clouds, or the first test samples of {WORLD_DATASET}"
         )
