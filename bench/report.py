@@ -75,6 +75,24 @@ def commits(records: list[dict]) -> str:
     return " ".join(sorted({short_commit(r.get("commit", "unknown")) for r in records}))
 
 
+def compute_summary(records: list[dict]) -> str:
+    """How long `records`' runs took and where, for a sweep's log: the sum of their recorded wall
+    times (``timings.total_s``) and the machines (CPU model, vector ISA, threads, device) they ran
+    on. A run that started from a saved checkpoint (resumed after a kill, or a model another
+    experiment trained) records only its own process, so the count of those is given beside."""
+    seconds = sum(float(r.get("timings", {}).get("total_s", 0.0)) for r in records)
+    resumed = sum(1 for r in records if (r.get("extra") or {}).get("resumed_from_epoch"))
+    machines = sorted({machine(r.get("versions", {})) for r in records})
+    note = f", {resumed} of them from a saved checkpoint (the training before it not counted)" if resumed else ""
+    return f"{seconds / 3600:.2f} h over {len(records)} runs{note}; on {'; '.join(machines) or 'no machine recorded'}"
+
+
+def machine(versions: Mapping[str, Any]) -> str:
+    """``Intel(R) Xeon(R) Processor (AVX512, 2 threads, cpu)`` from a record's ``versions``."""
+    device = versions.get("device") or "cpu"
+    return f"{versions.get('cpu_model', 'unknown CPU')} ({versions.get('cpu_isa', '?')}, {versions.get('threads', '?')} threads, {device})"
+
+
 def command(exp: Experiment, profile: SweepProfile, seeds: int, overrides: Overrides = None) -> str:
     """The sweep command line that makes the table (``data.root.*`` overrides spelled as ``--data``)."""
     words = [

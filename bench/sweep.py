@@ -28,7 +28,7 @@ from s2contact.runtime import openmp_spin, tune_allocator
 
 from .executors import EXECUTORS, ExecutorConfig, run_specs
 from .experiments import EXPERIMENTS, SWEEP_PROFILES, Experiment, SweepProfile, get_experiment
-from .report import Overrides, text_table, write_experiment_table
+from .report import Overrides, compute_summary, text_table, write_experiment_table
 from .run_config import RunConfig, add_run_arguments, check_real_data, run_overrides
 from .store import REFERENCE_DIR, USER_DIR, RunStore
 
@@ -174,6 +174,7 @@ def run_experiment(
     if beside:
         log.info("(reference): the maintainers' %s at the profile and seeds it was made with", reference_csv)
     log.info("wrote %s and %s", csv, tex)
+    log.info("compute in its records: %s", compute_summary([store.read(s) for s in specs if store.has(s)]))
 
 
 if __name__ == "__main__":

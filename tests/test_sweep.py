@@ -9,7 +9,7 @@ import pytest
 
 from bench import sweep
 from bench.experiments import EXPERIMENTS, SWEEP_PROFILES, get_experiment
-from bench.report import build_table, latex
+from bench.report import build_table, compute_summary, latex
 from bench.store import RunStore
 
 pytestmark = pytest.mark.usefixtures("sweep_cache")
@@ -103,7 +103,9 @@ def test_rerun_skips_and_force_reruns(smoke_run: Path, capsys: pytest.CaptureFix
     tex = (smoke_run / "table4a_ablation_k.tex").read_bytes()
     capsys.readouterr()
     sweep.main(["ablation_k", "--profile", "smoke", "--out", str(smoke_run)])
-    assert capsys.readouterr().err.count("recorded, skipped") == 5  # progress is logged (stderr)
+    err = capsys.readouterr().err
+    assert err.count("recorded, skipped") == 5  # progress is logged (stderr)
+    assert "compute in its records: " in err and " over 5 runs" in err  # and what the table's runs took
     assert (smoke_run / "table4a_ablation_k.tex").read_bytes() == tex
     sweep.main(["ablation_k", "--profile", "smoke", "--out", str(smoke_run), "-q"])
     quiet = capsys.readouterr()
@@ -189,6 +191,20 @@ def test_table_mean_and_std_over_seeds(tmp_path: Path) -> None:
             store.write(spec, {"contactpose_joint_unaligned_mm": 5.2504, "contactpose_mesh_unaligned_mm": 9.0}, {"total_s": 1.0})
     tex = latex(exp, build_table(exp, profile, 2, store), profile, 2)
     assert r"d=6 & \textbf{5.250 $\pm$ 0.000}" in tex and r"\textbf{5.250 $\pm$ 0.354}" in tex
+
+
+def test_compute_summary_sums_recorded_time_and_names_machines() -> None:
+    xeon = {"cpu_model": "Xeon", "cpu_isa": "AVX512", "threads": 2, "device": None}
+    records = [
+        {"timings": {"total_s": 1800.0}, "extra": {"resumed_from_epoch": 0}, "versions": xeon},
+        {"timings": {"total_s": 3600.0}, "extra": {"resumed_from_epoch": 4}, "versions": xeon},
+        {"timings": {"total_s": 1800.0}, "extra": {}, "versions": {**xeon, "cpu_model": "EPYC", "cpu_isa": "AVX2", "device": "cuda:0"}},
+    ]
+    assert compute_summary(records) == (
+        "2.00 h over 3 runs, 1 of them from a saved checkpoint (the training before it not counted); "
+        "on EPYC (AVX2, 2 threads, cuda:0); Xeon (AVX512, 2 threads, cpu)"
+    )
+    assert compute_summary([]) == "0.00 h over 0 runs; on no machine recorded"
 
 
 def test_the_same_model_is_trained_once_across_experiments() -> None:
