@@ -18,6 +18,8 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from s2contact.machine import describe_machine
+
 from .experiments import Column, Experiment, SweepProfile
 from .paper_table import NOT_RUN, caption_note, paper_latex
 from .published import published
@@ -82,15 +84,9 @@ def compute_summary(records: list[dict]) -> str:
     experiment trained) records only its own process, so the count of those is given beside."""
     seconds = sum(float(r.get("timings", {}).get("total_s", 0.0)) for r in records)
     resumed = sum(1 for r in records if (r.get("extra") or {}).get("resumed_from_epoch"))
-    machines = sorted({machine(r.get("versions", {})) for r in records})
+    machines = sorted({describe_machine(r.get("versions", {})) for r in records})
     note = f", {resumed} of them from a saved checkpoint (the training before it not counted)" if resumed else ""
     return f"{seconds / 3600:.2f} h over {len(records)} runs{note}; on {'; '.join(machines) or 'no machine recorded'}"
-
-
-def machine(versions: Mapping[str, Any]) -> str:
-    """``Intel(R) Xeon(R) Processor (AVX512, 2 threads, cpu)`` from a record's ``versions``."""
-    device = versions.get("device") or "cpu"
-    return f"{versions.get('cpu_model', 'unknown CPU')} ({versions.get('cpu_isa', '?')}, {versions.get('threads', '?')} threads, {device})"
 
 
 def command(exp: Experiment, profile: SweepProfile, seeds: int, overrides: Overrides = None) -> str:

@@ -13,6 +13,7 @@ import math
 import os
 import platform
 import re
+from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -118,3 +119,10 @@ def machine() -> dict[str, Any]:
         "device": torch.cuda.get_device_name() if torch.cuda.is_available() else None,
         "packages": package_versions(),
     }
+
+
+def describe_machine(fields: Mapping[str, Any]) -> str:
+    """``Intel(R) Xeon(R) Processor (AVX512, 2 threads, cpu)``: the CPU, vector ISA, threads and
+    device of `machine()`'s fields, as a run record keeps them (``versions``)."""
+    device = fields.get("device") or "cpu"
+    return f"{fields.get('cpu_model', 'unknown CPU')} ({fields.get('cpu_isa', '?')}, {fields.get('threads', '?')} threads, {device})"
