@@ -348,3 +348,15 @@ def test_a_second_process_waits_for_the_generation_and_loads_it(world, tmp_path:
     waits for the first's lock, then generates the world once (here, after the lock is released)."""
     first = builds_after_the_lock(tmp_path / world["root"].name, tmp_path, "synth_contactpose", "train")
     _assert_same_samples([first], [world["train"][0]])
+
+
+def test_a_second_process_waits_for_the_perturbed_inputs_and_loads_them(world, tmp_path: Path) -> None:
+    """The same for the Perturbed protocol's inputs of a cached world (the torchrun race that once
+    deleted a folder the other rank was reading): the second process waits, then writes them once."""
+    root = tmp_path / world["root"].name
+    shutil.copytree(world["root"], root, ignore=shutil.ignore_patterns("perturbed_*", ".perturbed_*"))
+    folder = GraspFolder(root).perturbed_folder("test", SMOKE.perturb, 0)
+    first = builds_after_the_lock(folder, tmp_path, "synth_perturbed_contactpose", "test")
+    here = build_dataset("synth_perturbed_contactpose", "test", profile="smoke", root=world["cache"])[0]
+    _assert_same_samples([first], [here])
+    np.testing.assert_array_equal(first.init_hand_verts, here.init_hand_verts)

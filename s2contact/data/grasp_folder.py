@@ -22,9 +22,6 @@ from __future__ import annotations
 
 import hashlib
 import json
-import os
-import shutil
-import tempfile
 from dataclasses import asdict, dataclass
 from functools import cached_property
 from pathlib import Path
@@ -34,7 +31,7 @@ import torch
 import trimesh
 
 from s2contact.hand import build_hand_model
-from s2contact.io import read_json_index, write_dir_atomic
+from s2contact.io import generation_lock, read_json_index, remove_stale_temporaries, write_dir_atomic
 from s2contact.objects import ObjectMesh
 
 from .perturb import PerturbConfig, perturb_hand
@@ -197,12 +194,20 @@ class GraspFolder:
             **extra,
         )
 
-    def perturbed(self, split: str, cfg: PerturbConfig, seed: int) -> dict[str, np.ndarray]:
-        """The split's perturbed inputs (written once into the folder, then memory-mapped)."""
+    def perturbed_folder(self, split: str, cfg: PerturbConfig, seed: int) -> Path:
+        """Where the split's perturbed inputs for `cfg` and `seed` live (keyed by a hash of `cfg`)."""
         key = hashlib.sha1(json.dumps(asdict(cfg), sort_keys=True).encode()).hexdigest()[:10]
-        folder = self.root / f"perturbed_{split}_{key}_seed{seed}"
+        return self.root / f"perturbed_{split}_{key}_seed{seed}"
+
+    def perturbed(self, split: str, cfg: PerturbConfig, seed: int) -> dict[str, np.ndarray]:
+        """The split's perturbed inputs, written once into the folder (one process at a time: two
+        torchrun ranks that both miss it wait for each other), then memory-mapped."""
+        folder = self.perturbed_folder(split, cfg, seed)
         if not (folder / "joints.npy").is_file():
-            self._write_perturbed(folder, split, cfg, seed)
+            with generation_lock(folder):
+                if not (folder / "joints.npy").is_file():
+                    remove_stale_temporaries(folder)
+                    self._write_perturbed(folder, split, cfg, seed)
         return {name: self._load(name, folder) for name in ("grasp", "params", "verts", "joints")}
 
     def _write_perturbed(self, folder: Path, split: str, cfg: PerturbConfig, seed: int) -> None:
@@ -228,15 +233,9 @@ class GraspFolder:
             "verts": torch.cat(verts).numpy() if verts else np.zeros((0, 778, 3)),
             "joints": torch.cat(joints).numpy() if joints else np.zeros((0, 21, 3)),
         }
-        tmp = Path(tempfile.mkdtemp(dir=self.root, prefix=f".{folder.name}."))
-        try:
+        with write_dir_atomic(folder) as tmp:
             for name, arr in arrays.items():
                 np.save(tmp / f"{name}.npy", arr.astype(np.int64 if name == "grasp" else np.float32))
-            shutil.rmtree(folder, ignore_errors=True)
-            os.replace(tmp, folder)
-        except BaseException:
-            shutil.rmtree(tmp, ignore_errors=True)
-            raise
 
 
 class GraspDataset(SampleDataset):

@@ -23,8 +23,6 @@ from __future__ import annotations
 import json
 import logging
 import os
-import shutil
-import tempfile
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import asdict, dataclass, field
 from functools import cached_property
@@ -34,7 +32,7 @@ import numpy as np
 import torch
 from scipy.spatial.transform import Rotation
 
-from s2contact.io import generation_lock
+from s2contact.io import generation_lock, write_dir_atomic
 from s2contact.objects import ObjectMesh, list_objects, make_object
 from s2contact.render import RenderConfig, join_meshes, render
 from s2contact.runtime import torch_threads
@@ -254,18 +252,12 @@ def _task(args: tuple[VideoWorld, VideoProfile, str, int, int, GraspConfig, str]
     world, profile, split, index, seed, cfg, out = args
     with torch_threads(1):  # one per worker; restored when the serial path runs in the caller's process
         arrays = render_sequence(world, profile, split, index, seed, cfg)
-    target = Path(out) / f"{index:05d}"
-    tmp = Path(tempfile.mkdtemp(dir=out, prefix=f".{target.name}."))
-    try:
+    with write_dir_atomic(Path(out) / f"{index:05d}") as tmp:
         if arrays is None:
             (tmp / "FAILED").write_text("no grasp found for this sequence")
         else:
             for k, a in arrays.items():
                 np.save(tmp / f"{k}.npy", a)
-        os.replace(tmp, target)
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise
     return index, arrays is not None
 
 
