@@ -28,6 +28,20 @@ def test_shapes_flag_and_joint_distances() -> None:
     torch.testing.assert_close(feat[1, 900, 4 + 20], (obj[1, 900 - 778] - joints[1, 20]).norm())
 
 
+def test_joint_distances_are_exact_far_from_the_origin() -> None:
+    """A grasp 1 m from the camera with hand points 0-1 mm from joints: the distances come from the
+    differences, to float32 rounding (cdist's matrix-multiply form is off by up to 0.49 mm here)."""
+    g = torch.Generator().manual_seed(1)
+    joints = torch.rand(1, 21, 3, generator=g) * 0.05 + torch.tensor([0.6, 0.5, 0.6])
+    hand = joints[:, torch.arange(778) % 21] + torch.randn(1, 778, 3, generator=g) * 5e-4
+    hand[:, :21] = joints  # on the joints themselves: distance 0
+    obj = torch.randn(1, 2048, 3, generator=g) * 0.03 + joints.mean(1, keepdim=True)
+    _, feat = build_features(hand, torch.randn(1, 778, 3, generator=g), joints, obj, torch.randn(1, 2048, 3, generator=g))
+    exact = torch.cat([hand, obj], 1).double().unsqueeze(2).sub(joints.double().unsqueeze(1)).norm(dim=-1)
+    assert feat[0, :21, 4:].diagonal().eq(0).all()
+    torch.testing.assert_close(feat[..., 4:].double(), exact, rtol=1e-6, atol=1e-7)
+
+
 def test_distance_features_on_a_plane() -> None:
     """Object: points on z = 0 with normal +z; one hand vertex 3 mm above a point, normal −z."""
     xs = torch.linspace(-0.05, 0.05, 32)
