@@ -2,7 +2,9 @@
 they drift, what differs between the two machines, and whether any claim's verdict would change.
 
 Each chosen run of the store (``--store``, default ``results``) is executed again from scratch on
-this machine into a scratch folder (``--out``), with the same config and seed. Per run it reports
+this machine into a scratch folder (``--out``), with the same config and seed; with ``--trained``
+the store's trained networks are copied there first, so the rerun only evaluates them (is an
+evaluation reproducible, in minutes instead of hours). Per run it reports
 the largest relative drift over the metrics both records have (and which metric), the environment
 fields that differ (CPU model, vector ISA, threads, device, package versions: `s2contact.machine`)
 and the data fingerprints that differ (`s2contact.data.fingerprint`: a different generated world
@@ -25,10 +27,12 @@ import pandas as pd
 
 from s2contact.cli import device_name, non_negative_int, output_dir, parse_with_plugins, positive_int
 from s2contact.io import write_text_atomic
+from s2contact.trainer import CHECKPOINT
 
 from .claims import check_claims
 from .executors import run_and_record
 from .experiments import EXPERIMENTS, SWEEP_PROFILES, get_experiment
+from .runner import model_dir
 from .store import REFERENCE_DIR, RunSpec, RunStore
 
 log = logging.getLogger(__name__)
@@ -74,6 +78,19 @@ def choose(specs: list[RunSpec], sample: int) -> list[RunSpec]:
     return [specs[int(i * step)] for i in range(sample)]
 
 
+def copy_trained(store_root: Path, out: Path, spec: RunSpec) -> None:
+    """Copy `spec`'s trained model folder (with any semi-supervised stage inside it) from the store
+    into `out`, so that running `spec` there loads the recorded network instead of training one."""
+    if spec.config.get("train") is None:
+        return  # the oracle and untrained rows: nothing was trained
+    src = model_dir(store_root, spec)
+    if not (src / CHECKPOINT).is_file():
+        raise FileNotFoundError(
+            f"{src / CHECKPOINT}: the store has no trained network of {spec.run_id}; verify without --trained to train it again"
+        )
+    shutil.copytree(src, model_dir(out, spec), dirs_exist_ok=True)
+
+
 def verdict_changes(store_root: Path, scratch_root: Path, reruns: list[dict], profile_name: str, seeds: int) -> list[str]:
     """Claims whose status differs between the recorded store and the store with `reruns` in place."""
     copy = scratch_root / "with_reruns"
@@ -103,6 +120,9 @@ def main(argv: list[str] | None = None) -> int:
         help="the folder whose runs/ holds the records (default: the reference, results/)",
     )
     ap.add_argument("--out", type=output_dir, help="scratch folder for the reruns (default: a new temporary folder)")
+    ap.add_argument(
+        "--trained", action="store_true", help="re-evaluate the store's trained networks (copied from its models/), not train them again"
+    )
     ap.add_argument("--device", type=device_name, default="auto")
     args = parse_with_plugins(ap, argv)
     try:
@@ -119,6 +139,11 @@ def main(argv: list[str] | None = None) -> int:
     for i, spec in enumerate(chosen, 1):
         log.info("[%d/%d] rerunning %s", i, len(chosen), spec.run_id)
         RunStore(out / "runs").remove(spec)
+        if args.trained:
+            try:
+                copy_trained(args.store, out, spec)
+            except FileNotFoundError as err:
+                ap.error(str(err))
         run_and_record(spec, str(out), args.device)
         old, new = store.read(spec), RunStore(out / "runs").read(spec)
         reruns.append(new)

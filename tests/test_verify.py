@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import math
+import shutil
 from dataclasses import replace
 from pathlib import Path
 
@@ -14,6 +15,7 @@ from test_synthetic_datasets import _sample
 
 from bench import sweep, verify
 from bench.experiments import EXPERIMENTS, SWEEP_PROFILES, get_experiment
+from bench.runner import model_dir
 from bench.store import RunStore
 from s2contact.data import SampleDataset
 from s2contact.data.fingerprint import fingerprint
@@ -83,6 +85,18 @@ def test_verify_reruns_and_reports_what_differs(
     assert row["environment_differs"].startswith("cpu_isa: ANOTHER -> ")
     assert row["data_differs"].startswith("synth_contactpose/test: 0000000000000000 -> ")
     assert "claims whose verdict would change:" in capsys.readouterr().out
+
+    # --trained: the store's network is copied, so the rerun trains nothing and evaluates it to the
+    # same metrics as the retrained one above; a store without that network is refused by name
+    trained = tmp_path / "verify_trained"
+    assert verify.main(["verify_check", "--profile", "smoke", "--store", str(store_root), "--out", str(trained), "--trained"]) == 0
+    again, retrained = RunStore(trained / "runs").read(spec), RunStore(out / "runs").read(spec)
+    assert again["extra"]["resumed_from_epoch"] == len(record["extra"]["history"]) > 0 == retrained["extra"]["resumed_from_epoch"]
+    assert again["metrics"] == retrained["metrics"]
+    shutil.rmtree(model_dir(store_root, spec))
+    with pytest.raises(SystemExit):
+        verify.main(["verify_check", "--profile", "smoke", "--store", str(store_root), "--out", str(tmp_path / "v3"), "--trained"])
+    assert f"{model_dir(store_root, spec) / 'checkpoint.pt'}: the store has no trained network of {spec.run_id}" in capsys.readouterr().err
 
 
 def test_verify_refuses_an_empty_store(tmp_path: Path) -> None:
