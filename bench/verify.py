@@ -32,6 +32,7 @@ from s2contact.trainer import CHECKPOINT
 from .claims import check_claims
 from .executors import run_and_record
 from .experiments import EXPERIMENTS, SWEEP_PROFILES, get_experiment
+from .run_config import RunConfig
 from .runner import model_dir
 from .store import REFERENCE_DIR, RunSpec, RunStore
 
@@ -81,7 +82,7 @@ def choose(specs: list[RunSpec], sample: int) -> list[RunSpec]:
 def copy_trained(store_root: Path, out: Path, spec: RunSpec) -> None:
     """Copy `spec`'s trained model folder (with any semi-supervised stage inside it) from the store
     into `out`, so that running `spec` there loads the recorded network instead of training one."""
-    if spec.config.get("train") is None:
+    if RunConfig.from_json(spec.config).train is None:
         return  # the oracle and untrained rows: nothing was trained
     src = model_dir(store_root, spec)
     if not (src / CHECKPOINT).is_file():

@@ -94,7 +94,7 @@ def build_features(
     geometric = torch.cat([_side(hand_verts, hand_normals, obj_points), _side(obj_points, obj_normals, hand_verts)], 1)
     # (B, N, 21) from the differences: cdist's default matrix-multiply form cancels near the joints
     # (points within 1 mm of a joint, 1 m from the origin: up to 0.49 mm off) and, measured here,
-    # rounds differently in about one process in ten on identical inputs
+    # rounds differently in some processes on identical inputs (6 of 54 fresh processes here)
     joint_dist = torch.cdist(points, hand_joints, compute_mode="donot_use_mm_for_euclid_dist")
     rot, origin = contact_frame(hand_verts, obj_points, generator, cfg.random_rotation)
     pos = (points - origin.unsqueeze(1)) @ rot
