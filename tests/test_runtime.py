@@ -91,8 +91,8 @@ def test_worker_tasks_run_on_one_thread_and_leave_none_behind(tmp_path: Path, mo
     original = torch.get_num_threads()
     torch.set_num_threads(2)
     try:
-        generate.label_grasps(("mug", 1, [], 0, None))
-        video._task((None, None, "train", 0, 0, None, str(tmp_path)))
+        generate.label_grasps(("mug", 1, [], 0, None, None))
+        video._task((None, None, "train", 0, 0, None, None, str(tmp_path)))
         assert seen == [1, 1] and torch.get_num_threads() == 2
         assert (tmp_path / "00000" / "FAILED").is_file()  # the task still wrote its (stubbed) result
     finally:

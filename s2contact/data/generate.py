@@ -78,15 +78,19 @@ def pca_hand() -> SyntheticHand:
     return SyntheticHand(ncomps=15)
 
 
-def label_grasps(task: tuple[str, int, list[dict[str, object]], int, GraspConfig]) -> tuple[dict[str, np.ndarray], GraspStats]:
-    """One shard: the grasps of one (object, participant), projected onto the 15-component pose
-    space, re-checked against the penetration bound, labelled."""
+LabelTask = tuple[str, int, list[dict[str, object]], int, GraspConfig, labels.ThermalConfig]
+
+
+def label_grasps(task: LabelTask) -> tuple[dict[str, np.ndarray], GraspStats]:
+    """One shard (object, participant, requests, seed, grasp config, label model): the grasps of one
+    (object, participant), projected onto the 15-component pose space, re-checked against the
+    penetration bound, labelled."""
     with torch_threads(1):  # one per worker; restored when the serial path runs in the caller's process
         return _label_grasps(*task)
 
 
 def _label_grasps(
-    name: str, participant: int, requests: list[dict[str, object]], seed: int, cfg: GraspConfig
+    name: str, participant: int, requests: list[dict[str, object]], seed: int, cfg: GraspConfig, thermal: labels.ThermalConfig
 ) -> tuple[dict[str, np.ndarray], GraspStats]:
     syn, hand = _synthesizer(name, cfg), pca_hand()
     betas = participant_betas(participant, seed)
@@ -96,9 +100,8 @@ def _label_grasps(
     stats = GraspStats()
     for k, req in enumerate(requests):
         # the object's name, not its path (a mesh's path may be a temporary folder): reproducible seeds
-        grasps, st = syn.sample(
-            4, betas, str(req["intent"]), seed_for(seed, load_object_name(name), participant, req["intent"], req["repeat"])
-        )
+        key = (seed, load_object_name(name), participant, req["intent"], req["repeat"])
+        grasps, st = syn.sample(4, betas, str(req["intent"]), seed_for(*key))
         st.failed = []
         for grasp in grasps:  # the first grasp that stays within the bound in the PCA space
             pose15 = (grasp.pose - hand.pose_mean.numpy()) @ hand.components.numpy().T
@@ -113,7 +116,8 @@ def _label_grasps(
             st.failed.append(f"{load_object_name(name)}/participant {participant}/{req['intent']}/{req['repeat']}")
             stats.merge(st)
             continue
-        obj_contact = labels.object_contact(syn.obj.mesh.vertices, verts, hand.faces.numpy())
+        reading = np.random.default_rng(seed_for("thermal reading", *key))
+        obj_contact = labels.object_contact(syn.obj.mesh.vertices, verts, hand.faces.numpy(), thermal, reading)
         st.penetration = [penetration]
         st.contact_area = [labels.contact_area(syn.obj.mesh, obj_contact > 0.5)]
         stats.merge(st)
@@ -143,9 +147,11 @@ def generate_grasp_folder(
     payload: dict[str, object],
     workers: int | None = None,
     force: bool = False,
+    thermal: labels.ThermalConfig = labels.ThermalConfig(),
 ) -> GraspFolder:
     """Label `requests` on `objects` (procedural names or mesh paths) into the grasp folder `folder`
-    (one process at a time: the others wait and load it).
+    (one process at a time: the others wait and load it), object contact by `thermal` (which
+    `payload` must describe, as a world variant's does: the payload is what a folder is reused by).
 
     An existing grasp folder is reused only when it was generated with the same `payload` (its
     recorded config); another config raises naming both, unless `force` regenerates it. A folder
@@ -160,7 +166,7 @@ def generate_grasp_folder(
         if (folder / "index.json").is_file() and not force:
             return _reuse(folder, payload)
         remove_stale_temporaries(folder)
-        return _generate(folder, requests, objects, seed, cfg, payload, workers)
+        return _generate(folder, requests, objects, seed, cfg, payload, workers, thermal)
 
 
 def _check_target(folder: Path) -> None:
@@ -191,6 +197,7 @@ def _generate(
     cfg: GraspConfig,
     payload: dict[str, object],
     workers: int | None,
+    thermal: labels.ThermalConfig,
 ) -> GraspFolder:
     groups: dict[tuple[str, int], list[int]] = {}
     for i, r in enumerate(requests):
@@ -201,7 +208,7 @@ def _generate(
         stale.unlink(missing_ok=True)
     shard = lambda o, p: shard_dir / f"{Path(o).stem}-{p}.npz"  # noqa: E731
     todo = [(key, ids) for key, ids in sorted(groups.items()) if not shard(*key).is_file()]
-    tasks = [(o, p, [requests[i] for i in ids], seed, cfg) for (o, p), ids in todo]
+    tasks = [(o, p, [requests[i] for i in ids], seed, cfg, thermal) for (o, p), ids in todo]
     workers = min(workers or os.cpu_count() or 1, max(len(tasks), 1))
     done = len(requests) - sum(len(ids) for _, ids in todo)
     with progress(total=len(requests), initial=done, desc="synthesising grasps", unit="grasp") as bar:

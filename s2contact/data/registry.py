@@ -17,6 +17,7 @@ from torch.utils.data import Dataset
 
 from backbones.registry import Registry
 from s2contact.data.sample import Sample
+from s2contact.data.world import DEFAULT_WORLD, get_world
 
 DATA_PROFILES = ("smoke", "quick", "paper")
 
@@ -97,9 +98,12 @@ def get_dataset_spec(name: str) -> DatasetSpec:
     return _DATASETS[name]
 
 
-def build_dataset(name: str, split: str, profile: str = "quick", root: str | Path | None = None, **cfg: object) -> SampleDataset:
-    """Build dataset `name`'s `split`. Synthetic ones are sized by `profile` (smoke | quick | paper)
-    and cached on disk; real ones read `root` (required)."""
+def build_dataset(
+    name: str, split: str, profile: str = "quick", root: str | Path | None = None, world: str = DEFAULT_WORLD, **cfg: object
+) -> SampleDataset:
+    """Build dataset `name`'s `split`. Synthetic ones are sized by `profile` (smoke | quick | paper),
+    made in world variant `world` (`s2contact.data.world`) and cached on disk; real ones read `root`
+    (required)."""
     spec = get_dataset_spec(name)
     if split not in spec.splits:
         raise ValueError(f"dataset {name!r} has no split {split!r}; its splits are {', '.join(spec.splits)}")
@@ -107,4 +111,6 @@ def build_dataset(name: str, split: str, profile: str = "quick", root: str | Pat
         raise ValueError(f"unknown profile {profile!r}; use one of {', '.join(DATA_PROFILES)}")
     if spec.kind == "real" and root is None:
         raise ValueError(f"dataset {name!r} reads your copy of the data: pass root=<folder>")
+    if spec.kind == "synthetic":
+        cfg["world"] = get_world(world)
     return spec.build(split=split, profile=profile, root=None if root is None else Path(root), **cfg)

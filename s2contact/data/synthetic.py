@@ -9,7 +9,7 @@ generating config under ``$S2CONTACT_CACHE``, default ``~/.cache/s2contact-bench
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 
 from s2contact.data.generate import cache_root, config_key, generate_grasp_folder, grasp_requests
@@ -17,6 +17,7 @@ from s2contact.data.grasp import GraspConfig
 from s2contact.data.grasp_folder import GraspDataset, GraspFolder, PerturbedGraspDataset
 from s2contact.data.perturb import PerturbConfig
 from s2contact.data.registry import SampleDataset, register_dataset
+from s2contact.data.world import DEFAULT_WORLD, WorldVariant, get_world
 from s2contact.geometry.objects import list_objects
 
 
@@ -45,12 +46,14 @@ def generate_contactpose(
     cfg: GraspConfig = GraspConfig(),
     workers: int | None = None,
     root: Path | None = None,
+    world: WorldVariant = get_world(DEFAULT_WORLD),
 ) -> GraspFolder:
-    """The ContactPose-like grasp folder for `profile`, generated or loaded from the cache (`root`)."""
-    payload = {"world": "contactpose", "profile": asdict(profile), "seed": seed, "grasp": asdict(cfg)}
+    """The ContactPose-like grasp folder for `profile` in world variant `world`, generated or loaded
+    from the cache (`root`)."""
+    payload = {"world": "contactpose", "profile": asdict(profile), "seed": seed, "grasp": asdict(cfg)} | world.payload()
     folder = (root or cache_root()) / config_key("contactpose", payload)
     requests = grasp_requests(profile.participants, list(profile.objects), profile.grasps)
-    return generate_grasp_folder(folder, requests, list(profile.objects), seed, cfg, payload, workers)
+    return generate_grasp_folder(folder, requests, list(profile.objects), seed, cfg, payload, workers, thermal=world.thermal)
 
 
 @register_dataset(
@@ -60,8 +63,10 @@ def generate_contactpose(
     summary="ContactPose-like grasps of the synthetic hand; the first 80 % in participant order train",
     stands_in_for="contactpose",
 )
-def _build_contactpose(split: str, profile: str, root: Path | None, seed: int = 0, workers: int | None = None) -> SampleDataset:
-    folder = generate_contactpose(CONTACTPOSE_PROFILES[profile], seed, workers=workers, root=root)
+def _build_contactpose(
+    split: str, profile: str, root: Path | None, world: WorldVariant, seed: int = 0, workers: int | None = None
+) -> SampleDataset:
+    folder = generate_contactpose(CONTACTPOSE_PROFILES[profile], seed, workers=workers, root=root, world=world)
     return GraspDataset(folder, split, "synth_contactpose")
 
 
@@ -72,7 +77,10 @@ def _build_contactpose(split: str, profile: str, root: Path | None, seed: int = 
     summary="Perturbed ContactPose protocol on synth_contactpose (16 / 4 perturbations per grasp at paper scale)",
     stands_in_for="perturbed_contactpose",
 )
-def _build_perturbed(split: str, profile: str, root: Path | None, seed: int = 0, workers: int | None = None) -> SampleDataset:
+def _build_perturbed(
+    split: str, profile: str, root: Path | None, world: WorldVariant, seed: int = 0, workers: int | None = None
+) -> SampleDataset:
     prof = CONTACTPOSE_PROFILES[profile]
-    folder = generate_contactpose(prof, seed, workers=workers, root=root)
-    return PerturbedGraspDataset(folder, split, prof.perturb, seed, "synth_perturbed_contactpose")
+    folder = generate_contactpose(prof, seed, workers=workers, root=root, world=world)
+    perturb = replace(prof.perturb, pca_std=world.pca_std)  # the protocol's pose noise in this world's units
+    return PerturbedGraspDataset(folder, split, perturb, seed, "synth_perturbed_contactpose")

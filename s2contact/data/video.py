@@ -24,7 +24,7 @@ import json
 import logging
 import os
 from concurrent.futures import ProcessPoolExecutor
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from functools import cached_property
 from pathlib import Path
 
@@ -32,11 +32,14 @@ import numpy as np
 import torch
 from scipy.spatial.transform import Rotation
 
+from s2contact.data.estimator import EstimatorNoise
 from s2contact.data.generate import cache_root, config_key, label_grasps, pca_hand
 from s2contact.data.grasp import INTENTS, GraspConfig
 from s2contact.data.grasp_folder import split_params
+from s2contact.data.labels import ThermalConfig
 from s2contact.data.registry import SampleDataset, register_dataset
 from s2contact.data.sample import HAND, OBJECT, Camera, HandParams, Sample
+from s2contact.data.world import DEFAULT_WORLD, WorldVariant, get_world
 from s2contact.data.transforms import reframe_hand, rt_matrix
 from s2contact.geometry.objects import ObjectMesh, list_objects, make_object
 from s2contact.geometry.render import RenderConfig, join_meshes, render
@@ -49,19 +52,6 @@ HAND_NCOMPS = 15
 
 
 log = logging.getLogger(__name__)
-
-
-@dataclass(frozen=True)
-class EstimatorNoise:
-    """Errors of the simulated image-based estimator, stationary stds of AR(1) processes over the
-    frames (`rho` the frame-to-frame correlation), translation per camera axis (m, z = depth)."""
-
-    rho: float = 0.9
-    hand_transl: tuple[float, float, float] = (0.005, 0.005, 0.02)
-    hand_rot: float = 0.08  # rad, per axis of the global rotation
-    hand_pca: float = 0.22  # per PCA coefficient: ~11 mm aligned joint error, Table 2's "Initial Pose" (11.1 mm)
-    obj_transl: tuple[float, float, float] = (0.004, 0.004, 0.015)
-    obj_rot: float = 0.06  # rad
 
 
 @dataclass(frozen=True)
@@ -167,14 +157,14 @@ def _look_at(elevation: float, azimuth: float) -> np.ndarray:
 
 
 def render_sequence(
-    world: VideoWorld, profile: VideoProfile, split: str, index: int, seed: int, cfg: GraspConfig
+    world: VideoWorld, profile: VideoProfile, split: str, index: int, seed: int, cfg: GraspConfig, thermal: ThermalConfig
 ) -> dict[str, np.ndarray] | None:
-    """All arrays of one sequence, or None when no grasp was found for it."""
+    """All arrays of one sequence (object contact labelled by `thermal`), or None when no grasp was found for it."""
     objects = world.splits[split]
     name = objects[index % len(objects)]
     participant = 1000 * (list(world.splits).index(split) + 1) + index  # disjoint hands per split
     intent = INTENTS[index % 2]
-    arrays, _ = label_grasps((name, participant, [{"intent": intent, "repeat": 0}], seed_for(seed, world.name, split), cfg))
+    arrays, _ = label_grasps((name, participant, [{"intent": intent, "repeat": 0}], seed_for(seed, world.name, split), cfg, thermal))
     if len(arrays["hand_params"]) == 0:
         return None
     rng = np.random.default_rng(seed_for(seed, world.name, split, index))
@@ -247,10 +237,10 @@ def render_sequence(
     }
 
 
-def _task(args: tuple[VideoWorld, VideoProfile, str, int, int, GraspConfig, str]) -> tuple[int, bool]:
-    world, profile, split, index, seed, cfg, out = args
+def _task(args: tuple[VideoWorld, VideoProfile, str, int, int, GraspConfig, ThermalConfig, str]) -> tuple[int, bool]:
+    world, profile, split, index, seed, cfg, thermal, out = args
     with torch_threads(1):  # one per worker; restored when the serial path runs in the caller's process
-        arrays = render_sequence(world, profile, split, index, seed, cfg)
+        arrays = render_sequence(world, profile, split, index, seed, cfg, thermal)
     with write_dir_atomic(Path(out) / f"{index:05d}") as tmp:
         if arrays is None:
             (tmp / "FAILED").write_text("no grasp found for this sequence")
@@ -268,10 +258,13 @@ def generate_video(
     cfg: GraspConfig = GraspConfig(),
     workers: int | None = None,
     root: Path | None = None,
+    variant: WorldVariant = get_world(DEFAULT_WORLD),
 ) -> Path:
-    """The folder of `split`'s sequences, generated (resuming finished ones) or loaded."""
-    prof = world.profiles[profile]
+    """The folder of `split`'s sequences in world variant `variant` (its labels and estimator), generated
+    (resuming finished ones) or loaded."""
+    prof, world = world.profiles[profile], replace(world, noise=variant.estimator)
     payload = {"world": asdict(world) | {"profiles": None}, "profile": asdict(prof), "split": split, "seed": seed, "grasp": asdict(cfg)}
+    payload |= variant.payload()
     folder = (root or cache_root()) / config_key(f"{world.name}-{split}", payload)
     count = prof.sequences[split]
     missing = lambda: [i for i in range(count) if not (folder / f"{i:05d}").is_dir()]  # noqa: E731
@@ -279,7 +272,7 @@ def generate_video(
         return folder
     with generation_lock(folder):  # one process renders; the others wait and load
         folder.mkdir(parents=True, exist_ok=True)
-        tasks = [(world, prof, split, i, seed, cfg, str(folder)) for i in missing()]
+        tasks = [(world, prof, split, i, seed, cfg, variant.thermal, str(folder)) for i in missing()]
         workers = min(workers or os.cpu_count() or 1, max(len(tasks), 1))
         with progress(total=count, initial=count - len(tasks), desc=f"rendering synth_{world.name} {split}", unit="seq") as bar:
             pool = ProcessPoolExecutor(workers) if workers > 1 else None
@@ -367,10 +360,11 @@ class VideoDataset(SampleDataset):
         )
 
 
-def _register(world: VideoWorld, summary: str) -> None:
-    @register_dataset(f"synth_{world.name}", splits=tuple(world.splits), kind="synthetic", summary=summary, stands_in_for=world.name)
-    def build(split: str, profile: str, root: Path | None, seed: int = 0, workers: int | None = None) -> SampleDataset:
-        return VideoDataset(generate_video(world, split, profile, seed, workers=workers, root=root), world, split)
+def _register(video: VideoWorld, summary: str) -> None:
+    @register_dataset(f"synth_{video.name}", splits=tuple(video.splits), kind="synthetic", summary=summary, stands_in_for=video.name)
+    def build(split: str, profile: str, root: Path | None, world: WorldVariant, seed: int = 0, workers: int | None = None) -> SampleDataset:
+        folder = generate_video(video, split, profile, seed, workers=workers, root=root, variant=world)
+        return VideoDataset(folder, replace(video, noise=world.estimator), split)
 
 
 _register(

@@ -13,6 +13,7 @@ from pathlib import Path
 import numpy as np
 
 from s2contact.data.generate import generate_grasp_folder, grasp_requests
+from s2contact.data.world import DEFAULT_WORLD, get_world
 from s2contact.data.grasp.synthesis import GraspConfig
 from s2contact.data.show import show_sample
 from s2contact.geometry.objects import load_mesh
@@ -51,6 +52,7 @@ def main(argv: list[str] | None = None) -> None:
     content = hashlib.sha1(
         np.ascontiguousarray(obj.mesh.vertices, np.float64).tobytes() + np.ascontiguousarray(obj.mesh.faces, np.int64).tobytes()
     )
+    world = get_world(DEFAULT_WORLD)
     payload = {
         "world": "user mesh",
         "object": obj.name,
@@ -58,14 +60,16 @@ def main(argv: list[str] | None = None) -> None:
         "scale": args.scale,
         "n": args.n,
         "seed": args.seed,
-    }
+    } | world.payload()  # labelled like the default world
     with tempfile.TemporaryDirectory() as tmp:  # the validated mesh in metres, for the workers
         source = Path(tmp) / f"{obj.name}.ply"
         obj.mesh.export(source)
         requests = grasp_requests((args.n + 1) // 2, [str(source)], None)[: args.n]
         seed = seed_for("user mesh", content.hexdigest(), args.seed)
         try:
-            folder = generate_grasp_folder(args.out, requests, [str(source)], seed, GraspConfig(), payload, args.workers, args.force)
+            folder = generate_grasp_folder(
+                args.out, requests, [str(source)], seed, GraspConfig(), payload, args.workers, args.force, thermal=world.thermal
+            )
         except ValueError as err:  # --out holds something else: nothing was written
             refuse(ap, err, args.verbosity > 0)
     stats = folder.index["stats"]
