@@ -129,7 +129,7 @@ def reference_loss(verts, faces, pts, nrm, t_hand, t_obj, cfg) -> tuple[torch.Te
     to_obj = nearest_reference(verts, pts)
     hand_c = capsule_contact(verts, pts, nrm, cfg.capsule, to_obj)
     obj_c = capsule_contact(pts, verts, vertex_normals(verts, faces), cfg.capsule, nearest_reference(pts, verts))
-    contact = contact_cost(t_obj, obj_c) + cfg.hand_weight * contact_cost(t_hand, hand_c)
+    contact = contact_cost(t_obj, obj_c, cfg.asym) + cfg.hand_weight * contact_cost(t_hand, hand_c, cfg.asym)
     rows = torch.arange(verts.shape[0])[:, None]
     depth = -((verts - pts[rows, to_obj]) * nrm[rows, to_obj]).sum(-1) - cfg.penetration_margin
     return contact, cfg.penetration_weight * depth.relu().mean(-1)

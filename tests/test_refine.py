@@ -66,6 +66,7 @@ def test_configs() -> None:
 def test_contact_cost_is_asymmetric() -> None:
     target, current = torch.tensor([[1.0, 0.0, 0.4]]), torch.tensor([[0.0, 1.0, 0.4]])
     assert contact_cost(target, current).item() == pytest.approx((3.0 + 1.0 + 0.0) / 3)  # missing 3x, extra 1x
+    assert contact_cost(target, current, asym=4.0).item() == pytest.approx((5.0 + 1.0 + 0.0) / 3)  # the `fine` preset: 5x
 
 
 def test_loss_terms(hand: SkinnedHand) -> None:
@@ -98,14 +99,15 @@ def test_loss_terms(hand: SkinnedHand) -> None:
     assert contact.item() == pytest.approx((obj_c.mean() + cfg.hand_weight * hand_c.mean()).item(), rel=1e-5)
 
 
-@pytest.mark.parametrize("move_object", [False, True])
-def test_loss_and_gradients_equal_the_reference(hand: SkinnedHand, smoke: ContactBatch, move_object: bool) -> None:
+@pytest.mark.parametrize("move_object,asym", [(False, 2.0), (True, 2.0), (False, 4.0)])
+def test_loss_and_gradients_equal_the_reference(hand: SkinnedHand, smoke: ContactBatch, move_object: bool, asym: float) -> None:
     """The compiled loss (tracked searches, fused capsule and normal kernels) equals the
     straightforward form, values and gradients in the hand (and, refining the object, its points
-    and normals), on hands pushed into the object so that every term is active."""
+    and normals), on hands pushed into the object so that every term is active; at ContactOpt's
+    default weight of missing contact and at its ContactPose (`fine`) one."""
     params = _params(smoke)
     pts, nrm, t_hand, t_obj = _scene(smoke)
-    cfg = RefineConfig()
+    cfg = RefineConfig(asym=asym)
     with torch.no_grad():
         verts = hand(*params).vertices
     verts = verts + 0.5 * (pts.mean(1, keepdim=True) - verts.mean(1, keepdim=True))  # some vertices inside
@@ -336,3 +338,13 @@ def test_refine_on_cuda(hand: SkinnedHand, smoke: ContactBatch) -> None:
     gpu = refine(build_hand_model("synthetic", ncomps=15).to("cuda"), *[a.cuda() for a in args], cfg, noise=noise.cuda())
     assert gpu.vertices.device.type == "cuda" and gpu.loss.device.type == "cuda"
     torch.testing.assert_close(gpu.loss.cpu(), cpu.loss, atol=1e-3, rtol=1e-2)
+
+
+def test_sharpened_targets_follow_contactopt() -> None:
+    """`sharpen` maps targets through clamp(2c − t, 0, 1): the ambient tail below t / 2 goes to 0,
+    hot contact saturates; without it the targets are untouched."""
+    c = torch.tensor([0.05, 0.15, 0.4, 0.7, 0.95])
+    torch.testing.assert_close(RefineConfig(sharpen=0.3).targets(c), torch.tensor([0.0, 0.0, 0.5, 1.0, 1.0]))
+    assert RefineConfig().targets(c) is c
+    with pytest.raises(ValueError, match="sharpen in"):
+        RefineConfig(sharpen=2.5)

@@ -52,12 +52,20 @@ class RefineConfig:
     restart_transl: float = 0.04  # m, std of the translation shift per restart
     perturb_first: bool = True  # restart 0 is perturbed too (ContactOpt)
     capsule: Capsule = REFINE_CAPSULE
+    asym: float = 2.0  # missing contact costs 1 + asym times excess contact (ContactOpt's w_cont_asym)
+    sharpen: float | None = None  # targets -> clamp(2·target − sharpen, 0, 1) (ContactOpt's sharpen_contact)
     refine_object: bool = False  # also fit the object's rigid pose (image-based estimates)
     obj_scale: float = 0.1  # the object's rotation and translation offsets are scaled by this
 
     def __post_init__(self) -> None:
         if self.iterations < 0 or self.restarts < 1:
             raise ValueError(f"RefineConfig needs iterations >= 0 and restarts >= 1, got {self.iterations}, {self.restarts}")
+        if self.asym < 0 or (self.sharpen is not None and not 0 <= self.sharpen < 2):
+            raise ValueError(f"RefineConfig needs asym >= 0 and sharpen in [0, 2) or None, got {self.asym}, {self.sharpen}")
+
+    def targets(self, target: torch.Tensor) -> torch.Tensor:
+        """The contact the refinement fits for `target` contact: sharpened when `sharpen` is set."""
+        return target if self.sharpen is None else (2 * target - self.sharpen).clamp(0, 1)
 
 
 # One restart (S2Contact's setting) starts from the estimate itself: perturbing the only restart
@@ -65,7 +73,21 @@ class RefineConfig:
 IMAGE_REFINE = RefineConfig(
     hand_weight=2.5, penetration_weight=320.0, restart_transl=0.02, restarts=1, perturb_first=False, refine_object=True
 )
-REFINE_CONFIGS = {"contactpose": RefineConfig(), "image": IMAGE_REFINE}
+# ContactOpt's `fine` preset, which both public codes use to refine the captured ContactPose grasps
+# towards their ground-truth contact: small steps, no hand term, sharpened targets, one restart at
+# the capture itself (docs/research-faithful-world.md, section 1.2)
+FINE_REFINE = RefineConfig(
+    lr=0.003,
+    hand_weight=0.0,
+    asym=4.0,
+    transl_scale=0.03,
+    sharpen=0.3,
+    restarts=1,
+    perturb_first=False,
+    restart_rot_deg=0.0,
+    restart_transl=0.0,
+)
+REFINE_CONFIGS = {"contactpose": RefineConfig(), "image": IMAGE_REFINE, "fine": FINE_REFINE}
 
 
 @dataclass
@@ -106,10 +128,11 @@ def restart_noise(batch: int, restarts: int, generator: torch.Generator | None =
     return torch.stack([torch.randn(restarts, 6, generator=generator) for _ in range(batch)])
 
 
-def contact_cost(target: torch.Tensor, current: torch.Tensor) -> torch.Tensor:
-    """Mean over the last axis of |d + 2·relu(d)|, d = target − current: missing contact costs 3x."""
+def contact_cost(target: torch.Tensor, current: torch.Tensor, asym: float = 2.0) -> torch.Tensor:
+    """Mean over the last axis of |d + asym·relu(d)|, d = target − current: missing contact costs
+    1 + asym times as much (3x at ContactOpt's default)."""
     d = target - current
-    return (d + 2 * d.relu()).abs().mean(-1)
+    return (d + asym * d.relu()).abs().mean(-1)
 
 
 def refine_loss(
@@ -134,8 +157,8 @@ def refine_loss(
     hand_normals = compiled_vertex_normals(hand_verts, hand_faces)
     to_obj = to_obj_search(hand_verts, obj_points)  # one search for hand contact and penetration
     to_hand = to_hand_search(obj_points, hand_verts)
-    hand_cost, depth = capsule_cost(hand_verts, obj_points, obj_normals, to_obj, target_hand, cfg.capsule, cfg.penetration_margin)
-    obj_cost, _ = capsule_cost(obj_points, hand_verts, hand_normals, to_hand, target_obj, cfg.capsule)
+    hand_cost, depth = capsule_cost(hand_verts, obj_points, obj_normals, to_obj, target_hand, cfg.capsule, cfg.penetration_margin, cfg.asym)
+    obj_cost, _ = capsule_cost(obj_points, hand_verts, hand_normals, to_hand, target_obj, cfg.capsule, asym=cfg.asym)
     return obj_cost + cfg.hand_weight * hand_cost, cfg.penetration_weight * depth
 
 
@@ -228,7 +251,7 @@ def refine(
         rows = lambda x: x.detach().repeat_interleave(R, 0)  # noqa: E731  (B, ...) -> (B·R, ...)
         orient0, transl0 = _perturb(global_orient, transl, noise, cfg)
         pose0 = rows(pose)
-        pts, nrm, t_hand, t_obj = rows(obj_points), rows(obj_normals), rows(target_hand), rows(target_obj)
+        pts, nrm, t_hand, t_obj = rows(obj_points), rows(obj_normals), rows(cfg.targets(target_hand)), rows(cfg.targets(target_obj))
         d_orient = torch.zeros_like(orient0, requires_grad=True)
         d_pose = torch.zeros_like(pose0, requires_grad=True)
         d_transl = torch.zeros_like(transl0, requires_grad=True)

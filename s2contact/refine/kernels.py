@@ -1,7 +1,7 @@
 """Refinement's hot loop in compiled passes with their gradients written out: the capsule contact
 cost and penetration (`capsule_cost`) and the hand's vertex normals (`compiled_vertex_normals`).
 
-`capsule_cost` computes, for every row, the contact cost ``mean |d + 2·relu(d)|`` with
+`capsule_cost` computes, for every row, the contact cost ``mean |d + asym·relu(d)|`` with
 ``d = target − capsule_contact(points, anchors, normals, capsule, nearest)`` (`s2contact.geometry.contact`,
 `s2contact.refine.diffcontact.contact_cost`) and optionally the penetration ``mean relu(−(p − a)·n − margin)``
 against the same nearest anchors, and their exact gradients with respect to points, anchors and
@@ -24,7 +24,24 @@ from s2contact.geometry.nearest import over_rows
 
 @numba.njit(nogil=True, cache=True)
 def _kernel(
-    points, anchors, normals, nearest, target, top, bottom, radius, margin, penetration, point_grads, anchor_grads, cost, pen, grads, lo, hi
+    points,
+    anchors,
+    normals,
+    nearest,
+    target,
+    top,
+    bottom,
+    radius,
+    asym,
+    margin,
+    penetration,
+    point_grads,
+    anchor_grads,
+    cost,
+    pen,
+    grads,
+    lo,
+    hi,
 ):
     """Rows lo..hi − 1 of cost, pen (B,) and grads: [contact, penetration] x [points (B, M, 3) (if
     `point_grads`), anchors (B, N, 3), normals (B, N, 3) (if `anchor_grads`)]; float64 arithmetic."""
@@ -49,10 +66,10 @@ def _kernel(
             x = d / radius + 1e-4
             value = 1.0 / x
             delta = target[b, m] - min(value, 1.0)
-            e = delta + 2.0 * max(delta, 0.0)
+            e = delta + asym * max(delta, 0.0)
             total += abs(e)
             # the backward of mean |e| through the capsule, as autograd takes it
-            g_contact = -np.sign(e) * (3.0 if delta > 0 else 1.0) / M
+            g_contact = -np.sign(e) * (1.0 + asym if delta > 0 else 1.0) / M
             g_d = -(g_contact if value <= 1.0 else 0.0) / (x * x) / radius
             k = g_d / d if d > 0 else 0.0
             gdx, gdy, gdz = k * dx, k * dy, k * dz  # gradient of diff = w - tc * axis
@@ -95,7 +112,7 @@ def _kernel(
 
 class _CapsuleCost(torch.autograd.Function):
     @staticmethod
-    def forward(ctx, points, anchors, normals, nearest, target, capsule: Capsule, margin: float | None):
+    def forward(ctx, points, anchors, normals, nearest, target, capsule: Capsule, asym: float, margin: float | None):
         B, M, _ = points.shape
         point_grads, anchor_grads = points.requires_grad, anchors.requires_grad or normals.requires_grad
         none = (1, 1, 3)  # a placeholder for gradients nobody needs
@@ -106,7 +123,7 @@ class _CapsuleCost(torch.autograd.Function):
         p, a, n, t = (x.detach().cpu().float().contiguous().numpy() for x in (points, anchors, normals, target))
         idx = nearest.detach().cpu().contiguous().numpy()
         flags = (margin is not None, point_grads, anchor_grads)
-        over_rows(_kernel, B, p, a, n, idx, t, capsule.top, capsule.bottom, capsule.radius, margin or 0.0, *flags, cost, pen, grads)
+        over_rows(_kernel, B, p, a, n, idx, t, capsule.top, capsule.bottom, capsule.radius, asym, margin or 0.0, *flags, cost, pen, grads)
         ctx.grads = [torch.from_numpy(g).to(points.device) for g in grads]
         ctx.flags, ctx.margin = (point_grads, anchor_grads, anchor_grads), margin is not None
         return torch.from_numpy(cost).to(points), torch.from_numpy(pen).to(points)
@@ -118,7 +135,7 @@ class _CapsuleCost(torch.autograd.Function):
         grads = []
         for contact, depth, needed in zip(ctx.grads[:3], ctx.grads[3:], ctx.flags):  # used once: scaled in place
             grads.append((contact.mul_(g_cost).add_(depth.mul_(g_pen)) if ctx.margin else contact.mul_(g_cost)) if needed else None)
-        return (*grads, None, None, None, None)
+        return (*grads, None, None, None, None, None)
 
 
 def capsule_cost(
@@ -129,14 +146,16 @@ def capsule_cost(
     target: torch.Tensor,
     capsule: Capsule,
     margin: float | None = None,
+    asym: float = 2.0,
 ) -> tuple[torch.Tensor, torch.Tensor]:
     """(contact cost (B,), penetration (B,)) of `points` (B, M, 3) against the capsules of their
     `nearest` (B, M) `anchors` (B, N, 3) with `normals` (B, N, 3), towards `target` contact (B, M).
 
-    The penetration is ``mean relu(−(p − a)·n − margin)`` over the points, zeros when `margin`
-    is None. Differentiable once in points, anchors and normals (see the module docstring).
+    Missing contact (target above current) costs ``1 + asym`` times as much as excess contact. The
+    penetration is ``mean relu(−(p − a)·n − margin)`` over the points, zeros when `margin` is None.
+    Differentiable once in points, anchors and normals (see the module docstring).
     """
-    return _CapsuleCost.apply(points, anchors, normals, nearest, target, capsule, margin)
+    return _CapsuleCost.apply(points, anchors, normals, nearest, target, capsule, asym, margin)
 
 
 @numba.njit(nogil=True, cache=True)
