@@ -13,10 +13,10 @@ from scipy.ndimage import binary_dilation
 
 from s2contact.data import BACKGROUND, HAND, OBJECT, build_dataset
 from s2contact.data.batch import BatchConfig, make_batch
+from s2contact.data.estimator import ar1 as _ar1
 from s2contact.data.grasp.__main__ import main as grasp_main
 from s2contact.data.grasp_folder import GraspFolder
 from s2contact.data.show import main as show_main
-from s2contact.data.video import _ar1
 from s2contact.geometry.objects import load_object, make_object
 from s2contact.hand import build_hand_model
 

@@ -32,15 +32,15 @@ import numpy as np
 import torch
 from scipy.spatial.transform import Rotation
 
-from s2contact.data.estimator import EstimatorNoise
+from s2contact.data.estimator import EstimatorNoise, draw_estimate
 from s2contact.data.generate import cache_root, config_key, label_grasps, pca_hand
 from s2contact.data.grasp import INTENTS, GraspConfig
 from s2contact.data.grasp_folder import split_params
 from s2contact.data.labels import ThermalConfig
 from s2contact.data.registry import SampleDataset, register_dataset
 from s2contact.data.sample import HAND, OBJECT, Camera, HandParams, Sample
-from s2contact.data.world import DEFAULT_WORLD, WorldVariant, get_world
 from s2contact.data.transforms import reframe_hand, rt_matrix
+from s2contact.data.world import DEFAULT_WORLD, WorldVariant, get_world
 from s2contact.geometry.objects import ObjectMesh, list_objects, make_object
 from s2contact.geometry.render import RenderConfig, join_meshes, render
 from s2contact.util.io import generation_lock, write_dir_atomic
@@ -128,15 +128,6 @@ SEQUENCE_ARRAYS = (
 )
 
 
-def _ar1(rng: np.random.Generator, frames: int, std: np.ndarray, rho: float) -> np.ndarray:
-    """(frames, len(std)) AR(1) noise with stationary std `std` and lag-1 correlation `rho`."""
-    out = np.zeros((frames, len(std)))
-    out[0] = rng.standard_normal(len(std)) * std
-    for t in range(1, frames):
-        out[t] = rho * out[t - 1] + np.sqrt(1 - rho**2) * rng.standard_normal(len(std)) * std
-    return out
-
-
 def _background(rng: np.random.Generator, style: str, h: int, w: int) -> np.ndarray:
     """(h, w, 3) float image: a few smooth random colour fields (clutter) or a lit table top."""
     y, x = np.mgrid[0:h, 0:w] / max(h, w)
@@ -184,28 +175,10 @@ def render_sequence(
     grasp = HandParams(go, pose, betas, transl, "synthetic", HAND_NCOMPS, False)
     wrist = arrays["hand_joints"][0, 0]
     hand_params = [reframe_hand(grasp, obj_pose[f], wrist) for f in range(F)]
-    e_t = _ar1(rng, F, np.asarray(noise.hand_transl), noise.rho)
-    e_r = _ar1(rng, F, np.full(3, noise.hand_rot), noise.rho)
-    e_p = _ar1(rng, F, np.full(HAND_NCOMPS, noise.hand_pca), noise.rho)
-    init_params = [
-        HandParams(
-            (Rotation.from_rotvec(e_r[f]) * Rotation.from_rotvec(p.global_orient)).as_rotvec(),
-            p.pose + e_p[f],
-            p.betas,
-            p.transl + e_t[f],
-            "synthetic",
-            HAND_NCOMPS,
-            False,
-        )
-        for f, p in enumerate(hand_params)
-    ]
-    o_t = _ar1(rng, F, np.asarray(noise.obj_transl), noise.rho)
-    o_r = _ar1(rng, F, np.full(3, noise.obj_rot), noise.rho)
-    init_obj = np.stack(
-        [rt_matrix(Rotation.from_rotvec(o_r[f]).as_matrix() @ obj_pose[f, :3, :3], obj_pose[f, :3, 3] + o_t[f]) for f in range(F)]
-    )
     with torch.no_grad():
-        gt, init = hand(*HandParams.stack(hand_params)), hand(*HandParams.stack(init_params))
+        gt = hand(*HandParams.stack(hand_params))
+        init_params, init_obj = draw_estimate(noise, rng, hand_params, gt.joints.numpy(), obj_pose, rig.focal)
+        init = hand(*HandParams.stack(init_params))
         verts_o = torch.as_tensor(obj.mesh.vertices, dtype=torch.float32)
         R, c = torch.as_tensor(obj_pose[:, :3, :3], dtype=torch.float32), torch.as_tensor(obj_pose[:, :3, 3], dtype=torch.float32)
         obj_cam = verts_o @ R.transpose(1, 2) + c[:, None]

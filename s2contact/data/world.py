@@ -18,7 +18,7 @@ from dataclasses import asdict, dataclass
 from typing import Any
 
 from backbones.registry import Registry
-from s2contact.data.estimator import EstimatorNoise
+from s2contact.data.estimator import V1_ESTIMATOR, EstimatorNoise
 from s2contact.data.labels import V1_THERMAL, ThermalConfig
 
 LEGACY_WORLD = "v1"  # the world before variants had names: its folders and records carry no variant key
@@ -49,7 +49,7 @@ WORLDS.register(
         "the first world: 4 mm Gaussian labels on touched vertices, pose noise 0.5 per coefficient, isotropic estimator errors",
         V1_THERMAL,
         0.5,
-        EstimatorNoise(),
+        V1_ESTIMATOR,
     ),
 )
 DEFAULT_WORLD = "v1"
