@@ -58,6 +58,7 @@ class Published:
     column: str
     value: float
     printed: str = ""
+    bold: bool = False  # printed in bold by the paper (`BOLD_ROWS`)
 
     @property
     def decimals(self) -> int:
@@ -141,6 +142,17 @@ TABLE4_GROUPS: dict[str, tuple[str, ...]] = {
     "c": ("K*=5", "K*=10", "K*=25"),  # combined K-NN, d=4
 }
 
+# The rows the paper prints in bold, every cell of each (its LaTeX has \\textbf on all of them and on no
+# other cell): reproduced as printed, never recomputed (Table 5 bolds w/ semi although w/o L_Cham's
+# hand errors are lower; Table 4 bolds K*=10 only, not its tie 11.97 with K*=25).
+BOLD_ROWS: dict[str, tuple[str, ...]] = {
+    "table1_contactpose": ("GCN-Contact",),
+    "table2_ho3d": ("S2Contact",),
+    "table3_dexycb": ("semi-supervised",),
+    "table4_ablation": ("K=10", "d=4", "K*=10"),
+    "table5_ablation_ssl": ("w/ semi",),
+}
+
 # Labels the paper prints where they differ from the row names here (citations dropped).
 PAPER_LABELS: dict[tuple[str, str], str] = {
     ("table1_contactpose", "GCN-Contact"): "Ours",
@@ -170,7 +182,8 @@ def _entries() -> tuple[Published, ...]:
                 inter = cells.pop()
                 cells += inter.split("±") if inter != "-" else ["-", "-"]
             assert len(cells) == len(columns), (table, row)
-            out += [Published(table, row, c, float(t), t) for c, t in zip(columns, cells) if t != "-"]
+            bold = row in BOLD_ROWS[table]
+            out += [Published(table, row, c, float(t), t, bold) for c, t in zip(columns, cells) if t != "-"]
     return tuple(out) + tuple(Published(table, row, c, float(t), t) for table, row, c, t in TEXT_VALUES)
 
 
@@ -195,8 +208,13 @@ def published(table: str) -> pd.DataFrame:
 
 
 def published_long() -> pd.DataFrame:
-    """Every published number as a tidy frame: table, row, column, value, printed."""
-    return pd.DataFrame([vars(p) for p in PUBLISHED], columns=["table", "row", "column", "value", "printed"])
+    """Every published number as a tidy frame: table, row, column, value, printed, bold."""
+    return pd.DataFrame([vars(p) for p in PUBLISHED], columns=["table", "row", "column", "value", "printed", "bold"])
+
+
+def lookup(table: str, row: str | None, column: str) -> Published | None:
+    """The paper's number at (`row`, `column`) of `table`, or None where it prints none."""
+    return next((p for p in PUBLISHED if p.table == table and p.row == row and p.column == column), None)
 
 
 def cite(table: str) -> str:
