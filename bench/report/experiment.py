@@ -1,11 +1,12 @@
 """Tables from run records alone: measured mean ± std over seeds, the paper's numbers beside them.
 
-CSV (full precision): one row per table row with ``<column>`` (mean), ``<column>_std``,
-``<column>_seeds`` and ``<column>_paper``; LaTeX (booktabs): "mean ± std" cells, the best measured
-value of each column in bold, the published value in a "(paper)" column, "not run" where no run
-has recorded the metric. Reference rows (the input before refinement) come from the runs'
-``before_*`` metrics; published-only rows (methods not reproduced here) show the paper's numbers
-and "--" for measured cells.
+CSV (full precision, one per experiment): one row per table row with ``<column>`` (mean),
+``<column>_std``, ``<column>_seeds`` and ``<column>_paper``. LaTeX, one per paper table
+(`bench.report.paper_table`): ``<table>.tex``, the paper's table with ours beside its numbers, and
+``<table>_companion.tex``, every measured row and column; Table 4's three experiments fill one table,
+so each of their sweeps rewrites it from the store. Reference rows (the input before refinement)
+come from the runs' ``before_*`` metrics; published-only rows (methods not reproduced here) show the
+paper's numbers and "--" for measured cells.
 """
 
 from __future__ import annotations
@@ -19,13 +20,16 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from bench.core.experiments import Column, Experiment, SweepProfile
+from bench.core.experiments import EXPERIMENTS, Column, Experiment, SweepProfile
 from bench.core.machine import describe_machine
 from bench.core.run_config import DATA_ROOT
 from bench.core.store import RunRecord, RunStore, short_commit
-from bench.report.paper_table import NOT_RUN, caption_note, paper_latex
-from bench.report.published import published
-from bench.report.tables import write_table
+from bench.report import power
+from bench.report.captions import Facts, companion_caption, main_caption
+from bench.report.layout import PaperLayout, layout
+from bench.report.paper_table import NOT_RUN, Frames, companion_latex, exp_column, main_latex, paper_key, sources, unit_key
+from bench.report.published import better, published, unit
+from s2contact.util.io import write_text_atomic
 
 
 def _values(records: list[RunRecord], metric: str) -> np.ndarray:
@@ -42,13 +46,22 @@ def _cell(values: np.ndarray) -> tuple[float, float, int]:
     return float(values.mean()), float(values.std(ddof=1)) if len(values) > 1 else np.nan, len(values)
 
 
-def build_table(exp: Experiment, profile: SweepProfile, seeds: int, store: RunStore, overrides: Overrides = None) -> pd.DataFrame:
-    """The experiment's table from the store's records of exactly this grid (profile, seeds)."""
-    paper = published(exp.published_table)
+def records(exp: Experiment, profile: SweepProfile, seeds: int, store: RunStore, overrides: Overrides = None) -> dict[str, list[RunRecord]]:
+    """The store's records of exactly this grid (profile, seeds), by row, in seed order."""
     by_row: dict[str, list[RunRecord]] = {}
     for spec in exp.specs(profile, seeds, overrides):
         if store.has(spec):
             by_row.setdefault(spec.name, []).append(store.read(spec))
+    return by_row
+
+
+def build_table(exp: Experiment, profile: SweepProfile, seeds: int, store: RunStore, overrides: Overrides = None) -> pd.DataFrame:
+    """The experiment's table from the store's records of exactly this grid (profile, seeds)."""
+    return _frame(exp, records(exp, profile, seeds, store, overrides))
+
+
+def _frame(exp: Experiment, by_row: dict[str, list[RunRecord]]) -> pd.DataFrame:
+    paper = published(exp.published_table)
     rows = []
     for v in exp.variants:
         rows.append(_row(v.name, by_row.get(v.name, []), exp.columns, "", paper, v.published_row))
@@ -104,13 +117,75 @@ def _before(metric: str) -> str:
     return f"{eval_set}_before_{rest}"
 
 
-def latex(exp: Experiment, df: pd.DataFrame, profile: SweepProfile, seeds: int, overrides: Overrides = None) -> str:
-    """The table in the paper's layout (`bench.report.paper_table`), after a comment line with the command
-    and the commits of the runs behind it."""
-    made = " ".join(sorted(set(" ".join(df["commits"]).split())))
+def frames(
+    exp: Experiment, df: pd.DataFrame, profile: SweepProfile, seeds: int, store: RunStore | None, overrides: Overrides = None
+) -> Frames:
+    """`exp` with `df`, and (from `store`) every other registered experiment that fills the same paper
+    table, in registry order (`exp` last when it is not registered)."""
+    names = [e.name for e in EXPERIMENTS.values() if e.published_table == exp.published_table]
+    out = [
+        (exp, df) if name == exp.name else (EXPERIMENTS[name], build_table(EXPERIMENTS[name], profile, seeds, store, overrides))
+        for name in names
+        if name == exp.name or store is not None
+    ]
+    return out if exp.name in names else [*out, (exp, df)]
+
+
+Records = dict[str, dict[str, list[RunRecord]]]  # experiment -> row -> records
+
+
+def _samples(fr: Frames, recs: Records) -> dict[str, int]:
+    """Test samples per evaluation set, from the records' per-sample values."""
+    out: dict[str, int] = {}
+    for exp, _ in fr:
+        runs = [r for rs in recs[exp.name].values() for r in rs]
+        for s in exp.eval_sets:
+            n = power.set_size(runs, s)
+            if n and s not in out:
+                out[s] = n
+    return out
+
+
+def _mdds(lay: PaperLayout, fr: Frames, recs: Records) -> dict[str, float]:
+    """The MDD of the layout's headline comparison (its `contrast` rows) per main-table column."""
+    src = sources(fr)
+    a, b = (src.get(r) for r in lay.contrast) if lay.contrast else (None, None)
+    if a is None or b is None or a.exp is not b.exp:
+        return {}
+    runs, out = recs[a.exp.name], {}
+    for row in lay.blocks[0].rows:
+        for c in lay.columns:
+            paper_column = unit_key(paper_key(c, row.key)[1])
+            found = exp_column(a.exp, paper_key(c, row.key)[1])
+            label = found and f"{found[0].header} ({unit(paper_column)})"
+            if found is not None and label not in out:  # Table 1: each dataset's column once, not once per model
+                lower = better(paper_column) == "min"
+                out[label] = power.mdd(runs.get(a.row.name, []), runs.get(b.row.name, []), found[0].metric, lower)
+    return out
+
+
+def facts(lay: PaperLayout, fr: Frames, profile: SweepProfile, seeds: int, store: RunStore | None, overrides: Overrides = None) -> Facts:
+    """The caption's facts: the world, test samples per set and the headline comparison's MDD per
+    column, from the records' per-sample values (none without a store)."""
     synthetic = not any(k.startswith(DATA_ROOT) for k in overrides or {})
-    body = paper_latex(exp, df, caption_note(profile.name, seeds, exp.published_table), synthetic)
-    return f"% {command(exp, profile, seeds, overrides)}; runs from commit(s) {made or 'none'}\n{body}"
+    if store is None:
+        return Facts(profile, seeds, synthetic)
+    recs = {exp.name: records(exp, profile, seeds, store, overrides) for exp, _ in fr}
+    return Facts(profile, seeds, synthetic, _samples(fr, recs), _mdds(lay, fr, recs))
+
+
+def latex(
+    exp: Experiment, df: pd.DataFrame, profile: SweepProfile, seeds: int, overrides: Overrides = None, store: RunStore | None = None
+) -> tuple[str, str]:
+    """The paper table `exp` fills and its companion (`bench.report.paper_table`), each after a comment
+    line with the commands and the commits of the runs behind it; with `store`, the other experiments
+    of the same paper table (Table 4's blocks) and the caption's test-set sizes and MDDs come from it."""
+    fr = frames(exp, df, profile, seeds, store, overrides)
+    lay = layout(exp.published_table)
+    made = " ".join(sorted(set(" ".join(" ".join(d["commits"]) for _, d in fr).split())))
+    comment = f"{'; '.join(command(e, profile, seeds, overrides) for e, _ in fr)}; runs from commit(s) {made or 'none'}"
+    f = facts(lay, fr, profile, seeds, store, overrides)
+    return main_latex(lay, fr, main_caption(lay, fr, f), comment), companion_latex(lay, fr, companion_caption(lay, fr, f), comment)
 
 
 def _not_measured(exp: Experiment) -> set[str]:
@@ -118,15 +193,16 @@ def _not_measured(exp: Experiment) -> set[str]:
     return {name for name, _ in exp.reference_rows} | {f"{r} (published)" for r in exp.published_only}
 
 
-def _number(value: float, digits: int = 2) -> str:
-    return "--" if not np.isfinite(value) else f"{value:.{digits}f}"
-
-
 def write_experiment_table(
     exp: Experiment, profile: SweepProfile, seeds: int, store: RunStore, out: Path, overrides: Overrides = None
 ) -> tuple[pd.DataFrame, Path, Path]:
+    """Write `exp`'s CSV and its paper table with the companion (atomically); the CSV's and the paper
+    table's paths."""
     df = build_table(exp, profile, seeds, store, overrides)
-    csv, tex = write_table(df, out, exp.table, latex(exp, df, profile, seeds, overrides))
+    main, companion = latex(exp, df, profile, seeds, overrides, store)
+    csv = write_text_atomic(Path(out) / f"{exp.table}.csv", df.to_csv(index=False))
+    tex = write_text_atomic(Path(out) / f"{exp.published_table}.tex", main)
+    write_text_atomic(Path(out) / f"{exp.published_table}_companion.tex", companion)
     return df, csv, tex
 
 

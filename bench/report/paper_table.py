@@ -1,24 +1,29 @@
-"""An experiment's table in the paper's layout, as LaTeX ready to paste (`pandas.io.formats.style.Styler.to_latex`).
+"""A paper table and its companion as LaTeX, from the `build_table` frames of the experiments that fill it.
 
-The paper's row order (its labels: "Ours", $\\mathcal{L}_{Cham}$), then the rows it does not have;
-its grouped headers (hand error / object ADD-0.1D / contact; Table 1 transposed as in the paper,
-datasets as rows and models as column groups); each measured column beside a "paper" sub-column
-holding the published value as printed. Measured values are "mean ± std over seeds" at the paper's
-printed precision for that column (2 decimals where the paper has none). Bold marks the best value of
-each sub-column over every row, references included, ties at printed precision together. Captions
-say "synthetic … -like" when the data is the embedded world, units are typeset (mm, %, cm$^3$), and
-the tabular is scaled to the column width (``\\resizebox``; needs ``graphicx`` and ``booktabs``).
+The main table is the paper's (`bench.report.layout`): its rows, blocks, groups, labels and number,
+each cell "ours (paper)" (or, stacked, ours on one line and the paper's on the next). The paper's
+numbers are printed as published, bold where the paper prints them bold (never recomputed). Ours
+are means over seeds rounded to the first significant digit of their standard error
+(`bench.report.precision`), bold for the best model row of each column within its block at the
+displayed precision, ties together; a reference row (the input, the oracle, an untrained network)
+is never bold. The companion holds every measured row and column, ours only: the rows the paper
+does not have (other backbones, references) and the columns it does not print (Procrustes-aligned
+errors, contact F1).
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
+from dataclasses import dataclass
 
-import numpy as np
 import pandas as pd
 
-from bench.core.experiments import Column, Experiment
-from bench.report.published import PAPER_LABELS, PUBLISHED, cite
+from bench.core.experiments import ORACLE, Column, Experiment
+from bench.report.latex_table import MIDRULE, Line, header_lines, table_float, tabular
+from bench.report.layout import INTERSECTION, Col, PaperLayout
+from bench.report.precision import decimals, shown, standard_error
+from bench.report.published import PUBLISHED, better, lookup
 from bench.report.tables import latex_escape
 
 DATASETS = {"perturbed": "Perturbed ContactPose", "contactpose": "ContactPose", "ho3d": "HO-3D", "dexycb": "DexYCB"}
@@ -26,157 +31,267 @@ DATASETS = {"perturbed": "Perturbed ContactPose", "contactpose": "ContactPose", 
 TYPOS = {
     ("table1_contactpose", "DGCNN", "contactpose_mesh"): "printed so by the paper (the Baseline's Perturbed joint error; likely a typo)"
 }
-MEASURED, PAPER = "ours", "paper"
+DAGGER = r"$^\dagger$"
 NOT_RUN = "not run"  # a model's cell that no run has measured (a reference row's missing cell is "--")
+MODEL, REFERENCE, PUBLISHED_ONLY = "model", "reference", "published"
+SPREAD = "_sample_std"  # the metric suffix of a spread over frames, printed after its mean: 15.3±21.1
+
+Frames = Sequence[tuple[Experiment, pd.DataFrame]]  # each experiment with its build_table frame
 
 
-def _split(metric: str) -> tuple[str, str]:
-    """``ho3d_add_avg`` -> (``ho3d``, ``add_avg``)."""
-    prefix, _, rest = metric.partition("_")
-    return prefix, rest
+@dataclass(frozen=True)
+class Shown:
+    """A cell's text, the number behind it (NaN for none) and the decimals it is shown at."""
+
+    text: str
+    value: float = math.nan
+    digits: int = 0
+    bold: bool = False
+
+    def tex(self) -> str:
+        return rf"\textbf{{{self.text}}}" if self.bold else self.text
 
 
-_HAND = {
-    "joint_mm": ("joint", "PA"),
-    "mesh_mm": ("mesh", "PA"),
-    "joint_unaligned_mm": ("joint", "unaligned"),
-    "mesh_unaligned_mm": ("mesh", "unaligned"),
-}
+@dataclass(frozen=True)
+class Source:
+    """Where a row's measured values are: an experiment, its frame's row and the row's kind."""
+
+    exp: Experiment
+    row: pd.Series
+    kind: str
 
 
-def _label(rest: str, c: Column) -> tuple[str, str]:
-    """(group header, column header) of column `c` (metric without its set prefix: `rest`), units
-    typeset; a `beside` hand error names its alignment convention."""
-    header = c.header
-    if rest in _HAND:
-        part, convention = _HAND[rest]
-        return r"Hand error (mm)", part + (f" ({convention})" if c.beside else "") + r" $\downarrow$"
-    if rest.startswith("add_"):
-        return r"Object ADD-0.1D (\%) $\uparrow$", latex_escape(
-            header.removeprefix("ADD ").removeprefix("HO-3D ").replace("ADD-0.1D", "avg")
-        )
-    if rest == "coverage":
-        return "Contact", r"cover (\%) $\uparrow$"
-    if rest == "intersection_cm3":
-        return "Contact", r"inter (cm$^3$) $\downarrow$"
-    if rest == "intersection_cm3_sample_std":
-        return "Contact", r"inter std (cm$^3$)"
-    if rest == "contact_f1":
-        return "Contact", r"F1 $\uparrow$"
-    return "", latex_escape(header)
+def row_kinds(exp: Experiment) -> dict[str, str]:
+    """Each row of `exp`'s frame: a trained model, a reference (untrained, oracle, the input) or the
+    paper's numbers only."""
+    kinds = {v.name: MODEL if v.trained and v.backbone is not None else REFERENCE for v in exp.variants}
+    kinds |= {name: REFERENCE for name, _ in exp.reference_rows}
+    return kinds | {f"{r} (published)": PUBLISHED_ONLY for r in exp.published_only}
 
 
-def dataset_label(prefix: str, synthetic: bool) -> str:
-    name = DATASETS.get(prefix, prefix)
-    return f"synthetic {name}-like" if synthetic else name
+def _paper_rows(exp: Experiment) -> dict[str, str]:
+    """Frame row -> the paper row it shows."""
+    rows = {v.name: v.published_row for v in exp.variants if v.published_row}
+    rows |= {name: p for name, p in exp.reference_rows if p}
+    return rows | {f"{r} (published)": r for r in exp.published_only}
 
 
-def _decimals(exp: Experiment, c: Column) -> int:
-    """The paper's printed precision for a column (2 where it prints none)."""
-    found = [p.decimals for p in PUBLISHED if p.table == exp.published_table and p.column == c.published]
+def sources(frames: Frames) -> dict[str, Source]:
+    """Paper row -> its measured source (the first experiment that has it)."""
+    out: dict[str, Source] = {}
+    for exp, df in frames:
+        by_row, kinds = df.set_index("row"), row_kinds(exp)
+        for name, paper_row in _paper_rows(exp).items():
+            if name in by_row.index and paper_row not in out:
+                out[paper_row] = Source(exp, by_row.loc[name], kinds[name])
+    return out
+
+
+def paper_decimals(table: str, paper_column: str | None) -> int:
+    """The paper's printed precision of a column (2 where it prints none)."""
+    found = [p.decimals for p in PUBLISHED if p.table == table and p.column == paper_column]
     return max(found) if found else 2
 
 
-def _printed(exp: Experiment, paper_row: str | None, c: Column) -> str | None:
-    for p in PUBLISHED:
-        if p.table == exp.published_table and p.row == paper_row and p.column == c.published:
-            return p.printed
-    return None
+def measured(r: pd.Series, c: Column, digits: int, spread: Column | None = None, missing: str = NOT_RUN) -> Shown:
+    """Row `r`'s mean of column `c` over seeds, rounded to its standard error's first significant
+    digit (`digits` where that error is 0 or unknown), with the mean of `spread` after "±"."""
+    mean, std, n = float(r[c.metric]), float(r[f"{c.metric}_std"]), int(r[f"{c.metric}_seeds"])
+    if not math.isfinite(mean):
+        return Shown(missing)
+    d = decimals(standard_error(std, n), digits)
+    text = shown(mean, d) + (rf"$\pm${shown(float(r[spread.metric]), d)}" if spread is not None else "")
+    return Shown(text, mean, d)
 
 
-def _rows(exp: Experiment, df: pd.DataFrame) -> list[tuple[str, str | None, str]]:
-    """(row in `df`, paper row, label) in the paper's order, then the rows the paper does not have."""
-    paper_row = {v.name: v.published_row for v in exp.variants} | dict(exp.reference_rows)
-    paper_row |= {f"{r} (published)": r for r in exp.published_only}
-    paper_order = [p.row for p in PUBLISHED if p.table == exp.published_table]
-    order = list(dict.fromkeys(paper_order))
-    rank = {r: i for i, r in enumerate(order)}
-    names = list(df["row"])
-    key = lambda n: (0, rank[paper_row[n]]) if paper_row.get(n) in rank else (1, names.index(n))  # noqa: E731
-    out = []
-    for n in sorted(names, key=key):
-        p = paper_row.get(n)
-        label = PAPER_LABELS.get((exp.published_table, p), latex_escape(p)) if p in rank else latex_escape(n)
-        out.append((n, p if p in rank else None, label))
+def _paper_cell(table: str, paper_row: str, paper_column: str) -> Shown:
+    """The paper's cell as printed, bold as printed, a dagger on its typo; "--" where it has none."""
+    if paper_column == INTERSECTION:
+        mean, spread = lookup(table, paper_row, "intersection_mean"), lookup(table, paper_row, "intersection_std")
+        if mean is None or spread is None:
+            return Shown("--")
+        return Shown(rf"{mean.printed}$\pm${spread.printed}", mean.value, mean.decimals, mean.bold)
+    p = lookup(table, paper_row, paper_column)
+    if p is None:
+        return Shown("--")
+    return Shown(p.printed + (DAGGER if (table, paper_row, paper_column) in TYPOS else ""), p.value, p.decimals, p.bold)
+
+
+def exp_column(exp: Experiment, paper_column: str) -> tuple[Column, Column | None] | None:
+    """The experiment's column of a paper column (and, for the intersection, its spread)."""
+    published = {c.published: c for c in exp.columns if c.published and not c.beside}
+    if paper_column == INTERSECTION:
+        return (published["intersection_mean"], published.get("intersection_std")) if "intersection_mean" in published else None
+    return (published[paper_column], None) if paper_column in published else None
+
+
+def _ours(layout: PaperLayout, src: Source | None, paper_column: str) -> tuple[Shown, bool]:
+    """A main-table cell's measured part, and whether it competes for bold (a model row's value)."""
+    found = None if src is None or src.kind == PUBLISHED_ONLY else exp_column(src.exp, paper_column)
+    if found is None:
+        return Shown("--"), False
+    c, spread = found
+    missing = NOT_RUN if src.kind == MODEL else "--"
+    key = "intersection_mean" if paper_column == INTERSECTION else paper_column
+    return measured(src.row, c, paper_decimals(layout.table, key), spread, missing), src.kind == MODEL
+
+
+def embolden(cells: dict[tuple, Shown], ranked: dict[tuple, tuple], lower: dict[tuple, bool]) -> dict[tuple, Shown]:
+    """`cells` with the best value of each rank group in bold: `ranked` maps a competing cell to its
+    group; `lower` says per group whether lower is better. Values compare at the coarsest precision
+    shown in the group (what a reader can tell apart), ties all bold."""
+    groups: dict[tuple, list[tuple]] = {}
+    for key, group in ranked.items():
+        if math.isfinite(cells[key].value):
+            groups.setdefault(group, []).append(key)
+    out = dict(cells)
+    for group, keys in groups.items():
+        digits = min(cells[k].digits for k in keys)
+        values = {k: round(cells[k].value, digits) for k in keys}
+        best = min(values.values()) if lower[group] else max(values.values())
+        for k in keys:
+            if values[k] == best:
+                out[k] = Shown(cells[k].text, cells[k].value, cells[k].digits, True)
     return out
 
 
-def paper_cells(exp: Experiment, df: pd.DataFrame, synthetic: bool = True) -> pd.DataFrame:
-    """The table's LaTeX cells: index the row labels (or, for Table 1, the datasets), MultiIndex
-    columns (group, column, ours | paper); bold already applied."""
-    rows = _rows(exp, df)
-    by_row = df.set_index("row")
-    entries = []  # (row label, column key, text, value at printed precision, better, group of cells ranked together)
-    several = len({_split(x.metric)[0] for x in exp.columns}) > 1
-    models = {v.name for v in exp.variants}
-    for name, paper_row, label in rows:
-        r = by_row.loc[name]
-        gap = NOT_RUN if name in models else "--"
-        for c in exp.columns:
-            prefix, rest = _split(c.metric)
-            group, header = _label(rest, c)
-            digits = _decimals(exp, c)
-            if exp.transpose:  # Table 1: datasets as rows, models as column groups; models ranked within a row
-                row_label, col = dataset_label(prefix, synthetic), (label, header)
+def unit_key(paper_column: str) -> str:
+    """The column name `bench.report.published.better` and `unit` read."""
+    return "intersection" if paper_column == INTERSECTION else paper_column
+
+
+def paper_key(c: Col, row_key: str) -> tuple[str, str]:
+    """(paper row, paper column) of column `c` in body row `row_key` (transposed: the column's model)."""
+    return (c.row, f"{row_key}_{c.key}") if c.row else (row_key, c.key)
+
+
+def main_lines(layout: PaperLayout, frames: Frames) -> tuple[list[str], list[Line]]:
+    """The main table's header lines and body lines."""
+    src = sources(frames)
+    ours: dict[tuple, Shown] = {}
+    paper: dict[tuple, Shown] = {}
+    ranked: dict[tuple, tuple] = {}
+    lower: dict[tuple, bool] = {}
+    for block in layout.blocks:
+        for row in block.rows:
+            for j, c in enumerate(layout.columns):
+                paper_row, paper_column = paper_key(c, row.key)
+                key = (row.key, j)
+                source = src.get(paper_row)
+                ours[key], competes = _ours(layout, source, paper_column)
+                paper[key] = _paper_cell(layout.table, paper_row, paper_column)
+                if competes:  # models compete within their experiment (Table 4: within each of its blocks)
+                    group = ranked[key] = (source.exp.name, paper_column)
+                    lower[group] = better(unit_key(paper_column)) == "min"
+    ours = embolden(ours, ranked, lower)
+    stub = ([""] if layout.tagged else []) + [layout.stub] + ([""] if layout.stacked else [])
+    head = header_lines(stub, [c.path for c in layout.columns])
+    body: list[Line] = []
+    for b, block in enumerate(layout.blocks):
+        if b:
+            body.append(MIDRULE)
+        for i, row in enumerate(block.rows):
+            tag = [block.tag if i == len(block.rows) // 2 else ""] if layout.tagged else []
+            cells = range(len(layout.columns))
+            measured_any = any(ours[(row.key, j)].text != "--" for j in cells)
+            if layout.stacked:
+                if measured_any:
+                    body.append([*tag, row.label, r"\textit{ours}", *(ours[(row.key, j)].tex() for j in cells)])
+                body.append([*tag, "" if measured_any else row.label, r"\textit{paper}", *(paper[(row.key, j)].tex() for j in cells)])
             else:
-                row_label, col = label, ((f"{dataset_label(prefix, synthetic)}: {group}" if several else group), header)
-            mean, std = float(r[c.metric]), float(r[f"{c.metric}_std"])
-            text = gap if not math.isfinite(mean) else f"{mean:.{digits}f}" + (rf" $\pm$ {std:.{digits}f}" if math.isfinite(std) else "")
-            for source, shown, value in _sources(exp, c, paper_row, text, round(mean, digits) if math.isfinite(mean) else math.nan):
-                key = (*col, source)
-                rank = (row_label, header, source) if exp.transpose else key
-                entries.append((row_label, key, shown, value, c.better, rank))
-    cols = list(dict.fromkeys(e[1] for e in entries))
-    index = list(dict.fromkeys(e[0] for e in entries))
-    cells = pd.DataFrame("--", index=index, columns=pd.MultiIndex.from_tuples(cols))
-    for r, k, text, *_ in entries:
-        cells.loc[r, k] = text
-    ranked: dict[tuple, list] = {}
-    for e in entries:
-        ranked.setdefault(e[5], []).append(e)
-    for group in ranked.values():
-        values = [e[3] for e in group if math.isfinite(e[3])]
-        if len(values) > 1:
-            best = min(values) if group[0][4] == "min" else max(values)
-            for r, k, *_ in (e for e in group if e[3] == best):
-                cells.loc[r, k] = rf"\textbf{{{cells.loc[r, k]}}}"
-    return cells
+                body.append([*tag, row.label, *(f"{ours[(row.key, j)].tex()} ({paper[(row.key, j)].tex()})" for j in cells)])
+    return head, body
 
 
-def _sources(exp: Experiment, c: Column, paper_row: str | None, text: str, value: float) -> list[tuple[str, str, float]]:
-    """The measured cell and, for a column the paper has, its published cell as printed (a dagger
-    on the paper's typo)."""
-    out = [(MEASURED, text, value)]
-    if c.published:
-        printed = _printed(exp, paper_row, c)
-        mark = r"$^\dagger$" if (exp.published_table, paper_row, c.published) in TYPOS else ""
-        out.append((PAPER, (printed or "--") + mark, float(printed) if printed else math.nan))
-    return out
+_GROUPS = (("joint", "Hand error"), ("mesh", "Hand error"), ("add_", "ADD-0.1D"), ("coverage", "Contact"), ("intersection", "Contact"))
+SHORT_LABELS = {ORACLE.name: "oracle (true contact)"}  # the companion's label column stays narrow
 
 
-def paper_latex(exp: Experiment, df: pd.DataFrame, note: str, synthetic: bool = True) -> str:
-    """A ``table`` float in the paper's layout: `note` (profile, seeds, source) ends the caption."""
-    cells = paper_cells(exp, df, synthetic)
-    caption = exp.caption
-    if synthetic:
-        for name in DATASETS.values():
-            caption = caption.replace(f" on {name}", f" on synthetic {name}-like data").replace(f"({name})", f"(synthetic {name}-like)")
-    typo = any(r"$^\dagger$" in str(v) for v in np.ravel(cells.to_numpy()))
-    caption = latex_escape(caption) + " " + note + (rf" $^\dagger$ {TYPOS[next(iter(TYPOS))]}." if typo else "")
-    styler = cells.style
-    tex = styler.to_latex(
-        caption=caption,
-        label=f"tab:{exp.name}",
-        position="t",
-        position_float="centering",
-        hrules=True,
-        multicol_align="c",
-        column_format="l" + "c" * len(cells.columns),
-    )
-    tex = tex.replace(r"\begin{tabular}", "\\resizebox{\\linewidth}{!}{%\n\\begin{tabular}").replace(r"\end{tabular}", "\\end{tabular}}")
-    return tex
+def companion_header(c: Column) -> tuple[str, str]:
+    """(group, header) of a measured column in the companion table; a `beside` hand error is the
+    Procrustes-aligned one (PA)."""
+    rest = c.metric.partition("_")[2]
+    group = next((g for prefix, g in _GROUPS if rest.startswith(prefix)), "Contact")
+    arrow = r"$\downarrow$" if c.better == "min" else r"$\uparrow$"
+    if group == "Hand error":
+        return ("PA" if c.beside else group), ("joint" if rest.startswith("joint") else "mesh") + f" {arrow}"
+    if rest.startswith("add_"):
+        return "ADD-0.1D", latex_escape(c.header.removeprefix("HO-3D ").removeprefix("ADD ").replace("ADD-0.1D", "avg")) + f" {arrow}"
+    return group, {"coverage": "cover", "intersection_cm3": "inter", "contact_f1": "F1"}.get(rest, latex_escape(c.header)) + f" {arrow}"
 
 
-def caption_note(profile: str, seeds: int, table: str) -> str:
-    """The end of a caption: what was measured, how it is summarised, where the paper's numbers are from."""
-    return latex_escape(f"Measured (ours): profile {profile}, {seeds} seed(s), mean ± std over seeds; paper: {cite(table)}, as printed.")
+def _companion_columns(frames: Frames) -> list[tuple[Column, Column | None]]:
+    """Every measured column of the frames' experiments (first seen first), each with its spread column."""
+    columns = list({c.metric: c for exp, _ in frames for c in exp.columns}.values())
+    spreads = {c.metric.removesuffix(SPREAD): c for c in columns if c.metric.endswith(SPREAD)}
+    return [(c, spreads.get(c.metric)) for c in columns if not c.metric.endswith(SPREAD)]
+
+
+def row_labels(layout: PaperLayout) -> dict[str, str]:
+    """Paper row -> its printed label (transposed: the column group that shows it)."""
+    return {row.key: row.label for block in layout.blocks for row in block.rows} | {c.row: c.path[0] for c in layout.columns if c.row}
+
+
+def companion_lines(layout: PaperLayout, frames: Frames) -> tuple[list[str], list[Line]]:
+    """The companion's header and body lines: per experiment a block of its networks (tagged as the
+    paper's block it fills), then the references (oracle and the input) once."""
+    columns = _companion_columns(frames)
+    several = len({c.metric.partition("_")[0] for c, _ in columns}) > 1
+    paths = [
+        ((rf"\emph{{{DATASETS.get(c.metric.partition('_')[0], c.metric.partition('_')[0])}}}",) if several else ()) + companion_header(c)
+        for c, _ in columns
+    ]
+    labels = row_labels(layout)
+    tags = {row.key: block.tag for block in layout.blocks for row in block.rows}
+    blocks: list[tuple[str, list[tuple[str, pd.Series, str]]]] = []
+    shared: list[tuple[str, pd.Series, str]] = []
+    for exp, df in frames:
+        by_row, kinds, paper_rows = df.set_index("row"), row_kinds(exp), _paper_rows(exp)
+        networks = {v.name for v in exp.variants if v.backbone is not None}
+        own = [n for n in by_row.index if n in networks]
+        name = {n: labels.get(paper_rows.get(n, ""), latex_escape(SHORT_LABELS.get(n, n))) for n in by_row.index}
+        tag = next((tags[paper_rows[n]] for n in own if paper_rows.get(n) in tags), "")
+        blocks.append((tag, [(name[n], by_row.loc[n], kinds[n]) for n in own]))
+        if not shared:
+            shared = [(name[n], by_row.loc[n], kinds[n]) for n in by_row.index if n not in networks and kinds[n] != PUBLISHED_ONLY]
+    blocks.append(("", shared))
+    cells: dict[tuple, Shown] = {}
+    ranked: dict[tuple, tuple] = {}
+    lower: dict[tuple, bool] = {}
+    for b, (_, rows) in enumerate(blocks):
+        for i, (_, r, kind) in enumerate(rows):
+            for j, (c, spread) in enumerate(columns):
+                cells[(b, i, j)] = measured(r, c, paper_decimals(layout.table, c.published), spread, NOT_RUN if kind == MODEL else "--")
+                if kind == MODEL:
+                    ranked[(b, i, j)], lower[(b, j)] = (b, j), c.better == "min"
+    cells = embolden(cells, ranked, lower)
+    tagged = any(tag for tag, _ in blocks)
+    head = header_lines(([""] if tagged else []) + ["rows"], paths)
+    body: list[Line] = []
+    for b, (tag, rows) in enumerate(blocks):
+        if b and rows:
+            body.append(MIDRULE)
+        for i, (label, _, _) in enumerate(rows):
+            body.append([*([tag if i == 0 else ""] if tagged else []), label, *(cells[(b, i, j)].tex() for j in range(len(columns)))])
+    return head, body
+
+
+def _align(stub: int, columns: int) -> str:
+    return "l" * stub + "c" * columns
+
+
+def main_latex(layout: PaperLayout, frames: Frames, caption: str, comment: str) -> str:
+    """The paper's table as a float numbered as in the paper; `caption` follows the paper's."""
+    head, body = main_lines(layout, frames)
+    stub = 1 + layout.tagged + layout.stacked
+    lines = tabular(_align(stub, len(layout.columns)), head, body)
+    return table_float(layout.number, f"{layout.caption} {caption}", layout.label, lines, comment)
+
+
+def companion_latex(layout: PaperLayout, frames: Frames, caption: str, comment: str) -> str:
+    """The companion float, numbered "N (companion)" after the paper's table N."""
+    head, body = companion_lines(layout, frames)
+    width = len(body[0]) if body and body[0] is not MIDRULE else len(head)
+    columns = len(_companion_columns(frames))
+    lines = tabular(_align(width - columns, columns), head, body)
+    return table_float(f"{layout.number} (companion)", caption, f"{layout.label}-companion", lines, comment)

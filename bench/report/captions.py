@@ -1,0 +1,159 @@
+"""What a generated table's caption states beyond the paper's: every way its numbers differ from the
+paper's setting (world, test-set sizes, profile, seeds, recalibrated thresholds, simulated rows, the
+hand-error convention) and how to read them (precision, bold, the smallest difference they resolve)."""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass, field, fields
+
+from bench.core.experiments import SweepProfile
+from bench.report.layout import PaperLayout
+from bench.report.paper_table import DATASETS, TYPOS, Frames, row_labels
+from bench.report.tables import latex_escape
+from s2contact.train.filters import FilterConfig
+
+# LaTeX names of the pseudo-label thresholds (s2contact.train.filters.FilterConfig fields)
+THRESHOLDS = {"t_dist": r"$t_{dist}$", "t_pen": r"$t_{pen}$", "t_ssim": r"$t_{SSIM}$"}
+CITATION = r"S$^2$Contact (Tse et al., ECCV 2022)"
+
+
+@dataclass(frozen=True)
+class Facts:
+    """What the runs behind a table were: profile, seeds, world, test samples per evaluation set and
+    the minimum detectable difference of the headline comparison per column header."""
+
+    profile: SweepProfile
+    seeds: int
+    synthetic: bool = True
+    samples: Mapping[str, int] = field(default_factory=dict)
+    mdd: Mapping[str, float] = field(default_factory=dict)
+
+
+def _sets(frames: Frames) -> list[str]:
+    return list(dict.fromkeys(s for exp, _ in frames for s in exp.eval_sets))
+
+
+def world(frames: Frames, facts: Facts) -> str:
+    """Which data, and how many test samples per set."""
+    size = {s: f" {facts.samples[s]}" if s in facts.samples else " (size not recorded)" for s in _sets(frames)}
+    sizes = ", ".join(rf"\emph{{{DATASETS.get(s, s)}}}{n}" for s, n in size.items())
+    if facts.synthetic:
+        where = f"this harness's synthetic stand-ins of the datasets (data profile {latex_escape(facts.profile.data)}), not the real ones"
+    else:
+        where = "the real datasets (--data)"
+    return f"Ours: measured on {where}; test samples: {sizes}."
+
+
+def protocol(facts: Facts) -> str:
+    """Profile, seeds and how a value is rounded."""
+    return (
+        f"Profile {latex_escape(facts.profile.name)}, {facts.seeds} seed(s); each value is the mean over seeds rounded to the first "
+        "significant digit of its standard error (the paper's precision where the seeds agree or there is one); the CSV "
+        "beside keeps mean, std and seeds."
+    )
+
+
+def bold_rule(layout: PaperLayout, frames: Frames) -> str:
+    within = f" within each of {', '.join(b.tag for b in layout.blocks)}" if len(frames) > 1 else ""
+    return (
+        f"Bold: in the paper's numbers as the paper prints it; in ours, the best trained model of each column{within} at the "
+        "shown precision (ties all bold), never a reference row."
+    )
+
+
+def thresholds(frames: Frames, profile: SweepProfile) -> str:
+    """The pseudo-label thresholds that differ from the paper's, where a row is semi-supervised."""
+    if not any(v.semi is not None for exp, _ in frames for v in exp.variants):
+        return ""
+    paper, used = FilterConfig(), profile.semi.filters
+    changed = [
+        (THRESHOLDS.get(f.name, latex_escape(f.name)), getattr(used, f.name), getattr(paper, f.name))
+        for f in fields(FilterConfig)
+        if isinstance(getattr(paper, f.name), float) and getattr(used, f.name) != getattr(paper, f.name)
+    ]
+    if not changed:
+        return "The semi-supervised rows filter pseudo labels with the paper's thresholds."
+    ours = " and ".join(f"{name} = {u:g}" for name, u, _ in changed)
+    theirs = " and ".join(f"{p:g}" for _, _, p in changed)
+    return (
+        f"The semi-supervised rows filter pseudo labels with {ours} (the paper: {theirs}), recalibrated to this world's teacher "
+        f"(profile {latex_escape(profile.name)})."
+    )
+
+
+def simulated(layout: PaperLayout, frames: Frames) -> str:
+    """Rows whose measured values come from a simulation, and rows that are the paper's numbers only."""
+    labels = row_labels(layout)
+    out = [f"{labels.get(row, row)}: {what}." for row, what in layout.simulated]
+    only = [labels.get(r, latex_escape(r)) for exp, _ in frames for r in exp.published_only]
+    if only:
+        out.append(f"{', '.join(only)}: the paper's numbers only (not reproduced).")
+    return " ".join(out)
+
+
+def convention(frames: Frames) -> str:
+    """Which hand errors are Procrustes-aligned (the paper reports ContactPose without alignment)."""
+    unaligned = {}
+    for exp, _ in frames:
+        for c in exp.columns:
+            if c.published and not c.beside and "_joint" in c.metric:
+                unaligned.setdefault(c.metric.partition("_")[0], "unaligned" in c.metric)
+    parts = [rf"\emph{{{DATASETS.get(s, s)}}} {'without alignment' if u else 'after Procrustes alignment'}" for s, u in unaligned.items()]
+    return f"Hand errors in mm: {', '.join(parts)}, as the paper reports them; ADD-0.1D and coverage in \\%, intersection in cm$^3$."
+
+
+def power(layout: PaperLayout, facts: Facts) -> str:
+    """The minimum detectable difference of the headline comparison, per column."""
+    shown = {k: v for k, v in facts.mdd.items() if v == v}
+    if not layout.contrast or not shown:
+        return ""
+    labels = row_labels(layout)
+    a, b = (labels.get(r, r) for r in layout.contrast)
+    values = ", ".join(f"{latex_escape(k)} {v:.2g}" for k, v in shown.items())
+    return (
+        f"Minimum detectable difference between {a} and {b} (paired bootstrap over samples and seeds, 95 \\%, "
+        f"bench.report.bootstrap): {values}."
+    )
+
+
+def typo(frames: Frames, layout: PaperLayout) -> str:
+    return "".join(rf" $^\dagger$ {why}." for (table, _, _), why in TYPOS.items() if table == layout.table)
+
+
+def main_caption(layout: PaperLayout, frames: Frames, facts: Facts) -> str:
+    """The sentences after the paper's caption."""
+    cell = "ours on the first line of each row, the paper's numbers as printed below" if layout.stacked else "ours (paper, as printed)"
+    parts = [
+        f"Each cell: {cell}; paper: {CITATION}, Table {layout.number}.",
+        world(frames, facts),
+        protocol(facts),
+        convention(frames),
+        thresholds(frames, facts.profile),
+        simulated(layout, frames),
+        bold_rule(layout, frames),
+        power(layout, facts),
+    ]
+    return " ".join(p for p in parts if p) + typo(frames, layout)
+
+
+REFERENCES = (
+    "oracle (true contact): refinement towards the ground-truth contact, the ceiling",
+    "before refinement / Initial Pose: the input refinement starts from",
+    "untrained: the network with its initial weights, the floor",
+)
+
+
+def companion_caption(layout: PaperLayout, frames: Frames, facts: Facts) -> str:
+    """The companion's caption: what it adds to the paper's table, and the same deviations."""
+    parts = [
+        f"Every measured row and column of Table {layout.number} (ours only), with the rows the paper does not have "
+        f"(other networks and references) and the columns it does not print; PA: after Procrustes alignment. "
+        f"References: {'; '.join(REFERENCES)}.",
+        world(frames, facts),
+        protocol(facts),
+        thresholds(frames, facts.profile),
+        simulated(layout, frames),
+        "Bold: the best trained network of each column within a block at the shown precision (ties all bold), never a reference.",
+    ]
+    return " ".join(p for p in parts if p)
