@@ -1,5 +1,5 @@
-"""The command-line vocabulary every bench command shares: ``--out``, ``--profile``, ``--seeds`` and
-``--device`` are defined once here, as a parent parser (``-q`` / ``-v`` and ``--import`` come from
+"""The command-line vocabulary every bench command shares: ``--out``, ``--profile``, ``--world``,
+``--seeds`` and ``--device`` are defined once here, as a parent parser (``-q`` / ``-v`` and ``--import`` come from
 `s2contact.util.cli.parse_with_plugins`). A command takes the flags it needs and changes only what
 differs for it, for example the default profile of a study of the committed tables."""
 
@@ -10,6 +10,7 @@ from typing import Any
 
 from bench.core.experiments import SWEEP_PROFILES
 from bench.core.store import USER_DIR
+from s2contact.data.world import DEFAULT_WORLD, WORLDS
 from s2contact.util.cli import bounded_int, device_name, output_dir, refuse, writable_dir
 
 MAX_SEEDS = 1000  # seeds per row: each is a full training
@@ -32,6 +33,10 @@ def _shared() -> dict[str, tuple[str, dict[str, Any]]]:
                 "choices": sorted(SWEEP_PROFILES),
                 "help": "sweep profile: smoke (CI), quick (minutes), converged (the committed tables), paper",
             },
+        ),
+        "world": (
+            "--world",
+            {"default": DEFAULT_WORLD, "choices": list(WORLDS), "help": "world variant of the synthetic sets (s2contact.data.world)"},
         ),
         "seeds": ("--seeds", {"type": bounded_int(1, MAX_SEEDS), "default": 1, "help": "seeds 0 .. N-1 per row"}),
         "device": ("--device", {"type": device_name, "default": "auto", "help": "auto | cpu | cuda | cuda:N"}),

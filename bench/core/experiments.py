@@ -13,14 +13,14 @@ HO-3D-like training frames. Image-based evaluation sets (HO-3D-, DexYCB-like) us
 from __future__ import annotations
 
 from collections.abc import Mapping
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field, fields, replace
 from typing import Any
 
 from backbones.registry import Registry
 from bench.core.configs import with_overrides
 from bench.core.run_config import RunConfig, check_model_keys
 from bench.core.store import RunRecord, RunSpec, RunStore
-from s2contact.refine.diffcontact import REFINE_CONFIGS
+from s2contact.refine.diffcontact import REFINE_CONFIGS, RefineConfig
 from s2contact.refine.evaluate import EvalConfig
 from s2contact.train.filters import FilterConfig
 from s2contact.train.semi import SemiConfig
@@ -106,11 +106,20 @@ class EvalSet:
     refine: Mapping[str, Any] = field(default_factory=dict)
 
 
+def preset_overrides(preset: RefineConfig) -> dict[str, Any]:
+    """The fields in which refinement preset `preset` differs from the default (`RefineConfig()`),
+    as an evaluation set's overrides: the profile keeps its iteration count."""
+    default = RefineConfig()
+    return {f.name: getattr(preset, f.name) for f in fields(RefineConfig) if getattr(preset, f.name) != getattr(default, f.name)}
+
+
 EVAL_SETS = {
     "perturbed": EvalSet("synth_perturbed_contactpose", "test"),
-    # ContactPose refines the true grasp (the paper's mm-scale refinement; ContactOpt's ContactPose
-    # evaluation starts from the captured pose): the first restart starts from it, unperturbed
-    "contactpose": EvalSet("synth_contactpose", "test", refine={"perturb_first": False}),
+    # ContactPose refines the captured grasp (the paper's mm-scale refinement) with ContactOpt's `fine`
+    # preset, as both public codes do: one restart at the capture, small steps, no hand term, sharpened
+    # targets (docs/world.md); the targets are each model's predicted contact, as the paper's column
+    # differs by backbone
+    "contactpose": EvalSet("synth_contactpose", "test", refine=preset_overrides(REFINE_CONFIGS["fine"])),
     "ho3d": EvalSet("synth_ho3d", "evaluation", image=True),
     "dexycb": EvalSet("synth_dexycb", "s0_test", image=True),
 }

@@ -6,16 +6,16 @@ Overrides are ``key=value`` words, as on the command line::
 
     python -m bench.sweep ablation_k train.epochs=2 model.k=15 refine.iterations=250 data.profile=paper
 
-Keys are ``model.<backbone config key>``, ``train.<field>``, ``eval.<field>``, ``image_eval.<field>``,
-``semi.<field>``, ``semi_train.<field>`` (nested fields with more dots: ``semi.filters.chamfer``),
-``refine.<field>`` (every refinement of the run: the grasp and image evaluations and the
-pseudo-labelling), ``data.profile``, and ``data.root.<real dataset>=FOLDER`` (what ``--data
-NAME=FOLDER`` says): the real dataset read from FOLDER replaces its synthetic stand-in in every set
-of the run (training, validation, evaluation, unlabelled frames). A ``model.*`` key applies to the
-rows whose backbone has it. Values are YAML scalars or lists (``0.01``, ``false``, ``[64, 64]``), checked against the
-field's type. An unknown key fails with the valid ones. An
-override of a stage a row does not have (``train.*`` on the untrained reference, ``semi.*`` on a
-supervised row) leaves that row alone.
+Keys are ``model.<backbone config key>``, ``train.<field>``, ``eval.<field>``,
+``image_eval.<field>``, ``semi.<field>``, ``semi_train.<field>`` (nested fields with more dots:
+``semi.filters.chamfer``), ``refine.<field>`` (every refinement of the run: the grasp and image
+evaluations and the pseudo-labelling), ``data.profile``, ``data.world`` (the world variant,
+`s2contact.data.world`), and ``data.root.<real dataset>=FOLDER`` (what ``--data NAME=FOLDER`` says):
+the real dataset read from FOLDER replaces its synthetic stand-in in every set of the run (training,
+validation, evaluation, unlabelled frames). A ``model.*`` key applies to the rows whose backbone has
+it. Values are YAML scalars or lists (``0.01``, ``false``, ``[64, 64]``), checked against the
+field's type. An unknown key fails with the valid ones. An override of a stage a row does not have
+(``train.*`` on the untrained reference, ``semi.*`` on a supervised row) leaves that row alone.
 """
 
 from __future__ import annotations
@@ -35,6 +35,7 @@ from backbones.registry import check_values
 from backbones.values import coerce
 from bench.core.configs import from_dict, set_path, with_overrides
 from s2contact.data.registry import DATA_PROFILES, SampleDataset, build_dataset, list_datasets, real_for
+from s2contact.data.world import DEFAULT_WORLD, LEGACY_WORLD, WORLDS
 from s2contact.hand import HAND_VERTICES
 from s2contact.refine.diffcontact import RefineConfig
 from s2contact.refine.evaluate import EvalConfig
@@ -66,10 +67,11 @@ class RunConfig:
     semi_train: TrainConfig | None = None
     unlabelled_set: tuple[str, str] | None = None
     data_roots: Mapping[str, str] = field(default_factory=dict)
+    world: str = DEFAULT_WORLD  # the synthetic sets' world variant (s2contact.data.world)
 
     def dataset(self, name: str, split: str) -> SampleDataset:
-        """One of the run's sets: synthetic at the run's data profile, real from its root."""
-        return build_dataset(name, split, profile=self.data_profile, root=self.data_roots.get(name))
+        """One of the run's sets: synthetic at the run's data profile and world, real from its root."""
+        return build_dataset(name, split, profile=self.data_profile, root=self.data_roots.get(name), world=self.world)
 
     def datasets(self) -> list[tuple[str, str]]:
         """Every (dataset, split) the run reads, training and validation sets included."""
@@ -105,7 +107,8 @@ class RunConfig:
                 )
 
     def to_json(self) -> dict[str, Any]:
-        """Plain JSON data (the run store's hash input); stages a run does not have are left out."""
+        """Plain JSON data (the run store's hash input); stages a run does not have are left out, and
+        so is the world of the legacy variant, so records made before worlds had names keep their ids."""
         out: dict[str, Any] = {
             "backbone": self.backbone,
             "model": dict(self.model),
@@ -126,6 +129,8 @@ class RunConfig:
             out["unlabelled_set"] = None if self.unlabelled_set is None else list(self.unlabelled_set)
         if self.data_roots:
             out["data_roots"] = dict(self.data_roots)
+        if self.world != LEGACY_WORLD:
+            out["world"] = self.world
         return out
 
     @classmethod
@@ -161,6 +166,7 @@ class RunConfig:
             semi_train=stage(TrainConfig, "semi_train"),
             unlabelled_set=pair("unlabelled_set"),
             data_roots=dict(data.get("data_roots") or {}),
+            world=data.get("world", LEGACY_WORLD),
         )
 
     def with_overrides(self, overrides: Mapping[str, Any]) -> RunConfig:
@@ -259,7 +265,7 @@ def check_real_data(configs: Sequence[RunConfig], overrides: Mapping[str, Any]) 
 
 def valid_keys() -> list[str]:
     """Every override key but ``model.*`` (which depends on the backbone)."""
-    keys = ["data.profile"] + [DATA_ROOT + name for name in real_datasets()]
+    keys = ["data.profile", "data.world"] + [DATA_ROOT + name for name in real_datasets()]
     for section, cls in STAGES.items():
         keys += [f"{section}.{k}" for k in _field_paths(cls)]
     keys += [f"refine.{k}" for k in _field_paths(RefineConfig)]
@@ -320,6 +326,10 @@ def _apply(cfg: RunConfig, key: str, value: Any) -> RunConfig:
         if value not in DATA_PROFILES:
             raise ValueError(f"override {key}={value!r}: the data profiles are {', '.join(DATA_PROFILES)}")
         return dataclasses.replace(cfg, data_profile=value)
+    if key == "data.world":
+        if value not in WORLDS:
+            raise ValueError(f"override {key}={value!r}: the world variants are {', '.join(WORLDS)}")
+        return dataclasses.replace(cfg, world=value)
     if section == "refine":
         changes = {}
         for stage in ("eval", "image_eval", "semi"):

@@ -39,6 +39,7 @@ def model_dir(out: Path, spec: RunSpec) -> Path:
     cfg = spec.config_json  # the folder's name is a hash of the JSON
     model = asdict(get_backbone_spec(cfg["backbone"]).make_config(**cfg["model"]))  # {} and the defaults spelled out agree
     key = {k: cfg[k] for k in ("backbone", "data_profile", "train_set", "train")} | {"model": model, "seed": spec.seed}
+    key |= {"world": cfg["world"]} if "world" in cfg else {}  # a legacy-world config names none
     root = spec.config.data_roots.get(spec.config.train_set[0])
     key |= {"train_root": root} if root else {}  # real training data: the copy it was read from
     return out / "models" / f"{cfg['backbone']}-{_digest(key)}"
@@ -110,7 +111,7 @@ def execute(
     if cfg.semi is not None:
         assert cfg.semi_train is not None and cfg.unlabelled_set is not None
         name, split = cfg.unlabelled_set
-        source = {"dataset": name, "split": split, "profile": cfg.data_profile, "run": spec.run_id}
+        source = {"dataset": name, "split": split, "profile": cfg.data_profile, "world": cfg.world, "run": spec.run_id}
         source |= {"root": cfg.data_roots[name]} if name in cfg.data_roots else {}
         semi = SemiStage(cfg.semi, cfg.semi_train, cfg.dataset(name, split), semi_dir(out, spec), source)
     eval_sets = {set_name: (cfg.dataset(*pair), cfg.eval_config(set_name)) for set_name, pair in cfg.eval_sets.items()}

@@ -7,7 +7,7 @@ refinement setting (`SETTINGS`), and reports joint
 error before and after (unaligned and Procrustes-aligned) and the final refinement loss. Comparing
 the loss found with the loss *at the truth* (input ``truth``, setting ``start``) tells an objective
 whose minimum is not the true pose from an optimiser that does not reach it. Writes
-``<out>/ceiling/<set>.csv``; the measurements in README "The oracle ceiling on this world" come from it.
+``<out>/ceiling/<set>-<world>-<N>pts.csv``; docs/world.md's oracle-ceiling section reads them.
 """
 
 from __future__ import annotations
@@ -53,6 +53,8 @@ SETTINGS: dict[str, RefineConfig] = {
     "no penetration": replace(PAPER_REFINE, penetration_weight=0.0),
     "1000 iterations": replace(PAPER_REFINE, iterations=1000),
     "image": REFINE_CONFIGS["image"],  # the image-based setting (HO-3D, DexYCB): hand and object, one restart
+    "fine": REFINE_CONFIGS["fine"],  # ContactOpt's ContactPose setting: refining the captured grasp
+    "fine start": replace(REFINE_CONFIGS["fine"], iterations=0),  # the `fine` loss (sharpened targets, no hand term) at the input
 }
 
 
@@ -75,16 +77,20 @@ class PartlyTrue(SampleDataset):
         return replace(s, init_hand_params=params, init_hand_verts=verts, init_hand_joints=joints)
 
 
-def oracle_errors(ds: SampleDataset, inputs: list[str], settings: list[str], device: torch.device, batch_size: int = 32) -> pd.DataFrame:
-    """One row per (input, setting): errors before / after and the final loss, means over `ds`."""
+def oracle_errors(
+    ds: SampleDataset, inputs: list[str], settings: list[str], device: torch.device, batch_size: int = 32, obj_points: int = 2048
+) -> pd.DataFrame:
+    """One row per (input, setting): errors before / after and the final loss, means over `ds`,
+    with `obj_points` object points per sample."""
     rows = []
     for name in inputs:
         for setting in settings:
             t0 = time.perf_counter()
-            cfg = EvalConfig(batch_size=batch_size, refine=SETTINGS[setting])
-            m = evaluate(None, PartlyTrue(ds, INPUTS[name]), cfg, device).metrics
+            cfg = EvalConfig(batch_size=batch_size, obj_points=obj_points, refine=SETTINGS[setting])
+            data = ds if name == "as is" else PartlyTrue(ds, INPUTS[name])  # "as is" also serves sets without perturbed inputs
+            m = evaluate(None, data, cfg, device).metrics
             keys = ("before_joint_unaligned_mm", "joint_unaligned_mm", "before_joint_mm", "joint_mm", "refine_loss")
-            rows.append({"input": name, "setting": setting, "samples": len(ds), **{k: m[k] for k in keys}})
+            rows.append({"input": name, "setting": setting, "samples": len(ds), "obj_points": obj_points, **{k: m[k] for k in keys}})
             rows[-1]["seconds"] = time.perf_counter() - t0
             log.info("%s", json.dumps({k: round(v, 3) if isinstance(v, float) else v for k, v in rows[-1].items()}))
     return pd.DataFrame(rows)
@@ -96,10 +102,11 @@ def main(argv: list[str] | None = None) -> int:
         prog="python -m bench.studies.ceiling",
         description=__doc__.splitlines()[0],
         formatter_class=HelpFormatter,
-        parents=[shared_parser("out", "device", profile={"help": "the data profile of the set"})],
+        parents=[shared_parser("out", "device", "world", profile={"help": "the data profile of the set"})],
     )
     ap.add_argument("--set", default="perturbed", choices=sorted(EVAL_SETS), help="an evaluation set (image sets: use --settings image)")
     ap.add_argument("--samples", type=positive_int, default=32, help="the set's first N samples")
+    ap.add_argument("--obj-points", type=positive_int, default=2048, help="object points per sample (the paper's 2,048)")
     ap.add_argument("--inputs", default="as is,truth", help=f"comma-separated, of: {', '.join(INPUTS)}")
     ap.add_argument("--settings", default="paper,start", help=f"comma-separated, of: {', '.join(SETTINGS)}")
     args = parse_with_plugins(ap, argv)
@@ -111,9 +118,10 @@ def main(argv: list[str] | None = None) -> int:
         if bad:
             ap.error(f"{what}: unknown {bad[0]!r}; known: {', '.join(known)}")
     spec = EVAL_SETS[args.set]
-    ds = FirstSamples(build_dataset(spec.dataset, spec.split, profile=SWEEP_PROFILES[args.profile].data), args.samples)
-    df = oracle_errors(ds, inputs, settings, resolve_device(args.device))
-    write_study(df, Path(args.out) / "ceiling" / f"{args.set}.csv", "python -m bench.studies.ceiling", argv)
+    ds = FirstSamples(build_dataset(spec.dataset, spec.split, profile=SWEEP_PROFILES[args.profile].data, world=args.world), args.samples)
+    df = oracle_errors(ds, inputs, settings, resolve_device(args.device), obj_points=args.obj_points).assign(world=args.world)
+    name = f"{args.set}-{args.world}-{args.obj_points}pts.csv"
+    write_study(df, Path(args.out) / "ceiling" / name, "python -m bench.studies.ceiling", argv)
     return 0
 
 

@@ -92,8 +92,20 @@ def object_contact(
     """Thermal-like contact (V,) in [0, 1] of object vertices `obj_verts` (V, 3) touched by the
     hand mesh (`hand_verts` (778, 3), `hand_faces`); `rng` draws the reading noise (required when
     `cfg.ambient_noise` > 0, so labels are reproducible)."""
-    dense = surface_points(torch.as_tensor(hand_verts[None], dtype=torch.float32), torch.as_tensor(hand_faces), cfg.samples_per_face)[0]
-    d, _ = cKDTree(dense.numpy()).query(obj_verts, distance_upper_bound=cfg.cutoff)
+    return thermal_reading(surface_distance(obj_verts, hand_verts, hand_faces, cfg.samples_per_face, cfg.cutoff), cfg, rng)
+
+
+def surface_distance(
+    obj_verts: np.ndarray, hand_verts: np.ndarray, hand_faces: np.ndarray, per_face: int = 6, cutoff: float = math.inf
+) -> np.ndarray:
+    """Distance (V,) (m) of each object vertex to the hand surface (its vertices and `per_face`
+    samples of each face), inf at `cutoff` or beyond."""
+    dense = surface_points(torch.as_tensor(hand_verts[None], dtype=torch.float32), torch.as_tensor(hand_faces), per_face)[0]
+    return cKDTree(dense.numpy()).query(obj_verts, distance_upper_bound=cutoff)[0]
+
+
+def thermal_reading(d: np.ndarray, cfg: ThermalConfig, rng: np.random.Generator | None = None) -> np.ndarray:
+    """Normalised thermal contact (V,) of vertices at distances `d` (m) from the hand (`object_contact`)."""
     heat = cfg.heat(d)  # inf beyond the cutoff: no heat
     if cfg.reference == "touched":
         red = np.round(heat * cfg.levels)

@@ -52,7 +52,22 @@ WORLDS.register(
         V1_ESTIMATOR,
     ),
 )
-DEFAULT_WORLD = "v1"
+# ContactOpt's N(0, 0.5²) per MANO coefficient, translated (docs/world.md): 0.9106 x each coefficient's
+# spread over the world's grasps, so that the expected start is the paper's 82.947 mm
+# (python -m bench.studies.perturb_fit --out results: results/world/perturb_fit.csv)
+V2_PCA_STD = (0.6978, 0.4551, 0.4141, 0.2211, 0.2097, 0.1760, 0.0993, 0.1004, 0.0971, 0.0397, 0.0224, 0.0157, 0.0043, 0.0009, 0.0)
+WORLDS.register(
+    "v2",
+    WorldVariant(
+        "v2",
+        "the faithful world: labels read like ContactPose's thermal maps, Perturbed noise in this hand's units, "
+        "estimator errors along the viewing ray and the digits' closing paths",
+        ThermalConfig(),
+        V2_PCA_STD,
+        EstimatorNoise(),
+    ),
+)
+DEFAULT_WORLD = "v2"
 
 
 def get_world(name: str) -> WorldVariant:

@@ -13,7 +13,7 @@ import torch
 from backbones import CONTACT_BINS
 from backbones.ops import gather_points, knn
 
-# ContactOpt's bin histogram over the ContactPose training set (docs/reference.md)
+# ContactOpt's bin histogram over the ContactPose training set, hand and object points (docs/reference.md)
 CONTACTPOSE_HISTOGRAM = (
     36265350,
     14278068,
@@ -26,6 +26,10 @@ CONTACTPOSE_HISTOGRAM = (
     1708205,
     2139535,
 )
+
+# ContactPose's object-contact histogram: texture_proc'd scanned vertices of its 2,266 grasps, summed
+# (samarth-robo/ContactPose-ML data/texture_hists.npy, in %; docs/world.md)
+CONTACTPOSE_OBJECT_HISTOGRAM = (42.14, 31.74, 7.43, 3.59, 2.55, 2.19, 2.17, 2.52, 3.60, 2.08)
 
 
 def contact_to_class(value: torch.Tensor, bins: int = CONTACT_BINS) -> torch.Tensor:

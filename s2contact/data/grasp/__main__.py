@@ -13,9 +13,9 @@ from pathlib import Path
 import numpy as np
 
 from s2contact.data.generate import generate_grasp_folder, grasp_requests
-from s2contact.data.world import DEFAULT_WORLD, get_world
 from s2contact.data.grasp.synthesis import GraspConfig
 from s2contact.data.show import show_sample
+from s2contact.data.world import DEFAULT_WORLD, get_world
 from s2contact.geometry.objects import load_mesh
 from s2contact.util.cli import output_dir, parse_logged, positive_int, refuse, refuses, seed_int, writable_dir
 from s2contact.util.seeding import seed_for
