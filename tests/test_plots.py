@@ -12,7 +12,10 @@ from bench.core.store import RunStore
 from bench.report.plots import (
     DPI,
     FILTER_COLORS,
+    SEED_STYLES,
     backbone_label,
+    grid,
+    model_colors,
     plot_ablation,
     plot_cost,
     plot_pseudo_labels,
@@ -40,6 +43,7 @@ def test_figures_from_constructed_records(tmp_path: Path) -> None:
             continue
         d = spec.config.model["d"]
         metrics = {f"{s}_{k}_mm": 5.0 + d / 10 + spec.seed for s in ("contactpose", "ho3d") for k in ("joint", "mesh")}
+        metrics |= {f"contactpose_{k}_unaligned_mm": 9.0 + d / 10 for k in ("joint", "mesh")}  # the table's ContactPose headline
         store.write(spec, metrics, {"total_s": 1.0}, RunExtra(history=(_epoch(0), _epoch(1))))
     semi = [{"pseudo_candidates": 48, "pseudo_accepted": a, "acceptance_rate": a / 48, "rejected_ssim": 48 - a} for a in (3, 9)]
     for spec in get_experiment("ablation_ssl").specs(profile, 1):
@@ -58,6 +62,13 @@ def test_figures_from_constructed_records(tmp_path: Path) -> None:
         assert round(Image.open(p).info["dpi"][0]) == DPI
     assert plot_ablation(store, "ablation_k", profile, 2, tmp_path) is None  # no records of that grid
     assert {p.name for p in write_figures(tmp_path, profile, 2)} >= {"ablation_d.png", "training_ablation_d.png"}
+
+
+def test_one_colour_per_model_a_style_per_seed_and_at_most_four_panels_a_row() -> None:
+    names = [f"model {i}" for i in range(12)]  # more models than tab10 has colours
+    assert len(set(model_colors(names).values())) == 12 and len(set(model_colors(names[:3]).values())) == 3
+    assert len(set(SEED_STYLES)) == len(SEED_STYLES) >= 3
+    assert grid(15) == (4, 4) and grid(3) == (1, 3) and grid(4) == (1, 4) and grid(5) == (2, 4)
 
 
 def test_one_colour_per_filter_and_readable_cost_labels(tmp_path: Path) -> None:

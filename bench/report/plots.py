@@ -53,6 +53,8 @@ BACKBONE_NAMES = {
 }
 # one colour per pseudo-label filter in every panel and figure (accepted labels are black)
 FILTER_COLORS = {"chamfer": "tab:blue", "penetration": "tab:orange", "ssim": "tab:green"}
+SEED_STYLES = ("-", "--", ":", "-.")  # seed s draws with SEED_STYLES[s % 4]; the colour says the model
+PANELS_PER_ROW = 4
 HAND_COLOR, INPUT_COLOR, OBJECT_COLOR = np.array([0.95, 0.6, 0.35]), np.array([0.5, 0.85, 0.5]), np.array([0.55, 0.65, 0.85])
 matplotlib.rcParams.update(PRINT_STYLE)
 
@@ -88,18 +90,19 @@ def _records(store: RunStore, experiment: str, profile: SweepProfile, seeds: int
 
 
 def plot_ablation(store: RunStore, experiment: str, profile: SweepProfile, seeds: int, out: Path) -> Path | None:
-    """Hand joint / mesh error against the ablated parameter, one panel per evaluation set."""
+    """Hand joint / mesh error against the ablated parameter, one panel per evaluation set, in the
+    table's convention (the headline column: ContactPose unaligned, HO-3D Procrustes-aligned)."""
     exp, param = get_experiment(experiment), ABLATIONS[experiment]
     pairs = [(v, r) for v, r in _records(store, experiment, profile, seeds) if v.trained]
     if not pairs:
         return None
     paper = published(exp.published_table)
-    sets = [c.metric.split("_", 1)[0] for c in exp.columns if c.metric.endswith("_joint_mm")]
+    sets = list(dict.fromkeys(c.metric.split("_", 1)[0] for c in exp.columns if "_joint" in c.metric))
     fig, axes = plt.subplots(1, len(sets), figsize=(4.5 * len(sets), 3.4), squeeze=False)
     for ax, name in zip(axes[0], sets):
         for kind, marker in (("joint", "o"), ("mesh", "s")):
-            metric = f"{name}_{kind}_mm"
-            col = next(c for c in exp.columns if c.metric == metric)
+            col = next(c for c in exp.columns if c.metric.startswith(f"{name}_{kind}") and c.published and not c.beside)
+            metric = col.metric
             by_x: dict[float, list[float]] = {}
             marks: dict[float, float] = {}
             for v, r in pairs:
@@ -114,7 +117,9 @@ def plot_ablation(store: RunStore, experiment: str, profile: SweepProfile, seeds
             if marks:
                 mx = sorted(marks)
                 ax.plot(mx, [marks[x] for x in mx], marker=marker, ls="--", mfc="none", color=line[0].get_color(), label=f"{kind} (paper)")
-        ax.set(xlabel=param.upper() if param == "k" else param, ylabel="hand error (mm, aligned)", title=f"{exp.name}: {name}")
+        aligned = "unaligned" if "unaligned" in metric else "Procrustes-aligned"
+        xlabel = param.upper() if param == "k" else param
+        ax.set(xlabel=xlabel, ylabel=f"hand error (mm, {aligned})", title=f"{exp.name}: {name} test split")
         ax.grid(alpha=0.3)
         ax.legend(fontsize=7)
     fig.suptitle(f"profile {profile.name}, {seeds} seed(s)", fontsize=8)
@@ -150,26 +155,47 @@ def plot_cost(cost_csv: Path, out: Path) -> Path | None:
     return save_figure(fig, out / "figures" / "cost.png", f"python -m bench.cost (read from {cost_csv.name})")
 
 
+def model_colors(names: list[str]) -> dict[str, tuple]:
+    """One colour per model (row name), in the experiment's order: tab10, then tab20 past ten models."""
+    cmap = plt.get_cmap("tab10" if len(names) <= 10 else "tab20")
+    return {name: cmap(i % cmap.N) for i, name in enumerate(names)}
+
+
+def grid(panels: int) -> tuple[int, int]:
+    """(rows, columns) of a figure of `panels` panels, at most `PANELS_PER_ROW` a row."""
+    cols = min(panels, PANELS_PER_ROW)
+    return -(-panels // cols), cols
+
+
 def plot_training(store: RunStore, experiment: str, profile: SweepProfile, seeds: int, out: Path) -> Path | None:
-    """Training and validation loss per epoch of every trained run (semi-supervised epochs after)."""
+    """Training and test-split loss per epoch of every trained run (semi-supervised epochs after the
+    labelled line): one colour per model, one line style per seed, both named in the legends."""
     pairs = [(v, r) for v, r in _records(store, experiment, profile, seeds) if r.extra.history]
     if not pairs:
         return None
+    colors = model_colors(list(dict.fromkeys(v.name for v, _ in pairs)))
     fig, (ax_t, ax_v) = plt.subplots(1, 2, figsize=(10, 3.6))
     for v, r in pairs:
         hist = r.extra.history + (r.extra.semi_history or ())
         epochs = np.arange(1, len(hist) + 1)
-        label = f"{v.name} s{r.seed}"
-        ax_t.plot(epochs, [h.train["loss"] for h in hist], marker=".", label=label)
-        ax_v.plot(epochs, [h.val.get("loss", np.nan) for h in hist], marker=".", label=label)
-        if r.extra.semi_history:
-            ax_t.axvline(len(r.extra.history) + 0.5, color="grey", lw=0.5)
-    ax_t.set(xlabel="epoch", ylabel="training loss (sum of terms)", title=f"{experiment}: training")
+        style = {"color": colors[v.name], "ls": SEED_STYLES[r.seed % len(SEED_STYLES)], "marker": ".", "lw": 1}
+        ax_t.plot(epochs, [h.train["loss"] for h in hist], **style)
+        ax_v.plot(epochs, [h.val.get("loss", np.nan) for h in hist], **style)
+    starts = sorted({len(r.extra.history) for _, r in pairs if r.extra.semi_history})
+    for i, start in enumerate(starts):
+        for ax in (ax_t, ax_v):
+            ax.axvline(start + 0.5, color="grey", lw=0.6, label="semi-supervised stage starts" if i == 0 and ax is ax_t else None)
+    ax_t.set(xlabel="epoch", ylabel="training loss (sum of terms)", title=f"{experiment}: training split")
     # log scale: one run whose mean is carried by an exploding sample (Trainer.validate's loss_median) hides the rest
-    ax_v.set(xlabel="epoch", ylabel="validation loss (mean, log scale)", title="validation (labelled test split)", yscale="log")
+    ax_v.set(xlabel="epoch", ylabel="test-split loss (mean, log scale)", title=f"{experiment}: labelled test split", yscale="log")
     for ax in (ax_t, ax_v):
         ax.grid(alpha=0.3)
-    ax_v.legend(fontsize=6)
+    models = [plt.Line2D([], [], color=c, marker=".", label=n) for n, c in colors.items()]
+    seeds_shown = sorted({r.seed for _, r in pairs})
+    seed_lines = [plt.Line2D([], [], color="black", ls=SEED_STYLES[s % len(SEED_STYLES)], label=f"seed {s}") for s in seeds_shown]
+    ax_v.legend(handles=models, fontsize=6, title="model", title_fontsize=6, loc="upper left", bbox_to_anchor=(1.02, 1))
+    ax_t.legend(handles=seed_lines + ax_t.get_legend_handles_labels()[0], fontsize=6)
+    fig.tight_layout()
     return save_figure(fig, out / "figures" / f"training_{experiment}.png", _provenance(profile, seeds, [r for _, r in pairs]))
 
 
@@ -179,8 +205,11 @@ def plot_pseudo_labels(store: RunStore, experiment: str, profile: SweepProfile, 
     pairs = [(v, r) for v, r in _records(store, experiment, profile, seeds) if r.extra.semi_history]
     if not pairs:
         return None
-    fig, axes = plt.subplots(1, len(pairs), figsize=(2.3 * len(pairs), 2.4), squeeze=False, sharey=True)
-    for ax, (v, r) in zip(axes[0], pairs):
+    rows, cols = grid(len(pairs))
+    fig, axes = plt.subplots(rows, cols, figsize=(2.3 * cols, 2.4 * rows), squeeze=False, sharey=True)
+    for ax in axes.ravel()[len(pairs) :]:
+        ax.set_visible(False)
+    for ax, (v, r) in zip(axes.ravel(), pairs):
         stages = [h.stage for h in r.extra.semi_history]
         epochs = np.arange(1, len(stages) + 1)
         ax.plot(epochs, [s["pseudo_accepted"] for s in stages], marker="o", color="black", label="accepted")
@@ -197,7 +226,8 @@ def plot_pseudo_labels(store: RunStore, experiment: str, profile: SweepProfile, 
         ax.set(xlabel="semi-supervised epoch", title=f"{v.name}, seed {r.seed}\n({stages[0]['pseudo_candidates']:.0f} frames)")
         ax.set_xticks(epochs)
         ax.grid(alpha=0.3)
-    axes[0][0].set_ylabel("pseudo labels")
+    for row in axes:
+        row[0].set_ylabel("pseudo labels")
     handles = [plt.Line2D([], [], color="black", marker="o", label="accepted")]
     handles += [plt.Line2D([], [], color=c, marker=".", ls="--", label=f"rejected by {n}") for n, c in FILTER_COLORS.items()]
     fig.legend(handles=handles, loc="lower center", ncol=len(handles), bbox_to_anchor=(0.5, -0.08), frameon=False)
