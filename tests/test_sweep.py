@@ -87,10 +87,13 @@ def test_smoke_sweep_writes_records_and_tables(smoke_run: Path) -> None:
     assert {"ho3d_joint_mm", "ho3d_add_avg", "ho3d_before_add_avg", "ho3d_coverage", "ho3d_intersection_cm3"} <= set(record.metrics)
     assert record.timings["train_s"] > 0 and record.config.model == {"k": 5, "d": 1}
     csv = (smoke_run / "table4a_ablation_k.csv").read_text()
-    tex = (smoke_run / "table4a_ablation_k.tex").read_text()
+    tex = (smoke_run / "table4_ablation.tex").read_text()
+    companion = (smoke_run / "table4_ablation_companion.tex").read_text()
     assert "K=10" in csv and "contactpose_joint_mm_paper" in csv
-    assert r"\toprule" in tex and "not run" not in tex and "6.69" in tex and "68.71" in tex  # the paper's K=10, both datasets
-    assert "untrained K=10" in tex and "ground-truth contact (oracle)" in tex and "before refinement" in tex
+    assert r"\toprule" in tex and "(\\textbf{6.691})" in tex and "(\\textbf{68.71})" in tex  # the paper's K=10, both datasets
+    assert "not run" in tex  # blocks (b) and (c): their sweeps have not run in this store
+    assert "untrained K=10" in companion and "oracle (true contact)" in companion and "before refinement" in companion
+    assert "untrained" not in tex and "oracle" not in tex.split("\\begin{tabular}")[1]
     oracle = store.read(next(s for s in specs if s.name == "ground-truth contact (oracle)"))
     assert oracle.config.backbone is None and oracle.config.train is None and oracle.extra.params == 0
     for name in ("contactpose", "ho3d"):  # the ceiling: the oracle's refined hands beat the input they start from
@@ -98,13 +101,13 @@ def test_smoke_sweep_writes_records_and_tables(smoke_run: Path) -> None:
 
 
 def test_rerun_skips_and_force_reruns(smoke_run: Path, capsys: pytest.CaptureFixture[str]) -> None:
-    tex = (smoke_run / "table4a_ablation_k.tex").read_bytes()
+    tex = (smoke_run / "table4_ablation.tex").read_bytes()
     capsys.readouterr()
     sweep.main(["ablation_k", "--profile", "smoke", "--out", str(smoke_run)])
     err = capsys.readouterr().err
     assert err.count("recorded, skipped") == 5  # progress is logged (stderr)
     assert "compute in its records: " in err and " over 5 runs" in err  # and what the table's runs took
-    assert (smoke_run / "table4a_ablation_k.tex").read_bytes() == tex
+    assert (smoke_run / "table4_ablation.tex").read_bytes() == tex
     sweep.main(["ablation_k", "--profile", "smoke", "--out", str(smoke_run), "-q"])
     quiet = capsys.readouterr()
     assert quiet.err == "" and "untrained K=10" in quiet.out  # -q: the table alone
@@ -112,7 +115,7 @@ def test_rerun_skips_and_force_reruns(smoke_run: Path, capsys: pytest.CaptureFix
 
 def test_same_seed_gives_byte_identical_tables(smoke_run: Path, tmp_path: Path) -> None:
     assert sweep.main(["ablation_k", "--profile", "smoke", "--out", str(tmp_path)]) == 0
-    for name in ("table4a_ablation_k.csv", "table4a_ablation_k.tex"):
+    for name in ("table4a_ablation_k.csv", "table4_ablation.tex", "table4_ablation_companion.tex"):
         assert (tmp_path / name).read_bytes() == (smoke_run / name).read_bytes()
 
 
@@ -185,14 +188,11 @@ def test_table_mean_and_std_over_seeds(tmp_path: Path) -> None:
     assert df.loc["d=2", "contactpose_joint_unaligned_mm_std"] == pytest.approx(np.std([6.0, 8.0], ddof=1))
     assert df.loc["d=4", "contactpose_joint_unaligned_mm_paper"] == pytest.approx(5.878)
     assert np.isnan(df.loc["d=4", "ho3d_joint_mm"])
-    tex = latex(exp, df.reset_index(), profile, 2)
-    assert r"\textbf{5.250 $\pm$ 0.354}" in tex and "7.000 $\\pm$ 1.414" in tex  # Table 4's 3 printed decimals
-    # a row that prints the best mean is bold too (ties at printed precision): 5.2504 and 5.25
-    for spec in exp.specs(profile, 2):
-        if spec.name == "d=6":
-            store.write(spec, {"contactpose_joint_unaligned_mm": 5.2504, "contactpose_mesh_unaligned_mm": 9.0}, {"total_s": 1.0})
-    tex = latex(exp, build_table(exp, profile, 2, store), profile, 2)
-    assert r"d=6 & \textbf{5.250 $\pm$ 0.000}" in tex and r"\textbf{5.250 $\pm$ 0.354}" in tex
+    tex, _ = latex(exp, df.reset_index(), profile, 2)
+    # means at their standard error's first digit: d=4 (5.0, 5.5): se 0.25 -> 5.2; d=2 (6, 8): se 1 -> 7
+    assert r"$d=4$ & \textbf{5.2} (\textbf{5.878})" in tex and r"$d=2$ & 7 (5.959)" in tex
+    # d=6 deterministic (7.0, 7.0): the paper's 3 decimals, no "± 0"; compared at the group's coarsest precision
+    assert r"$d=6$ & 7.000 (5.911)" in tex and r"\pm$ 0" not in tex
 
 
 def test_compute_summary_sums_recorded_time_and_names_machines() -> None:
@@ -255,7 +255,7 @@ def test_semi_supervised_sweep_end_to_end(tmp_path: Path) -> None:
     mean = [df.loc["S2Contact", f"ho3d_add_{o}"] for o in ("mustard_bottle", "potted_meat_can", "bleach_cleanser")]
     assert df.loc["S2Contact", "ho3d_add_avg"] == pytest.approx(np.mean(mean))
     tex = (tmp_path / "table2_ho3d.tex").read_text()
-    assert "Liu et al." in tex and " 69.9 " in tex  # the paper's row, its value as printed
+    assert r"Liu et al. & \textit{paper} & 9.9 & 9.5 & 69.6 & 53.2 & 86.9 & 69.9" in tex  # the paper's row, as printed
     from bench.report.plots import plot_qualitative
 
     png = plot_qualitative(tmp_path, "ho3d", SWEEP_PROFILES["smoke"]).read_bytes()  # the runs' own checkpoints
