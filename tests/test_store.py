@@ -469,8 +469,9 @@ def test_records_name_the_commit_of_the_code_that_ran(tmp_path: Path, monkeypatc
 
 
 def test_every_committed_record_round_trips_as_a_typed_record() -> None:
-    """`RunRecord` reads every record under results/runs/ and writes it back as the same JSON, and
-    its typed config gives the run id the record was filed under."""
+    """`RunRecord` reads every record under results/runs/ and writes it back as the same JSON, its
+    spec gives the run id the record was filed under, and its typed config loses nothing the file
+    says (a record older than a config field reads that field's default)."""
     paths = sorted((REPO / "results" / "runs").rglob("*.json"))
     assert paths, "no committed records"
     for path in paths:
@@ -478,6 +479,16 @@ def test_every_committed_record_round_trips_as_a_typed_record() -> None:
         record = RunRecord.from_json(data, path)
         assert record.to_json() == data, path
         assert record.spec.run_id == record.run_id == f"{path.parent.name}/{path.stem}", path
+        assert _subset(data["config"], record.config.to_json()), path
+
+
+def _subset(old: object, new: object) -> bool:
+    """Every key of `old` is in `new` with the same value, recursively (lists as sequences)."""
+    if isinstance(old, dict):
+        return isinstance(new, dict) and all(k in new and _subset(v, new[k]) for k, v in old.items())
+    if isinstance(old, list):
+        return isinstance(new, list | tuple) and len(old) == len(new) and all(map(_subset, old, new))
+    return old == new
 
 
 def test_an_extra_key_the_record_type_does_not_know_is_refused_by_name(tmp_path: Path) -> None:

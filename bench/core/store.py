@@ -162,12 +162,16 @@ def _numbers(values: Mapping[str, Any] | None, what: str) -> dict[str, float | N
 @dataclass(frozen=True, eq=False)
 class RunSpec:
     """What a run is, before it runs: its experiment, row name, typed config and seed. The run id
-    hashes the config's JSON (`RunConfig.to_json`), so the same spec has the same id everywhere."""
+    hashes the config's JSON (`RunConfig.to_json`), so the same spec has the same id everywhere.
+    `recorded` is the config JSON a record holds, where it was read from one: a record written
+    before a config gained a field lacks it, and keeps its id (its typed config has the default,
+    which is what that code did)."""
 
     experiment: str
     name: str
     config: RunConfig
     seed: int
+    recorded: dict | None = field(default=None, repr=False, compare=False)
     _json: dict = field(init=False, repr=False, compare=False)  # the config as hashed and recorded
 
     def __post_init__(self) -> None:
@@ -180,7 +184,8 @@ class RunSpec:
         if not isinstance(self.config, RunConfig):
             raise TypeError(f"config must be a RunConfig, got {type(self.config).__name__}")
         object.__setattr__(self, "seed", int(self.seed))
-        object.__setattr__(self, "_json", _plain(self.config.to_json(), f"config of {self.experiment}/{self.name}"))
+        config = self.config.to_json() if self.recorded is None else self.recorded
+        object.__setattr__(self, "_json", _plain(config, f"config of {self.experiment}/{self.name}"))
 
     def __eq__(self, other: object) -> bool:  # one run id, one run (a config read back from JSON may hold lists for tuples)
         return isinstance(other, RunSpec) and self.run_id == other.run_id
@@ -219,10 +224,11 @@ class RunRecord:
     versions: Mapping[str, Any]
     commit: str
     finished: str
+    config_json: dict  # the config as the file holds it (the run id hashes it)
 
     @property
     def spec(self) -> RunSpec:
-        return RunSpec(self.experiment, self.name, self.config, self.seed)
+        return RunSpec(self.experiment, self.name, self.config, self.seed, recorded=self.config_json)
 
     def to_json(self) -> dict[str, Any]:
         """The record as written: `from_json(to_json())` is the same record."""
@@ -288,6 +294,7 @@ class RunRecord:
             versions=record["versions"],
             commit=record["commit"],
             finished=record["finished"],
+            config_json=record["config"],
         )
 
 
