@@ -13,7 +13,7 @@ chance (ln 10 per term):
 
 Sets: ``perturbed`` (the Perturbed ContactPose-like protocol: the input hand is perturbed, the labels
 are the true grasp's) and ``contactpose`` (the input is the true grasp). Writes
-``<out>/learnability/<set>.csv``; README "Can the inputs predict contact?" quotes it.
+``<out>/learnability/<set>-<world>.csv``; docs/training.md "Can the inputs predict contact?" quotes it.
 """
 
 from __future__ import annotations
@@ -32,6 +32,7 @@ from bench.core.experiments import SWEEP_PROFILES
 from bench.report.tables import write_study
 from s2contact.data import SampleDataset, build_dataset
 from s2contact.data.batch import BatchConfig, make_batch
+from s2contact.data.world import DEFAULT_WORLD
 from s2contact.geometry.contact import class_weights, contact_to_class
 from s2contact.hand.base import HAND_VERTICES
 from s2contact.util.cli import HelpFormatter, parse_with_plugins, positive_int, refuses
@@ -106,15 +107,15 @@ def hand_vertex_prior(train: SampleDataset, test: SampleDataset, samples: int, w
 
 
 def probe_inputs(
-    name: str, profile: str, train_samples: int, test_samples: int, obj_points: int, steps: int, seed: int = 0
+    name: str, profile: str, train_samples: int, test_samples: int, obj_points: int, steps: int, seed: int = 0, world: str = DEFAULT_WORLD
 ) -> pd.DataFrame:
-    """One row per reference predictor on set `name` (`SETS`) of data profile `profile`."""
-    train, test = (build_dataset(SETS[name], split, profile=profile) for split in ("train", "test"))
+    """One row per reference predictor on set `name` (`SETS`) of data profile `profile` in `world`."""
+    train, test = (build_dataset(SETS[name], split, profile=profile, world=world) for split in ("train", "test"))
     tr, te = point_table(train, train_samples, obj_points, seed), point_table(test, test_samples, obj_points, seed + 1)
     w = class_weights(torch.bincount(tr[1], minlength=10).clamp(min=1))
     rows = [{"predictor": f"mlp: {group}"} | mlp_bound(tr, te, w, cols, steps, seed) for group, cols in FEATURE_GROUPS.items()]
     rows.append({"predictor": "hand vertex prior"} | hand_vertex_prior(train, test, train_samples, w))
-    meta = {"set": name, "train_samples": min(train_samples, len(train)), "test_samples": min(test_samples, len(test))}
+    meta = {"set": name, "world": world, "train_samples": min(train_samples, len(train)), "test_samples": min(test_samples, len(test))}
     return pd.DataFrame([meta | r for r in rows])
 
 
@@ -124,7 +125,7 @@ def main(argv: list[str] | None = None) -> int:
         prog="python -m bench.studies.learnability",
         description=__doc__.splitlines()[0],
         formatter_class=HelpFormatter,
-        parents=[shared_parser("out", profile={"help": "the sweep profile whose data to use"})],
+        parents=[shared_parser("out", "world", profile={"help": "the sweep profile whose data to use"})],
     )
     ap.add_argument("--set", default="perturbed", choices=sorted(SETS), help="perturbed: a perturbed input hand; contactpose: the truth")
     ap.add_argument("--train-samples", type=positive_int, default=400, help="the training set's first N samples")
@@ -133,8 +134,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--steps", type=positive_int, default=600, help="Adam steps of each MLP (batches of 4096 points)")
     args = parse_with_plugins(ap, argv)
     data = SWEEP_PROFILES[args.profile].data
-    df = probe_inputs(args.set, data, args.train_samples, args.test_samples, args.obj_points, args.steps)
-    write_study(df, Path(args.out) / "learnability" / f"{args.set}.csv", "python -m bench.studies.learnability", argv, digits=3)
+    df = probe_inputs(args.set, data, args.train_samples, args.test_samples, args.obj_points, args.steps, world=args.world)
+    path = Path(args.out) / "learnability" / f"{args.set}-{args.world}.csv"
+    write_study(df, path, "python -m bench.studies.learnability", argv, digits=3)
     return 0
 
 

@@ -25,7 +25,7 @@ from bench.core.cli import shared_parser
 from bench.report.tables import write_study
 from s2contact.data.labels import V1_THERMAL, ThermalConfig, surface_distance, thermal_reading
 from s2contact.data.synthetic import CONTACTPOSE_PROFILES, generate_contactpose
-from s2contact.data.world import get_world
+from s2contact.data.world import DEFAULT_WORLD, get_world
 from s2contact.geometry.contact import CONTACTPOSE_HISTOGRAM, CONTACTPOSE_OBJECT_HISTOGRAM
 from s2contact.hand.synthetic import SyntheticHand
 from s2contact.util.cli import HelpFormatter, parse_with_plugins, refuses
@@ -65,8 +65,11 @@ def fit(distances: list[np.ndarray]) -> pd.DataFrame:
     return pd.DataFrame(rows).sort_values("l1_pp", kind="stable").reset_index(drop=True)
 
 
-def histograms(distances: list[np.ndarray], hand: list[np.ndarray], models: dict[str, ThermalConfig]) -> pd.DataFrame:
-    """Bin by bin (%): ContactPose beside each label model, object vertices alone and hand + object."""
+def histograms(
+    distances: list[np.ndarray], hand: list[np.ndarray], models: dict[str, ThermalConfig], generated: np.ndarray
+) -> pd.DataFrame:
+    """Bin by bin (%): ContactPose beside each label model, object vertices alone and hand + object,
+    and the default world's `generated` object labels as its folder holds them."""
     hand_h = percent(np.concatenate(hand))
     opt = 100 * np.asarray(CONTACTPOSE_HISTOGRAM) / sum(CONTACTPOSE_HISTOGRAM)
     cols = {"ContactPose object (ContactPose-ML)": np.asarray(CONTACTPOSE_OBJECT_HISTOGRAM)}
@@ -75,6 +78,7 @@ def histograms(distances: list[np.ndarray], hand: list[np.ndarray], models: dict
         obj_h = percent(np.concatenate(object_labels(distances, cfg)))
         cols[f"{name} object"] = obj_h
         mixed[f"{name} hand + object"] = (HAND_POINTS * hand_h + OBJECT_POINTS * obj_h) / (HAND_POINTS + OBJECT_POINTS)
+    cols[f"{DEFAULT_WORLD} world as generated, object"] = percent(generated)
     df = pd.DataFrame({"bin": [f"{b / BINS:.1f}-{(b + 1) / BINS:.1f}" for b in range(BINS)]} | cols | mixed)
     return pd.concat([df, pd.DataFrame([{"bin": ">= 0.4"} | {k: float(v[4:].sum()) for k, v in (cols | mixed).items()}])])
 
@@ -95,7 +99,7 @@ def main(argv: list[str] | None = None) -> int:
     faces = SyntheticHand(ncomps=15).faces.numpy()
     grasps = folder.index["grasps"]
     distances = [
-        surface_distance(np.asarray(folder.object(g["object"]).mesh.vertices), np.asarray(folder.arrays["hand_verts"][i]), faces)
+        surface_distance(np.asarray(folder.object(g["object"]).mesh.vertices), np.array(folder.arrays["hand_verts"][i]), faces)
         for i, g in enumerate(progress(grasps, desc="hand-object distances", unit="grasp"))
     ]
     hand = [np.asarray(folder.arrays["hand_contact"][i]) for i in range(len(grasps))]
@@ -105,7 +109,8 @@ def main(argv: list[str] | None = None) -> int:
     write_study(best, out / "thermal_fit.csv", "python -m bench.studies.thermal_fit", argv, digits=4)
     top = ThermalConfig(**{k: ranked.loc[0, k] for k in GRID})
     models = {"v1": V1_THERMAL, "best fit": top, "default": ThermalConfig()}
-    write_study(histograms(distances, hand, models), out / "label_histogram.csv", "python -m bench.studies.thermal_fit", argv)
+    generated = np.asarray(generate_contactpose(CONTACTPOSE_PROFILES[args.data]).arrays["obj_contact"])
+    write_study(histograms(distances, hand, models, generated), out / "label_histogram.csv", "python -m bench.studies.thermal_fit", argv)
     print(f"best: {asdict(top)}; default ThermalConfig() {'is' if replace(top) == ThermalConfig() else 'is NOT'} the best fit")
     return 0
 
