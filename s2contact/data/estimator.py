@@ -11,9 +11,8 @@ errors are independent of the other's:
   synthesis): positive closes the digit further (into the object), negative opens it (floats);
 - a small isotropic PCA residual: articulation the image leaves ambiguous.
 Every error is a stationary AR(1) process over a sequence's frames (temporally correlated, like a
-per-frame network's). A term whose stds are all zero draws nothing, so switching one off leaves the
-others' draws unchanged; `V1_ESTIMATOR` (the first world's isotropic camera-axis errors) draws exactly
-what it always did.
+per-frame network's). A term whose stds are all zero draws nothing: `V1_ESTIMATOR` (the first world's
+isotropic camera-axis errors, none of the new terms) draws exactly what the first world drew.
 """
 
 from __future__ import annotations
@@ -34,7 +33,7 @@ from s2contact.hand.synthetic import load_pose_pca
 
 DIGITS = 5  # thumb, index, middle, ring, little: `closing_pose`'s curl order
 HAND_JOINTS = 21
-MIDDLE_MCP = 4  # in this hand's (MANO's) joint order; Hasson et al.'s `mano_center_idx`
+MIDDLE_MCP = 9  # in the hands' 21-joint (OpenPose) order, as Hasson et al.'s `mano_center_idx`
 
 
 @dataclass(frozen=True)
@@ -48,15 +47,19 @@ class EstimatorNoise:
     the estimate is expressed about: its ray carries the depth error and it pivots the rotation.
     """
 
+    # Calibrated on Table 2's Initial Pose row only (before refinement; docs/datasets.md, "The simulated
+    # estimator"; python -m bench.studies.estimator_fit): depth on the intersection volume, the digits'
+    # and residual articulation on the PA joint error (split as the grasps' pose variance: 74 % along
+    # the closing paths), the object's depth on ADD; image-plane errors and rotations as the first world's.
     rho: float = 0.9
     root_joint: int = MIDDLE_MCP
     hand_depth: float = 0.036
     hand_image: float = 5.6
     hand_transl: tuple[float, float, float] = (0.0, 0.0, 0.0)
     hand_rot: float = 0.08
-    hand_curl: float = 0.12
-    hand_pca: float = 0.08
-    obj_depth: float = 0.027
+    hand_curl: float = 0.151
+    hand_pca: float = 0.095
+    obj_depth: float = 0.030
     obj_image: float = 4.5
     obj_transl: tuple[float, float, float] = (0.0, 0.0, 0.0)
     obj_rot: float = 0.06
