@@ -26,6 +26,7 @@ nav:
       - Backbones: backbones.md
       - Hands, objects, contact and metrics: geometry.md
       - Datasets and worlds: datasets.md
+      - World variants: world.md
       - Real data: real-data.md
   - Training and inference:
       - Training: training.md

@@ -8,6 +8,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 import pytest
+import torch
 
 from bench.studies import ceiling
 from s2contact.data import FirstSamples, build_dataset
@@ -33,10 +34,23 @@ def test_the_command_writes_the_oracle_table(tmp_path: Path, monkeypatch: pytest
     monkeypatch.setattr(ceiling, "SETTINGS", small)
     argv = ["--profile", "smoke", "--samples", "2", "--inputs", "truth,as is", "--settings", "start,paper", "--out", str(tmp_path), "-q"]
     assert ceiling.main(argv) == 0
-    df = pd.read_csv(tmp_path / "ceiling" / "perturbed.csv").set_index(["input", "setting"])
+    df = pd.read_csv(tmp_path / "ceiling" / "perturbed-v2-2048pts.csv").set_index(["input", "setting"])  # the default world's
     assert len(df) == 4 and (df["samples"] == 2).all()
     assert df.loc[("truth", "start"), "joint_unaligned_mm"] == pytest.approx(0.0, abs=1e-3)  # no iterations: the truth stays
     assert df.loc[("as is", "start"), "joint_unaligned_mm"] == pytest.approx(df.loc[("as is", "start"), "before_joint_unaligned_mm"])
     assert df.loc[("as is", "paper"), "joint_unaligned_mm"] < df.loc[("as is", "paper"), "before_joint_unaligned_mm"]
     with pytest.raises(SystemExit):
         ceiling.main(["--inputs", "nope", "--out", str(tmp_path)])
+
+
+def test_the_fine_preset_keeps_the_truth_closer_than_the_perturbed_setting(sweep_cache) -> None:
+    """Refined from the truth towards its own contact (the oracle on the ContactPose-like smoke test
+    grasps, full iteration counts), ContactOpt's `fine` preset ends within 15 mm of the truth and
+    nearer it than the Perturbed setting with its first restart at the truth (measured on the quick
+    world: 8.3 and 15.4 mm, docs/world.md)."""
+    from s2contact.data import build_dataset
+
+    ds = build_dataset("synth_contactpose", "test", profile="smoke")
+    df = ceiling.oracle_errors(ds, ["as is"], ["fine", "unperturbed first restart"], torch.device("cpu"), obj_points=512)
+    end = df.set_index("setting")["joint_unaligned_mm"]
+    assert 0 < end["fine"] < min(15.0, end["unperturbed first restart"])

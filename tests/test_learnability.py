@@ -20,7 +20,8 @@ def test_the_reference_predictors_on_the_smoke_world(tmp_path) -> None:
         )
         == 0
     )
-    df = pd.read_csv(tmp_path / "learnability" / "contactpose.csv")
+    df = pd.read_csv(tmp_path / "learnability" / "contactpose-v2.csv")  # the default world's
+    assert (df["world"] == "v2").all()
     assert list(df["predictor"]) == [*(f"mlp: {g}" for g in learnability.FEATURE_GROUPS), "hand vertex prior"]
     mlp = df[df["predictor"].str.startswith("mlp")]
     assert np.isfinite(mlp[["hand_nll_over_chance", "object_nll_over_chance"]].to_numpy()).all()

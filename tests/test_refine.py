@@ -348,3 +348,11 @@ def test_sharpened_targets_follow_contactopt() -> None:
     assert RefineConfig().targets(c) is c
     with pytest.raises(ValueError, match="sharpen in"):
         RefineConfig(sharpen=2.5)
+
+
+def test_pose_dims_moves_only_the_leading_coefficients(hand: SkinnedHand, smoke: ContactBatch) -> None:
+    """With `pose_dims` = 10 the last five coefficients end where they started, the first ten move."""
+    params = _params(smoke)
+    res = refine(hand, *params, *_scene(smoke), RefineConfig(iterations=5, restarts=1, perturb_first=False, pose_dims=10))
+    torch.testing.assert_close(res.pose[:, 10:], params[1][:, 10:], rtol=0, atol=0)
+    assert (res.pose[:, :10] - params[1][:, :10]).abs().max() > 0

@@ -72,16 +72,17 @@ SWEEP_PROFILES = {
         EvalConfig(batch_size=32, obj_points=512, refine=_image(100), hand_object_metrics=True),
     ),
     # trains to the plateau of the convergence study (bench.studies.convergence: 400 steps at the paper's
-    # lr 1e-3, warm-up + cosine) on the quick world, and refines with the paper's settings; the
+    # lr 1e-3, warm-up + cosine) on the quick world, and refines with the paper's settings and its 2,048
+    # object points (512 move the oracle's end from the truth from 8.3 to 11.9 mm: results/ceiling/); the
     # pseudo-label thresholds are placed on the teacher's refined candidates (CONVERGED_FILTERS)
     "converged": SweepProfile(
         "converged",
         "quick",
         TrainConfig(epochs=16, batch_size=16, obj_points=512, max_steps_per_epoch=25, lr_schedule="cosine", warmup_steps=20),
-        EvalConfig(batch_size=32, obj_points=512, refine=REFINE_CONFIGS["contactpose"]),
+        EvalConfig(batch_size=32, refine=REFINE_CONFIGS["contactpose"]),
         TrainConfig(epochs=4, batch_size=16, obj_points=512, max_steps_per_epoch=25),
         SemiConfig(obj_points=512, filters=CONVERGED_FILTERS),
-        EvalConfig(batch_size=32, obj_points=512, refine=REFINE_CONFIGS["image"], hand_object_metrics=True),
+        EvalConfig(batch_size=32, refine=REFINE_CONFIGS["image"], hand_object_metrics=True),
     ),
     "paper": SweepProfile(
         "paper",

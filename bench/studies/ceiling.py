@@ -53,6 +53,7 @@ SETTINGS: dict[str, RefineConfig] = {
     "no penetration": replace(PAPER_REFINE, penetration_weight=0.0),
     "1000 iterations": replace(PAPER_REFINE, iterations=1000),
     "image": REFINE_CONFIGS["image"],  # the image-based setting (HO-3D, DexYCB): hand and object, one restart
+    "10 pose components": replace(PAPER_REFINE, pose_dims=10),  # the paper setting on the components grasps use
     "fine": REFINE_CONFIGS["fine"],  # ContactOpt's ContactPose setting: refining the captured grasp
     "fine start": replace(REFINE_CONFIGS["fine"], iterations=0),  # the `fine` loss (sharpened targets, no hand term) at the input
 }

@@ -54,12 +54,15 @@ class RefineConfig:
     capsule: Capsule = REFINE_CAPSULE
     asym: float = 2.0  # missing contact costs 1 + asym times excess contact (ContactOpt's w_cont_asym)
     sharpen: float | None = None  # targets -> clamp(2·target − sharpen, 0, 1) (ContactOpt's sharpen_contact)
+    pose_dims: int | None = None  # only the first N pose coefficients move (None: all; a study's option)
     refine_object: bool = False  # also fit the object's rigid pose (image-based estimates)
     obj_scale: float = 0.1  # the object's rotation and translation offsets are scaled by this
 
     def __post_init__(self) -> None:
         if self.iterations < 0 or self.restarts < 1:
             raise ValueError(f"RefineConfig needs iterations >= 0 and restarts >= 1, got {self.iterations}, {self.restarts}")
+        if self.pose_dims is not None and self.pose_dims < 0:
+            raise ValueError(f"RefineConfig needs pose_dims >= 0 or None, got {self.pose_dims}")
         if self.asym < 0 or (self.sharpen is not None and not 0 <= self.sharpen < 2):
             raise ValueError(f"RefineConfig needs asym >= 0 and sharpen in [0, 2) or None, got {self.asym}, {self.sharpen}")
 
@@ -253,7 +256,9 @@ def refine(
         pose0 = rows(pose)
         pts, nrm, t_hand, t_obj = rows(obj_points), rows(obj_normals), rows(cfg.targets(target_hand)), rows(cfg.targets(target_obj))
         d_orient = torch.zeros_like(orient0, requires_grad=True)
-        d_pose = torch.zeros_like(pose0, requires_grad=True)
+        d_pose = torch.zeros_like(pose0[:, : cfg.pose_dims], requires_grad=True)
+        fixed = pose0[:, d_pose.shape[1] :]  # coefficients beyond pose_dims keep their start
+        posed = lambda: torch.cat([pose0[:, : d_pose.shape[1]] + d_pose, fixed], 1)  # noqa: E731
         d_transl = torch.zeros_like(transl0, requires_grad=True)
         d_obj = torch.zeros(B * R, 6, dtype=pts.dtype, device=pts.device, requires_grad=cfg.refine_object)
         centre = pts.mean(1, keepdim=True)
@@ -270,7 +275,7 @@ def refine(
             return torch.cat([torch.cat([rot, shift[..., None]], 2), bottom], 1)
 
         def evaluate() -> tuple[torch.Tensor, torch.Tensor, HandOutput, torch.Tensor]:
-            out = shaped(orient0 + d_orient, pose0 + d_pose, transl0 + cfg.transl_scale * d_transl)
+            out = shaped(orient0 + d_orient, posed(), transl0 + cfg.transl_scale * d_transl)
             if cfg.refine_object:
                 T = obj_motion()
                 moved, turned = pts @ T[:, :3, :3].transpose(1, 2) + T[:, None, :3, 3], nrm @ T[:, :3, :3].transpose(1, 2)
@@ -294,7 +299,7 @@ def refine(
             pick = lambda x: x.view(B, R, *x.shape[1:])[torch.arange(B, device=best.device), best]  # noqa: E731
             return RefineResult(
                 global_orient=pick(orient0 + d_orient),
-                pose=pick(pose0 + d_pose),
+                pose=pick(posed()),
                 transl=pick(transl0 + cfg.transl_scale * d_transl),
                 vertices=pick(out.vertices),
                 joints=pick(out.joints),
