@@ -131,10 +131,11 @@ def test_header_groups_are_underlined() -> None:
 def test_captions_state_the_deviations(tmp_path: Path) -> None:
     exp = get_experiment("ho3d")
     fr = [(exp, table("ho3d", tmp_path))]
-    caption = main_caption(layout("table2_ho3d"), fr, Facts(CONVERGED, 3, samples={"ho3d": 36}, mdd={"joint (mm)": 1.14}))
+    caption = main_caption(layout("table2_ho3d"), fr, Facts(CONVERGED, 3, samples={"ho3d": 36}, mdd={"joint (mm)": 1.14}, worlds=("v1",)))
     paper, used = FilterConfig(), CONVERGED.semi.filters
     assert f"$t_{{pen}}$ = {used.t_pen:g} and $t_{{SSIM}}$ = {used.t_ssim:g} (the paper: {paper.t_pen:g} and {paper.t_ssim:g})" in caption
     assert "synthetic stand-ins" in caption and r"\emph{HO-3D} 36" in caption and "3 seed(s)" in caption
+    assert "(world v1, data profile quick)" in caption
     assert "Initial Pose [Hasson et al.]: a simulated" in caption and "Liu et al.: the paper's numbers only" in caption
     assert "between Ours and ContactOpt [Grady et al.]" in caption and "joint (mm) 1.1" in caption and r"S$^2$Contact" in caption
     assert "recalibrated" not in thresholds(fr, replace(CONVERGED, semi=replace(CONVERGED.semi, filters=FilterConfig())))

@@ -28,6 +28,7 @@ class Facts:
     synthetic: bool = True
     samples: Mapping[str, int] = field(default_factory=dict)
     mdd: Mapping[str, float] = field(default_factory=dict)
+    worlds: tuple[str, ...] = ()  # the world variants of the runs (s2contact.data.world); () when unknown
 
 
 def _sets(frames: Frames) -> list[str]:
@@ -39,7 +40,9 @@ def world(frames: Frames, facts: Facts) -> str:
     size = {s: f" {facts.samples[s]}" if s in facts.samples else " (size not recorded)" for s in _sets(frames)}
     sizes = ", ".join(rf"\emph{{{DATASETS.get(s, s)}}}{n}" for s, n in size.items())
     if facts.synthetic:
-        where = f"this harness's synthetic stand-ins of the datasets (data profile {latex_escape(facts.profile.data)}), not the real ones"
+        variant = f"world {', '.join(facts.worlds)}, " if facts.worlds else ""
+        profile = latex_escape(facts.profile.data)
+        where = f"this harness's synthetic stand-ins of the datasets ({variant}data profile {profile}), not the real ones"
     else:
         where = "the real datasets (--data)"
     return f"Ours: measured on {where}; test samples: {sizes}."

@@ -171,7 +171,8 @@ def facts(lay: PaperLayout, fr: Frames, profile: SweepProfile, seeds: int, store
     if store is None:
         return Facts(profile, seeds, synthetic)
     recs = {exp.name: records(exp, profile, seeds, store, overrides) for exp, _ in fr}
-    return Facts(profile, seeds, synthetic, _samples(fr, recs), _mdds(lay, fr, recs))
+    worlds = tuple(sorted({r.config.world for rows in recs.values() for rs in rows.values() for r in rs}))
+    return Facts(profile, seeds, synthetic, _samples(fr, recs), _mdds(lay, fr, recs), worlds)
 
 
 def latex(
