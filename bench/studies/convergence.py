@@ -2,13 +2,16 @@
 
 Each backbone trains on the sweep profile's training set (Table 1's Perturbed ContactPose) with the
 profile's training config plus ``train.*`` overrides, in chunks of ``--every`` steps (one trainer
-epoch each, constant lr after the warm-up unless overridden). After each chunk it records the
-validation NLL per term and as a share of chance (ln 10: uniform over the 10 bins), the contact F1,
-and the joint error after refining a fixed set of Perturbed test samples (the same ones for every
-backbone) towards the model's contact with the profile's refinement. Writes
+epoch each, the set repeated when one pass is shorter; constant lr after the warm-up unless
+overridden). After each chunk it records the validation NLL per term and as a share of chance
+(ln 10: uniform over the 10 bins) on the test split (`VAL_SPLIT`), the contact F1, and the joint
+error after refining a fixed set of Perturbed test samples (the same ones for every backbone)
+towards the model's contact with the profile's refinement. Writes
 ``<out>/convergence/<profile>/convergence.csv`` and ``figures/convergence.{png,pdf}`` (NLL, F1 and
 refined error against steps), and prints, per backbone, the step where the validation NLL
 plateaus (the first chunk after which it never improves by more than ``--tolerance`` of chance).
+`bench.studies.data_scaling` runs the same training (`run_one`) on nested subsets of the training
+grasps, validated on held-out participants.
 
 Every (backbone, seed) trains in its own folder with the trainer's checkpoint, so an interrupted
 study resumes where it stopped; a finished one is read back, not retrained.
@@ -22,7 +25,7 @@ import json
 import logging
 import math
 import sys
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import asdict, replace
 from pathlib import Path
 
@@ -40,7 +43,8 @@ from bench.core.run_config import VAL_SPLIT, parse_overrides
 from bench.core.store import git_commit, running_commit, short_commit
 from bench.report.plots import save_figure
 from s2contact.data import FirstSamples, SampleDataset, build_dataset
-from s2contact.refine.evaluate import evaluate
+from s2contact.data.registry import SampleSubset
+from s2contact.refine.evaluate import EvalConfig, evaluate
 from s2contact.train.trainer import SupervisedObjective, TrainConfig, Trainer
 from s2contact.util.cli import HelpFormatter, non_negative_float, parse_with_plugins, positive_int, refuses
 from s2contact.util.device import resolve_device
@@ -50,12 +54,16 @@ log = logging.getLogger(__name__)
 CHANCE_NLL = math.log(10)  # class-weighted NLL of a uniform prediction over the 10 bins, per term
 
 
-def study_config(profile: SweepProfile, steps: int, every: int, overrides: dict) -> TrainConfig:
-    """The training config of the study: the profile's, ``steps`` steps in epochs of ``every``,
-    constant lr (after any warm-up), then `overrides` (``{"lr": ...}``)."""
+def study_config(profile: SweepProfile, steps: int, every: int, overrides: dict, keep_schedule: bool = False) -> TrainConfig:
+    """The training config of a study: the profile's, ``steps`` steps in epochs of ``every``, at a
+    constant lr after any warm-up (`keep_schedule`: the profile's schedule over the ``steps``, e.g.
+    its cosine), then `overrides` (``{"lr": ...}``). A step decay's epoch is dropped either way:
+    the study's epochs are its chunks, not the profile's."""
     if steps % every:
         raise ValueError(f"--steps {steps} is not a multiple of --every {every}")
-    cfg = replace(profile.train, epochs=steps // every, max_steps_per_epoch=every, lr_schedule="step", lr_decay_epoch=None)
+    cfg = replace(profile.train, epochs=steps // every, max_steps_per_epoch=every, lr_decay_epoch=None)
+    if not keep_schedule:
+        cfg = replace(cfg, lr_schedule="step")
     for key, value in overrides.items():
         cfg = set_path(cfg, key, value, f"train.{key}")
     return cfg
@@ -71,41 +79,77 @@ def plateau_step(steps: Sequence[int], nll_share: Sequence[float], tolerance: fl
     return int(steps[-1])
 
 
+def in_chunks(train: SampleDataset, cfg: TrainConfig) -> SampleDataset:
+    """`train` repeated in whole passes until one trainer epoch holds ``cfg.max_steps_per_epoch``
+    batches, so that every chunk is that many steps however few samples the set has (a pass of
+    408 samples in batches of 16 is 26 steps)."""
+    need = cfg.max_steps_per_epoch * cfg.batch_size
+    if not len(train):
+        raise ValueError(f"{train!r} has no samples to train on")
+    if len(train) >= need:
+        return train
+    return SampleSubset(train, list(range(len(train))) * math.ceil(need / len(train)))
+
+
+def describe(ds: SampleDataset) -> dict[str, object]:
+    """What names a set in a run folder's key: its dataset, split and size."""
+    return {"name": ds.name, "split": ds.split, "samples": len(ds)}
+
+
 def run_one(
-    backbone: str, seed: int, cfg: TrainConfig, profile: SweepProfile, probe_set: SampleDataset, out: Path, device: torch.device
+    backbone: str,
+    seed: int,
+    cfg: TrainConfig,
+    eval_cfg: EvalConfig,
+    train: SampleDataset,
+    val: SampleDataset,
+    probe_set: SampleDataset,
+    root: Path,
+    device: torch.device,
+    key: Mapping[str, object],
+    tags: Mapping[str, object] | None = None,
+    val_objective: SupervisedObjective | None = None,
 ) -> list[dict]:
-    """Train one backbone with `cfg`, probing after every chunk; its rows (resumes, reads back)."""
-    key = {
+    """Train `backbone` on `train` with `cfg` in chunks of ``cfg.max_steps_per_epoch`` steps (class
+    weights from `train`); after each chunk, validate on `val` (with `val_objective`, default the
+    training one) and refine `probe_set` with `eval_cfg`. One row per chunk, `tags` as columns after
+    the backbone. It trains in a folder under `root` named by a hash of all of these and `key` (what
+    else names the sets: data profile, world, selection), so an interrupted run resumes from its
+    checkpoint and a finished one is read back, not retrained."""
+    tags = dict(tags or {})
+    ident = {
         "backbone": backbone,
         "seed": seed,
         "train": asdict(cfg),
-        "data": profile.data,
-        "eval": asdict(profile.eval),
-        "probe": len(probe_set),
+        "eval": asdict(eval_cfg),
+        "sets": {"train": describe(train), "val": describe(val), "probe": describe(probe_set)},
+        "val_weights": None if val_objective is None else val_objective.weights.tolist(),
+        **key,
+        **tags,
     }
-    folder = out / f"{backbone}-s{seed}-{hashlib.sha1(json.dumps(key, sort_keys=True).encode()).hexdigest()[:10]}"
+    digest = hashlib.sha1(json.dumps(ident, sort_keys=True, default=str).encode()).hexdigest()[:10]
+    folder = root / "-".join([backbone, *(f"{k}{v}" for k, v in tags.items()), f"s{seed}", digest])
     done = folder / "rows.json"
     if done.is_file():
         return json.loads(done.read_text())
     folder.mkdir(parents=True, exist_ok=True)
-    train = build_dataset(*TRAIN_SET, profile=profile.data)
-    val = build_dataset(TRAIN_SET[0], VAL_SPLIT, profile=profile.data)
     torch.manual_seed(seed)
     model = build_contact_model(backbone)
 
     def probe(net: torch.nn.Module, epoch: int) -> dict[str, float]:
-        m = evaluate(net, probe_set, profile.eval, device, seed).metrics
+        m = evaluate(net, probe_set, eval_cfg, device, seed).metrics
         net.train()
         return {k: m[k] for k in ("joint_unaligned_mm", "joint_mm", "before_joint_unaligned_mm", "before_joint_mm")}
 
     objective = SupervisedObjective.for_training_set(train, cfg)
-    result = Trainer(model, cfg, device, seed, folder).fit(train, objective, val, probe=probe)
+    result = Trainer(model, cfg, device, seed, folder).fit(in_chunks(train, cfg), objective, val, val_objective, probe=probe)
     rows = []
     for h in result.history:
         v = h.val
         rows.append(
             {
                 "backbone": backbone,
+                **tags,
                 "seed": seed,
                 "step": (h.epoch + 1) * cfg.max_steps_per_epoch,
                 "train_loss": h.train["loss"],
@@ -152,7 +196,7 @@ def main(argv: list[str] | None = None) -> int:
         prog="python -m bench.studies.convergence",
         description=__doc__.splitlines()[0],
         formatter_class=HelpFormatter,
-        parents=[shared_parser("out", "profile", "seeds", "device")],
+        parents=[shared_parser("out", "profile", "world", "seeds", "device")],
     )
     ap.add_argument("overrides", nargs="*", metavar="train.KEY=VALUE", help="training overrides, e.g. train.lr=0.003 train.warmup_steps=50")
     ap.add_argument("--backbones", default=",".join(list_backbones()), help="comma-separated registered backbones (default: all)")
@@ -177,12 +221,15 @@ def main(argv: list[str] | None = None) -> int:
     device = resolve_device(args.device)
     root = args.out / "convergence" / profile.name
     perturbed = EVAL_SETS["perturbed"]
-    probe_set = FirstSamples(build_dataset(perturbed.dataset, perturbed.split, profile=profile.data), args.probe_samples)
+    train = build_dataset(*TRAIN_SET, profile=profile.data, world=args.world)
+    val = build_dataset(TRAIN_SET[0], VAL_SPLIT, profile=profile.data, world=args.world)
+    probe_set = FirstSamples(build_dataset(perturbed.dataset, perturbed.split, profile=profile.data, world=args.world), args.probe_samples)
+    key = {"data": profile.data, "world": args.world}
     rows = []
     for backbone in backbones:
         for seed in range(args.seeds):
             log.info("%s seed %d: %d steps", backbone, seed, args.steps)
-            rows += run_one(backbone, seed, cfg, profile, probe_set, root, device)
+            rows += run_one(backbone, seed, cfg, profile.eval, train, val, probe_set, root, device, key)
     df = pd.DataFrame(rows)
     write_text_atomic(root / "convergence.csv", df.to_csv(index=False))
     command = "python -m bench.studies.convergence " + " ".join(sys.argv[1:] if argv is None else argv)

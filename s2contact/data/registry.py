@@ -8,7 +8,7 @@ for (`stands_in_for`, same split names), so an experiment can swap in the real o
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Literal
@@ -38,21 +38,33 @@ class SampleDataset(Dataset):
         return f"{type(self).__name__}(name={self.name!r}, split={self.split!r}, samples={len(self)})"
 
 
-class FirstSamples(SampleDataset):
+class SampleSubset(SampleDataset):
+    """The samples of `dataset` at `indices`, in that order (an index may repeat): a fixed selection
+    made without loading a sample, e.g. the grasps of some participants or a set repeated to fill
+    a number of batches."""
+
+    def __init__(self, dataset: SampleDataset, indices: Sequence[int]):
+        self.base, self.indices = dataset, [int(i) for i in indices]
+        self.name, self.split = dataset.name, dataset.split
+        bad = [i for i in self.indices if not 0 <= i < len(dataset)]
+        if bad:
+            raise IndexError(f"{dataset!r}: indices {bad[:5]} out of range")
+
+    def __len__(self) -> int:
+        return len(self.indices)
+
+    def __getitem__(self, index: int) -> Sample:
+        if not 0 <= index < len(self.indices):
+            raise IndexError(f"{self!r}: index {index} out of range")
+        return self.base[self.indices[index]]
+
+
+class FirstSamples(SampleSubset):
     """The first `n` samples of a dataset, in order (all of them if it has fewer): a fixed subset
     that every model sees the same (e.g. the probe set of `bench.studies.convergence`)."""
 
     def __init__(self, dataset: SampleDataset, n: int):
-        self.base, self.n = dataset, min(n, len(dataset))
-        self.name, self.split = dataset.name, dataset.split
-
-    def __len__(self) -> int:
-        return self.n
-
-    def __getitem__(self, index: int) -> Sample:
-        if not 0 <= index < self.n:
-            raise IndexError(f"{self!r}: index {index} out of range")
-        return self.base[index]
+        super().__init__(dataset, range(min(n, len(dataset))))
 
 
 Builder = Callable[..., SampleDataset]
