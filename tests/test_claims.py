@@ -3,27 +3,33 @@ the verdicts (holds, contradicted, inconclusive, not testable), the paper's own 
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
 import pytest
+from scipy import stats
 
 from bench.core.experiments import SWEEP_PROFILES, get_experiment
-from bench.core.store import RunStore
+from bench.core.store import RunSpec, RunStore
 from bench.report import claims
-from bench.report.bootstrap import paired_bootstrap, side_mean
+from bench.report.bootstrap import paired_bootstrap, ratio_interval, side_mean
 from bench.report.claims import (
     CONTRADICTED,
     HOLDS,
     INCONCLUSIVE,
+    NO_GAIN,
     NOT_TESTABLE,
+    SIMILAR,
+    Bound,
     Claim,
     Side,
     check_claims,
     check_on_paper,
     evaluate_claim,
     main,
+    stated,
 )
 from s2contact.train.stages import RunExtra
 from s2contact.train.trainer import EpochLog
@@ -74,11 +80,17 @@ def test_verdicts_on_constructed_records(tmp_path: Path) -> None:
     write_ablation_d(tmp_path / "a", {2: 6.0, 4: 5.0, 6: 5.02}, noise=0.2)
     df = check_claims(tmp_path / "a", SMOKE, 2)
     assert status(df, "t4b-d2:contactpose_joint_unaligned_mm") == HOLDS  # d=4 beats d=2 by 1 mm
-    assert status(df, "t4b-d6:contactpose_joint_unaligned_mm") == INCONCLUSIVE  # 0.02 mm with 0.2 mm noise on 60 samples
+    # "d = 6 does not improve": non-inferiority at 5 % of d = 4's 5 mm; 0.02 mm with 0.2 mm noise lies well inside
+    assert status(df, "t4b-d6:contactpose_joint_unaligned_mm") == HOLDS
+    assert df.loc[df["key"] == "t4b-d6:contactpose_joint_unaligned_mm", "bound"].item().startswith("effect < 5% of B = 0.2")
     row = df.loc[df["key"] == "t4b-d2:contactpose_joint_unaligned_mm"].iloc[0]
     assert row["low"] < 1.0 < row["high"] and row["seeds"] == "2/2" and row["samples"] == N
-    write_ablation_d(tmp_path / "b", {2: 4.0, 4: 5.0, 6: 5.02}, noise=0.2)
-    assert status(check_claims(tmp_path / "b", SMOKE, 2), "t4b-d2:contactpose_joint_unaligned_mm") == CONTRADICTED
+    write_ablation_d(tmp_path / "b", {2: 4.0, 4: 5.0, 6: 4.0}, noise=0.2)
+    moved = check_claims(tmp_path / "b", SMOKE, 2)
+    assert status(moved, "t4b-d2:contactpose_joint_unaligned_mm") == CONTRADICTED
+    assert status(moved, "t4b-d6:contactpose_joint_unaligned_mm") == CONTRADICTED  # d = 6 gains 1 mm, beyond the 0.25 mm margin
+    write_ablation_d(tmp_path / "n", {2: 6.0, 4: 5.0, 6: 4.8}, noise=1.0)  # 0.2 mm gain, interval straddling the margin
+    assert status(check_claims(tmp_path / "n", SMOKE, 2), "t4b-d6:contactpose_joint_unaligned_mm") == INCONCLUSIVE
     # not testable: rows not run, records without per-sample values, no cost table
     assert status(df, "t4a-k10:contactpose_joint_unaligned_mm") == NOT_TESTABLE
     assert "not run" in df.loc[df["key"] == "t4a-k10:contactpose_joint_unaligned_mm", "why"].item()
@@ -95,18 +107,49 @@ def test_verdicts_on_constructed_records(tmp_path: Path) -> None:
 
 
 def test_magnitude_bounds() -> None:
-    assert claims.verdict(5.5, 7.0, (">", 5.0)) == HOLDS
-    assert claims.verdict(3.0, 4.9, (">", 5.0)) == CONTRADICTED
-    assert claims.verdict(4.0, 6.0, (">", 5.0)) == INCONCLUSIVE
-    assert claims.verdict(0.5, 1.5, ("<", 2.0)) == HOLDS and claims.verdict(2.5, 3.0, ("<", 2.0)) == CONTRADICTED
-    assert claims.verdict(-0.1, 0.1, ("~", 0.0)) == INCONCLUSIVE and claims.verdict(0.1, 0.3, ("~", 0.0)) == CONTRADICTED
+    more, less = Bound(">", 5.0), Bound("<", 2.0)
+    assert claims.verdict(5.5, 7.0, more) == HOLDS and claims.verdict(3.0, 4.9, more) == CONTRADICTED
+    assert claims.verdict(4.0, 6.0, more) == INCONCLUSIVE
+    assert claims.verdict(0.5, 1.5, less) == HOLDS and claims.verdict(2.5, 3.0, less) == CONTRADICTED
+    # a stated magnitude: the interval must exclude 0 and reach the smallest value that rounds to it
+    one, eight = stated("1"), stated("8.56")
+    assert one.threshold(np.nan) == 0.5 and eight.threshold(np.nan) == pytest.approx(8.555)
+    assert claims.verdict(0.2, 0.6, one) == HOLDS and claims.verdict(1.2, 3.0, one) == HOLDS  # reaches 1 mm (or beyond)
+    assert claims.verdict(0.1, 0.45, one) == CONTRADICTED  # an effect, but smaller than stated
+    assert claims.verdict(-0.4, 1.8, one) == INCONCLUSIVE  # holds both 0 and 1 mm
+    assert claims.verdict(-6.8, 4.1, eight) == CONTRADICTED  # Table 5's 8.56 % ADD, measured: below it
+    # equivalence and non-inferiority at the declared 5 % of B's mean (10 mm here: 0.5 mm)
+    assert claims.verdict(-0.3, 0.4, SIMILAR, 10.0) == HOLDS and claims.verdict(-0.3, 0.7, SIMILAR, 10.0) == INCONCLUSIVE
+    assert claims.verdict(0.6, 0.9, SIMILAR, 10.0) == CONTRADICTED and claims.verdict(-0.9, -0.6, SIMILAR, 10.0) == CONTRADICTED
+    assert claims.verdict(-3.0, 0.4, NO_GAIN, 10.0) == HOLDS and claims.verdict(0.6, 2.0, NO_GAIN, 10.0) == CONTRADICTED
+    assert SIMILAR.describe(10.0) == "|effect| < 5% of B = 0.5" and one.describe() == "effect > 0, reaching 1 (>= 0.5)"
+    with pytest.raises(ValueError, match="bound op '=' unknown"):
+        Bound("=")
+
+
+def d_claim(bound: Bound, a: str = "d=4", b: str = "d=2") -> Claim:
+    m = "contactpose_joint_unaligned_mm"
+    return Claim("x", "constructed", 1, "ablation_d", Side(a, m), Side(b, m), True, bound)
+
+
+def test_stated_magnitude_and_equivalence_on_constructed_records(tmp_path: Path) -> None:
+    """Records with a known effect: "by 1 mm" holds on a 1 mm effect, is contradicted on a tight 0.2 mm
+    one, inconclusive on a noisy one; "similar" holds on equal rows and is contradicted 1 mm apart."""
+    cases = {(6.0, 0.2): HOLDS, (5.2, 0.05): CONTRADICTED, (5.6, 3.0): INCONCLUSIVE}
+    for i, ((d2, noise), expected) in enumerate(cases.items()):
+        write_ablation_d(tmp_path / str(i), {2: d2, 4: 5.0, 6: 5.0 if i < 2 else 6.0}, noise=noise)
+        recorded = claims.records_of(RunStore(tmp_path / str(i) / "runs"), SMOKE, 2)
+        row = evaluate_claim(d_claim(stated("1")), recorded)
+        assert row["status"] == expected, (d2, noise, row)
+        similar = evaluate_claim(d_claim(SIMILAR, "d=4", "d=6"), recorded)["status"]
+        assert similar == [HOLDS, HOLDS, CONTRADICTED][i] or (i == 2 and similar == INCONCLUSIVE)
 
 
 def test_semi_supervised_claims_need_accepted_pseudo_labels(tmp_path: Path) -> None:
     store = RunStore(tmp_path / "runs")
     ids = [f"s{i}" for i in range(N)]
     for spec in get_experiment("ablation_ssl").specs(SMOKE, 1):
-        per = {"id": ids, "joint_mm": [8.0] * N, "add_mustard_bottle": [80.0] * N, "coverage": [10.0] * N}
+        per = {"id": ids, "joint_mm": [8.0] * N, "mesh_mm": [8.0] * N, "add_mustard_bottle": [80.0] * N, "coverage": [10.0] * N}
         history = (EpochLog(0, {}, {}, 0.0, {"pseudo_accepted": 0}),) if spec.config.semi else None
         store.write(spec, {"ho3d_joint_mm": 8.0}, {"total_s": 1.0}, RunExtra(per_sample={"ho3d": per}, semi_history=history))
     df = check_claims(tmp_path, SMOKE, 1)
@@ -122,8 +165,16 @@ def test_on_paper() -> None:
     # the paper's own Table 5 contradicts "more than 5 % for contact coverage" for L_SDF (19.2 vs 14.7)
     assert status(df, "t5-geom-cover-SDF:ho3d_coverage") == CONTRADICTED
     assert status(df, "t5-geom-cover-Cham:ho3d_coverage") == HOLDS
-    assert status(df, "t4c-dgcnn") == INCONCLUSIVE  # "similar" has no uncertainty to test in printed numbers
-    assert set(df["status"]) <= {HOLDS, CONTRADICTED, INCONCLUSIVE}
+    assert status(df, "t4c-dgcnn") == HOLDS  # 8.359 against 8.767: within 5 % of DGCNN's
+    assert status(df, "t4a-k15:contactpose_joint_unaligned_mm") == HOLDS  # K = 15 gains -0.024 mm, under 5 % of 6.691
+    assert status(df, "t2-liu:ho3d_add_avg") == HOLDS  # 81.4 - 69.9 = 11.5, as stated
+    assert status(df, "t5-ssim:ho3d_joint_mm") == HOLDS  # 0.97 mm rounds to the stated 1 mm
+    # the typo 32.988 is no evidence: the claim resting on it is marked, not tested
+    typo = df.loc[df["key"] == "t1-dgcnn:contactpose_mesh_unaligned_mm"].iloc[0]
+    assert typo["status"] == NOT_TESTABLE and typo["why"].startswith("rests on a misprint") and "32.988" in typo["why"]
+    curves = df[df["metric"].str.startswith("curve_")]
+    assert len(curves) == 2 and set(curves["status"]) == {NOT_TESTABLE}  # the paper prints no training curve
+    assert set(df["status"]) <= {HOLDS, CONTRADICTED, NOT_TESTABLE}
 
 
 def test_unknown_row_raises(tmp_path: Path) -> None:
@@ -138,7 +189,7 @@ def test_unknown_row_raises(tmp_path: Path) -> None:
     )
     write_ablation_d(tmp_path, {2: 6.0, 4: 5.0, 6: 5.02}, noise=0.2)
     with pytest.raises(ValueError, match=r"row 'd = 2', which experiment 'ablation_d' does not have; its rows: d=2, d=4, d=6"):
-        evaluate_claim(typo, RunStore(tmp_path / "runs"), SMOKE, 2)
+        evaluate_claim(typo, claims.records_of(RunStore(tmp_path / "runs"), SMOKE, 2))
 
 
 # ------------------------------------------------------------------ cost claims
@@ -146,6 +197,7 @@ def cost_table(drop: tuple[str, ...] = (), **changes: dict[str, float]) -> pd.Da
     """A cost table (``cost.csv``'s columns) on which every ratio claim of `COST_CLAIMS` holds, both
     forms; `changes` maps a model to the columns to overwrite, `drop` names models left out."""
     rows = {
+        "pointnet": {"params": 1000},
         "pointnet2": {"params": 1000, "mac_gb": 8.0, "forward_ms": 5.0},
         "gcn_contact": {
             "params": 400,
@@ -183,8 +235,22 @@ def mac_sweep(**by_form: list[float]) -> pd.DataFrame:
     )
 
 
+def repeats_of(cost: pd.DataFrame | None) -> pd.DataFrame | None:
+    """Two interleaved repeats (`claims.TIMINGS`) of each timed row of `cost`, 1 % apart: a tight interval."""
+    if cost is None or "forward_ms" not in cost:
+        return None
+    timed = cost.dropna(subset=["forward_ms"])
+    return pd.DataFrame(
+        [
+            {"model": m, "repeat": r, "forward_ms": f * (1 + 0.01 * r), "train_ms": t * (1 + 0.01 * r)}
+            for m, f, t in timed[["model", "forward_ms", "train_ms"]].itertuples(index=False)
+            for r in (0, 1)
+        ]
+    )
+
+
 def cost_status(cost: pd.DataFrame | None, by_d: pd.DataFrame | None = None) -> dict[str, str]:
-    return dict(zip(*claims.evaluate_cost_claims(cost, by_d)[["key", "status"]].to_numpy().T, strict=True))
+    return dict(zip(*claims.evaluate_cost_claims(cost, by_d, repeats_of(cost))[["key", "status"]].to_numpy().T, strict=True))
 
 
 def test_cost_claims_are_one_list_with_paper_lines() -> None:
@@ -227,6 +293,7 @@ def test_cost_claims_on_a_constructed_table() -> None:
     changed = {k: v for k, v in moved.items() if v != HOLDS}
     assert changed == {
         "cost-params-half": CONTRADICTED,
+        "cost-params-half-pointnet": CONTRADICTED,  # 500 / 1000: not less than half
         "cost-params-2.4x": CONTRADICTED,  # 1000 / 500 = 2 < 2.4
         "cost-dgcnn-efficient:gmacs": CONTRADICTED,  # 3 / 3 is not < 1
         "cost-memory-dgcnn:peak_train_mib:reference": CONTRADICTED,  # 7.9 / 4 < 2
@@ -246,7 +313,8 @@ def test_cost_claims_on_a_constructed_table() -> None:
         "cost-efficient",
         "cost-params-2.4x",
     }
-    no_ref = claims.evaluate_cost_claims(cost_table(drop=("gcn_contact (reference)", "dgcnn (reference)")), sweep)
+    no_ref_table = cost_table(drop=("gcn_contact (reference)", "dgcnn (reference)"))
+    no_ref = claims.evaluate_cost_claims(no_ref_table, sweep, repeats_of(no_ref_table))
     untestable = no_ref[no_ref["status"] == NOT_TESTABLE]
     assert len(untestable) == 6 and untestable["key"].str.endswith(":reference").all()
     assert untestable["why"].str.contains("--impl default,reference").all()
@@ -312,8 +380,91 @@ def test_power_beside_every_verdict(tmp_path: Path) -> None:
     assert "| MDD | paper effect | MDD <= target | samples for target |" in md
     assert "| 0.081 | yes (0.027) |" in md and "; inconclusive, MDD < paper effect: the effect is absent here |" in md
     assert "## Power by table" in md and "| ablation_d | `contactpose_joint_unaligned_mm` | 60 | 2/2 |" in md
-    assert "MDD & MDD target" in (tmp_path / "0" / "claims.tex").read_text()
+    tex = (tmp_path / "0" / "claims.tex").read_text()
+    assert r"metric & test & verdict & effect [95 \% CI] & MDD \\" in tex  # rows of one wording told apart by metric
+    assert r"(line 341)" in tex and r"\parbox[t]{66pt}{\raggedright contactpose joint unaligned mm}" in tex
     # Table 1's DGCNN ContactPose mesh error is a misprint (the Baseline's Perturbed 32.988): no target from it
     misprint = next(c for c in claims.CLAIMS if c.key == "t1-dgcnn:contactpose_mesh_unaligned_mm")
     assert np.isnan(claims.paper_effect(misprint))
     assert claims.paper_effect(next(c for c in claims.CLAIMS if c.key == "t1-dgcnn:contactpose_joint_unaligned_mm")) == pytest.approx(2.889)
+
+
+def test_training_curve_statistics() -> None:
+    """Convergence: the first epoch whose test-split loss made 95 % of its fall; instability: the largest
+    rise between semi-supervised epochs, from the last supervised one; none without a curve."""
+
+    def record(sup: list[float], semi: list[float] | None = None) -> object:
+        logs = [EpochLog(i, {}, {"loss": v}, 0.0) for i, v in enumerate(sup)]
+        semi_logs = tuple(EpochLog(i, {}, {"loss": v}, 0.0) for i, v in enumerate(semi)) if semi else None
+        return type("R", (), {"name": "row", "seed": 0, "extra": RunExtra(history=tuple(logs), semi_history=semi_logs)})()
+
+    assert claims.epochs_to_converge(record([10.0, 5.0, 2.0, 1.1, 1.0])) == 4.0  # 10 - 0.95 * 9 = 1.45: epoch 4
+    assert claims.epochs_to_converge(record([10.0, 1.0, 1.0])) == 2.0
+    assert claims.semi_max_rise(record([3.0, 2.0], [2.5, 2.2, 2.6])) == pytest.approx(0.5)  # 2.0 -> 2.5 at the stage's start
+    assert claims.semi_max_rise(record([3.0, 2.0], [1.9, 1.8])) == 0.0
+    with pytest.raises(claims.NotTestable, match="no training curve"):
+        claims.epochs_to_converge(record([1.0]))
+    with pytest.raises(claims.NotTestable, match="no semi-supervised training curve"):
+        claims.semi_max_rise(record([3.0, 2.0]))
+
+
+def test_legacy_records_match_by_the_keys_they_hold(tmp_path: Path) -> None:
+    """A record written before the config gained a field (here: `world`), or evaluated with settings the
+    profile changed since, is read for its row and seed, and the report says so; one trained otherwise is not."""
+    write_ablation_d(tmp_path, {2: 6.0, 4: 5.0, 6: 5.0}, noise=0.2)
+    store = RunStore(tmp_path / "runs")
+    for record in store.records("ablation_d"):
+        data = json.loads(store.path(record.run_id).read_text())
+        data["config"].pop("world", None)
+        data["config"]["eval"]["obj_points"] += 1
+        if data["name"] == "d=6":
+            data["config"]["train"]["epochs"] += 1  # another training: not the profile's run
+        data["run_id"] = RunSpec(record.experiment, record.name, record.config, record.seed, recorded=data["config"]).run_id
+        store.remove(record.run_id)
+        store.path(data["run_id"]).write_text(json.dumps(data))
+    found = claims.matching_records(store, "ablation_d", SMOKE, 2)
+    assert sorted(found.rows) == ["d=2", "d=4"] and found.legacy == 4 and "world" in found.missing
+    assert set(found.changed) == {"eval.obj_points"}
+    df = check_claims(tmp_path, SMOKE, 2)
+    assert status(df, "t4b-d2:contactpose_joint_unaligned_mm") == HOLDS
+    assert "row 'd=6' not run" in df.loc[df["key"] == "t4b-d6:contactpose_joint_unaligned_mm", "why"].item()
+    note = claims.legacy_note(tmp_path, SMOKE, 2)
+    assert note.startswith("4 records are read by the config keys they hold") and "`world`" in note and "eval.obj_points" in note
+
+
+def test_not_testable_by_design() -> None:
+    """Liu et al. is published numbers only: not testable on records, with the reason, tested on the paper."""
+    liu = next(c for c in claims.CLAIMS if c.key == "t2-liu:ho3d_add_avg")
+    row = evaluate_claim(liu, lambda exp: claims.Recorded({}))
+    assert row["status"] == NOT_TESTABLE and "published numbers only" in row["why"]
+
+
+def test_timing_claims_need_repeats_and_carry_a_t_interval() -> None:
+    """A time ratio from interleaved repeats: the geometric mean with a t interval on the log ratios;
+    one median per row is not testable; memory says it was counted, not measured on a GPU."""
+    iv = ratio_interval(np.array([2.0, 2.2, 1.8, 2.1]), np.array([1.0, 1.1, 0.9, 1.0]))
+    assert iv.estimate == pytest.approx(np.exp(np.mean(np.log([2.0, 2.0, 2.0, 2.1])))) and iv.low < iv.estimate < iv.high
+    logs = np.log([2.0, 2.0, 2.0, 2.1])
+    half = stats.t.ppf(0.975, 3) * logs.std(ddof=1) / 2  # t(3) times the standard error over 4 repeats
+    assert iv.low == pytest.approx(np.exp(logs.mean() - half)) and iv.high == pytest.approx(np.exp(logs.mean() + half))
+    assert iv.samples == 4
+    with pytest.raises(ValueError, match="2 or more positive timings"):
+        ratio_interval(np.array([1.0]), np.array([1.0]))
+    timings = pd.DataFrame(
+        [
+            {"model": m, "repeat": r, "forward_ms": f * (1 + 0.05 * r), "train_ms": t * (1 + 0.05 * r)}
+            for m, f, t in (("pointnet2", 5.0, 9.0), ("gcn_contact", 2.0, 3.0), ("dgcnn", 3.0, 4.0))
+            for r in range(3)
+        ]
+    )
+    verdicts = claims.evaluate_cost_claims(cost_table(), None, timings).set_index("key")
+    row = verdicts.loc["cost-efficient"]
+    assert row["status"] == HOLDS and row["effect"] == pytest.approx(2.5) and row["samples"] == 3  # 5 / 2 in every repeat
+    assert "3 interleaved repeats" in row["why"] and "t interval" in row["why"]
+    single = claims.evaluate_cost_claims(cost_table(), None, timings[timings["repeat"] == 0]).set_index("key")
+    assert single.at["cost-efficient", "status"] == NOT_TESTABLE and "--repeats N, N >= 2" in single.at["cost-efficient", "why"]
+    memory = verdicts.loc["cost-memory-dgcnn:peak_train_mib"]
+    assert "not GPU memory" in memory["why"] and "MemTracker" in memory["why"]
+    on_gpu = cost_table(gcn_contact={"cuda_peak_train_mib": 10.0, "device": "cuda:0 (NVIDIA H100)"}, dgcnn={"cuda_peak_train_mib": 15.0})
+    gpu = claims.evaluate_cost_claims(on_gpu).set_index("key").loc["cost-memory-dgcnn:peak_train_mib"]
+    assert gpu["effect"] == 1.5 and gpu["status"] == CONTRADICTED and "GPU memory measured on" in gpu["why"]

@@ -278,22 +278,18 @@ def test_no_share_above_the_ceiling() -> None:
 
 
 def test_timed_row_names_its_machine_and_ceiling(tmp_path: Path) -> None:
-    argv = [
-        "--backbones",
-        "pointnet",
-        "--batch",
-        "1",
-        "--hand-points",
-        "20",
-        "--object-points",
-        "30",
-        "--repeats",
-        "1",
-        "--out",
-        str(tmp_path),
-    ]
-    assert cost.main(argv) == 0
-    row = pd.read_csv(tmp_path / "cost.csv").iloc[0]
+    """Smoke-size timings: every model timed in turn, `--repeats` rounds in one process, each repeat
+    written to `TIMINGS` and the median into cost.csv (no wall-clock assertion)."""
+    argv = ["--backbones", "pointnet,gcn_contact", "--batch", "1", "--hand-points", "50", "--object-points", "100"]
+    assert cost.main([*argv, "--repeats", "2", "--out", str(tmp_path)]) == 0
+    df = pd.read_csv(tmp_path / "cost.csv").set_index("model")
+    row = df.loc["pointnet"]
     assert row["cpu_isa"] == torch.backends.cpu.get_cpu_capability() and row["threads"] == torch.get_num_threads()
     assert row["cpu_model"] == machine.cpu_model() and row["cpu_ghz_source"] == machine.cpu_ghz()[1]
-    assert row["gemm_gflops_ceiling"] > 0 and 0 < row["gemm_fraction"] <= 1
+    assert row["gemm_gflops_ceiling"] > 0 and 0 < row["gemm_fraction"] <= 1 and row["repeats"] == 2
+    timings = pd.read_csv(tmp_path / paper_claims.TIMINGS)
+    assert list(zip(timings["model"], timings["repeat"])) == [("pointnet", 0), ("pointnet", 1), ("gcn_contact", 0), ("gcn_contact", 1)]
+    for model, runs in timings.groupby("model"):
+        assert df.at[model, "forward_ms"] == pytest.approx(runs["forward_ms"].median())
+        assert df.at[model, "train_ms"] == pytest.approx(runs["train_ms"].median())
+    assert df["gemm_gflops_ceiling"].nunique() == 1  # one ceiling around the interleaved timings

@@ -17,11 +17,12 @@ Conventions
 from __future__ import annotations
 
 import argparse
+import functools
 import math
 import statistics
 import time
 from collections import Counter
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from typing import Any, Literal
 
@@ -270,37 +271,57 @@ def median_seconds(fn: Callable[[], object], device: torch.device, repeats: int,
 
 
 @dataclass(frozen=True)
-class Latency:
-    forward_s: float
-    train_s: float
-    cuda_peak_forward: int | None  # torch.cuda.max_memory_allocated, bytes
+class Timings:
+    """One model's repeated eval-forward and training-step (forward + backward) times, in seconds,
+    and its CUDA peaks (``torch.cuda.max_memory_allocated``, bytes; None off CUDA)."""
+
+    forward_s: tuple[float, ...]
+    train_s: tuple[float, ...]
+    cuda_peak_forward: int | None
     cuda_peak_train: int | None
 
+    @property
+    def median_forward_s(self) -> float:
+        return statistics.median(self.forward_s)
 
-def measure_latency(model: ContactModel, pos: torch.Tensor, feat: torch.Tensor, repeats: int = 3, warmup: int = 1) -> Latency:
-    """Median eval-forward and train forward + backward time of `model` on the inputs' device."""
-    device = pos.device
-    cuda = device.type == "cuda"
+    @property
+    def median_train_s(self) -> float:
+        return statistics.median(self.train_s)
 
-    def forward() -> None:
-        with torch.no_grad():
-            model(pos, feat)
 
-    def train_step() -> None:
-        model.zero_grad(set_to_none=True)
-        contact_loss(model(pos, feat)).backward()
+Timed = tuple[ContactModel, torch.Tensor, torch.Tensor]  # a model and its inputs, on one device
 
-    peaks: list[int | None] = []
-    seconds = []
-    for mode, fn in ((False, forward), (True, train_step)):
-        model.train(mode)
-        if cuda:
-            torch.cuda.empty_cache()
-            torch.cuda.reset_peak_memory_stats(device)
-        seconds.append(median_seconds(fn, device, repeats, warmup))
-        peaks.append(torch.cuda.max_memory_allocated(device) if cuda else None)
+
+def interleaved_latency(models: Mapping[str, Timed], repeats: int = 3, warmup: int = 1) -> dict[str, Timings]:
+    """Each model's eval forward and training step, `repeats` rounds after `warmup`, every model once
+    per round in turn, in this one process: repeat r of two models ran back to back, so their ratio
+    repeat by repeat cancels the drift of a shared machine's load (`bench.report.bootstrap.ratio_interval`)."""
+    times: dict[str, list[list[float]]] = {label: [[], []] for label in models}
+    peaks: dict[str, list[int | None]] = {label: [None, None] for label in models}
+    for rnd in range(warmup + repeats):
+        for label, (model, pos, feat) in models.items():
+            for mode, step in enumerate((_forward, _train_step)):
+                cuda = pos.device.type == "cuda"
+                if cuda:
+                    torch.cuda.reset_peak_memory_stats(pos.device)
+                model.train(bool(mode))
+                seconds = median_seconds(functools.partial(step, model, pos, feat), pos.device, repeats=1, warmup=0)
+                if rnd >= warmup:
+                    times[label][mode].append(seconds)
+                if cuda:
+                    peaks[label][mode] = max(peaks[label][mode] or 0, torch.cuda.max_memory_allocated(pos.device))
+            model.zero_grad(set_to_none=True)
+    return {label: Timings(tuple(times[label][0]), tuple(times[label][1]), *peaks[label]) for label in models}
+
+
+def _forward(model: ContactModel, pos: torch.Tensor, feat: torch.Tensor) -> None:
+    with torch.no_grad():
+        model(pos, feat)
+
+
+def _train_step(model: ContactModel, pos: torch.Tensor, feat: torch.Tensor) -> None:
     model.zero_grad(set_to_none=True)
-    return Latency(seconds[0], seconds[1], peaks[0], peaks[1])
+    contact_loss(model(pos, feat)).backward()
 
 
 def gemm_gflops(device: torch.device, threads: int, n: int = 2048, repeats: int = 10) -> float:

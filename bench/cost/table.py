@@ -37,11 +37,12 @@ from bench.cost.counting import (
     count_flops,
     count_memory_access,
     gemm_gflops,
-    measure_latency,
+    interleaved_latency,
     peak_memory,
 )
-from bench.report.claims import FORMS, MAC_BY_D, NOT_TESTABLE, evaluate_cost_claims
-from bench.report.tables import booktabs, write_table
+from bench.cost.latex import cost_latex
+from bench.report.claims import FORMS, MAC_BY_D, NOT_TESTABLE, TIMINGS, evaluate_cost_claims
+from bench.report.tables import write_table
 from s2contact.util.cli import non_negative_int, parse_with_plugins, refuses
 from s2contact.util.device import resolve_device
 from s2contact.util.io import write_text_atomic
@@ -82,60 +83,68 @@ def machine_columns(device: torch.device) -> dict[str, Any]:
     return cols
 
 
-def measure_case(case: CostCase, work: Workload, device: torch.device, repeats: int) -> dict[str, Any]:
-    """Every cost column for one configuration; latency columns only when `repeats` > 0.
-
-    The GEMM ceiling is taken just before and just after this row's latency, on the networks' own
-    thread count, and the better of the two kept, so the share compares like with like on a
-    machine whose load moves.
-    """
+def count_case(case: CostCase, work: Workload) -> dict[str, Any]:
+    """Every counted cost column of one configuration: exact, and the same on every device."""
     torch.manual_seed(0)
     model = build_contact_model(case.backbone, **case.cfg)
-    params = sum(p.numel() for p in model.parameters())
     pos1, feat1 = work.inputs(batch=1)
     macs_one, _ = count_flops(model, pos1, feat1)
-    macs = macs_one * work.batch  # exact: every counted op is per sample
-    row: dict[str, Any] = {
+    return {
         "model": case.label,
         "backbone": case.backbone,
         "config": ",".join(f"{k}={v}" for k, v in case.cfg.items()),
         "batch": work.batch,
         "points": work.points,
         "inputs": work.source,
-        "params": params,
-        "gmacs": macs / 1e9,
+        "params": sum(p.numel() for p in model.parameters()),
+        "gmacs": macs_one * work.batch / 1e9,  # exact: every counted op is per sample
         "mac_gb": count_memory_access(case.backbone, case.cfg, work) / 1e9,
         "peak_forward_mib": peak_memory(case.backbone, case.cfg, work, train=False) / MiB,
         "peak_train_mib": peak_memory(case.backbone, case.cfg, work, train=True) / MiB,
     }
-    if repeats > 0:
-        model = model.to(device)
-        pos, feat = work.inputs(device)
-        machine = machine_columns(device)
-        before = gemm_gflops(device, machine["threads"])
-        lat = measure_latency(model, pos, feat, repeats=repeats)
-        ceiling = max(before, gemm_gflops(device, machine["threads"]))
-        achieved = 2 * macs / lat.forward_s / 1e9
+
+
+def time_cases(cases: list[CostCase], rows: list[dict[str, Any]], work: Workload, device: torch.device, repeats: int) -> pd.DataFrame:
+    """Time every case `repeats` times, interleaved in this process (`interleaved_latency`), and add the
+    latency columns to its row of `rows`: medians, the achieved rate and its share of the GEMM ceiling
+    (the better of one taken before and one after all the timings, on the networks' thread count).
+    Returns every repeat's times, one row per case and repeat (`TIMINGS`)."""
+    machine = machine_columns(device)
+    before = gemm_gflops(device, machine["threads"])
+    models = {}
+    for case in cases:
+        torch.manual_seed(0)
+        models[case.label] = (build_contact_model(case.backbone, **case.cfg).to(device), *work.inputs(device))
+    timed = interleaved_latency(models, repeats=repeats)
+    ceiling = max(before, gemm_gflops(device, machine["threads"]))
+    for row in rows:
+        lat = timed[row["model"]]
+        achieved = 2 * row["gmacs"] / lat.median_forward_s
         share, note = ceiling_share(achieved, ceiling, machine["peak_gflops"])
         if note:
-            log.warning("%s: %s", case.label, note)
+            log.warning("%s: %s", row["model"], note)
         row |= machine | {
             "allocator": tune_allocator(),
             "openmp": openmp_spin(),
+            "repeats": repeats,
             "gemm_gflops_ceiling": ceiling,
-            "forward_ms": lat.forward_s * 1e3,
-            "train_ms": lat.train_s * 1e3,
+            "forward_ms": lat.median_forward_s * 1e3,
+            "train_ms": lat.median_train_s * 1e3,
             "gflops": achieved,
             "gemm_fraction": share,
             "ceiling_of_peak": ceiling / machine["peak_gflops"],
             "ceiling_note": note,
         }
         if lat.cuda_peak_forward is not None:
-            row |= {
-                "cuda_peak_forward_mib": lat.cuda_peak_forward / MiB,
-                "cuda_peak_train_mib": (lat.cuda_peak_train or 0) / MiB,
-            }
-    return row
+            row |= {"cuda_peak_forward_mib": lat.cuda_peak_forward / MiB, "cuda_peak_train_mib": (lat.cuda_peak_train or 0) / MiB}
+    return pd.DataFrame(
+        [
+            {"model": label, "repeat": r, "forward_ms": f * 1e3, "train_ms": t * 1e3}
+            for label, lat in timed.items()
+            for r, (f, t) in enumerate(zip(lat.forward_s, lat.train_s, strict=True))
+        ],
+        columns=["model", "repeat", "forward_ms", "train_ms"],
+    )
 
 
 def form_cfg(impl: str) -> dict[str, str]:
@@ -182,6 +191,16 @@ def mac_by_d(impls: Sequence[str], work: Workload) -> pd.DataFrame:
         for d in SWEEP_VALUES["d"]
     ]
     return pd.DataFrame(rows, columns=["backbone", "form", "d", "mac_gb", "batch", "points", "inputs"])
+
+
+def cost_caption(setting: str, repeats: int) -> str:
+    """The cost table's caption: what ran, and what each number is."""
+    return (
+        f"Cost per backbone ({setting}). GMACs: fvcore multiply-adds; MAC: bytes every op reads and writes; peak: live "
+        "tensors counted by PyTorch's MemTracker on fake tensors (the same on every device: not a device's memory); "
+        + (f"times: medians of {repeats} repeats, every model timed in turn in one process; " if repeats > 0 else "")
+        + "ratios against PointNet++; the least of each count and time in bold."
+    )
 
 
 def print_claims(verdicts: pd.DataFrame) -> None:
@@ -250,9 +269,15 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
     return args
 
 
-def measure_cases(cases: list[CostCase], work: Workload, device: torch.device, repeats: int) -> pd.DataFrame:
-    rows = [measure_case(c, work, device, repeats) for c in progress(cases, desc="cost", unit="model")]
-    return pd.DataFrame(rows)
+def measure_cases(cases: list[CostCase], work: Workload, device: torch.device, repeats: int) -> tuple[pd.DataFrame, pd.DataFrame]:
+    """The cost table of `cases` (counts; latency where `repeats` > 0) and every repeat's times."""
+    rows = [count_case(c, work) for c in progress(cases, desc="cost", unit="model")]
+    timings = (
+        time_cases(cases, rows, work, device, repeats)
+        if repeats > 0
+        else pd.DataFrame(columns=["model", "repeat", "forward_ms", "train_ms"])
+    )
+    return pd.DataFrame(rows), timings
 
 
 @dataclass(frozen=True)
@@ -291,7 +316,7 @@ def run_cost(run: CostRun, command: str | None = None) -> list[Path]:
     ``cost_sweep_<key>``), then print the verdicts of `COST_CLAIMS` on it; `command` is the line
     named in each file (default: `run.command()`). Returns the paths written."""
     commit = short_commit(git_commit())
-    made_by = f"% {command or run.command()}; commit {commit}\n"  # first line of each .tex
+    made_by = f"% {command or run.command()}; commit {commit}\n"  # first line of each .tex (table_float adds the "% ")
     allocator = tune_allocator()
     device = resolve_device(run.device)
     work = run.work
@@ -312,33 +337,30 @@ def run_cost(run: CostRun, command: str | None = None) -> list[Path]:
             for impl in run.impls
             for v in SWEEP_VALUES[key]
         ]
-        df = measure_cases(cases, work, device, run.repeats).assign(commit=commit)
-        view, formats = display_table(df)
-        tex = made_by + booktabs(view, f"GCN-Contact cost across {key.upper()} ({header[2:]}).", f"tab:cost_sweep_{key}", formats)
-        paths = list(write_table(df, run.out, f"cost_sweep_{key}", tex))
+        df, timings = measure_cases(cases, work, device, run.repeats)
+        df = df.assign(commit=commit)
+        tex = cost_latex(df, f"GCN-Contact cost across {key.upper()} ({header[2:]}).", f"tab:cost_sweep_{key}", made_by[2:-1])
+        paths = [
+            *write_table(df, run.out, f"cost_sweep_{key}", tex),
+            write_text_atomic(run.out / f"cost_sweep_{key}_timings.csv", timings.to_csv(index=False)),
+        ]
         print_table(df)
         log.info("wrote %s", " ".join(map(str, paths)))
         return paths
 
     names = list(run.backbones) or list_backbones()
-    df = add_ratios(measure_cases(cases_for(names, list(run.impls)), work, device, run.repeats), BASELINE).assign(commit=commit)
+    df, timings = measure_cases(cases_for(names, list(run.impls)), work, device, run.repeats)
+    df = add_ratios(df, BASELINE).assign(commit=commit)
     by_d = mac_by_d(run.impls if "gcn_contact" in names else (), work).assign(commit=commit)
-    view, formats = display_table(df)
-    tex = made_by + booktabs(
-        view,
-        f"Cost per backbone ({header[2:]}). GMACs: fvcore multiply-adds; MAC: bytes read and written; "
-        "peak: live tensors; ratios against PointNet++.",
-        "tab:cost",
-        formats,
-        bold_min=["params", "GMACs", "MAC (GB)", "peak fwd (MiB)", "peak train (MiB)", "fwd (ms)", "fwd+bwd (ms)"],
-    )
+    tex = cost_latex(df, cost_caption(header[2:], run.repeats), "tab:cost", made_by[2:-1])
     paths = [*write_table(df, run.out, "cost", tex)]
     paths.append(write_text_atomic(run.out / MAC_BY_D, by_d.to_csv(index=False)))
+    paths.append(write_text_atomic(run.out / TIMINGS, timings.to_csv(index=False)))
     print_table(df)
     for impl, sweep in by_d.groupby("form", sort=False):
         values = ", ".join(f"d={int(r.d)}: {r.mac_gb:.2f}" for r in sweep.itertuples())
         print(f"\nGCN-Contact{FORMS[str(impl)][0]} memory access (GB) by d: {values}")
-    print_claims(evaluate_cost_claims(df, by_d))
+    print_claims(evaluate_cost_claims(df, by_d, timings))
     log.info("wrote %s", " ".join(map(str, paths)))
     return paths
 

@@ -22,6 +22,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from scipy import stats
 
 REPLICATES = 2000
 LEVEL = 0.95
@@ -145,3 +146,18 @@ def _pure_seed_variance(x: np.ndarray) -> float:
         resid = col - np.nanmean(col, axis=1, keepdims=True) - np.nanmean(col, axis=0, keepdims=True) + np.nanmean(col)
         interaction += np.nansum(resid**2) / ((s - 1) * (n - 1)) / n / x.shape[2] ** 2
     return float(max(np.var(means) - (s - 1) / s * interaction, 0.0) / s)
+
+
+def ratio_interval(numerator: np.ndarray, denominator: np.ndarray) -> Interval:
+    """The ratio of two timings repeated in one process, interleaved (repeat r of each taken back to
+    back, so a repeat's ratio cancels the machine's drift): the geometric mean of the per-repeat
+    ratios and its `LEVEL` Student-t interval on their logarithms. Timings are positive and their
+    noise multiplicative, so the log-ratio is the natural scale; a t interval, not a bootstrap,
+    because a handful of repeats gives a bootstrap no tails to resample. Needs 2 or more repeats."""
+    num, den = np.asarray(numerator, dtype=float), np.asarray(denominator, dtype=float)
+    if num.shape != den.shape or num.ndim != 1 or num.size < 2 or not (num > 0).all() or not (den > 0).all():
+        raise ValueError(f"ratio_interval needs two equal runs of 2 or more positive timings, got {num.tolist()} and {den.tolist()}")
+    logs = np.log(num / den)
+    mean, se = float(logs.mean()), float(logs.std(ddof=1) / math.sqrt(logs.size))
+    half = float(stats.t.ppf(0.5 + LEVEL / 2, logs.size - 1)) * se
+    return Interval(math.exp(mean), math.exp(mean - half), math.exp(mean + half), int(logs.size), (1, 1), se)
