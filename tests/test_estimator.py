@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 import torch
 
+from bench.studies.estimator_fit import closing_share
 from s2contact.data import HandParams, build_dataset
 from s2contact.data.estimator import DIGITS, V1_ESTIMATOR, EstimatorNoise, closing_directions, draw_estimate
 from s2contact.data.fingerprint import fingerprint
@@ -138,3 +139,12 @@ def test_draw_estimate_refuses_hands_it_cannot_articulate() -> None:
     flat = HandParams(np.zeros(3), np.zeros(45), np.zeros(10), np.zeros(3), ncomps=None, flat_hand_mean=True)
     with pytest.raises(ValueError, match="synthetic hand in PCA coefficients"):
         draw_estimate(EstimatorNoise(), np.random.default_rng(0), [flat], np.zeros((1, 21, 3)), np.eye(4)[None], FOCAL)
+
+
+def test_the_default_articulation_split_follows_the_grasps_pose_variance() -> None:
+    """No before-refinement metric tells closing errors from the PCA residual: the default splits them as
+    the world's grasp poses vary (bench.studies.estimator_fit's documented rule)."""
+    split = closing_share()
+    assert 0.5 < split["closing_share"] < 1
+    noise = EstimatorNoise()
+    assert noise.hand_pca == pytest.approx(noise.hand_curl * split["pca_over_curl"], rel=0.01)

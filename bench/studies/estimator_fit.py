@@ -6,14 +6,15 @@ Hasson et al.'s estimates (Table 2, Initial Pose). This command reports those me
 world's estimator (`V1_ESTIMATOR`) and the image-based one (`EstimatorNoise()`) on the true frames of
 an image-based evaluation set, the estimates redrawn `--replicates` times (fresh AR(1) draws per
 sequence; mean and std over replicates, since one draw of a quick set is a handful of sequences).
-Writes ``<out>/ceiling/estimator_initial.csv``, and ``<out>/ceiling/estimator_split.csv``: the share of
+Writes ``<out>/ceiling/estimator_initial-<world>.csv`` and ``<out>/ceiling/estimator_split.csv``: the share of
 the world's grasp pose variance along the digits' closing paths, the rule that splits the
 articulation error between the closing errors and the PCA residual (which no before-refinement
 metric tells apart).
 
-With ``--refine`` it also runs the check (never a fitting target): each estimator's generated set,
-refined towards its true contact (the oracle) with the profile's image-based setting, before and
-after, to ``<out>/ceiling/<set>_oracle.csv``.
+With ``--refine`` it runs the check instead (never a fitting target): the same redrawn estimates, and
+each estimator's set as generated (one draw, what the sweeps evaluate), refined towards their true
+contact (the oracle) with the profile's image-based setting, before and after beside Table 2's
+Initial Pose and S2Contact rows, to ``<out>/ceiling/<set>_oracle-<world>.csv``.
 """
 
 from __future__ import annotations
@@ -45,7 +46,7 @@ from s2contact.util.device import resolve_device
 from s2contact.util.seeding import seed_for
 
 ESTIMATORS: dict[str, EstimatorNoise] = {"v1": V1_ESTIMATOR, "image-based": EstimatorNoise()}
-PAPER_ROW = "Initial Pose"
+PAPER_ROW, REFINED_ROW = "Initial Pose", "S2Contact"  # Table 2's rows: before refinement; the check's target
 # evaluate()'s metric -> the paper's Table 2 column
 METRICS = {
     "joint_mm": "joint",
@@ -95,15 +96,19 @@ def closing_share() -> dict[str, float]:
     return {"closing_share": share, "pca_over_curl": math.sqrt(curl_var * (1 - share) / (share * HAND_NCOMPS))}
 
 
-def paper_row() -> dict[str, float]:
-    row = published("table2_ho3d").loc[PAPER_ROW]
-    return {f"before_{k}": float(row[c]) for k, c in METRICS.items()}
+def paper_row(refined: bool) -> dict[str, float]:
+    """Table 2's Initial Pose row as the ``before_`` metrics, and with `refined` its S2Contact row as the after ones."""
+    table = published("table2_ho3d")
+    rows = [("before_", PAPER_ROW), *([("", REFINED_ROW)] if refined else [])]
+    return {p + k: float(table.loc[row, c]) for p, row in rows for k, c in METRICS.items()}
 
 
-def initial_metrics(ds: SampleDataset, cfg: EvalConfig, device: torch.device) -> dict[str, float]:
-    """The before-refinement metrics (`METRICS`, prefixed ``before_``) of `ds`'s initial estimates."""
-    m = evaluate(None, ds, replace(cfg, refine=replace(cfg.refine, iterations=0)), device).metrics
-    return {f"before_{k}": m[f"before_{k}"] for k in METRICS}
+def measure(ds: SampleDataset, cfg: EvalConfig, device: torch.device, refine: bool) -> dict[str, float]:
+    """The metrics (`METRICS`) of `ds`'s initial estimates (``before_``) and, with `refine`, of the
+    estimates refined towards the true contact with `cfg`'s setting."""
+    cfg = cfg if refine else replace(cfg, refine=replace(cfg.refine, iterations=0))
+    m = evaluate(None, ds, cfg, device).metrics
+    return {p + k: m[p + k] for p in ("before_", *([""] if refine else [])) for k in METRICS}
 
 
 def variant_with(world: WorldVariant, name: str, noise: EstimatorNoise) -> WorldVariant:
@@ -111,16 +116,11 @@ def variant_with(world: WorldVariant, name: str, noise: EstimatorNoise) -> World
     return world if world.estimator == noise else replace(world, name=f"{world.name}+{name}-estimator", estimator=noise)
 
 
-def oracle_rows(set_name: str, profile: str, world: WorldVariant, cfg: EvalConfig, device: torch.device) -> pd.DataFrame:
-    """Each estimator's generated set refined towards the true contact: metrics before and after."""
+def generated_set(set_name: str, profile: str, world: WorldVariant) -> VideoDataset:
+    """`set_name`'s set as generated in `world` (one draw of its estimator: what the sweeps evaluate)."""
     spec = EVAL_SETS[set_name]
     video = VIDEO_WORLDS[spec.dataset.removeprefix("synth_")]
-    rows = []
-    for name, noise in ESTIMATORS.items():
-        folder = generate_video(video, spec.split, profile, variant=variant_with(world, name, noise))
-        m = evaluate(None, VideoDataset(folder, replace(video, noise=noise), spec.split), cfg, device).metrics
-        rows.append({"estimator": name, "world": world.name, **{p + k: m[p + k] for p in ("before_", "") for k in METRICS}})
-    return pd.DataFrame(rows)
+    return VideoDataset(generate_video(video, spec.split, profile, variant=world), replace(video, noise=world.estimator), spec.split)
 
 
 @refuses
@@ -134,22 +134,24 @@ def main(argv: list[str] | None = None) -> int:
     image_sets = sorted(k for k, s in EVAL_SETS.items() if s.image)
     ap.add_argument("--set", default="ho3d", choices=image_sets, help="an image-based evaluation set")
     ap.add_argument("--replicates", type=positive_int, default=8, help="independent estimator draws of the set's true frames")
-    ap.add_argument("--refine", action="store_true", help="also refine each estimator's set towards the true contact (the check)")
+    ap.add_argument("--refine", action="store_true", help="refine towards the true contact instead: the check")
     args = parse_with_plugins(ap, argv)
     profile, spec, device = SWEEP_PROFILES[args.profile], EVAL_SETS[args.set], resolve_device(args.device)
     command = " ".join(["python -m bench.studies.estimator_fit", *(sys.argv[1:] if argv is None else argv)])
     truth = build_dataset(spec.dataset, spec.split, profile=profile.data, world=args.world)
     focal = VIDEO_WORLDS[spec.dataset.removeprefix("synth_")].rig.focal
-    rows = [{"estimator": f"paper: {PAPER_ROW}", "replicate": "-", **paper_row()}]
+    world = get_world(args.world)
+    rows = [{"estimator": "paper", "replicate": "-", **paper_row(args.refine)}]
     for name, noise in ESTIMATORS.items():
-        runs = pd.DataFrame([initial_metrics(Redrawn(truth, noise, focal, r), profile.image_eval, device) for r in range(args.replicates)])
-        rows += [{"estimator": name, "replicate": stat, **getattr(runs, stat)().to_dict()} for stat in ("mean", "std")]
+        draws = [measure(Redrawn(truth, noise, focal, r), profile.image_eval, device, args.refine) for r in range(args.replicates)]
+        rows += [{"estimator": name, "replicate": stat, **getattr(pd.DataFrame(draws), stat)().to_dict()} for stat in ("mean", "std")]
+        if args.refine:
+            generated = generated_set(args.set, profile.data, variant_with(world, name, noise))
+            rows.append({"estimator": name, "replicate": "generated", **measure(generated, profile.image_eval, device, True)})
     out = Path(args.out) / "ceiling"
     write_study(pd.DataFrame([closing_share()]).assign(command=command), out / "estimator_split.csv", command, [], digits=4)
-    write_study(pd.DataFrame(rows).assign(set=args.set, world=args.world, command=command), out / "estimator_initial.csv", command, [])
-    if args.refine:
-        df = oracle_rows(args.set, profile.data, get_world(args.world), profile.image_eval, device)
-        write_study(df.assign(set=args.set, command=command), out / f"{args.set}_oracle.csv", command, [])
+    name = f"{args.set}_oracle-{args.world}.csv" if args.refine else f"estimator_initial-{args.world}.csv"
+    write_study(pd.DataFrame(rows).assign(set=args.set, world=args.world, command=command), out / name, command, [])
     return 0
 
 
