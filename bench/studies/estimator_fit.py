@@ -5,7 +5,8 @@ The estimator's magnitudes (`s2contact.data.estimator.EstimatorNoise`) are calib
 Hasson et al.'s estimates (Table 2, Initial Pose). This command reports those metrics for the first
 world's estimator (`V1_ESTIMATOR`) and the image-based one (`EstimatorNoise()`) on the true frames of
 an image-based evaluation set, the estimates redrawn `--replicates` times (fresh AR(1) draws per
-sequence; mean and std over replicates, since one draw of a quick set is a handful of sequences).
+sequence; mean and std over replicates, since one draw of a quick set is a handful of sequences),
+and the true poses' own metrics (no error: the most any refinement can reach).
 Writes ``<out>/ceiling/estimator_initial-<world>.csv`` and ``<out>/ceiling/estimator_split.csv``: the share of
 the world's grasp pose variance along the digits' closing paths, the rule that splits the
 articulation error between the closing errors and the PCA residual (which no before-refinement
@@ -22,7 +23,7 @@ from __future__ import annotations
 import argparse
 import math
 import sys
-from dataclasses import replace
+from dataclasses import fields, replace
 from pathlib import Path
 
 import numpy as np
@@ -46,6 +47,8 @@ from s2contact.util.device import resolve_device
 from s2contact.util.seeding import seed_for
 
 ESTIMATORS: dict[str, EstimatorNoise] = {"v1": V1_ESTIMATOR, "image-based": EstimatorNoise()}
+# no error at all: the true poses' own coverage and intersection, the most any refinement can reach
+EXACT = EstimatorNoise(**{f.name: 0.0 for f in fields(EstimatorNoise) if f.name.endswith(("_depth", "_image", "_rot", "_curl", "_pca"))})
 PAPER_ROW, REFINED_ROW = "Initial Pose", "S2Contact"  # Table 2's rows: before refinement; the check's target
 # evaluate()'s metric -> the paper's Table 2 column
 METRICS = {
@@ -142,6 +145,9 @@ def main(argv: list[str] | None = None) -> int:
     focal = VIDEO_WORLDS[spec.dataset.removeprefix("synth_")].rig.focal
     world = get_world(args.world)
     rows = [{"estimator": "paper", "replicate": "-", **paper_row(args.refine)}]
+    if not args.refine:
+        exact = measure(Redrawn(truth, EXACT, focal, 0), profile.image_eval, device, False)
+        rows.append({"estimator": "none (the truth)", "replicate": "-", **exact})
     for name, noise in ESTIMATORS.items():
         draws = [measure(Redrawn(truth, noise, focal, r), profile.image_eval, device, args.refine) for r in range(args.replicates)]
         rows += [{"estimator": name, "replicate": stat, **getattr(pd.DataFrame(draws), stat)().to_dict()} for stat in ("mean", "std")]
