@@ -206,6 +206,9 @@ def test_every_table_compiles_and_fits_the_line_at_7pt(tmp_path: Path) -> None:
             files[-1].write_text(tex)
     committed = sorted(p for name in LAYOUTS for p in RESULTS.glob(f"{name}*.tex"))
     assert len(committed) == 2 * len(LAYOUTS)
+    reports = [RESULTS / f"{name}.tex" for name in ("claims", "claims_paper", "cost")]  # the claims reports and the cost table
+    committed += reports
+    assert all(p.is_file() for p in reports)
     d = get_experiment("ablation_d")  # last: a row name of every special character (escaping, not width)
     hostile = replace(d, name="hostile", variants=(Variant(HOSTILE, "gcn_contact"), *d.variants))
     (tmp_path / "hostile.tex").write_text("\n".join(latex(hostile, build_table(hostile, SMOKE, 1, RunStore(tmp_path / "runs")), SMOKE, 1)))
@@ -213,6 +216,6 @@ def test_every_table_compiles_and_fits_the_line_at_7pt(tmp_path: Path) -> None:
     assert done.returncode == 0, done.stdout[-3000:]
     assert "a&b" not in done.stdout  # no raw special character reached TeX as text
     sizes = fits(done.stdout)[:-2]  # hostile.tex's two floats left out
-    assert len(sizes) == len(files) + len(committed)  # every float measured
+    assert len(sizes) == len(files) + sum(p.read_text().count(r"\resizebox") for p in committed)  # every float measured
     assert min(s for _, s in sizes) >= MIN_PT, [(n, round(s, 2)) for n, s in sizes if s < MIN_PT]
     assert "Overfull \\hbox" not in done.stdout

@@ -1102,7 +1102,7 @@ def power_by_table(df: pd.DataFrame) -> list[str]:
 
 
 # ------------------------------------------------------------------ LaTeX
-CLAIMS_PER_FLOAT = 6  # claim headings per float, so that each fits a page
+CLAIMS_PER_FLOAT = 5  # claim headings per float, so that each fits a page
 # (header, width of a wrapped text column or "" for a number) of the columns after the claim heading:
 # the measured report's and the on-paper report's
 TEX_COLUMNS: dict[bool, tuple[tuple[str, str], ...]] = {
