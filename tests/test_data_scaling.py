@@ -13,7 +13,7 @@ import torch
 from bench.studies import convergence, data_scaling
 from s2contact.data import FirstSamples, SampleDataset, build_dataset
 from s2contact.data.registry import SampleSubset
-from s2contact.train.trainer import TrainConfig
+from s2contact.train.trainer import SupervisedObjective, TrainConfig
 
 pytestmark = pytest.mark.usefixtures("sweep_cache")
 
@@ -28,6 +28,10 @@ def smoke_train():
 def participants(ds, subset: SampleSubset) -> set[int]:
     grasps = np.asarray(ds.data["grasp"])[subset.indices]
     return {ds.folder.index["grasps"][int(g)]["participant"] for g in grasps}
+
+
+def weights(ds: SampleDataset) -> torch.Tensor:
+    return SupervisedObjective.for_training_set(ds, TrainConfig(obj_points=256)).weights
 
 
 def test_sample_subset_keeps_order_and_repeats_and_refuses_bad_indices(smoke_train) -> None:
@@ -56,6 +60,10 @@ def test_validation_participants_are_held_out_of_every_subset_and_of_the_test_sp
         assert not participants(smoke_train, sub) & set(split.participants)
     for small, large in zip(subsets, subsets[1:]):
         assert set(small.indices) < set(large.indices)
+    pool = data_scaling.grasp_samples(smoke_train, split.pool)
+    first = data_scaling.grasp_samples(smoke_train, split.pool, per_grasp=1)
+    assert list(np.asarray(smoke_train.data["grasp"])[first.indices]) == list(split.pool) and set(first.indices) < set(pool.indices)
+    assert torch.allclose(weights(first), weights(pool), rtol=1e-6)  # a grasp's perturbations share its labels
     with pytest.raises(ValueError, match="--val-participants 2: the training split has 1 participants with no test grasp"):
         data_scaling.participant_split(folder, 2)
 

@@ -81,11 +81,19 @@ def participant_split(folder: GraspFolder, val_participants: int) -> Participant
     return ParticipantSplit(pool, val, tuple(p for p in order if p in held))
 
 
-def grasp_samples(ds: PerturbedGraspDataset, grasps: Collection[int]) -> SampleSubset:
-    """The samples of `ds` whose source grasp is in `grasps` (all their perturbations), in `ds`'s
-    order; selected from the grasp ids alone, no sample loaded."""
-    keep = np.isin(np.asarray(ds.data["grasp"]), np.fromiter(grasps, dtype=np.int64))
-    return SampleSubset(ds, np.flatnonzero(keep))
+def grasp_samples(ds: PerturbedGraspDataset, grasps: Collection[int], per_grasp: int | None = None) -> SampleSubset:
+    """The samples of `ds` whose source grasp is in `grasps`, in `ds`'s order: all their
+    perturbations, or the first `per_grasp` of each; selected from the grasp ids alone, no sample
+    loaded."""
+    source = np.asarray(ds.data["grasp"])
+    indices = np.flatnonzero(np.isin(source, np.fromiter(grasps, dtype=np.int64)))
+    if per_grasp is not None:
+        ids = source[indices]
+        order = np.argsort(ids, kind="stable")
+        rank = np.empty(len(ids), dtype=np.int64)
+        rank[order] = np.arange(len(ids)) - np.searchsorted(ids[order], ids[order])  # place among its grasp's samples
+        indices = indices[rank < per_grasp]
+    return SampleSubset(ds, indices)
 
 
 def spread_samples(ds: SampleDataset, n: int) -> SampleSubset:
@@ -218,8 +226,9 @@ def main(argv: list[str] | None = None) -> int:
     root = args.out / "data_scaling" / f"{profile.name}-{args.data_profile}-{args.world}"
     test = EVAL_SETS["perturbed"]
     probe_set = spread_samples(build_dataset(test.dataset, test.split, profile=args.data_profile, world=args.world), args.probe_samples)
-    val = grasp_samples(perturbed, split.val)
-    val_objective = SupervisedObjective.for_training_set(grasp_samples(perturbed, split.pool), cfg)
+    val = grasp_samples(perturbed, split.val, perturbed.cfg.per_test)  # as many perturbations as a test grasp has
+    # a grasp's perturbations share its labels: one each gives the pool's class weights
+    val_objective = SupervisedObjective.for_training_set(grasp_samples(perturbed, split.pool, 1), cfg)
     key = {"data": args.data_profile, "world": args.world, "val_participants": split.participants, "probe": probe_set.indices}
     log.info("validation: participants %s, %d grasps; pool %d grasps", split.participants, len(split.val), len(split.pool))
     rows = []
