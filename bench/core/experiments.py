@@ -71,8 +71,9 @@ SWEEP_PROFILES = {
         SemiConfig(refine=_image(100), obj_points=512),
         EvalConfig(batch_size=32, obj_points=512, refine=_image(100), hand_object_metrics=True),
     ),
-    # trains to the plateau of the convergence study (bench.studies.convergence: 400 steps at the paper's
-    # lr 1e-3, warm-up + cosine) on the quick world, and refines with the paper's settings and its 2,048
+    # trains past the plateau of the convergence study (bench.studies.convergence: about 100-130 real steps
+    # at the paper's lr 1e-3; its committed CSV labels them 400-500, docs/training.md) for 400 steps
+    # (warm-up + cosine) on the quick world, and refines with the paper's settings and its 2,048
     # object points (512 move the oracle's end from the truth from 8.3 to 11.9 mm: results/ceiling/); the
     # pseudo-label thresholds are placed on the teacher's refined candidates (CONVERGED_FILTERS)
     "converged": SweepProfile(
