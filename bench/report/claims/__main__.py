@@ -1,5 +1,5 @@
 """`python -m bench.report.claims`: the claims report."""
 
-from bench.report.claims import main
+from bench.report.claims.cli import main
 
 raise SystemExit(main())

@@ -1,0 +1,86 @@
+"""The claims report as LaTeX: one float per paper table (and the cost claims), wrapped to fit the line."""
+
+from __future__ import annotations
+
+import pandas as pd
+
+from bench.core.experiments import get_experiment
+from bench.report.latex_table import MIDRULE, table_float, tabular
+from bench.report.precision import decimals
+from bench.report.published import TABLES
+from bench.report.tables import latex_escape
+
+CLAIMS_PER_FLOAT = 5  # claim headings per float, so that each fits a page
+# (header, width of a wrapped text column or "" for a number) of the columns after the claim heading:
+# the measured report's and the on-paper report's
+TEX_COLUMNS: dict[bool, tuple[tuple[str, str], ...]] = {
+    True: (("metric", "66pt"), ("test", "66pt"), ("verdict", ""), ("effect [95 % CI]", "70pt"), ("MDD", "")),
+    False: (("metric", "66pt"), ("test", "66pt"), ("verdict", ""), ("effect", ""), ("paper (A vs B)", "76pt")),
+}
+HEADING_WIDTH, WHY_WIDTH = "300pt", "128pt"  # a claim's wording across the columns; why a claim is not testable
+
+
+def _wrap(text: str, width: str) -> str:
+    """`text` (LaTeX) wrapped ragged-right at `width`; a ``\\parbox`` keeps ``\\raggedright`` off the row's end."""
+    return rf"\parbox[t]{{{width}}}{{\raggedright {text}}}" if width else text
+
+
+def _heading(text: str, line: int, span: int) -> str:
+    """A claim's wording and its paper line, across `span` columns."""
+    wording = _wrap(rf"\textit{{{latex_escape(text)}}} (line {line})", HEADING_WIDTH)
+    return rf"\multicolumn{{{span}}}{{l}}{{{wording}}}"
+
+
+def _group(table: str) -> str:
+    """The paper table an experiment's claims belong to (``Table 4``), or the cost section."""
+    return "cost (Sec. 1 and supplementary Table 4)" if table == "cost" else f"Table {TABLES[get_experiment(table).published_table]}"
+
+
+def _digits(r: pd.Series) -> int:
+    """Decimals for an effect and its interval: the first significant digit of its standard error
+    (the interval's half-width over 1.96); three for an exact count."""
+    return decimals((r["high"] - r["low"]) / 2 / 1.96, 3)
+
+
+def _cells(r: pd.Series, measured: bool) -> list[str]:
+    (_, w_metric), (_, w_test), _, (_, w_effect), (_, w_last) = TEX_COLUMNS[measured]
+    cells = [
+        _wrap(latex_escape(r["metric"].replace("_", " ")), w_metric),
+        _wrap(latex_escape(r["bound"]), w_test),
+        latex_escape(r["status"]),
+    ]
+    if pd.isna(r["effect"]):
+        return [*cells, rf"\multicolumn{{2}}{{l}}{{{_wrap(latex_escape(r['why']), WHY_WIDTH)}}}"]
+    if measured:
+        k = _digits(r)
+        effect = f"{r['effect']:.{k}f} [{r['low']:.{k}f}, {r['high']:.{k}f}]"
+        last = "" if pd.isna(r["mdd"]) else f"{r['mdd']:.{k}f}"
+    else:
+        effect, last = f"{r['effect']:.3f}", r["paper"]
+    return [*cells, _wrap(latex_escape(effect), w_effect), _wrap(latex_escape(last), w_last)]
+
+
+def latex(df: pd.DataFrame, title: str, stem: str, measured: bool) -> str:
+    """The report as LaTeX floats, one per paper table (and the cost claims), at most `CLAIMS_PER_FLOAT`
+    claims each: each claim's wording as a heading row with its paper line, then one row per metric with its
+    test, verdict and effect [interval] (measured) or effect and the paper's numbers; text wraps in
+    ``p`` columns so that each float fits a 10 pt article's line (`latex_table.table_float`)."""
+    columns = TEX_COLUMNS[measured]
+    head = [" & ".join(latex_escape(h) for h, _ in columns) + r" \\"]
+    align = "".join("l" if w else "r" for _, w in columns)
+    floats, n = [], 0
+    for group, rows in df.groupby(df["table"].map(_group), sort=False):
+        claims = list(rows.groupby(["claim", "line"], sort=False))
+        for part in range(0, len(claims), CLAIMS_PER_FLOAT):
+            body: list[list[str] | None] = []
+            for (text, line), g in claims[part : part + CLAIMS_PER_FLOAT]:
+                if body:
+                    body.append(MIDRULE)
+                body.append([_heading(text, line, len(columns))])
+                body += [_cells(r, measured) for _, r in g.iterrows()]
+            n += 1
+            chunks = -(-len(claims) // CLAIMS_PER_FLOAT)
+            part_of = f" ({part // CLAIMS_PER_FLOAT + 1} of {chunks})" if chunks > 1 else ""
+            caption = latex_escape(f"{title}: {group}{part_of}.")
+            floats.append(table_float(f"C{n}", caption, f"tab:{stem}-{n}", tabular(align, head, body)))
+    return "\n".join(floats)
