@@ -132,7 +132,9 @@ def backbone_label(model: str, config: object = None) -> str:
 
 
 def plot_cost(cost_csv: Path, out: Path) -> Path | None:
-    """Bars of parameters (M), GMACs, memory access (GB) and peak training memory (GiB) per backbone."""
+    """Bars of parameters (M), GMACs, memory access (GB) and peak training memory (GiB) per backbone,
+    one colour per backbone, labels slanted so that none collide; the memory panel names its device
+    (on a CPU run it is counted live-tensor memory, not a GPU's)."""
     if not cost_csv.is_file():
         return None
     df = pd.read_csv(cost_csv)
@@ -142,11 +144,14 @@ def plot_cost(cost_csv: Path, out: Path) -> Path | None:
         ("mac_gb", "memory access (GB)", 1.0),
         ("peak_train_mib", "peak training memory (GiB)", 1 / 1024),
     ]
-    fig, axes = plt.subplots(2, 2, figsize=(7.0, 5.0))
-    labels = [backbone_label(m, c) for m, c in zip(df["model"], df["config"])]
+    device = str(df["device"].iloc[0])
+    columns[-1] = ("peak_train_mib", f"peak training memory (GiB, {'counted on CPU' if device == 'cpu' else device})", 1 / 1024)
+    fig, axes = plt.subplots(2, 2, figsize=(7.0, 5.4))
+    labels = [backbone_label(m, c).replace("\n", " ") for m, c in zip(df["model"], df["config"])]
+    colors = model_colors(labels)
     for ax, (col, title, scale) in zip(axes.ravel(), columns):
-        ax.bar(range(len(df)), df[col] * scale, color="0.45")
-        ax.set_xticks(range(len(df)), labels)
+        ax.bar(range(len(df)), df[col] * scale, color=[colors[name] for name in labels])
+        ax.set_xticks(range(len(df)), labels, rotation=30, ha="right", rotation_mode="anchor")
         ax.set_title(title)
         ax.ticklabel_format(axis="y", style="plain", useOffset=False)
         ax.grid(axis="y", alpha=0.3)
