@@ -36,6 +36,7 @@ def test_the_command_writes_the_oracle_table(tmp_path: Path, monkeypatch: pytest
     assert ceiling.main(argv) == 0
     df = pd.read_csv(tmp_path / "ceiling" / "perturbed-v2-2048pts.csv").set_index(["input", "setting"])  # the default world's
     assert len(df) == 4 and (df["samples"] == 2).all()
+    assert (df["joint_unaligned_mm_se"] >= 0).all() and (df.loc[("truth", "start"), "joint_mm_se"] < 1e-3)  # the truth stays: no spread
     assert df.loc[("truth", "start"), "joint_unaligned_mm"] == pytest.approx(0.0, abs=1e-3)  # no iterations: the truth stays
     assert df.loc[("as is", "start"), "joint_unaligned_mm"] == pytest.approx(df.loc[("as is", "start"), "before_joint_unaligned_mm"])
     assert df.loc[("as is", "paper"), "joint_unaligned_mm"] < df.loc[("as is", "paper"), "before_joint_unaligned_mm"]

@@ -4,7 +4,8 @@ Refines the first ``--samples`` samples of an evaluation set (default: the Pertu
 test set of a sweep profile; the image-based sets with the ``image`` setting) towards their true
 contact, for each named input (which parts of the perturbation are kept: `INPUTS`) and each named
 refinement setting (`SETTINGS`), and reports joint
-error before and after (unaligned and Procrustes-aligned) and the final refinement loss. Comparing
+error before and after (unaligned and Procrustes-aligned, the end with its standard error over the
+samples) and the final refinement loss. Comparing
 the loss found with the loss *at the truth* (input ``truth``, setting ``start``) tells an objective
 whose minimum is not the true pose from an optimiser that does not reach it. Writes
 ``<out>/ceiling/<set>-<world>-<N>pts.csv``; docs/world.md's oracle-ceiling section reads them.
@@ -59,6 +60,12 @@ SETTINGS: dict[str, RefineConfig] = {
 }
 
 
+def standard_error(values: np.ndarray) -> float:
+    """The standard error of the mean of per-sample `values` (NaN with fewer than two)."""
+    values = np.asarray(values, dtype=np.float64)
+    return float(values.std(ddof=1) / np.sqrt(len(values))) if len(values) > 1 else float("nan")
+
+
 class PartlyTrue(SampleDataset):
     """A perturbed set whose input hands take the fields `INPUTS[name]` names from the truth."""
 
@@ -89,9 +96,12 @@ def oracle_errors(
             t0 = time.perf_counter()
             cfg = EvalConfig(batch_size=batch_size, obj_points=obj_points, refine=SETTINGS[setting])
             data = ds if name == "as is" else PartlyTrue(ds, INPUTS[name])  # "as is" also serves sets without perturbed inputs
-            m = evaluate(None, data, cfg, device).metrics
+            result = evaluate(None, data, cfg, device)
             keys = ("before_joint_unaligned_mm", "joint_unaligned_mm", "before_joint_mm", "joint_mm", "refine_loss")
-            rows.append({"input": name, "setting": setting, "samples": len(ds), "obj_points": obj_points, **{k: m[k] for k in keys}})
+            rows.append(
+                {"input": name, "setting": setting, "samples": len(ds), "obj_points": obj_points, **{k: result.metrics[k] for k in keys}}
+            )
+            rows[-1] |= {f"{k}_se": standard_error(result.per_sample[k]) for k in ("joint_unaligned_mm", "joint_mm")}
             rows[-1]["seconds"] = time.perf_counter() - t0
             log.info("%s", json.dumps({k: round(v, 3) if isinstance(v, float) else v for k, v in rows[-1].items()}))
     return pd.DataFrame(rows)
