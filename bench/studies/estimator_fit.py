@@ -6,7 +6,7 @@ Hasson et al.'s estimates (Table 2, Initial Pose). This command reports those me
 world's estimator (`V1_ESTIMATOR`) and the image-based one (`EstimatorNoise()`) on the true frames of
 an image-based evaluation set, the estimates redrawn `--replicates` times (fresh AR(1) draws per
 sequence; mean and std over replicates, since one draw of a quick set is a handful of sequences),
-and the true poses' own metrics (no error: the most any refinement can reach).
+and the true poses' own metrics (no error: where refinement towards the true contact would end).
 Writes ``<out>/ceiling/estimator_initial-<world>.csv`` and ``<out>/ceiling/estimator_split.csv``: the share of
 the world's grasp pose variance along the digits' closing paths, the rule that splits the
 articulation error between the closing errors and the PCA residual (which no before-refinement
@@ -47,7 +47,7 @@ from s2contact.util.device import resolve_device
 from s2contact.util.seeding import seed_for
 
 ESTIMATORS: dict[str, EstimatorNoise] = {"v1": V1_ESTIMATOR, "image-based": EstimatorNoise()}
-# no error at all: the true poses' own coverage and intersection, the most any refinement can reach
+# no error at all: the true poses' own coverage and intersection, where refinement towards the true contact would end
 EXACT = EstimatorNoise(**{f.name: 0.0 for f in fields(EstimatorNoise) if f.name.endswith(("_depth", "_image", "_rot", "_curl", "_pca"))})
 PAPER_ROW, REFINED_ROW = "Initial Pose", "S2Contact"  # Table 2's rows: before refinement; the check's target
 # evaluate()'s metric -> the paper's Table 2 column
