@@ -190,6 +190,33 @@ def plot(df: pd.DataFrame, path: Path, provenance: str) -> Path:
     return save_figure(fig, path, provenance)
 
 
+def add_training_arguments(ap: argparse.ArgumentParser, overrides_help: str, steps_help: str, tolerance_help: str) -> None:
+    """The training study flags: ``train.*`` overrides, backbones, steps, probes and the plateau tolerance."""
+    ap.add_argument("overrides", nargs="*", metavar="train.KEY=VALUE", help=overrides_help)
+    ap.add_argument("--backbones", default=",".join(list_backbones()), help="comma-separated registered backbones (default: all)")
+    ap.add_argument("--steps", type=positive_int, default=1200, help=steps_help)
+    ap.add_argument("--every", type=positive_int, default=100, help="steps between probes")
+    ap.add_argument("--probe-samples", type=positive_int, default=16, help="Perturbed test samples refined at each probe")
+    ap.add_argument("--tolerance", type=non_negative_float, default=0.02, help=tolerance_help)
+
+
+def training_setup(args: argparse.Namespace, keep_schedule: bool = False) -> tuple[SweepProfile, TrainConfig, list[str]]:
+    """The profile, the study's training config and the backbones of `add_training_arguments`'
+    flags; ValueError naming the bad override or backbone."""
+    words = parse_overrides(args.overrides)
+    bad = [k for k in words if not k.startswith("train.")]
+    if bad:
+        raise ValueError(f"{bad[0]}: the study takes train.* overrides only")
+    profile = SWEEP_PROFILES[args.profile]
+    overrides = {k.removeprefix("train."): v for k, v in words.items()}
+    cfg = study_config(profile, args.steps, args.every, overrides, keep_schedule=keep_schedule)
+    backbones = [b.strip() for b in args.backbones.split(",") if b.strip()]
+    unknown = [b for b in backbones if b not in list_backbones()]
+    if unknown:
+        raise ValueError(f"unknown backbone {unknown[0]!r}; registered: {', '.join(list_backbones())}")
+    return profile, cfg, backbones
+
+
 @refuses
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(
@@ -198,24 +225,15 @@ def main(argv: list[str] | None = None) -> int:
         formatter_class=HelpFormatter,
         parents=[shared_parser("out", "profile", "world", "seeds", "device")],
     )
-    ap.add_argument("overrides", nargs="*", metavar="train.KEY=VALUE", help="training overrides, e.g. train.lr=0.003 train.warmup_steps=50")
-    ap.add_argument("--backbones", default=",".join(list_backbones()), help="comma-separated registered backbones (default: all)")
-    ap.add_argument("--steps", type=positive_int, default=1200, help="training steps per backbone")
-    ap.add_argument("--every", type=positive_int, default=100, help="steps between probes")
-    ap.add_argument("--probe-samples", type=positive_int, default=16, help="Perturbed test samples refined at each probe")
-    ap.add_argument("--tolerance", type=non_negative_float, default=0.02, help="plateau: later improvement of the NLL share below this")
+    add_training_arguments(
+        ap,
+        "training overrides, e.g. train.lr=0.003 train.warmup_steps=50",
+        "training steps per backbone",
+        "plateau: later improvement of the NLL share below this",
+    )
     args = parse_with_plugins(ap, argv, intermixed=True)
     try:
-        words = parse_overrides(args.overrides)
-        bad = [k for k in words if not k.startswith("train.")]
-        if bad:
-            raise ValueError(f"{bad[0]}: the study takes train.* overrides only")
-        profile = SWEEP_PROFILES[args.profile]
-        cfg = study_config(profile, args.steps, args.every, {k.removeprefix("train."): v for k, v in words.items()})
-        backbones = [b.strip() for b in args.backbones.split(",") if b.strip()]
-        unknown = [b for b in backbones if b not in list_backbones()]
-        if unknown:
-            raise ValueError(f"unknown backbone {unknown[0]!r}; registered: {', '.join(list_backbones())}")
+        profile, cfg, backbones = training_setup(args)
     except (KeyError, ValueError) as err:
         ap.error(str(err.args[0]))
     device = resolve_device(args.device)

@@ -32,18 +32,16 @@ import matplotlib.pyplot as plt
 import numpy as np
 import pandas as pd
 
-from backbones import list_backbones
 from bench.core.cli import shared_parser
-from bench.core.experiments import EVAL_SETS, SWEEP_PROFILES, TRAIN_SET
-from bench.core.run_config import parse_overrides
+from bench.core.experiments import EVAL_SETS, TRAIN_SET
 from bench.core.store import git_commit, short_commit
 from bench.report.plots import save_figure
-from bench.studies.convergence import plateau_step, run_one, study_config
+from bench.studies.convergence import add_training_arguments, plateau_step, run_one, training_setup
 from s2contact.data import DATA_PROFILES, SampleDataset, build_dataset
 from s2contact.data.grasp_folder import GraspFolder, PerturbedGraspDataset
 from s2contact.data.registry import SampleSubset
 from s2contact.train.trainer import SupervisedObjective
-from s2contact.util.cli import HelpFormatter, non_negative_float, parse_with_plugins, positive_int, refuses
+from s2contact.util.cli import HelpFormatter, parse_with_plugins, positive_int, refuses
 from s2contact.util.device import resolve_device
 from s2contact.util.io import write_text_atomic
 
@@ -188,8 +186,11 @@ def main(argv: list[str] | None = None) -> int:
         formatter_class=HelpFormatter,
         parents=[shared_parser("out", "profile", "world", "seeds", "device", profile={"default": "converged"})],
     )
-    ap.add_argument(
-        "overrides", nargs="*", metavar="train.KEY=VALUE", help="training overrides, e.g. train.lr_schedule=step train.lr=0.003"
+    add_training_arguments(
+        ap,
+        "training overrides, e.g. train.lr_schedule=step train.lr=0.003",
+        "training steps per run",
+        "plateaus: later gains of the NLL share below this",
     )
     ap.add_argument(
         "--data-profile", default="paper", choices=DATA_PROFILES, help="the world's size: paper (1,414 training grasps), quick (102), smoke"
@@ -198,23 +199,9 @@ def main(argv: list[str] | None = None) -> int:
         "--grasps", default=f"102,200,400,800,{ALL}", help=f"training subset sizes N, comma-separated ({ALL}: every pool grasp)"
     )
     ap.add_argument("--val-participants", type=positive_int, default=5, help="last training participants held out for validation")
-    ap.add_argument("--backbones", default=",".join(list_backbones()), help="comma-separated registered backbones (default: all)")
-    ap.add_argument("--steps", type=positive_int, default=1200, help="training steps per run")
-    ap.add_argument("--every", type=positive_int, default=100, help="steps between probes")
-    ap.add_argument("--probe-samples", type=positive_int, default=16, help="Perturbed test samples refined at each probe")
-    ap.add_argument("--tolerance", type=non_negative_float, default=0.02, help="plateaus: later gains of the NLL share below this")
     args = parse_with_plugins(ap, argv, intermixed=True)
     try:
-        words = parse_overrides(args.overrides)
-        bad = [k for k in words if not k.startswith("train.")]
-        if bad:
-            raise ValueError(f"{bad[0]}: the study takes train.* overrides only")
-        profile = SWEEP_PROFILES[args.profile]
-        cfg = study_config(profile, args.steps, args.every, {k.removeprefix("train."): v for k, v in words.items()}, keep_schedule=True)
-        backbones = [b.strip() for b in args.backbones.split(",") if b.strip()]
-        unknown = [b for b in backbones if b not in list_backbones()]
-        if unknown:
-            raise ValueError(f"unknown backbone {unknown[0]!r}; registered: {', '.join(list_backbones())}")
+        profile, cfg, backbones = training_setup(args, keep_schedule=True)
         perturbed = build_dataset(*TRAIN_SET, profile=args.data_profile, world=args.world)
         if not isinstance(perturbed, PerturbedGraspDataset):
             raise ValueError(f"{perturbed!r} is not a grasp folder's Perturbed set: no participants to split by")
