@@ -315,7 +315,19 @@ def read_record(tmp: Path, edit: Callable[[Path], None]) -> None:
 
 
 def sweep_store(tmp: Path, edit: Callable[[Path], None]) -> None:
-    cli(sweep.main, "ablation_d", "--profile", "converged", "--seeds", "3", "--out", str(store_with(tmp, edit)))
+    """Table 4b's sweep over a store whose record of the sweep's first run (the reference record's
+    content, filed under the run id the current code gives it) is changed by `edit`."""
+    import shutil
+
+    from bench.core.experiments import SWEEP_PROFILES, get_experiment
+    from bench.core.store import RunStore
+
+    spec = get_experiment("ablation_d").specs(SWEEP_PROFILES["converged"], 3)[0]
+    path = RunStore(tmp / "st" / "runs").path(spec)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    shutil.copy(Path(sweep.REFERENCE_DIR) / "runs" / "ablation_d" / RECORD, path)
+    edit(path)
+    cli(sweep.main, "ablation_d", "--profile", "converged", "--seeds", "3", "--out", str(tmp / "st"))
 
 
 def _duplicate_seed(path: Path) -> None:
@@ -1064,7 +1076,7 @@ CASES: list[tuple[str, Callable[[Path], object], type[Exception], str]] = [
         r"--seed: must be a whole number <= 4294967295 \(a 32-bit seed\)",
     ),
     # run records: one line naming the file, for every command that reads them
-    ("store-sweep-truncated", lambda t: sweep_store(t, _truncate), UsageError, rf"corrupt run record \S+{RECORD}: not valid JSON"),
+    ("store-sweep-truncated", lambda t: sweep_store(t, _truncate), UsageError, r"corrupt run record \S+ablation_d/\S+\.json: not valid JSON"),
     (
         "store-claims-not-an-object",
         lambda t: cli(claims_main, "--out", str(store_with(t, lambda p: p.write_text("[1]"))), "--profile", "converged", "--seeds", "3"),
