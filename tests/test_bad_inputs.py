@@ -1076,7 +1076,7 @@ CASES: list[tuple[str, Callable[[Path], object], type[Exception], str]] = [
         r"--seed: must be a whole number <= 4294967295 \(a 32-bit seed\)",
     ),
     # run records: one line naming the file, for every command that reads them
-    ("store-sweep-truncated", lambda t: sweep_store(t, _truncate), UsageError, r"corrupt run record \S+ablation_d/\S+\.json: not valid JSON"),
+    ("store-sweep-truncated", lambda t: sweep_store(t, _truncate), UsageError, r"corrupt run record \S+/ablation_d/\S+: not valid JSON"),
     (
         "store-claims-not-an-object",
         lambda t: cli(claims_main, "--out", str(store_with(t, lambda p: p.write_text("[1]"))), "--profile", "converged", "--seeds", "3"),

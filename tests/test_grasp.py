@@ -100,33 +100,35 @@ TRIANGLE = (np.array([[0.0, 0.0, 0.0], [-0.01, -0.01, 0.0], [0.01, -0.01, 0.0]])
 
 
 def test_object_contact_falls_off_with_distance() -> None:
-    """Object points straight above the hand's vertex 0 (a tiny triangle "hand" in z = 0, its
-    other points farther): the distance is their height d, heat exp(−d²/2σ²) in 255 levels."""
+    """World v1's labels on object points straight above the hand's vertex 0 (a tiny triangle
+    "hand" in z = 0, its other points farther): the distance is their height d, heat exp(−d²/2σ²)
+    in 255 levels (the default world's readings: tests/test_world.py)."""
     verts, faces = TRIANGLE
     d = np.array([0.0, 0.002, 0.005, 0.008, 0.010, 0.0115, 0.0125, 0.03, 1.0])
     obj = np.stack([np.zeros_like(d), np.zeros_like(d), d], 1)  # the foot of each is the apex
-    cfg = labels.ThermalConfig()
+    cfg = labels.V1_THERMAL
     c = labels.object_contact(obj, verts, faces, cfg)
     assert c.shape == (len(d),) and c.dtype == np.float32 and (c >= 0).all() and (c <= 1).all()
     assert c[0] == pytest.approx(0.95, abs=1e-6)  # closest vertex: the largest level
     assert (np.diff(c) <= 0).all() and (np.diff(c[:6]) < 0).all()  # strictly decreasing inside the cutoff
     assert (c[d > cfg.cutoff] == 0).all() and (c[d < cfg.cutoff] > 0).all()
     # analytic: red levels r = round(255 exp(−d²/2σ²)); the logistic maps min → 0.05, max → 0.95
-    red = np.round(255 * np.exp(-0.5 * (d[d < cfg.cutoff] / cfg.sigma) ** 2))
+    red = np.round(255 * np.exp(-0.5 * (d[d < cfg.cutoff] / cfg.length) ** 2))
     lo, hi = red.min(), red.max()
     k = 2 * math.log(19) / (hi - lo)
     expected = 1 / (1 + np.exp(-k * (red - (lo + hi) / 2)))
     np.testing.assert_allclose(c[d < cfg.cutoff], expected, atol=1e-5)
     assert c[5] == pytest.approx(0.05, abs=1e-6)
     # far from the hand: nothing at all
-    assert labels.object_contact(obj + 1.0, verts, faces).max() == 0
+    assert labels.object_contact(obj + 1.0, verts, faces, cfg).max() == 0
 
 
 def test_object_contact_uses_the_hand_surface_not_only_its_vertices() -> None:
     """A point above the centre of a large triangle is ~0 from its surface, far from its vertices."""
     verts = np.array([[-0.05, -0.05, 0.0], [0.05, -0.05, 0.0], [0.0, 0.05, 0.0]])
     obj = np.array([[0.0, -0.01, 0.0005], [0.2, 0.2, 0.0]])
-    c = labels.object_contact(obj, verts, np.array([[0, 1, 2]]), labels.ThermalConfig(samples_per_face=64))
+    cfg = replace(labels.V1_THERMAL, samples_per_face=64)  # v1's labels: untouched vertices read 0
+    c = labels.object_contact(obj, verts, np.array([[0, 1, 2]]), cfg)
     assert c[0] == pytest.approx(0.95, abs=1e-6) and c[1] == 0
     dense = labels.surface_points(torch.as_tensor(verts[None], dtype=torch.float32), torch.tensor([[0, 1, 2]]), 64)
     assert dense.shape == (1, 3 + 64, 3)

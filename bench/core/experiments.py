@@ -19,7 +19,7 @@ from typing import Any
 from backbones.registry import Registry
 from bench.core.configs import with_overrides
 from bench.core.run_config import RunConfig, check_model_keys
-from bench.core.store import RunRecord, RunSpec, RunStore
+from bench.core.store import RunSpec
 from s2contact.refine.diffcontact import REFINE_CONFIGS, RefineConfig
 from s2contact.refine.evaluate import EvalConfig
 from s2contact.train.filters import FilterConfig
@@ -384,16 +384,7 @@ def get_experiment(name: str) -> Experiment:
     return EXPERIMENTS[name]
 
 
-def recorded_rows(store: RunStore, name: str, profile: SweepProfile, seeds: int) -> dict[str, list[RunRecord]]:
-    """Experiment `name`'s records in `store` at `profile` for seeds < `seeds`, by row, in seed order."""
-    out: dict[str, list[RunRecord]] = {}
-    for spec in get_experiment(name).specs(profile, seeds):
-        if store.has(spec):
-            out.setdefault(spec.name, []).append(store.read(spec))
-    return out
-
-
 __all__ = [
     *("EVAL_SETS", "EXPERIMENTS", "ORACLE", "SWEEP_PROFILES", "Column", "EvalSet", "Experiment", "SweepProfile", "Variant"),
-    *("get_experiment", "recorded_rows", "register", "run_config"),
+    *("get_experiment", "register", "run_config"),
 ]

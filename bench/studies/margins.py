@@ -25,8 +25,9 @@ import numpy as np
 import pandas as pd
 
 from bench.core.cli import shared_parser
-from bench.core.experiments import EXPERIMENTS, ORACLE, SWEEP_PROFILES, get_experiment, recorded_rows
+from bench.core.experiments import EXPERIMENTS, ORACLE, SWEEP_PROFILES, get_experiment
 from bench.core.store import REFERENCE_DIR, RunRecord, RunStore
+from bench.report.claims import matching_records
 from bench.report.tables import write_study
 from s2contact.util.cli import HelpFormatter, existing_dir, parse_with_plugins, refuses
 
@@ -37,7 +38,7 @@ DEFAULT_METRICS = ("perturbed_joint_unaligned_mm", "contactpose_joint_unaligned_
 
 def margins(rows: dict[str, list[RunRecord]], reference: str, metrics: tuple[str, ...]) -> pd.DataFrame:
     """The module docstring's columns for every row of `rows` (records by row, as
-    `recorded_rows` gives them) but the reference and the oracle."""
+    `bench.report.claims.matching_records` gives them) but the reference and the oracle."""
     if reference not in rows:
         raise ValueError(f"no records of the reference row {reference!r}; rows recorded: {', '.join(rows) or 'none'}")
     if ORACLE.name not in rows:
@@ -92,7 +93,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--store", type=existing_dir, default=REFERENCE_DIR, help="the folder holding runs/ (default: results)")
     args = parse_with_plugins(ap, argv)
     get_experiment(args.experiment)
-    rows = recorded_rows(RunStore(args.store / "runs"), args.experiment, SWEEP_PROFILES[args.profile], args.seeds)
+    rows = matching_records(RunStore(args.store / "runs"), args.experiment, SWEEP_PROFILES[args.profile], args.seeds).rows
     try:
         df = margins(rows, args.reference, tuple(m.strip() for m in args.metrics.split(",") if m.strip()))
     except ValueError as err:

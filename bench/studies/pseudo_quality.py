@@ -28,8 +28,9 @@ import numpy as np
 import pandas as pd
 
 from bench.core.cli import shared_parser
-from bench.core.experiments import EXPERIMENTS, SWEEP_PROFILES, get_experiment, recorded_rows
+from bench.core.experiments import EXPERIMENTS, SWEEP_PROFILES, get_experiment
 from bench.core.store import REFERENCE_DIR, RunRecord, RunStore
+from bench.report.claims import matching_records
 from bench.report.tables import write_study
 from s2contact.train.filters import FILTERS
 from s2contact.util.cli import HelpFormatter, existing_dir, parse_with_plugins, refuses
@@ -51,7 +52,7 @@ def _sides(stage: dict, flt: str, quality: str) -> tuple[float | None, float | N
 
 
 def filter_quality(rows: dict[str, list[RunRecord]]) -> pd.DataFrame:
-    """The module docstring's columns for every row of `rows` (records by row, `recorded_rows`)
+    """The module docstring's columns for every row of `rows` (records by row, `bench.report.claims.matching_records`)
     that has a semi-supervised history."""
     out = []
     for name, records in rows.items():
@@ -96,7 +97,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--store", type=existing_dir, default=REFERENCE_DIR, help="the folder holding runs/ (default: results)")
     args = parse_with_plugins(ap, argv)
     get_experiment(args.experiment)
-    df = filter_quality(recorded_rows(RunStore(args.store / "runs"), args.experiment, SWEEP_PROFILES[args.profile], args.seeds))
+    df = filter_quality(matching_records(RunStore(args.store / "runs"), args.experiment, SWEEP_PROFILES[args.profile], args.seeds).rows)
     if df.empty:
         ap.error(f"{args.experiment} at {args.profile}: no semi-supervised run is recorded in {args.store / 'runs'}")
     write_study(df, Path(args.out) / "pseudo_quality" / f"{args.experiment}.csv", "python -m bench.studies.pseudo_quality", argv, digits=3)
