@@ -23,14 +23,24 @@ def test_every_run_config_round_trips_through_json(profile: str) -> None:
             assert RunConfig.from_json(spec.config_json).to_json() == json.loads(json.dumps(spec.config_json))
 
 
-def test_committed_records_keep_their_run_ids() -> None:
-    """Every record under results/runs is still in its experiment's default grid at the profile it was
-    made at (quick, or converged with up to 3 seeds)."""
+def test_committed_records_are_all_read_by_the_current_experiments() -> None:
+    """Every record under results/runs is read by its experiment's default grid at the profile it was
+    made at (quick, or converged with up to 3 seeds): by its own run id, or, written before the
+    world variants and the `fine` preset changed the ids, as the record of its row and seed
+    (`matching_records`); none is left unread."""
+    from bench.report.claims import matching_records
+
     store = RunStore(Path(__file__).resolve().parents[1] / "results" / "runs")
     grids = ((SWEEP_PROFILES["quick"], 1), (SWEEP_PROFILES["converged"], 3))
-    ids = {s.run_id for e in EXPERIMENTS.values() for profile, seeds in grids for s in e.specs(profile, seeds)}
+    read = {
+        r.run_id
+        for e in EXPERIMENTS
+        for profile, seeds in grids
+        for rows in matching_records(store, e, profile, seeds).rows.values()
+        for r in rows
+    }
     recorded = {r.run_id for e in EXPERIMENTS for r in store.records(e)}
-    assert recorded and recorded <= ids
+    assert recorded and recorded <= read, sorted(recorded - read)[:5]
 
 
 def test_overrides_change_the_config_and_the_run_id() -> None:
@@ -65,7 +75,7 @@ def test_overrides_leave_rows_without_the_stage_alone() -> None:
     ("words", "match"),
     [
         (["train.epoch=2"], r"unknown override 'train.epoch'; valid keys: model.<backbone config key>, train.epochs, train.batch_size"),
-        (["trian.lr=1"], r"unknown override 'trian.lr'; valid keys: .*data.profile, data.root.contactpose, .*train.epochs"),
+        (["trian.lr=1"], r"unknown override 'trian.lr'; valid keys: .*data.profile, data.world, data.root.contactpose, .*train.epochs"),
         (["train.lr"], r"override 'train.lr' is not key=value"),
         (["train.epochs=2.5"], r"override train.epochs=2.5: expected a whole number"),
         (["train.lr=fast"], r"override train.lr='fast': expected a number"),
