@@ -98,13 +98,13 @@ def naive_edge_slice_sets(idx: torch.Tensor, d: int) -> list[list[set[int]]]:
     return kept
 
 
-def builds_after_the_lock(folder: Path, cache: Path, name: str, split: str) -> Sample:
-    """Build dataset `name`/`split` (smoke) in a subprocess while this process holds `folder`'s
+def builds_after_the_lock(folder: Path, cache: Path, name: str, split: str, world: str = "v2") -> Sample:
+    """Build dataset `name`/`split` (smoke, in `world`) in a subprocess while this process holds `folder`'s
     generation lock: the subprocess must say it waits and write nothing until the lock is released,
     then build the dataset. Returns its first sample, loaded here from `cache`."""
     script = (
         "from s2contact.data import build_dataset; "
-        f"print(len(build_dataset({name!r}, {split!r}, profile='smoke', root={str(cache)!r}, workers=1)))"
+        f"print(len(build_dataset({name!r}, {split!r}, profile='smoke', root={str(cache)!r}, world={world!r}, workers=1)))"
     )
     with generation_lock(folder):
         proc = subprocess.Popen([sys.executable, "-c", script], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
@@ -114,7 +114,7 @@ def builds_after_the_lock(folder: Path, cache: Path, name: str, split: str) -> S
         assert not folder.exists() or not any(folder.iterdir())  # nothing written while the lock is held
     out, _ = proc.communicate(timeout=600)
     assert proc.returncode == 0
-    ds = build_dataset(name, split, profile="smoke", root=cache, workers=1)
+    ds = build_dataset(name, split, profile="smoke", root=cache, world=world, workers=1)
     assert out.strip() == str(len(ds))
     return ds[0]
 

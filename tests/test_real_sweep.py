@@ -49,7 +49,7 @@ def test_data_root_override_swaps_every_stand_in(real_roots) -> None:
             assert ("perturbed_contactpose", "test") in cfg.datasets()
         assert RunConfig.from_json(spec.config_json) == cfg  # the roots round-trip through the record
     with pytest.raises(
-        ValueError, match=r"unknown override .data.root.h03d.; valid keys: .*data.profile, data.root.contactpose, data.root.dexycb"
+        ValueError, match=r"unknown override .data.root.h03d.; valid keys: .*data.profile, data.world, data.root.contactpose"
     ):
         parse_overrides(["data.root.h03d=/x"])
 

@@ -41,7 +41,7 @@ def hand() -> SkinnedHand:
 @pytest.fixture(scope="module")
 def smoke(tmp_path_factory: pytest.TempPathFactory) -> ContactBatch:
     """The 2 smoke test samples with 2048 object points each; targets are the true contact."""
-    ds = build_dataset("synth_perturbed_contactpose", "test", profile="smoke", root=tmp_path_factory.mktemp("cache"))
+    ds = build_dataset("synth_perturbed_contactpose", "test", profile="smoke", world="v1", root=tmp_path_factory.mktemp("cache"))
     return make_batch([ds[i] for i in range(len(ds))], generator=torch.Generator().manual_seed(0))
 
 

@@ -39,8 +39,8 @@ def world(tmp_path_factory: pytest.TempPathFactory) -> Iterator[dict[str, object
     cache = tmp_path_factory.mktemp("cache")
     with pytest.MonkeyPatch.context() as mp:
         mp.setenv("S2CONTACT_CACHE", str(cache))
-        train = build_dataset("synth_contactpose", "train", profile="smoke", workers=2)
-        test = build_dataset("synth_contactpose", "test", profile="smoke")
+        train = build_dataset("synth_contactpose", "train", profile="smoke", world="v1", workers=2)
+        test = build_dataset("synth_contactpose", "test", profile="smoke", world="v1")
         yield {"cache": cache, "train": train, "test": test, "root": train.folder.root}
 
 
@@ -118,18 +118,20 @@ def test_cache_reload_and_determinism(world, tmp_path_factory: pytest.TempPathFa
     stamp = (root / "index.json").stat().st_mtime_ns
     with pytest.MonkeyPatch.context() as mp:
         mp.setenv("S2CONTACT_CACHE", str(world["cache"]))
-        again = build_dataset("synth_contactpose", "train", profile="smoke")
+        again = build_dataset("synth_contactpose", "train", profile="smoke", world="v1")
     assert again.folder.root == root and (root / "index.json").stat().st_mtime_ns == stamp  # loaded, not rebuilt
     reference = _all(world["train"]) + _all(world["test"])
     _assert_same_samples(_all(again), _all(world["train"]))
     # generated again from scratch elsewhere (root= instead of the environment), in this process
     # rather than on two workers (the cache key ignores `workers`): the same world
     fresh = tmp_path_factory.mktemp("fresh")
-    regen = [build_dataset("synth_contactpose", split, profile="smoke", root=fresh, workers=1) for split in ("train", "test")]
+    regen = [build_dataset("synth_contactpose", split, profile="smoke", root=fresh, world="v1", workers=1) for split in ("train", "test")]
     assert regen[0].folder.root == fresh / root.name  # the folder name is the config's hash
     _assert_same_samples(_all(regen[0]) + _all(regen[1]), reference)
     # another seed: other hand shapes and grasps
-    other = build_dataset("synth_contactpose", "train", profile="smoke", seed=1, root=tmp_path_factory.mktemp("seed1"), workers=1)
+    other = build_dataset(
+        "synth_contactpose", "train", profile="smoke", seed=1, world="v1", root=tmp_path_factory.mktemp("seed1"), workers=1
+    )
     assert other.folder.root.name != root.name
     first = other[0]
     assert not np.allclose(first.hand_params.betas, reference[0].hand_params.betas)
@@ -141,7 +143,7 @@ def test_perturbed_protocol(world, hand15) -> None:
     cfg = SMOKE.perturb
     with pytest.MonkeyPatch.context() as mp:
         mp.setenv("S2CONTACT_CACHE", str(world["cache"]))
-        sets = {split: build_dataset("synth_perturbed_contactpose", split, profile="smoke") for split in ("train", "test")}
+        sets = {split: build_dataset("synth_perturbed_contactpose", split, profile="smoke", world="v1") for split in ("train", "test")}
     folder = world["train"].folder
     shifts = []
     for split, n in (("train", cfg.per_train), ("test", cfg.per_test)):
@@ -183,7 +185,7 @@ def test_folder_dataset_reads_the_same_samples(world) -> None:
     perturbed = build_dataset("folder", "train", root=str(root), perturbed=True, per_train=cfg.per_train, per_test=cfg.per_test)
     with pytest.MonkeyPatch.context() as mp:
         mp.setenv("S2CONTACT_CACHE", str(world["cache"]))
-        synth = build_dataset("synth_perturbed_contactpose", "train", profile="smoke")
+        synth = build_dataset("synth_perturbed_contactpose", "train", profile="smoke", world="v1")
     for a, b in zip(_all(perturbed), _all(synth)):
         np.testing.assert_array_equal(a.init_hand_verts, b.init_hand_verts)
     with pytest.raises(TypeError, match="unexpected options for an unperturbed folder dataset: per_train"):
@@ -346,7 +348,7 @@ def test_hand_params_and_camera_validate() -> None:
 def test_a_second_process_waits_for_the_generation_and_loads_it(world, tmp_path: Path) -> None:
     """Two processes that want the same uncached world (two torchrun ranks) do not race: the second
     waits for the first's lock, then generates the world once (here, after the lock is released)."""
-    first = builds_after_the_lock(tmp_path / world["root"].name, tmp_path, "synth_contactpose", "train")
+    first = builds_after_the_lock(tmp_path / world["root"].name, tmp_path, "synth_contactpose", "train", world="v1")
     _assert_same_samples([first], [world["train"][0]])
 
 
@@ -356,7 +358,7 @@ def test_a_second_process_waits_for_the_perturbed_inputs_and_loads_them(world, t
     root = tmp_path / world["root"].name
     shutil.copytree(world["root"], root, ignore=shutil.ignore_patterns("perturbed_*", ".perturbed_*"))
     folder = GraspFolder(root).perturbed_folder("test", SMOKE.perturb, 0)
-    first = builds_after_the_lock(folder, tmp_path, "synth_perturbed_contactpose", "test")
-    here = build_dataset("synth_perturbed_contactpose", "test", profile="smoke", root=world["cache"])[0]
+    first = builds_after_the_lock(folder, tmp_path, "synth_perturbed_contactpose", "test", world="v1")
+    here = build_dataset("synth_perturbed_contactpose", "test", profile="smoke", root=world["cache"], world="v1")[0]
     _assert_same_samples([first], [here])
     np.testing.assert_array_equal(first.init_hand_verts, here.init_hand_verts)
