@@ -96,8 +96,9 @@ def test_smoke_sweep_writes_records_and_tables(smoke_run: Path) -> None:
     assert "untrained" not in tex and "oracle" not in tex.split("\\begin{tabular}")[1]
     oracle = store.read(next(s for s in specs if s.name == "ground-truth contact (oracle)"))
     assert oracle.config.backbone is None and oracle.config.train is None and oracle.extra.params == 0
-    for name in ("contactpose", "ho3d"):  # the ceiling: the oracle's refined hands beat the input they start from
-        assert oracle.metrics[f"{name}_joint_unaligned_mm"] < oracle.metrics[f"{name}_before_joint_unaligned_mm"] or name == "contactpose"
+    # the ceiling: the oracle's refined HO-3D-like hands beat the estimates they start from, in the
+    # paper's HO-3D convention (Procrustes-aligned); its ContactPose-like hands start at the truth
+    assert oracle.metrics["ho3d_joint_mm"] < oracle.metrics["ho3d_before_joint_mm"]
 
 
 def test_rerun_skips_and_force_reruns(smoke_run: Path, capsys: pytest.CaptureFixture[str]) -> None:
