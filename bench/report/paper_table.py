@@ -95,7 +95,10 @@ def paper_decimals(table: str, paper_column: str | None) -> int:
 
 def measured(r: pd.Series, c: Column, digits: int, spread: Column | None = None, missing: str = NOT_RUN) -> Shown:
     """Row `r`'s mean of column `c` over seeds, rounded to its standard error's first significant
-    digit (`digits` where that error is 0 or unknown), with the mean of `spread` after "±"."""
+    digit (`digits` where that error is 0 or unknown), with the mean of `spread` after "±"; `missing`
+    where the row has no such metric (an experiment that does not evaluate that set)."""
+    if c.metric not in r.index:
+        return Shown(missing)
     mean, std, n = float(r[c.metric]), float(r[f"{c.metric}_std"]), int(r[f"{c.metric}_seeds"])
     if not math.isfinite(mean):
         return Shown(missing)
