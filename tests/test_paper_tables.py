@@ -14,7 +14,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from bench.core.experiments import EXPERIMENTS, SWEEP_PROFILES, Variant, get_experiment
+from bench.core.experiments import EXPERIMENTS, RECALIBRATED_FILTERS, SWEEP_PROFILES, Variant, get_experiment
 from bench.core.store import RunStore
 from bench.report.captions import Facts, main_caption, thresholds
 from bench.report.experiment import build_table, frames, latex
@@ -132,13 +132,20 @@ def test_captions_state_the_deviations(tmp_path: Path) -> None:
     exp = get_experiment("ho3d")
     fr = [(exp, table("ho3d", tmp_path))]
     caption = main_caption(layout("table2_ho3d"), fr, Facts(CONVERGED, 3, samples={"ho3d": 36}, mdd={"joint (mm)": 1.14}, worlds=("v1",)))
-    paper, used = FilterConfig(), CONVERGED.semi.filters
-    assert f"$t_{{pen}}$ = {used.t_pen:g} and $t_{{SSIM}}$ = {used.t_ssim:g} (the paper: {paper.t_pen:g} and {paper.t_ssim:g})" in caption
+    assert "The semi-supervised rows filter pseudo labels with the paper's thresholds." in caption
     assert "synthetic stand-ins" in caption and r"\emph{HO-3D} 36" in caption and "3 seed(s)" in caption
     assert "(world v1, data profile quick)" in caption
     assert "Initial Pose [Hasson et al.]: a simulated" in caption and "Liu et al.: the paper's numbers only" in caption
     assert "between Ours and ContactOpt [Grady et al.]" in caption and "joint (mm) 1.1" in caption and r"S$^2$Contact" in caption
-    assert "recalibrated" not in thresholds(fr, replace(CONVERGED, semi=replace(CONVERGED.semi, filters=FilterConfig())))
+    ssl = [(get_experiment("ablation_ssl"), pd.DataFrame())]
+    own = thresholds(ssl, CONVERGED)  # Table 5's recalibrated row states its thresholds and why, once
+    paper, row = FilterConfig(), RECALIBRATED_FILTERS
+    assert own.count("(the paper: ") == 1 and own.startswith("The semi-supervised rows filter pseudo labels with the paper's")
+    stated = f"$t_{{pen}}$ = {row.t_pen:g} and $t_{{SSIM}}$ = {row.t_ssim:g} (the paper: {paper.t_pen:g} and {paper.t_ssim:g})"
+    assert f"recalibrated thresholds uses {stated}: placed at" in own
+    profile = replace(CONVERGED, semi=replace(CONVERGED.semi, filters=row))  # a profile's own thresholds, stated for every row
+    assert thresholds(fr, profile).startswith(f"The semi-supervised rows filter pseudo labels with $t_{{pen}}$ = {row.t_pen:g}")
+    assert "(the paper: " not in thresholds(ssl, profile).partition("(profile converged).")[2]  # the row agrees with its profile
     assert thresholds([(get_experiment("ablation_k"), pd.DataFrame())], CONVERGED) == ""  # no semi-supervised row
     real = latex(exp, fr[0][1], SMOKE, 1, {"data.root.ho3d": "/data"})[0]
     assert "synthetic" not in real and "--data ho3d=/data" in real and "the real datasets" in real

@@ -122,3 +122,45 @@ def test_a_sweep_with_overrides_records_them_apart(
     with pytest.raises(SystemExit):
         sweep.main([*args, "train.epoch=2"])
     assert "unknown override 'train.epoch'" in capsys.readouterr().err
+
+
+def test_a_set_can_have_its_own_size() -> None:
+    """``data.set.<dataset>/<split>.*``: the semi-supervised rows' unlabelled frames at another data
+    profile and a test set cut to N spread samples; rows that do not read the set keep their config
+    and id, the sized set changes only the folders of what it feeds, and the sizes round-trip."""
+    from bench.core.run_config import SetSize
+    from bench.core.runner import model_dir, semi_dir
+
+    exp, smoke = get_experiment("ho3d"), SWEEP_PROFILES["smoke"]
+    words = ["data.set.synth_ho3d/train.profile=quick", "data.set.synth_ho3d/evaluation.samples=3"]
+    default, sized = exp.specs(smoke, 1), exp.specs(smoke, 1, parse_overrides(words))
+    assert sized[1].config.set_sizes == {"synth_ho3d/evaluation": SetSize(samples=3)}  # w/o semi reads no unlabelled set
+    semi = sized[2].config
+    assert semi.set_sizes == {"synth_ho3d/train": SetSize(profile="quick"), "synth_ho3d/evaluation": SetSize(samples=3)}
+    assert RunConfig.from_json(sized[2].config_json) == semi and "set_sizes" not in default[2].config_json
+    out = Path("out")
+    assert model_dir(out, sized[2]) == model_dir(out, default[2]) == model_dir(out, sized[1])  # one pre-trained teacher
+    assert semi_dir(out, sized[2]) != semi_dir(out, default[2])
+    assert len(semi.dataset("synth_ho3d", "train")) == 8 * 6  # the quick profile's 8 sequences of 6 frames
+    test, full = semi.dataset("synth_ho3d", "evaluation"), default[2].config.dataset("synth_ho3d", "evaluation")
+    first, middle, last = test.indices
+    assert len(full) > 3 and (first, last) == (0, len(full) - 1) and abs(middle - (len(full) - 1) / 2) <= 0.5
+    assert test[1].hand_joints.tolist() == full[middle].hand_joints.tolist()
+
+
+@pytest.mark.parametrize(
+    ("word", "match"),
+    [
+        ("data.set.synth_ho3d/train.size=3", r"is not data.set.<dataset>/<split>.<profile\|samples>"),
+        ("data.set.synth_ho3d.profile=paper", r"is not data.set.<dataset>/<split>"),
+        ("data.set.synth_hoo/train.profile=paper", r"no dataset 'synth_hoo'; registered: "),
+        (
+            "data.set.synth_ho3d/train.profile=huge",
+            r"override data.set.synth_ho3d/train.profile='huge': profile 'huge' is not a data profile",
+        ),
+        ("data.set.synth_ho3d/train.samples=0", r"samples must be a whole number of at least 1, got 0"),
+    ],
+)
+def test_bad_set_sizes_fail_naming_the_key(word: str, match: str) -> None:
+    with pytest.raises(ValueError, match=match):
+        get_experiment("ho3d").specs(SWEEP_PROFILES["smoke"], 1, parse_overrides([word]))

@@ -18,13 +18,16 @@ from typing import Any
 
 from backbones.registry import Registry
 from bench.core.configs import with_overrides
-from bench.core.run_config import RunConfig, check_model_keys
+from bench.core.run_config import RunConfig, SetSize, check_model_keys, set_key
 from bench.core.store import RunSpec
 from s2contact.refine.diffcontact import REFINE_CONFIGS, RefineConfig
 from s2contact.refine.evaluate import EvalConfig
 from s2contact.train.filters import FilterConfig
 from s2contact.train.semi import SemiConfig
 from s2contact.train.trainer import TRAIN_PRESETS, TrainConfig
+
+TRAIN_SET = ("synth_perturbed_contactpose", "train")
+UNLABELLED_SET = ("synth_ho3d", "train")  # the semi-supervised stage's frames (no contact labels)
 
 
 @dataclass(frozen=True)
@@ -40,17 +43,20 @@ class SweepProfile:
     semi_train: TrainConfig
     semi: SemiConfig
     image_eval: EvalConfig
+    sets: Mapping[str, SetSize] = field(default_factory=dict)  # "dataset/split" -> a size other than `data`'s
 
 
 def _image(iterations: int) -> object:
     return replace(REFINE_CONFIGS["image"], iterations=iterations)
 
 
-# The paper's t_dist (it keeps 79 % of the converged seed-0 teacher's 48 refined HO-3D-like candidates);
-# its t_pen and t_SSIM keep 2 and 1 of them, so they are raised to the candidates' median (rounded up),
-# `s2contact.train.filters.calibrated`: python -m bench.studies.filter_stats --profile converged --teacher
-# ho3d/GCN-Contact-w-o-semi-s0-c7bb6b54a7 (commit 183c9ee, results/filter_stats_converged_teacher.csv)
-CONVERGED_FILTERS = FilterConfig(t_pen=28.96, t_ssim=0.454)
+# Table 5's recalibrated row (the profiles' default is the paper's thresholds): on world v1's 48
+# HO-3D-like frames the paper's t_dist kept 79 % of the converged seed-0 teacher's refined candidates
+# but its t_pen and t_SSIM kept 2 and 1 of them, so they were raised to the candidates' median
+# (rounded up), `s2contact.train.filters.calibrated`: python -m bench.studies.filter_stats --profile
+# converged --teacher ho3d/GCN-Contact-w-o-semi-s0-c7bb6b54a7 (commit 183c9ee,
+# results/filter_stats_converged_teacher.csv)
+RECALIBRATED_FILTERS = FilterConfig(t_pen=28.96, t_ssim=0.454)
 
 SWEEP_PROFILES = {
     "smoke": SweepProfile(
@@ -75,15 +81,18 @@ SWEEP_PROFILES = {
     # at the paper's lr 1e-3; its committed CSV labels them 400-500, docs/training.md) for 400 steps
     # (warm-up + cosine) on the quick world, and refines with the paper's settings and its 2,048
     # object points (512 move the oracle's end from the truth from 8.3 to 11.9 mm: results/ceiling/); the
-    # pseudo-label thresholds are placed on the teacher's refined candidates (CONVERGED_FILTERS)
+    # pseudo-label thresholds are the paper's (Table 5 adds a row with RECALIBRATED_FILTERS)
     "converged": SweepProfile(
         "converged",
         "quick",
         TrainConfig(epochs=16, batch_size=16, obj_points=512, max_steps_per_epoch=25, lr_schedule="cosine", warmup_steps=20),
         EvalConfig(batch_size=32, refine=REFINE_CONFIGS["contactpose"]),
         TrainConfig(epochs=4, batch_size=16, obj_points=512, max_steps_per_epoch=25),
-        SemiConfig(obj_points=512, filters=CONVERGED_FILTERS),
+        SemiConfig(obj_points=512),
         EvalConfig(batch_size=32, refine=REFINE_CONFIGS["image"], hand_object_metrics=True),
+        # the semi-supervised stage acts on the paper-size HO-3D-like training split (60 sequences of
+        # 40 frames, 2,400 frames), as the paper uses HO-3D's whole training split
+        {set_key(*UNLABELLED_SET): SetSize(profile="paper")},
     ),
     "paper": SweepProfile(
         "paper",
@@ -125,8 +134,6 @@ EVAL_SETS = {
     "ho3d": EvalSet("synth_ho3d", "evaluation", image=True),
     "dexycb": EvalSet("synth_dexycb", "s0_test", image=True),
 }
-TRAIN_SET = ("synth_perturbed_contactpose", "train")
-UNLABELLED_SET = ("synth_ho3d", "train")  # the semi-supervised stage's frames (no contact labels)
 
 
 @dataclass(frozen=True)
@@ -140,6 +147,7 @@ class Variant:
     trained: bool = True
     published_row: str | None = None  # the paper's row this variant reproduces
     semi: dict | None = None  # semi-supervised stage: overrides of the profile's SemiConfig ({} = as is)
+    note: str | None = None  # why the row deviates from the paper's setting (the caption states it)
 
 
 ORACLE = Variant("ground-truth contact (oracle)", None, trained=False)  # a row of every table that refines
@@ -182,7 +190,7 @@ def run_config(variant: Variant, profile: SweepProfile, eval_sets: tuple[str, ..
     """The typed config of one row at `profile` (stages a row does not use are None)."""
     sets = [EVAL_SETS[name] for name in eval_sets]
     image = [name for name, s in zip(eval_sets, sets) if s.image]
-    return RunConfig(
+    cfg = RunConfig(
         backbone=variant.backbone,
         model=dict(variant.model),
         data_profile=profile.data,
@@ -197,6 +205,8 @@ def run_config(variant: Variant, profile: SweepProfile, eval_sets: tuple[str, ..
         semi_train=None if variant.semi is None else profile.semi_train,
         unlabelled_set=None if variant.semi is None else UNLABELLED_SET,
     )
+    read = {set_key(*pair) for pair in cfg.datasets()}
+    return replace(cfg, set_sizes={k: v for k, v in profile.sets.items() if k in read})
 
 
 def _hand_columns(prefix: str, paper_prefix: str, label: str, unaligned: bool = False) -> tuple[Column, ...]:
@@ -318,6 +328,7 @@ register(
 
 
 _GCN = {"k": 10, "d": 4}  # the paper's GCN-Contact (the defaults, spelled out)
+_RECALIBRATED = {"t_pen": RECALIBRATED_FILTERS.t_pen, "t_ssim": RECALIBRATED_FILTERS.t_ssim}
 register(
     Experiment(
         "ho3d",
@@ -367,6 +378,13 @@ register(
         (
             Variant("w/o semi", "gcn_contact", _GCN, published_row="w/o semi"),
             Variant("w/ semi", "gcn_contact", _GCN, published_row="w/ semi", semi={}),
+            Variant(
+                "w/ semi, recalibrated thresholds",
+                "gcn_contact",
+                _GCN,
+                semi={"filters": _RECALIBRATED},
+                note="placed at the median of a world-v1 teacher's refined candidates, of which the paper's values kept 2 and 1 of 48",
+            ),
             Variant("w/o L_Cham", "gcn_contact", _GCN, published_row="w/o L_Cham", semi={"filters": {"chamfer": False}}),
             Variant("w/o L_SDF", "gcn_contact", _GCN, published_row="w/o L_SDF", semi={"filters": {"penetration": False}}),
             Variant("w/o L_cont", "gcn_contact", _GCN, published_row="w/o L_cont", semi={"consistency_weight": 0.0}),
@@ -385,6 +403,17 @@ def get_experiment(name: str) -> Experiment:
 
 
 __all__ = [
-    *("EVAL_SETS", "EXPERIMENTS", "ORACLE", "SWEEP_PROFILES", "Column", "EvalSet", "Experiment", "SweepProfile", "Variant"),
+    *(
+        "EVAL_SETS",
+        "EXPERIMENTS",
+        "ORACLE",
+        "RECALIBRATED_FILTERS",
+        "SWEEP_PROFILES",
+        "Column",
+        "EvalSet",
+        "Experiment",
+        "SweepProfile",
+        "Variant",
+    ),
     *("get_experiment", "register", "run_config"),
 ]

@@ -10,7 +10,9 @@ Keys are ``model.<backbone config key>``, ``train.<field>``, ``eval.<field>``,
 ``image_eval.<field>``, ``semi.<field>``, ``semi_train.<field>`` (nested fields with more dots:
 ``semi.filters.chamfer``), ``refine.<field>`` (every refinement of the run: the grasp and image
 evaluations and the pseudo-labelling), ``data.profile``, ``data.world`` (the world variant,
-`s2contact.data.world`), and ``data.root.<real dataset>=FOLDER`` (what ``--data NAME=FOLDER`` says):
+`s2contact.data.world`), ``data.set.<dataset>/<split>.profile`` and ``.samples`` (one set at its own
+data profile, cut to that many samples spread over it: `SetSize`; rows that do not read the set
+keep theirs), and ``data.root.<real dataset>=FOLDER`` (what ``--data NAME=FOLDER`` says):
 the real dataset read from FOLDER replaces its synthetic stand-in in every set of the run (training,
 validation, evaluation, unlabelled frames). A ``model.*`` key applies to the rows whose backbone has
 it. Values are YAML scalars or lists (``0.01``, ``false``, ``[64, 64]``), checked against the
@@ -34,13 +36,30 @@ from backbones import build_backbone, get_backbone_spec
 from backbones.registry import check_values
 from backbones.values import coerce
 from bench.core.configs import from_dict, set_path, with_overrides
-from s2contact.data.registry import DATA_PROFILES, SampleDataset, build_dataset, list_datasets, real_for
+from s2contact.data.registry import DATA_PROFILES, SampleDataset, SpreadSamples, build_dataset, list_datasets, real_for
 from s2contact.data.world import DEFAULT_WORLD, LEGACY_WORLD, WORLDS
 from s2contact.hand import HAND_VERTICES
 from s2contact.refine.diffcontact import RefineConfig
 from s2contact.refine.evaluate import EvalConfig
 from s2contact.train.semi import SemiConfig
 from s2contact.train.trainer import TrainConfig
+
+
+@dataclass(frozen=True)
+class SetSize:
+    """One set's size where it differs from the run's data profile: built at data `profile` (None:
+    the run's) and cut to `samples` spread evenly over it (`SpreadSamples`; None: all of them), so
+    a test set can be sized by a power study and the unlabelled frames by what the semi-supervised
+    stage needs, independently of the training world."""
+
+    profile: str | None = None
+    samples: int | None = None
+
+    def __post_init__(self) -> None:
+        if self.profile is not None and self.profile not in DATA_PROFILES:
+            raise ValueError(f"set size: profile {self.profile!r} is not a data profile ({', '.join(DATA_PROFILES)})")
+        if self.samples is not None and (isinstance(self.samples, bool) or not isinstance(self.samples, int) or self.samples < 1):
+            raise ValueError(f"set size: samples must be a whole number of at least 1, got {self.samples!r}")
 
 
 @dataclass(frozen=True)
@@ -68,10 +87,14 @@ class RunConfig:
     unlabelled_set: tuple[str, str] | None = None
     data_roots: Mapping[str, str] = field(default_factory=dict)
     world: str = DEFAULT_WORLD  # the synthetic sets' world variant (s2contact.data.world)
+    set_sizes: Mapping[str, SetSize] = field(default_factory=dict)  # "dataset/split" -> its own size
 
     def dataset(self, name: str, split: str) -> SampleDataset:
-        """One of the run's sets: synthetic at the run's data profile and world, real from its root."""
-        return build_dataset(name, split, profile=self.data_profile, root=self.data_roots.get(name), world=self.world)
+        """One of the run's sets: synthetic at the run's data profile (or the set's own, `set_sizes`)
+        and world, real from its root; cut to the set's `samples` where given."""
+        size = self.set_sizes.get(set_key(name, split), SetSize())
+        ds = build_dataset(name, split, profile=size.profile or self.data_profile, root=self.data_roots.get(name), world=self.world)
+        return ds if size.samples is None else SpreadSamples(ds, size.samples)
 
     def datasets(self) -> list[tuple[str, str]]:
         """Every (dataset, split) the run reads, training and validation sets included."""
@@ -131,6 +154,8 @@ class RunConfig:
             out["data_roots"] = dict(self.data_roots)
         if self.world != LEGACY_WORLD:
             out["world"] = self.world
+        if self.set_sizes:
+            out["set_sizes"] = {k: asdict(v) for k, v in sorted(self.set_sizes.items())}
         return out
 
     @classmethod
@@ -167,6 +192,7 @@ class RunConfig:
             unlabelled_set=pair("unlabelled_set"),
             data_roots=dict(data.get("data_roots") or {}),
             world=data.get("world", LEGACY_WORLD),
+            set_sizes={k: from_dict(SetSize, v) for k, v in (data.get("set_sizes") or {}).items()},
         )
 
     def with_overrides(self, overrides: Mapping[str, Any]) -> RunConfig:
@@ -179,6 +205,13 @@ class RunConfig:
 
 VAL_SPLIT = "test"  # validated each epoch on the training set's test split, as ContactOpt does
 DATA_ROOT = "data.root."  # data.root.<real dataset>=FOLDER
+DATA_SET = "data.set."  # data.set.<dataset>/<split>.<profile|samples>=VALUE
+
+
+def set_key(name: str, split: str) -> str:
+    """The `RunConfig.set_sizes` key of a (dataset, split)."""
+    return f"{name}/{split}"
+
 
 STAGES: dict[str, type] = {
     "train": TrainConfig,
@@ -266,6 +299,7 @@ def check_real_data(configs: Sequence[RunConfig], overrides: Mapping[str, Any]) 
 def valid_keys() -> list[str]:
     """Every override key but ``model.*`` (which depends on the backbone)."""
     keys = ["data.profile", "data.world"] + [DATA_ROOT + name for name in real_datasets()]
+    keys += [f"{DATA_SET}<dataset>/<split>.{f.name}" for f in dataclasses.fields(SetSize)]
     for section, cls in STAGES.items():
         keys += [f"{section}.{k}" for k in _field_paths(cls)]
     keys += [f"refine.{k}" for k in _field_paths(RefineConfig)]
@@ -282,9 +316,24 @@ def check_key(key: str) -> None:
     section, _, rest = key.partition(".")
     if section == "model" and rest:
         return  # checked against each row's backbone when applied
+    if key.startswith(DATA_SET):
+        _check_set_key(key)
+        return
     if key not in valid_keys():
         near = [k for k in valid_keys() if k.startswith(f"{section}.")] or valid_keys()
         raise ValueError(f"unknown override {key!r}; valid keys: model.<backbone config key>, {', '.join(near)}")
+
+
+def _check_set_key(key: str) -> None:
+    """``data.set.<dataset>/<split>.<field>``: a registered dataset and a `SetSize` field."""
+    pair, _, name = key.removeprefix(DATA_SET).rpartition(".")
+    dataset, sep, split = pair.partition("/")
+    fields_ = [f.name for f in dataclasses.fields(SetSize)]
+    if not sep or not split or name not in fields_:
+        example = f"{DATA_SET}synth_ho3d/train.profile=paper"
+        raise ValueError(f"override {key!r} is not {DATA_SET}<dataset>/<split>.<{'|'.join(fields_)}> (e.g. {example})")
+    if dataset not in list_datasets():
+        raise ValueError(f"override {key!r}: no dataset {dataset!r}; registered: {', '.join(list_datasets())}")
 
 
 def check_model_keys(overrides: Mapping[str, Any], backbones: Sequence[str]) -> None:
@@ -322,6 +371,15 @@ def _apply(cfg: RunConfig, key: str, value: Any) -> RunConfig:
         return dataclasses.replace(cfg, model={**cfg.model, rest: value})
     if key.startswith(DATA_ROOT):
         return _with_root(cfg, key.removeprefix(DATA_ROOT), value)
+    if key.startswith(DATA_SET):
+        pair, _, name = key.removeprefix(DATA_SET).rpartition(".")
+        if pair not in {set_key(*p) for p in cfg.datasets()}:  # a set this row does not read
+            return cfg
+        try:
+            size = replace(cfg.set_sizes.get(pair, SetSize()), **{name: value})
+        except ValueError as err:
+            raise ValueError(f"override {key}={value!r}: {str(err).removeprefix('set size: ')}") from None
+        return dataclasses.replace(cfg, set_sizes={**cfg.set_sizes, pair: size})
     if key == "data.profile":
         if value not in DATA_PROFILES:
             raise ValueError(f"override {key}={value!r}: the data profiles are {', '.join(DATA_PROFILES)}")

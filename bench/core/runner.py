@@ -23,7 +23,7 @@ import torch
 
 from backbones import build_contact_model, get_backbone_spec
 from bench.core.evaluations import EvaluationStore
-from bench.core.run_config import VAL_SPLIT
+from bench.core.run_config import VAL_SPLIT, set_key
 from bench.core.store import RunSpec, RunStore
 from s2contact.data import SampleDataset
 from s2contact.train.stages import RunExtra, SemiStage, SupervisedStage, run_stages
@@ -42,13 +42,24 @@ def model_dir(out: Path, spec: RunSpec) -> Path:
     key |= {"world": cfg["world"]} if "world" in cfg else {}  # a legacy-world config names none
     root = spec.config.data_roots.get(spec.config.train_set[0])
     key |= {"train_root": root} if root else {}  # real training data: the copy it was read from
+    name = spec.config.train_set[0]
+    key |= _sizes(spec, [spec.config.train_set, (name, VAL_SPLIT)], "train_sizes")
     return out / "models" / f"{cfg['backbone']}-{_digest(key)}"
+
+
+def _sizes(spec: RunSpec, sets: list[tuple[str, str]], label: str) -> dict[str, Any]:
+    """`{label: the sizes of those of `sets` that have their own}`, or {} when none has (so the
+    folders of runs made before sets had sizes keep their names)."""
+    sizes = spec.config_json.get("set_sizes", {})
+    own = {k: sizes[k] for k in (set_key(*pair) for pair in sets) if k in sizes}
+    return {label: own} if own else {}
 
 
 def semi_dir(out: Path, spec: RunSpec) -> Path:
     """Where the run's semi-supervised stage lives, inside its pre-trained model's folder."""
     cfg = spec.config_json
     key = {k: cfg[k] for k in ("semi", "semi_train", "unlabelled_set")}
+    key |= _sizes(spec, [spec.config.unlabelled_set] if spec.config.unlabelled_set else [], "unlabelled_size")
     return model_dir(out, spec) / f"semi-{_digest(key)}"
 
 

@@ -7,6 +7,7 @@ from __future__ import annotations
 from collections.abc import Mapping
 from dataclasses import dataclass, field, fields
 
+from bench.core.configs import with_overrides
 from bench.core.experiments import SweepProfile
 from bench.report.layout import PaperLayout
 from bench.report.paper_table import DATASETS, TYPOS, Frames, row_labels
@@ -66,23 +67,34 @@ def bold_rule(layout: PaperLayout, frames: Frames) -> str:
 
 
 def thresholds(frames: Frames, profile: SweepProfile) -> str:
-    """The pseudo-label thresholds that differ from the paper's, where a row is semi-supervised."""
-    if not any(v.semi is not None for exp, _ in frames for v in exp.variants):
+    """The pseudo-label thresholds of the semi-supervised rows: the profile's, and each row's own
+    where they differ from the paper's, with the reason the row states (`Variant.note`)."""
+    rows = [v for exp, _ in frames for v in exp.variants if v.semi is not None]
+    if not rows:
         return ""
-    paper, used = FilterConfig(), profile.semi.filters
-    changed = [
-        (THRESHOLDS.get(f.name, latex_escape(f.name)), getattr(used, f.name), getattr(paper, f.name))
-        for f in fields(FilterConfig)
-        if isinstance(getattr(paper, f.name), float) and getattr(used, f.name) != getattr(paper, f.name)
+    paper = FilterConfig()
+
+    def changed(used: FilterConfig) -> str:
+        pairs = [
+            (THRESHOLDS.get(f.name, latex_escape(f.name)), getattr(used, f.name), getattr(paper, f.name))
+            for f in fields(FilterConfig)
+            if isinstance(getattr(paper, f.name), float) and getattr(used, f.name) != getattr(paper, f.name)
+        ]
+        if not pairs:
+            return ""
+        return f"{' and '.join(f'{n} = {u:g}' for n, u, _ in pairs)} (the paper: {' and '.join(f'{p:g}' for _, _, p in pairs)})"
+
+    default = changed(profile.semi.filters)
+    out = [
+        f"The semi-supervised rows filter pseudo labels with {default} (profile {latex_escape(profile.name)})."
+        if default
+        else "The semi-supervised rows filter pseudo labels with the paper's thresholds."
     ]
-    if not changed:
-        return "The semi-supervised rows filter pseudo labels with the paper's thresholds."
-    ours = " and ".join(f"{name} = {u:g}" for name, u, _ in changed)
-    theirs = " and ".join(f"{p:g}" for _, _, p in changed)
-    return (
-        f"The semi-supervised rows filter pseudo labels with {ours} (the paper: {theirs}), recalibrated to this world's teacher "
-        f"(profile {latex_escape(profile.name)})."
-    )
+    for v in {v.name: v for v in rows}.values():
+        own = changed(with_overrides(profile.semi, v.semi or {}).filters)
+        if own and own != default:
+            out.append(f"{latex_escape(v.name)} uses {own}" + (f": {latex_escape(v.note)}." if v.note else "."))
+    return " ".join(out)
 
 
 def simulated(layout: PaperLayout, frames: Frames) -> str:

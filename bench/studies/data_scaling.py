@@ -37,7 +37,7 @@ from bench.core.experiments import EVAL_SETS, TRAIN_SET
 from bench.core.store import git_commit, short_commit
 from bench.report.plots import save_figure
 from bench.studies.convergence import add_training_arguments, plateau_step, run_one, training_setup
-from s2contact.data import DATA_PROFILES, SampleDataset, build_dataset
+from s2contact.data import DATA_PROFILES, SpreadSamples, build_dataset
 from s2contact.data.grasp_folder import GraspFolder, PerturbedGraspDataset
 from s2contact.data.registry import SampleSubset
 from s2contact.train.trainer import SupervisedObjective
@@ -92,12 +92,6 @@ def grasp_samples(ds: PerturbedGraspDataset, grasps: Collection[int], per_grasp:
         rank[order] = np.arange(len(ids)) - np.searchsorted(ids[order], ids[order])  # place among its grasp's samples
         indices = indices[rank < per_grasp]
     return SampleSubset(ds, indices)
-
-
-def spread_samples(ds: SampleDataset, n: int) -> SampleSubset:
-    """`n` samples spread evenly over `ds` (all of them if it has fewer): a fixed probe set drawn
-    from every part of a split ordered by participant, not from its first grasps only."""
-    return SampleSubset(ds, np.unique(np.linspace(0, len(ds) - 1, min(n, len(ds))).round().astype(int)))
 
 
 def grasp_sizes(text: str, available: int) -> list[int]:
@@ -212,7 +206,7 @@ def main(argv: list[str] | None = None) -> int:
     device = resolve_device(args.device)
     root = args.out / "data_scaling" / f"{profile.name}-{args.data_profile}-{args.world}"
     test = EVAL_SETS["perturbed"]
-    probe_set = spread_samples(build_dataset(test.dataset, test.split, profile=args.data_profile, world=args.world), args.probe_samples)
+    probe_set = SpreadSamples(build_dataset(test.dataset, test.split, profile=args.data_profile, world=args.world), args.probe_samples)
     val = grasp_samples(perturbed, split.val, perturbed.cfg.per_test)  # as many perturbations as a test grasp has
     # a grasp's perturbations share its labels: one each gives the pool's class weights
     val_objective = SupervisedObjective.for_training_set(grasp_samples(perturbed, split.pool, 1), cfg)

@@ -13,6 +13,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Literal
 
+import numpy as np
 from torch.utils.data import Dataset
 
 from backbones.registry import Registry
@@ -65,6 +66,17 @@ class FirstSamples(SampleSubset):
 
     def __init__(self, dataset: SampleDataset, n: int):
         super().__init__(dataset, range(min(n, len(dataset))))
+
+
+class SpreadSamples(SampleSubset):
+    """`n` samples spread evenly over a dataset (all of them if it has fewer): a fixed subset drawn
+    from every part of a split ordered by participant or sequence, not from its first ones only
+    (a test set sized by a power study, a probe set)."""
+
+    def __init__(self, dataset: SampleDataset, n: int):
+        if n < 1:
+            raise ValueError(f"{dataset!r}: a subset needs at least 1 sample, got {n}")
+        super().__init__(dataset, np.unique(np.linspace(0, len(dataset) - 1, min(n, len(dataset))).round().astype(int)))
 
 
 Builder = Callable[..., SampleDataset]
