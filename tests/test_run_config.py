@@ -164,3 +164,17 @@ def test_a_set_can_have_its_own_size() -> None:
 def test_bad_set_sizes_fail_naming_the_key(word: str, match: str) -> None:
     with pytest.raises(ValueError, match=match):
         get_experiment("ho3d").specs(SWEEP_PROFILES["smoke"], 1, parse_overrides([word]))
+
+
+def test_a_sized_unlabelled_set_keeps_its_hidden_contact() -> None:
+    """The frames a subset of a video split keeps still know their hidden contact (pseudo-label
+    quality), by the subset's own index; a lookup the base lacks stays an AttributeError."""
+    from s2contact.data import SpreadSamples, build_dataset
+
+    video = build_dataset("synth_ho3d", "train", profile="smoke")
+    sub = SpreadSamples(video, 2)
+    assert [a.tolist() for a in sub.hidden_contact(1)] == [a.tolist() for a in video.hidden_contact(sub.indices[1])]
+    with pytest.raises(AttributeError, match="hidden_contact"):
+        SpreadSamples(build_dataset("synth_perturbed_contactpose", "test", profile="smoke"), 2).hidden_contact(0)
+    with pytest.raises(ValueError, match="at least 1 sample"):
+        SpreadSamples(video, 0)

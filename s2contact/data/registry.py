@@ -39,6 +39,9 @@ class SampleDataset(Dataset):
         return f"{type(self).__name__}(name={self.name!r}, split={self.split!r}, samples={len(self)})"
 
 
+PER_SAMPLE = ("hidden_contact",)  # per-sample lookups of a dataset beside its samples, which a subset maps
+
+
 class SampleSubset(SampleDataset):
     """The samples of `dataset` at `indices`, in that order (an index may repeat): a fixed selection
     made without loading a sample, e.g. the grasps of some participants or a set repeated to fill
@@ -58,6 +61,14 @@ class SampleSubset(SampleDataset):
         if not 0 <= index < len(self.indices):
             raise IndexError(f"{self!r}: index {index} out of range")
         return self.base[self.indices[index]]
+
+    def __getattr__(self, name: str) -> Callable[[int], object]:
+        """The base's per-sample lookups (`PER_SAMPLE`, e.g. a video's `hidden_contact`), by this subset's index."""
+        base = self.__dict__.get("base")
+        if name not in PER_SAMPLE or base is None or not hasattr(base, name):
+            raise AttributeError(f"{type(self).__name__!r} object has no attribute {name!r}")
+        lookup = getattr(base, name)
+        return lambda index: lookup(self.indices[index])
 
 
 class FirstSamples(SampleSubset):
