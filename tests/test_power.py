@@ -107,3 +107,19 @@ def test_more_seeds_where_the_seeds_alone_exceed_the_target() -> None:
     assert iv.samples_for(target, int(k) - 1) == math.inf and iv.samples_for(target, int(k)) < math.inf
     assert iv.samples_for(target, 4 * int(k)) < iv.samples_for(target, 2 * int(k))  # more seeds, fewer samples
     assert math.isnan(iv.samples_for(0.0)) and math.isnan(iv.seeds_for(-1.0))
+
+
+def test_mdd_at_another_size_follows_the_variance_split() -> None:
+    """`mdd_at`: the MDD as run at the run's own size, half at four times the samples where seeds
+    add nothing, and at `samples_for(target)` samples at most the target; with a seed effect, more
+    samples approach the seeds' floor and more seeds lower it."""
+    iv = paired_bootstrap(*pair(300, rng_seed=4), lower_is_better=True)
+    assert iv.mdd_at(300) == pytest.approx(iv.mdd) and iv.mdd_at(1200) == pytest.approx(iv.mdd / 2)
+    target = iv.mdd / 3
+    assert iv.mdd_at(int(iv.samples_for(target))) <= target < iv.mdd_at(int(iv.samples_for(target)) - 1)
+    loud = paired_bootstrap(*pair(200, 3, seed_sd=2.0), lower_is_better=True)
+    floor = loud.mdd / loud.sd * math.sqrt(sum(loud.seed_var))
+    assert loud.mdd_at(200) == pytest.approx(loud.mdd) and floor < loud.mdd_at(10**7) < floor * 1.001
+    more = loud.mdd_at(200, seeds=12)  # four times the seeds: the seeds' part falls 4x, the samples' stays
+    assert loud.mdd_at(200) / 2 < more < loud.mdd_at(200)
+    assert math.isnan(loud.mdd_at(0))

@@ -51,6 +51,20 @@ class Interval:
         exclude zero at this spread, i.e. the larger half-width of the interval (module docstring)."""
         return max(self.estimate - self.low, self.high - self.estimate)
 
+    def mdd_at(self, samples: int, seeds: int | None = None) -> float:
+        """The MDD this comparison would have with `samples` test samples and `seeds` seeds a side
+        (None: as run), by the same split of the variance as `samples_for`: the seeds' part scales as
+        1 / seeds, the samples' part as 1 / samples (``mdd_at(self.samples)`` is `mdd` unless the
+        seeds' part alone exceeds the whole spread). NaN where the spread is unknown. An estimate, as
+        `samples_for`."""
+        if not samples >= 1 or not self.sd >= 0 or not all(v >= 0 for v in self.seed_var):
+            return math.nan
+        if self.sd == 0:
+            return 0.0
+        seed_part = sum(v * (s / seeds if seeds else 1) for v, s in zip(self.seed_var, self.seeds, strict=True))
+        sample_part = max(self.sd**2 - sum(self.seed_var), 0.0) * self.samples / samples
+        return self.mdd / self.sd * math.sqrt(seed_part + sample_part)
+
     def samples_for(self, target: float, seeds: int | None = None) -> float:
         """How many test samples would bring the MDD to `target`, at `seeds` seeds a side (None: as run).
 

@@ -1,0 +1,352 @@
+"""``python -m bench.studies.power``: what each claim could resolve at other test-set sizes and seed counts, against the hours it costs.
+
+For every claim with a target (its MDD at most a third of the paper's effect, `bench.report.claims`),
+the records at ``--profile`` give its paired-bootstrap interval, and `Interval.mdd_at` carries that
+spread to ``--samples`` test samples and ``--seed-counts`` seeds (the seeds' part of the variance
+scales as 1 / seeds, the samples' part as 1 / samples). A semi-supervised row without records is
+stood in for by the supervised row it starts from (`PROXIES`, named in the output): the same
+network class on the same samples, so a spread of the same order.
+
+The cost is the sweep's work (`sweep_work`: the networks ``bench.sweep all`` trains and the
+evaluations it makes, counted as the sweep shares them) times unit costs measured here on this
+machine (`measure_units`): seconds per training step of each backbone, per labelled frame of the
+semi-supervised stage, per semi-supervised step, and per evaluated sample of each set (the oracle's
+refinement at the set's evaluation settings). Writes ``<out>/power/<profile>/tradeoff.csv`` (one row
+per claim, seed count and size: the MDD, the target, the hours of that set's evaluations and of the
+whole sweep with that set at that size), ``units.csv`` and ``figures/tradeoff.{png,pdf}``, and prints
+per test set the size each target needs and the sweep's hours with every set at its size.
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import math
+import sys
+import time
+from collections import Counter
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, replace
+from pathlib import Path
+
+import matplotlib.pyplot as plt
+import pandas as pd
+import torch
+
+from backbones import build_contact_model
+from bench.core.cli import shared_parser
+from bench.core.experiments import EXPERIMENTS, SWEEP_PROFILES, SweepProfile
+from bench.core.machine import cpu_model
+from bench.core.runner import model_dir, network_key, semi_dir
+from bench.core.store import REFERENCE_DIR, RunSpec, RunStore, git_commit, short_commit
+from bench.report.bootstrap import Interval
+from bench.report.claims.measured import claim_interval
+from bench.report.claims.paper import CLAIMS, Claim, paper_effect, paper_margin
+from bench.report.claims.power import MDD_TARGET_SHARE
+from bench.report.claims.records import records_of
+from bench.report.claims.verdicts import NotTestable
+from bench.report.plots import save_figure
+from s2contact.data import SpreadSamples
+from s2contact.refine.evaluate import evaluate
+from s2contact.train.pseudo import make_pseudo_labels
+from s2contact.train.semi import EMATeacher, SemiSupervisedObjective
+from s2contact.train.trainer import SupervisedObjective, Trainer
+from s2contact.util.cli import HelpFormatter, existing_dir, parse_with_plugins, positive_int, refuses
+from s2contact.util.device import resolve_device
+from s2contact.util.io import write_text_atomic
+
+log = logging.getLogger(__name__)
+
+# a semi-supervised row -> the supervised row it is pre-trained as (its stand-in where it has no records)
+PROXIES = {"S2Contact": "GCN-Contact w/o semi", "semi-supervised": "w/o semi-supervised", "w/ semi": "w/o semi"}
+# issue 26's MDD targets: GCN-Contact against the Baseline on Perturbed joints, S2Contact against
+# ContactOpt on HO-3D-like joints, and an ADD-0.1D comparison (Table 4c's K* = 10 against K = 5: both rows
+# supervised, so measured without a stand-in)
+HEADLINE = {"t1-baseline:perturbed_joint_unaligned_mm": 1.2, "t2-contactopt:ho3d_joint_mm": 0.35, "t4c-lower-bound:ho3d_add_avg": 4.0}
+
+
+@dataclass(frozen=True)
+class Work:
+    """What ``bench.sweep all`` does at a profile and seed count, shared as the sweep shares it:
+    supervised trainings per backbone, semi-supervised stages (each labels `unlabelled_frames` per
+    pass), and evaluations per set, with each set's size and a run whose config builds it."""
+
+    seeds: int
+    trainings: Mapping[str, int]
+    semi_stages: int
+    unlabelled_frames: int
+    evaluations: Mapping[str, int]
+    set_sizes: Mapping[str, int]
+    spec: Mapping[str, RunSpec]  # set -> a run that evaluates on it
+    semi_spec: RunSpec | None
+
+
+def sweep_work(profile: SweepProfile, seeds: int) -> Work:
+    """Count the work of every experiment's grid, each trained network, semi-supervised stage and
+    evaluation once (the sweep's model folders and shared evaluations)."""
+    out = Path("work")  # the folders' names only: nothing is read or written
+    trained: dict[str, str] = {}
+    semi: set[Path] = set()
+    evals: set[tuple[str, str, str]] = set()
+    spec: dict[str, RunSpec] = {}
+    semi_spec = None
+    for exp in EXPERIMENTS.values():
+        for s in exp.specs(profile, seeds):
+            cfg = s.config
+            if cfg.train is not None and cfg.backbone is not None:
+                trained[model_dir(out, s).name] = cfg.backbone
+            if cfg.semi is not None:
+                semi.add(semi_dir(out, s))
+                semi_spec = semi_spec or s
+            network = repr(sorted(network_key(out, s)[0].items())) + str(s.seed)
+            for set_name in cfg.eval_sets:
+                evals.add((network, set_name, repr(cfg.eval_config(set_name))))
+                spec.setdefault(set_name, s)
+    sizes = {name: len(s.config.dataset(*s.config.eval_sets[name])) for name, s in spec.items()}
+    frames = 0
+    if semi_spec is not None and semi_spec.config.unlabelled_set is not None:
+        frames = len(semi_spec.config.dataset(*semi_spec.config.unlabelled_set))
+    counts = dict(Counter(e[1] for e in evals))
+    return Work(seeds, dict(Counter(trained.values())), len(semi), frames, counts, sizes, spec, semi_spec)
+
+
+def _timed(fn: Callable[[], object]) -> float:
+    start = time.perf_counter()
+    fn()
+    return time.perf_counter() - start
+
+
+def measure_units(work: Work, profile: SweepProfile, samples: int, steps: int, device: torch.device) -> dict[str, float]:
+    """Seconds per unit of work on this machine: a training step of each backbone (`steps` steps of
+    the profile's training, the first one included), a labelled frame and a step of the
+    semi-supervised stage (its labelling pass over `samples` frames, then `steps` steps), and an
+    evaluated sample of each set (the oracle's refinement of `samples` samples spread over the set
+    at its evaluation settings: the networks' forward passes are a small part of it)."""
+    units: dict[str, float] = {}
+    torch.manual_seed(0)
+    train_spec = next(s for s in work.spec.values() if s.config.train is not None)
+    train = SpreadSamples(train_spec.config.dataset(*train_spec.config.train_set), steps * profile.train.batch_size)
+    cfg = replace(profile.train, epochs=1, max_steps_per_epoch=steps, warmup_steps=0)
+    for backbone in work.trainings:
+        model = build_contact_model(backbone)
+        objective = SupervisedObjective.for_training_set(train, cfg)
+        units[f"train step {backbone}"] = _timed(lambda m=model, o=objective: Trainer(m, cfg, device).fit(train, o)) / steps
+        log.info("%s: %.2f s per training step", backbone, units[f"train step {backbone}"])
+    if work.semi_spec is not None:
+        c = work.semi_spec.config
+        assert c.backbone is not None and c.semi is not None and c.semi_train is not None and c.unlabelled_set is not None
+        semi = c.semi
+        frames = SpreadSamples(c.dataset(*c.unlabelled_set), samples)
+        teacher = build_contact_model(c.backbone, **c.model).to(device)
+        label = _timed(
+            lambda: make_pseudo_labels(teacher, frames, semi.refine, semi.filters, semi.batch_config(), semi.label_batch_size, device, 0, 0)
+        )
+        units["label frame"] = label / len(frames)
+        semi_cfg = replace(c.semi_train, epochs=1, max_steps_per_epoch=steps, warmup_steps=0)
+        student = build_contact_model(c.backbone, **c.model)
+        supervised = SupervisedObjective.for_training_set(train, semi_cfg)
+        objective = SemiSupervisedObjective(supervised, EMATeacher(student, semi.ema_decay), frames, semi, semi_cfg, device)
+        fit = _timed(lambda: Trainer(student, semi_cfg, device).fit(train, objective))
+        units["semi step"] = max(fit - label, 0.0) / steps  # the fit labels the frames once more, then steps
+        log.info("semi-supervised stage: %.2f s per labelled frame, %.2f s per step", units["label frame"], units["semi step"])
+    for set_name, s in work.spec.items():
+        ds = SpreadSamples(s.config.dataset(*s.config.eval_sets[set_name]), samples)
+        units[f"eval sample {set_name}"] = _timed(lambda d=ds, e=s.config.eval_config(set_name): evaluate(None, d, e, device, 0)) / len(ds)
+        log.info("%s: %.2f s per evaluated sample", set_name, units[f"eval sample {set_name}"])
+    return units
+
+
+def sweep_hours(work: Work, profile: SweepProfile, units: Mapping[str, float], sizes: Mapping[str, int]) -> float:
+    """Hours of ``bench.sweep all`` on this machine with each set evaluated on `sizes` samples."""
+    steps = profile.train.epochs * profile.train.max_steps_per_epoch
+    seconds = sum(n * steps * units[f"train step {b}"] for b, n in work.trainings.items())
+    if work.semi_stages:
+        semi = profile.semi_train  # one labelling pass per epoch
+        seconds += (
+            work.semi_stages * semi.epochs * (work.unlabelled_frames * units["label frame"] + semi.max_steps_per_epoch * units["semi step"])
+        )
+    seconds += sum(count * sizes[name] * units[f"eval sample {name}"] for name, count in work.evaluations.items())
+    return seconds / 3600
+
+
+def target_of(claim: Claim) -> float:
+    """The claim's MDD target: a third of the paper's effect beyond its bound (NaN where none)."""
+    return paper_margin(claim, paper_effect(claim)) * MDD_TARGET_SHARE
+
+
+def intervals(store: RunStore, profile: SweepProfile, seeds: int) -> list[tuple[Claim, Interval, str]]:
+    """(claim, interval, stand-in note) of every claim with a target that the records can measure,
+    a semi-supervised row without records stood in for by its `PROXIES` row."""
+    recorded = records_of(store, profile, seeds)
+    out = []
+    for claim in CLAIMS:
+        if claim.untestable or not target_of(claim) > 0:
+            continue
+        try:
+            out.append((claim, claim_interval(claim, recorded)[0], ""))
+            continue
+        except NotTestable as why:
+            a, b = (replace(side, row=PROXIES.get(side.row, side.row)) for side in (claim.a, claim.b))
+            if (a.row, b.row) == (claim.a.row, claim.b.row) or (a.row, a.metric) == (b.row, b.metric):
+                log.info("%s: %s", claim.key, why)
+                continue
+        try:
+            iv = claim_interval(replace(claim, a=a, b=b, needs_pseudo_labels=False), recorded)[0]
+        except NotTestable as why:
+            log.info("%s: %s", claim.key, why)
+            continue
+        out.append((claim, iv, f"the spread of {a.row} vs {b.row}"))
+    return out
+
+
+def tradeoff(
+    found: Sequence[tuple[Claim, Interval, str]],
+    works: Mapping[int, Work],
+    profile: SweepProfile,
+    units: Mapping[str, float],
+    sizes: Sequence[int],
+) -> pd.DataFrame:
+    """One row per claim, seed count (`works`' keys) and test-set size: the MDD there, the target,
+    and the hours of that set's evaluations and of the whole sweep with that set at that size."""
+    rows = []
+    for seeds, work in works.items():
+        for claim, iv, note in found:
+            name = claim.a.metric.partition("_")[0]
+            for n in sizes:
+                rows.append(
+                    {
+                        "claim": claim.key,
+                        "set": name,
+                        "rows": f"{claim.a.row} vs {claim.b.row}",
+                        "stand_in": note,
+                        "seeds": seeds,
+                        "samples": n,
+                        "mdd": iv.mdd_at(n, seeds),
+                        "target": target_of(claim),
+                        "mdd_as_run": iv.mdd,
+                        "samples_as_run": iv.samples,
+                        "seeds_as_run": f"{iv.seeds[0]}/{iv.seeds[1]}",
+                        "set_eval_hours": work.evaluations[name] * n * units[f"eval sample {name}"] / 3600,
+                        "sweep_hours": sweep_hours(work, profile, units, {**work.set_sizes, name: n}),
+                    }
+                )
+    return pd.DataFrame(rows)
+
+
+def needs(found: Sequence[tuple[Claim, Interval, str]], seed_counts: Sequence[int]) -> pd.DataFrame:
+    """Per claim and seed count: the test samples its target needs (`Interval.samples_for`; inf
+    where the seeds' spread alone exceeds it) and the fewest seeds that can meet it, for the claims'
+    own target and, for the `HEADLINE` comparisons, the issue's."""
+    rows = []
+    for seeds in seed_counts:
+        for claim, iv, note in found:
+            target, issue = target_of(claim), HEADLINE.get(claim.key, math.nan)
+            row = {"claim": claim.key, "set": claim.a.metric.partition("_")[0], "stand_in": note, "seeds": seeds, "target": target}
+            row |= {"samples_for_target": iv.samples_for(target, seeds), "seeds_for_target": iv.seeds_for(target)}
+            row |= {"issue_target": issue, "samples_for_issue_target": iv.samples_for(issue, seeds) if issue > 0 else math.nan}
+            rows.append(row)
+    return pd.DataFrame(rows)
+
+
+def headline_sizes(need: pd.DataFrame, work: Work) -> dict[str, float]:
+    """Each set's size for its `HEADLINE` comparisons' issue targets at `work`'s seeds (the largest
+    any of them needs; inf where the seeds alone cannot meet one); a set without one keeps its
+    profile's size."""
+    part = need[(need["seeds"] == work.seeds) & need["issue_target"].notna()]
+    sizes: dict[str, float] = dict(work.set_sizes)
+    for name, group in part.groupby("set"):
+        sizes[str(name)] = float(group["samples_for_issue_target"].max())
+    return sizes
+
+
+def plot(df: pd.DataFrame, path: Path, provenance: str) -> Path:
+    """One panel per `HEADLINE` comparison: its MDD against the sweep's hours with its set at each
+    size (the others at the profile's), one line style per seed count; the issue's target dashed."""
+    keys = [k for k in HEADLINE if k in set(df["claim"])]
+    fig, axes = plt.subplots(1, max(len(keys), 1), figsize=(3.6 * max(len(keys), 1), 3.2), layout="constrained", squeeze=False)
+    styles = dict(zip(sorted(df["seeds"].unique()), ["-", "--", ":", "-."]))
+    for ax, key in zip(axes[0], keys):
+        part = df[df["claim"] == key]
+        for seeds, g in part.groupby("seeds"):
+            ax.plot(g["sweep_hours"], g["mdd"], color="C0", ls=styles[seeds], marker="o", ms=3, label=f"{seeds} seeds")
+            for n, x, y in zip(g["samples"], g["sweep_hours"], g["mdd"]):
+                if seeds == min(styles):
+                    ax.annotate(str(n), (x, y), fontsize=5, xytext=(2, 2), textcoords="offset points")
+        ax.axhline(HEADLINE[key], color="C3", ls="--", lw=0.8, label=f"target {HEADLINE[key]:g}")
+        ax.set(title=f"{part['rows'].iloc[0]}\n{key.partition(':')[2]} ({part['set'].iloc[0]} test samples marked)", xscale="log")
+        ax.set(xlabel="sweep all: hours on this machine", ylabel="minimum detectable difference")
+        ax.title.set_fontsize(7)
+        ax.grid(alpha=0.3, which="both")
+        ax.legend(fontsize=6)
+    return save_figure(fig, path, provenance)
+
+
+@refuses
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(
+        prog="python -m bench.studies.power",
+        description=__doc__.splitlines()[0],
+        formatter_class=HelpFormatter,
+        parents=[shared_parser("out", "profile", "seeds", "device", profile={"default": "converged"}, seeds={"default": 3})],
+    )
+    ap.add_argument("--store", type=existing_dir, default=REFERENCE_DIR, help="the folder holding the records' runs/ (default: results)")
+    ap.add_argument("--samples", default="25,50,100,200,400,800,1600", help="test-set sizes, comma-separated")
+    ap.add_argument("--seed-counts", default="3,5", help="seed counts, comma-separated")
+    ap.add_argument("--measure", type=positive_int, default=4, help="samples (and frames) timed per set")
+    ap.add_argument("--steps", type=positive_int, default=5, help="training steps timed per backbone")
+    ap.add_argument("--budget-hours", type=float, default=16.0, help="the sweep's budget on this machine (issue 26: 16)")
+    args = parse_with_plugins(ap, argv, intermixed=True)
+    try:
+        sizes = sorted({positive_int(w) for w in args.samples.split(",")})
+        seed_counts = sorted({positive_int(w) for w in args.seed_counts.split(",")})
+    except (argparse.ArgumentTypeError, ValueError) as err:
+        ap.error(f"--samples / --seed-counts: {err}")
+    profile = SWEEP_PROFILES[args.profile]
+    device = resolve_device(args.device)
+    found = intervals(RunStore(args.store / "runs"), profile, args.seeds)
+    if not found:
+        ap.error(f"{args.store / 'runs'}: no record at profile {args.profile} measures a claim with a target")
+    works = {s: sweep_work(profile, s) for s in seed_counts}
+    units = measure_units(works[seed_counts[0]], profile, args.measure, args.steps, device)
+    root = args.out / "power" / profile.name
+    commit, cpu = short_commit(git_commit()), cpu_model()
+    unit_df = pd.DataFrame({"unit": list(units), "seconds": list(units.values())}).assign(cpu=cpu, device=device.type, commit=commit)
+    write_text_atomic(root / "units.csv", unit_df.to_csv(index=False))
+    df = tradeoff(found, works, profile, units, sizes).assign(cpu=cpu, commit=commit)
+    write_text_atomic(root / "tradeoff.csv", df.to_csv(index=False))
+    need = needs(found, seed_counts).assign(commit=commit)
+    write_text_atomic(root / "needs.csv", need.to_csv(index=False))
+    rows = []
+    for seeds, work in works.items():
+        sized = headline_sizes(need, work)
+        hours = sweep_hours(work, profile, units, sized) if all(math.isfinite(v) for v in sized.values()) else math.inf
+        rows += [
+            {
+                "seeds": seeds,
+                "set": k,
+                "samples": v,
+                "sweep_hours": hours,
+                "profile_hours": sweep_hours(work, profile, units, work.set_sizes),
+            }
+            for k, v in sized.items()
+        ]
+    chosen = pd.DataFrame(rows).assign(budget_hours=args.budget_hours, cpu=cpu, commit=commit)
+    write_text_atomic(root / "choice.csv", chosen.to_csv(index=False))
+    command = "python -m bench.studies.power " + " ".join(sys.argv[1:] if argv is None else argv)
+    plot(df, root / "figures" / "tradeoff.png", f"{command}; commit {commit}; {cpu}")
+    print(unit_df.to_string(index=False, float_format=lambda x: f"{x:.3f}"))
+    print(need[need["issue_target"].notna()].to_string(index=False, float_format=lambda x: f"{x:.2f}"))
+    for seeds, part in chosen.groupby("seeds"):
+        sizes_text = ", ".join(f"{r.set} {r.samples:.0f}" for r in part.itertuples())
+        hours, base = part["sweep_hours"].iloc[0], part["profile_hours"].iloc[0]
+        print(
+            f"{seeds} seeds: the issue's targets need {sizes_text} test samples: {hours:.1f} h for sweep all "
+            f"({base:.1f} h at the profile's sizes; budget {args.budget_hours:g} h)"
+        )
+    written = ", ".join(str(root / f) for f in ("tradeoff.csv", "needs.csv", "choice.csv", "units.csv", "figures/tradeoff.png"))
+    print(f"wrote {written}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
