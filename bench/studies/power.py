@@ -156,17 +156,22 @@ def measure_units(work: Work, profile: SweepProfile, samples: int, steps: int, d
     return units
 
 
-def sweep_hours(work: Work, profile: SweepProfile, units: Mapping[str, float], sizes: Mapping[str, int]) -> float:
-    """Hours of ``bench.sweep all`` on this machine with each set evaluated on `sizes` samples."""
+def sweep_parts(work: Work, profile: SweepProfile, units: Mapping[str, float], sizes: Mapping[str, float]) -> dict[str, float]:
+    """Hours of each part of ``bench.sweep all`` on this machine with each set evaluated on `sizes`
+    samples: ``training``, ``semi`` (one labelling pass of every unlabelled frame per epoch, then the
+    epoch's steps) and ``eval <set>``."""
     steps = profile.train.epochs * profile.train.max_steps_per_epoch
-    seconds = sum(n * steps * units[f"train step {b}"] for b, n in work.trainings.items())
-    if work.semi_stages:
-        semi = profile.semi_train  # one labelling pass per epoch
-        seconds += (
-            work.semi_stages * semi.epochs * (work.unlabelled_frames * units["label frame"] + semi.max_steps_per_epoch * units["semi step"])
-        )
-    seconds += sum(count * sizes[name] * units[f"eval sample {name}"] for name, count in work.evaluations.items())
-    return seconds / 3600
+    parts = {"training": sum(n * steps * units[f"train step {b}"] for b, n in work.trainings.items())}
+    semi = profile.semi_train
+    per_pass = work.unlabelled_frames * units.get("label frame", 0.0) + semi.max_steps_per_epoch * units.get("semi step", 0.0)
+    parts["semi"] = work.semi_stages * semi.epochs * per_pass
+    parts |= {f"eval {name}": count * sizes[name] * units[f"eval sample {name}"] for name, count in work.evaluations.items()}
+    return {k: v / 3600 for k, v in parts.items()}
+
+
+def sweep_hours(work: Work, profile: SweepProfile, units: Mapping[str, float], sizes: Mapping[str, float]) -> float:
+    """Hours of ``bench.sweep all`` on this machine with each set evaluated on `sizes` samples."""
+    return sum(sweep_parts(work, profile, units, sizes).values())
 
 
 def target_of(claim: Claim) -> float:
@@ -318,31 +323,18 @@ def main(argv: list[str] | None = None) -> int:
     write_text_atomic(root / "needs.csv", need.to_csv(index=False))
     rows = []
     for seeds, work in works.items():
-        sized = headline_sizes(need, work)
-        hours = sweep_hours(work, profile, units, sized) if all(math.isfinite(v) for v in sized.values()) else math.inf
-        rows += [
-            {
-                "seeds": seeds,
-                "set": k,
-                "samples": v,
-                "sweep_hours": hours,
-                "profile_hours": sweep_hours(work, profile, units, work.set_sizes),
-            }
-            for k, v in sized.items()
-        ]
+        for sizing, sized in (("profile", dict(work.set_sizes)), ("issue targets", headline_sizes(need, work))):
+            parts = sweep_parts(work, profile, units, sized) if all(math.isfinite(v) for v in sized.values()) else {}
+            row = {"seeds": seeds, "sizing": sizing} | {f"samples {k}": v for k, v in sized.items()}
+            rows.append(row | {f"hours {k}": v for k, v in parts.items()} | {"hours": sum(parts.values()) if parts else math.inf})
     chosen = pd.DataFrame(rows).assign(budget_hours=args.budget_hours, cpu=cpu, commit=commit)
     write_text_atomic(root / "choice.csv", chosen.to_csv(index=False))
     command = "python -m bench.studies.power " + " ".join(sys.argv[1:] if argv is None else argv)
     plot(df, root / "figures" / "tradeoff.png", f"{command}; commit {commit}; {cpu}")
     print(unit_df.to_string(index=False, float_format=lambda x: f"{x:.3f}"))
     print(need[need["issue_target"].notna()].to_string(index=False, float_format=lambda x: f"{x:.2f}"))
-    for seeds, part in chosen.groupby("seeds"):
-        sizes_text = ", ".join(f"{r.set} {r.samples:.0f}" for r in part.itertuples())
-        hours, base = part["sweep_hours"].iloc[0], part["profile_hours"].iloc[0]
-        print(
-            f"{seeds} seeds: the issue's targets need {sizes_text} test samples: {hours:.1f} h for sweep all "
-            f"({base:.1f} h at the profile's sizes; budget {args.budget_hours:g} h)"
-        )
+    with pd.option_context("display.width", 200, "display.max_columns", 30):
+        print(chosen.drop(columns=["cpu", "commit"]).to_string(index=False, float_format=lambda x: f"{x:.1f}"))
     written = ", ".join(str(root / f) for f in ("tradeoff.csv", "needs.csv", "choice.csv", "units.csv", "figures/tradeoff.png"))
     print(f"wrote {written}")
     return 0
