@@ -5,6 +5,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import pytest
 from PIL import Image
 
 from bench.core.experiments import SWEEP_PROFILES, get_experiment
@@ -100,3 +101,21 @@ def test_the_provenance_footer_sits_below_a_bottom_legend(tmp_path: Path) -> Non
     assert footer.get_text().startswith("python -m bench.report.plots")
     assert footer.get_window_extent(renderer).y1 <= legend.get_window_extent(renderer).y0
     assert (tmp_path / "f.png").is_file() and (tmp_path / "f.pdf").is_file()
+
+
+def test_the_ablation_markers_are_labelled_with_their_values(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """Each measured marker carries its mean as the table prints it: d = 2, 4, 6 at 9.2, 9.4, 9.6 mm
+    (ContactPose, unaligned) and, on HO-3D, the seeds' mean 5.7, 5.9, 6.1 mm."""
+    from bench.report import plots
+
+    profile, store, figures = SWEEP_PROFILES["smoke"], RunStore(tmp_path / "runs"), []
+    for spec in get_experiment("ablation_d").specs(profile, 2):
+        if spec.config.backbone is not None:
+            d = spec.config.model["d"]
+            metrics = {f"{s}_{k}_mm": 5.0 + d / 10 + spec.seed for s in ("contactpose", "ho3d") for k in ("joint", "mesh")}
+            metrics |= {f"contactpose_{k}_unaligned_mm": 9.0 + d / 10 for k in ("joint", "mesh")}
+            store.write(spec, metrics, {"total_s": 1.0}, RunExtra(history=(_epoch(0),)))
+    monkeypatch.setattr(plots, "save_figure", lambda fig, path, provenance: figures.append(fig) or path)
+    plot_ablation(store, "ablation_d", profile, 2, tmp_path)
+    cp, ho3d = ([t.get_text() for t in ax.texts] for ax in figures[0].axes[:2])
+    assert cp == ["9.2", "9.4", "9.6"] * 2 and ho3d == ["5.7", "5.9", "6.1"] * 2  # joint, then mesh

@@ -114,6 +114,8 @@ def plot_ablation(store: RunStore, experiment: str, profile: SweepProfile, seeds
             mean = [np.nanmean(by_x[x]) for x in xs]
             std = [np.nanstd(by_x[x], ddof=1) if len(by_x[x]) > 1 else 0.0 for x in xs]
             line = ax.errorbar(xs, mean, yerr=std, marker=marker, capsize=3, label=f"{kind} (measured)")
+            for x, y in zip(xs, mean):  # each marker labelled with its value, as the table prints it (mm)
+                ax.annotate(f"{y:.1f}", (x, y), xytext=(4, 3), textcoords="offset points", fontsize=6, color=line[0].get_color())
             if marks:
                 mx = sorted(marks)
                 ax.plot(mx, [marks[x] for x in mx], marker=marker, ls="--", mfc="none", color=line[0].get_color(), label=f"{kind} (paper)")
