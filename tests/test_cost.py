@@ -60,13 +60,13 @@ def test_world_inputs_are_the_worlds_test_samples() -> None:
     from s2contact.data.batch import BatchConfig, make_batch
     from s2contact.data.registry import build_dataset
 
-    work = Workload(batch=3, object_points=64, source="world")
+    work = Workload(batch=3, object_points=64, source="world", world_profile="smoke")  # the quick world's mechanics, smaller
     pos, feat = work.inputs()
     assert pos.shape == (3, 778 + 64, 3) and feat.shape == (3, 778 + 64, 25)
     again = work.inputs()
     assert torch.equal(pos, again[0]) and torch.equal(feat, again[1])
-    ds = build_dataset("synth_perturbed_contactpose", "test")
-    want = make_batch([ds[i] for i in range(3)], BatchConfig(obj_points=64), torch.Generator().manual_seed(0))
+    ds = build_dataset("synth_perturbed_contactpose", "test", profile="smoke")
+    want = make_batch([ds[i % len(ds)] for i in range(3)], BatchConfig(obj_points=64), torch.Generator().manual_seed(0))
     assert torch.equal(pos, want.pos) and torch.equal(feat, want.feat)
     with pytest.raises(ValueError, match="hand_points=50"):
         Workload(hand_points=50, source="world")

@@ -58,6 +58,7 @@ def _free_port() -> int:
         return s.getsockname()[1]
 
 
+@pytest.mark.slow
 def test_two_gloo_processes_agree_with_one(tmp_path: Path) -> None:
     root = str(tmp_path / "cache")
     build_dataset("synth_perturbed_contactpose", "train", profile="smoke", root=root)  # generated once, before the workers
@@ -92,6 +93,7 @@ def test_an_uneven_split_is_refused(tmp_path: Path) -> None:
     assert set(whole) == {"hand_nll", "obj_nll"}
 
 
+@pytest.mark.slow
 @pytest.mark.skipif(shutil.which("torchrun") is None, reason="torchrun is not on PATH")
 def test_torchrun_trains_a_run(tmp_path: Path) -> None:
     env = {**os.environ, "S2CONTACT_CACHE": str(tmp_path / "cache"), "OMP_NUM_THREADS": "1"}

@@ -111,6 +111,7 @@ V1_FINGERPRINTS = {  # measured before the estimator had its image-based terms (
 }
 
 
+@pytest.mark.slow
 def test_v1_world_draws_what_it_always_drew(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.setenv("S2CONTACT_CACHE", str(tmp_path))
     for (name, split), expected in V1_FINGERPRINTS.items():

@@ -34,6 +34,7 @@ def world(tmp_path_factory: pytest.TempPathFactory) -> tuple[GraspDataset, Grasp
     return GraspDataset(folder, "train", "learning"), GraspDataset(folder, "test", "learning")
 
 
+@pytest.mark.slow
 def test_a_few_hundred_steps_take_the_validation_nll_clearly_below_chance(world) -> None:
     train, test = world
     assert (len(train), len(test)) == (32, 8)

@@ -124,7 +124,7 @@ def test_a_sweep_with_overrides_records_them_apart(
     assert "unknown override 'train.epoch'" in capsys.readouterr().err
 
 
-def test_a_set_can_have_its_own_size() -> None:
+def test_a_set_can_have_its_own_size(monkeypatch: pytest.MonkeyPatch) -> None:
     """``data.set.<dataset>/<split>.*``: the semi-supervised rows' unlabelled frames at another data
     profile and a test set cut to N spread samples; rows that do not read the set keep their config
     and id, the sized set changes only the folders of what it feeds, and the sizes round-trip."""
@@ -141,11 +141,14 @@ def test_a_set_can_have_its_own_size() -> None:
     out = Path("out")
     assert model_dir(out, sized[2]) == model_dir(out, default[2]) == model_dir(out, sized[1])  # one pre-trained teacher
     assert semi_dir(out, sized[2]) != semi_dir(out, default[2])
-    assert len(semi.dataset("synth_ho3d", "train")) == 8 * 6  # the quick profile's 8 sequences of 6 frames
     test, full = semi.dataset("synth_ho3d", "evaluation"), default[2].config.dataset("synth_ho3d", "evaluation")
     first, middle, last = test.indices
     assert len(full) > 3 and (first, last) == (0, len(full) - 1) and abs(middle - (len(full) - 1) / 2) <= 0.5
     assert test[1].hand_joints.tolist() == full[middle].hand_joints.tolist()
+    built = []  # the unlabelled frames are built at their own profile, the other sets at the run's
+    monkeypatch.setattr("bench.core.run_config.build_dataset", lambda name, split, **kw: built.append((name, split, kw["profile"])) or full)
+    semi.dataset("synth_ho3d", "train"), semi.dataset("synth_ho3d", "evaluation")
+    assert built == [("synth_ho3d", "train", "quick"), ("synth_ho3d", "evaluation", "smoke")]
 
 
 @pytest.mark.parametrize(

@@ -114,12 +114,14 @@ def test_rerun_skips_and_force_reruns(smoke_run: Path, capsys: pytest.CaptureFix
     assert quiet.err == "" and "untrained K=10" in quiet.out  # -q: the table alone
 
 
+@pytest.mark.slow
 def test_same_seed_gives_byte_identical_tables(smoke_run: Path, tmp_path: Path) -> None:
     assert sweep.main(["ablation_k", "--profile", "smoke", "--out", str(tmp_path)]) == 0
     for name in ("table4a_ablation_k.csv", "table4_ablation.tex", "table4_ablation_companion.tex"):
         assert (tmp_path / name).read_bytes() == (smoke_run / name).read_bytes()
 
 
+@pytest.mark.slow
 def test_a_killed_sweep_loses_only_the_run_in_flight(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     calls = {"n": 0}
     from bench.core import executors
@@ -222,6 +224,7 @@ def test_the_same_model_is_trained_once_across_experiments() -> None:
     assert model_dir(Path("r"), table4b["d=2"]) != model_dir(Path("r"), table4b["d=4"])
 
 
+@pytest.mark.slow
 def test_semi_supervised_sweep_end_to_end(tmp_path: Path) -> None:
     """Table 2 at smoke size: three trained rows, the input row, Liu et al. as published only; the
     S2Contact run records its pseudo-label counts per epoch and exports its accepted labels."""
@@ -301,7 +304,7 @@ def _tiny(monkeypatch: pytest.MonkeyPatch) -> None:
     )
 
 
-@pytest.mark.parametrize("executor", ["process", "ray", "slurm"])
+@pytest.mark.parametrize("executor", ["process", pytest.param("ray", marks=pytest.mark.slow), "slurm"])
 def test_executors_give_the_records_of_local(executor: str, tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     """A one-run sweep on each executor: the same metrics as `local` (to float rounding: workers run
     with other thread counts, which reorders float reductions; measured differences ~1e-8 relative)."""

@@ -63,6 +63,7 @@ class Workload:
     object_points: int = 2048
     features: int = NUM_FEATURES
     source: InputSource = "random"
+    world_profile: str = "quick"  # the data profile of the world inputs (the sweeps' default world)
 
     def __post_init__(self) -> None:
         if self.source not in INPUT_SOURCES:
@@ -97,20 +98,20 @@ class Workload:
         b = self.batch if batch is None else batch
         gen = torch.Generator().manual_seed(0)
         if self.source == "world":
-            pos, feat = world_inputs(b, self.object_points, gen)
+            pos, feat = world_inputs(b, self.object_points, gen, self.world_profile)
         else:
             pos = torch.rand(b, self.points, 3, generator=gen) * 0.2
             feat = torch.randn(b, self.points, self.features, generator=gen)
         return pos.to(device), feat.to(device)
 
 
-def world_inputs(batch: int, object_points: int, generator: torch.Generator) -> tuple[torch.Tensor, torch.Tensor]:
-    """The network inputs of the first `batch` test samples of `WORLD_DATASET` (quick profile),
+def world_inputs(batch: int, object_points: int, generator: torch.Generator, profile: str = "quick") -> tuple[torch.Tensor, torch.Tensor]:
+    """The network inputs of the first `batch` test samples of `WORLD_DATASET` at data `profile`,
     cycling through the set when it has fewer: (B, 778 + object_points, 3) and (B, N, 25)."""
     from s2contact.data.batch import BatchConfig, make_batch
     from s2contact.data.registry import build_dataset
 
-    ds = build_dataset(WORLD_DATASET, "test")
+    ds = build_dataset(WORLD_DATASET, "test", profile=profile)
     b = make_batch([ds[i % len(ds)] for i in range(batch)], BatchConfig(obj_points=object_points), generator)
     return b.pos, b.feat
 
