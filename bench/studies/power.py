@@ -265,21 +265,25 @@ def headline_sizes(need: pd.DataFrame, work: Work) -> dict[str, float]:
 
 
 def plot(df: pd.DataFrame, path: Path, provenance: str) -> Path:
-    """One panel per `HEADLINE` comparison: its MDD against the sweep's hours with its set at each
-    size (the others at the profile's), one line style per seed count; the issue's target dashed."""
+    """One panel per `HEADLINE` comparison: its MDD against the hours its set's evaluations take at
+    each size (the rest of the sweep, the same at every size, in the title), one line style per
+    seed count; the issue's target dashed."""
     keys = [k for k in HEADLINE if k in set(df["claim"])]
-    fig, axes = plt.subplots(1, max(len(keys), 1), figsize=(3.6 * max(len(keys), 1), 3.2), layout="constrained", squeeze=False)
+    fig, axes = plt.subplots(1, max(len(keys), 1), figsize=(3.8 * max(len(keys), 1), 3.4), layout="constrained", squeeze=False)
     styles = dict(zip(sorted(df["seeds"].unique()), ["-", "--", ":", "-."]))
     for ax, key in zip(axes[0], keys):
         part = df[df["claim"] == key]
+        rest = []
         for seeds, g in part.groupby("seeds"):
-            ax.plot(g["sweep_hours"], g["mdd"], color="C0", ls=styles[seeds], marker="o", ms=3, label=f"{seeds} seeds")
-            for n, x, y in zip(g["samples"], g["sweep_hours"], g["mdd"]):
-                if seeds == min(styles):
+            ax.plot(g["set_eval_hours"], g["mdd"], color="C0", ls=styles[seeds], marker="o", ms=3, label=f"{seeds} seeds")
+            rest.append(f"{(g['sweep_hours'] - g['set_eval_hours']).iloc[0]:.0f} h at {seeds} seeds")
+            if seeds == min(styles):
+                for n, x, y in zip(g["samples"], g["set_eval_hours"], g["mdd"]):
                     ax.annotate(str(n), (x, y), fontsize=5, xytext=(2, 2), textcoords="offset points")
         ax.axhline(HEADLINE[key], color="C3", ls="--", lw=0.8, label=f"target {HEADLINE[key]:g}")
-        ax.set(title=f"{part['rows'].iloc[0]}\n{key.partition(':')[2]} ({part['set'].iloc[0]} test samples marked)", xscale="log")
-        ax.set(xlabel="sweep all: hours on this machine", ylabel="minimum detectable difference")
+        name = part["set"].iloc[0]
+        ax.set(title=f"{part['rows'].iloc[0]}: {key.partition(':')[2]}\nthe rest of sweep all: {', '.join(rest)}", xscale="log")
+        ax.set(xlabel=f"hours of the {name} evaluations (test samples marked)", ylabel="minimum detectable difference")
         ax.title.set_fontsize(7)
         ax.grid(alpha=0.3, which="both")
         ax.legend(fontsize=6)
