@@ -90,3 +90,15 @@ def test_a_store_without_records_is_refused_in_one_line(tmp_path: Path, capsys: 
     with pytest.raises(SystemExit):
         power.main(["--store", str(tmp_path), "--out", str(tmp_path), "--profile", "smoke"])
     assert "no record at profile smoke measures a claim with a target" in capsys.readouterr().err
+
+
+def test_every_unit_of_the_sweeps_work_is_measured() -> None:
+    """A training step of each backbone, a labelled frame and a step of the semi-supervised stage,
+    and a sample of each evaluation set: each timed after its warm-up, each a positive number of
+    seconds (no value asserted: timings are the benchmarks' business)."""
+    import torch
+
+    work = power.sweep_work(SMOKE, 1)
+    units = power.measure_units(work, SMOKE, 1, 1, torch.device("cpu"))
+    want = {f"train step {b}" for b in work.trainings} | {"label frame", "semi step"} | {f"eval sample {s}" for s in work.evaluations}
+    assert set(units) == want and all(v >= 0 for v in units.values()) and units["label frame"] > 0

@@ -46,11 +46,11 @@ from bench.report.claims.power import MDD_TARGET_SHARE
 from bench.report.claims.records import records_of
 from bench.report.claims.verdicts import NotTestable
 from bench.report.plots import save_figure
-from s2contact.data import SpreadSamples
+from s2contact.data import SampleDataset, SpreadSamples
 from s2contact.refine.evaluate import evaluate
 from s2contact.train.pseudo import make_pseudo_labels
 from s2contact.train.semi import EMATeacher, SemiSupervisedObjective
-from s2contact.train.trainer import SupervisedObjective, Trainer
+from s2contact.train.trainer import Objective, SupervisedObjective, TrainConfig, Trainer
 from s2contact.util.cli import HelpFormatter, existing_dir, parse_with_plugins, positive_int, refuses
 from s2contact.util.device import resolve_device
 from s2contact.util.io import write_text_atomic
@@ -117,41 +117,54 @@ def _timed(fn: Callable[[], object]) -> float:
 
 
 def measure_units(work: Work, profile: SweepProfile, samples: int, steps: int, device: torch.device) -> dict[str, float]:
-    """Seconds per unit of work on this machine: a training step of each backbone (`steps` steps of
-    the profile's training, the first one included), a labelled frame and a step of the
-    semi-supervised stage (its labelling pass over `samples` frames, then `steps` steps), and an
+    """Seconds per unit of work on this machine, each after an untimed warm-up of the same code on
+    one unit (first calls import and compile: seconds that a sweep pays once): a training step of
+    each backbone (`steps` steps of the profile's training), a labelled frame and a step of the
+    semi-supervised stage (a labelling pass over `samples` frames, then `steps` steps), and an
     evaluated sample of each set (the oracle's refinement of `samples` samples spread over the set
-    at its evaluation settings: the networks' forward passes are a small part of it)."""
+    at its evaluation settings, in the evaluation's batches; the networks' forward passes are a
+    small part of it)."""
     units: dict[str, float] = {}
     torch.manual_seed(0)
     train_spec = next(s for s in work.spec.values() if s.config.train is not None)
     train = SpreadSamples(train_spec.config.dataset(*train_spec.config.train_set), steps * profile.train.batch_size)
-    cfg = replace(profile.train, epochs=1, max_steps_per_epoch=steps, warmup_steps=0)
+
+    def fit(model: torch.nn.Module, cfg: TrainConfig, n: int, objective: Callable[[TrainConfig], Objective]) -> float:
+        one = replace(cfg, epochs=1, max_steps_per_epoch=n, warmup_steps=0)
+        return _timed(lambda: Trainer(model, one, device).fit(train, objective(one)))
+
     for backbone in work.trainings:
         model = build_contact_model(backbone)
-        objective = SupervisedObjective.for_training_set(train, cfg)
-        units[f"train step {backbone}"] = _timed(lambda m=model, o=objective: Trainer(m, cfg, device).fit(train, o)) / steps
+        fit(model, profile.train, 1, lambda c: SupervisedObjective.for_training_set(train, c))  # warm-up
+        units[f"train step {backbone}"] = fit(model, profile.train, steps, lambda c: SupervisedObjective.for_training_set(train, c)) / steps
         log.info("%s: %.2f s per training step", backbone, units[f"train step {backbone}"])
     if work.semi_spec is not None:
         c = work.semi_spec.config
         assert c.backbone is not None and c.semi is not None and c.semi_train is not None and c.unlabelled_set is not None
-        semi = c.semi
-        frames = SpreadSamples(c.dataset(*c.unlabelled_set), samples)
+        semi, pool = c.semi, c.dataset(*c.unlabelled_set)
         teacher = build_contact_model(c.backbone, **c.model).to(device)
-        label = _timed(
-            lambda: make_pseudo_labels(teacher, frames, semi.refine, semi.filters, semi.batch_config(), semi.label_batch_size, device, 0, 0)
-        )
-        units["label frame"] = label / len(frames)
-        semi_cfg = replace(c.semi_train, epochs=1, max_steps_per_epoch=steps, warmup_steps=0)
+
+        def label(frames: SampleDataset) -> float:
+            cfg = semi.batch_config()
+            return _timed(lambda: make_pseudo_labels(teacher, frames, semi.refine, semi.filters, cfg, semi.label_batch_size, device, 0, 0))
+
+        label(SpreadSamples(pool, 1))  # warm-up
+        frames = SpreadSamples(pool, samples)
+        units["label frame"] = label(frames) / len(frames)
         student = build_contact_model(c.backbone, **c.model)
-        supervised = SupervisedObjective.for_training_set(train, semi_cfg)
-        objective = SemiSupervisedObjective(supervised, EMATeacher(student, semi.ema_decay), frames, semi, semi_cfg, device)
-        fit = _timed(lambda: Trainer(student, semi_cfg, device).fit(train, objective))
-        units["semi step"] = max(fit - label, 0.0) / steps  # the fit labels the frames once more, then steps
+
+        def semi_objective(cfg: TrainConfig) -> Objective:
+            supervised = SupervisedObjective.for_training_set(train, cfg)
+            return SemiSupervisedObjective(supervised, EMATeacher(student, semi.ema_decay), frames, semi, cfg, device)
+
+        seconds = fit(student, c.semi_train, steps, semi_objective)  # its epoch starts with a labelling pass of the frames
+        units["semi step"] = max(seconds - units["label frame"] * len(frames), 0.0) / steps
         log.info("semi-supervised stage: %.2f s per labelled frame, %.2f s per step", units["label frame"], units["semi step"])
     for set_name, s in work.spec.items():
-        ds = SpreadSamples(s.config.dataset(*s.config.eval_sets[set_name]), samples)
-        units[f"eval sample {set_name}"] = _timed(lambda d=ds, e=s.config.eval_config(set_name): evaluate(None, d, e, device, 0)) / len(ds)
+        full, cfg = s.config.dataset(*s.config.eval_sets[set_name]), s.config.eval_config(set_name)
+        evaluate(None, SpreadSamples(full, 1), cfg, device, 0)  # warm-up
+        ds = SpreadSamples(full, samples)
+        units[f"eval sample {set_name}"] = _timed(lambda d=ds, e=cfg: evaluate(None, d, e, device, 0)) / len(ds)
         log.info("%s: %.2f s per evaluated sample", set_name, units[f"eval sample {set_name}"])
     return units
 
@@ -301,8 +314,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--store", type=existing_dir, default=REFERENCE_DIR, help="the folder holding the records' runs/ (default: results)")
     ap.add_argument("--samples", default="25,50,100,200,400,800,1600", help="test-set sizes, comma-separated")
     ap.add_argument("--seed-counts", default="3,5", help="seed counts, comma-separated")
-    ap.add_argument("--measure", type=positive_int, default=4, help="samples (and frames) timed per set")
-    ap.add_argument("--steps", type=positive_int, default=5, help="training steps timed per backbone")
+    ap.add_argument("--measure", type=positive_int, default=32, help="samples (and frames) timed per set: one evaluation batch")
+    ap.add_argument("--steps", type=positive_int, default=10, help="training steps timed per backbone")
     ap.add_argument("--budget-hours", type=float, default=16.0, help="the sweep's budget on this machine (issue 26: 16)")
     args = parse_with_plugins(ap, argv, intermixed=True)
     try:
