@@ -87,7 +87,10 @@ SWEEP_PROFILES = {
         "quick",
         TrainConfig(epochs=16, batch_size=16, obj_points=512, max_steps_per_epoch=25, lr_schedule="cosine", warmup_steps=20),
         EvalConfig(batch_size=32, refine=REFINE_CONFIGS["contactpose"]),
-        TrainConfig(epochs=4, batch_size=16, obj_points=512, max_steps_per_epoch=25),
+        # one epoch of 100 steps: the teacher labels the 2,400 frames once (the paper does not say how
+        # often it relabels; a pass in each of 4 epochs of 25 steps made the stage 26.6 of sweep all's
+        # 36.2 hours at 3 seeds on 2 cores, results/power/converged-f368148/)
+        TrainConfig(epochs=1, batch_size=16, obj_points=512, max_steps_per_epoch=100),
         SemiConfig(obj_points=512),
         EvalConfig(batch_size=32, refine=REFINE_CONFIGS["image"], hand_object_metrics=True),
         # the semi-supervised stage acts on the paper-size HO-3D-like training split (60 sequences of
