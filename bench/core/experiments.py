@@ -28,6 +28,13 @@ from s2contact.train.trainer import TRAIN_PRESETS, TrainConfig
 
 TRAIN_SET = ("synth_perturbed_contactpose", "train")
 UNLABELLED_SET = ("synth_ho3d", "train")  # the semi-supervised stage's frames (no contact labels)
+# each evaluation set's (dataset, split), `EVAL_SETS` below
+EVAL_SET_PAIRS = {
+    "perturbed": ("synth_perturbed_contactpose", "test"),
+    "contactpose": ("synth_contactpose", "test"),
+    "ho3d": ("synth_ho3d", "evaluation"),
+    "dexycb": ("synth_dexycb", "s0_test"),
+}
 
 
 @dataclass(frozen=True)
@@ -93,9 +100,19 @@ SWEEP_PROFILES = {
         TrainConfig(epochs=1, batch_size=16, obj_points=512, max_steps_per_epoch=100),
         SemiConfig(obj_points=512),
         EvalConfig(batch_size=32, refine=REFINE_CONFIGS["image"], hand_object_metrics=True),
-        # the semi-supervised stage acts on the paper-size HO-3D-like training split (60 sequences of
-        # 40 frames, 2,400 frames), as the paper uses HO-3D's whole training split
-        {set_key(*UNLABELLED_SET): SetSize(profile="paper")},
+        {
+            # the semi-supervised stage acts on the paper-size HO-3D-like training split (60 sequences
+            # of 40 frames, 2,400 frames), as the paper uses HO-3D's whole training split
+            set_key(*UNLABELLED_SET): SetSize(profile="paper"),
+            # test sets from the paper-size world, sized by the power study (python -m
+            # bench.studies.power, results/power/converged/: at 3 seeds, 767 Perturbed samples and
+            # 368 HO-3D-like frames bring the MDDs to the 1.2 mm and 0.35 mm); ContactPose's
+            # 354 grasps and 200 DexYCB-like frames cost little beside them
+            set_key(*EVAL_SET_PAIRS["perturbed"]): SetSize(profile="paper", samples=800),
+            set_key(*EVAL_SET_PAIRS["ho3d"]): SetSize(profile="paper", samples=400),
+            set_key(*EVAL_SET_PAIRS["contactpose"]): SetSize(profile="paper"),
+            set_key(*EVAL_SET_PAIRS["dexycb"]): SetSize(profile="paper", samples=200),
+        },
     ),
     "paper": SweepProfile(
         "paper",
@@ -128,14 +145,14 @@ def preset_overrides(preset: RefineConfig) -> dict[str, Any]:
 
 
 EVAL_SETS = {
-    "perturbed": EvalSet("synth_perturbed_contactpose", "test"),
+    "perturbed": EvalSet(*EVAL_SET_PAIRS["perturbed"]),
     # ContactPose refines the captured grasp (the paper's mm-scale refinement) with ContactOpt's `fine`
     # preset, as both public codes do: one restart at the capture, small steps, no hand term, sharpened
     # targets (docs/world.md); the targets are each model's predicted contact, as the paper's column
     # differs by backbone
-    "contactpose": EvalSet("synth_contactpose", "test", refine=preset_overrides(REFINE_CONFIGS["fine"])),
-    "ho3d": EvalSet("synth_ho3d", "evaluation", image=True),
-    "dexycb": EvalSet("synth_dexycb", "s0_test", image=True),
+    "contactpose": EvalSet(*EVAL_SET_PAIRS["contactpose"], refine=preset_overrides(REFINE_CONFIGS["fine"])),
+    "ho3d": EvalSet(*EVAL_SET_PAIRS["ho3d"], image=True),
+    "dexycb": EvalSet(*EVAL_SET_PAIRS["dexycb"], image=True),
 }
 
 
