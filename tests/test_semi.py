@@ -282,11 +282,14 @@ def test_semi_stage_resumes_after_a_kill(data: dict, supervised: SupervisedObjec
 
 def test_filter_stats_separate_true_from_estimated_poses(data: dict) -> None:
     from bench.core.experiments import SWEEP_PROFILES
-    from bench.studies.filter_stats import REFINED, filter_stats
+    from bench.studies.filter_stats import EVERY, REFINED, filter_stats
 
     semi = SWEEP_PROFILES["smoke"].semi
     df = filter_stats("synth_ho3d", "evaluation", "smoke", root=data["evaluation"].folder.parent, semi=semi).set_index(["filter", "pose"])
-    assert len(df) == 12 and (df["frames"] == len(data["evaluation"])).all() and df["kept_pct"].between(0, 100).all()
+    assert len(df) == 15 and (df["frames"] == len(data["evaluation"])).all() and df["kept_pct"].between(0, 100).all()
+    every = df.xs(EVERY, level="filter")["kept_pct"]  # all thresholds at once: no more than the strictest keeps
+    singles = df.drop(index=[EVERY, "ssim full frame"], level="filter")["kept_pct"].groupby(level="pose").min()
+    assert len(every) == 3 and (every <= singles.loc[every.index]).all()
     # refined poses: each filter's kept and rejected labels' hand error, where it keeps some and rejects some
     refined = df.xs(REFINED, level="pose")
     for name, row in refined.iterrows():
@@ -305,7 +308,7 @@ def test_filter_stats_with_a_teacher_report_label_quality_and_calibrate(data: di
     root = data["evaluation"].folder.parent
     df = filter_stats("synth_ho3d", "train", "smoke", root=root, semi=semi, teacher=_model(), keep=0.5).set_index(["filter", "pose"])
     refined = df.xs(TEACHER, level="pose")
-    assert len(refined) == 4 and (refined["frames"] == len(data["unlabelled"])).all()
+    assert len(refined) == 5 and (refined["frames"] == len(data["unlabelled"])).all()
     assert refined["rejected_contact_f1"].notna().any() or refined["kept_contact_f1"].notna().all()
     for name in ("chamfer", "penetration", "ssim"):
         row = refined.loc[name]
@@ -323,3 +326,12 @@ def test_filter_stats_command_refuses_bad_teachers_and_shares(tmp_path: Path, ca
     with pytest.raises(SystemExit):
         filter_stats.main(["--keep", "1.5", "--out", str(tmp_path)])
     assert "--keep must lie in (0, 1]" in capsys.readouterr().err
+    for row, said in (
+        ("GCN-Contact w/o semi", "is not EXPERIMENT:ROW"),
+        ("ho3d:Baseline", "ho3d has no trained row 'Baseline'; its trained rows: ContactOpt, GCN-Contact w/o semi"),
+        ("ho3d:S2Contact", "'S2Contact' is semi-supervised: the teacher of its stage is its pre-trained row"),
+        ("ho3d:GCN-Contact w/o semi", "checkpoint.pt does not exist: train it first (python -m bench.train_row ho3d"),
+    ):
+        with pytest.raises(SystemExit):
+            filter_stats.main(["--teacher-row", row, "--profile", "smoke", "--store", str(tmp_path), "--out", str(tmp_path)])
+        assert said in capsys.readouterr().err, row

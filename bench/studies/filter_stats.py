@@ -30,10 +30,11 @@ import pandas as pd
 import torch
 
 from bench.core.cli import shared_parser
-from bench.core.experiments import SWEEP_PROFILES
-from bench.core.runner import recorded_network
+from bench.core.experiments import SWEEP_PROFILES, SweepProfile, get_experiment
+from bench.core.run_config import set_key
+from bench.core.runner import model_dir, recorded_network, trained_model
 from bench.core.store import REFERENCE_DIR, git_commit, short_commit
-from s2contact.data import SampleDataset, build_dataset
+from s2contact.data import SampleDataset, SpreadSamples, build_dataset
 from s2contact.data.batch import BatchConfig, hand_faces
 from s2contact.data.registry import get_dataset_spec
 from s2contact.geometry.metrics import joint_error_mm
@@ -42,13 +43,15 @@ from s2contact.refine.pipeline import predict_and_refine
 from s2contact.train.filters import FILTERS, FilterConfig, PoseCandidate, calibrated
 from s2contact.train.pseudo import make_pseudo_labels
 from s2contact.train.semi import SemiConfig
-from s2contact.util.cli import existing_dir, parse_logged, refuses
+from s2contact.train.trainer import CHECKPOINT
+from s2contact.util.cli import existing_dir, parse_logged, positive_int, refuses
 from s2contact.util.io import write_text_atomic
 from s2contact.util.logs import progress
 
 log = logging.getLogger(__name__)
 
 
+EVERY = "every filter"  # the rows of all the filters together
 REFINED = "refined (true contact)"
 TEACHER = "refined (teacher)"
 
@@ -92,13 +95,17 @@ def filter_stats(
     teacher: torch.nn.Module | None = None,
     seed: int = 0,
     keep: float = 0.5,
+    frames: int | None = None,
 ) -> pd.DataFrame:
     """One row per (filter, pose): percentiles of the score, the share kept by its threshold and, on
     refined poses, the hand error of the kept and the rejected ones and the threshold calibrated to
     keep at least `keep` of them (`root`: a real dataset's folder or a synthetic cache; `semi`: the
     refinement and teacher input of the semi-supervised stage; `teacher`: refine towards its
-    predicted contact, as that stage does, instead of the true contact)."""
+    predicted contact, as that stage does, instead of the true contact; `frames`: that many frames
+    spread over the split, None: all). The rows of the filters together (``every filter``) give the
+    share of the refined poses that all of `cfg`'s thresholds keep: the stage's acceptance rate."""
     ds = build_dataset(dataset, split, profile=profile, root=root)
+    ds = ds if frames is None else SpreadSamples(ds, frames)
     full = FilterConfig(**{**cfg.__dict__, "ssim_crop": False})
     refined_name = REFINED if teacher is None else TEACHER
     quality: list[dict] = []
@@ -139,12 +146,46 @@ def filter_stats(
         row |= {"threshold": threshold, "kept_pct": float(np.mean(kept) * 100)}
         if pose == refined_name:
             row["calibrated"] = getattr(cal, f.threshold) if name in FILTERS else np.nan
-            for key, e in per_frame.items():
-                if len(e) == len(v):
-                    row |= {f"kept_{key}": float(e[kept].mean()) if kept.any() else np.nan}
-                    row |= {f"rejected_{key}": float(e[~kept].mean()) if (~kept).any() else np.nan}
+            row |= kept_and_rejected(per_frame, kept)
         out.append(row)
+    for pose in dict.fromkeys(p for _, p in rows):
+        kept = np.logical_and.reduce([np.asarray(rows[(n, pose)]) <= getattr(cfg, FILTERS[n].threshold) for n in FILTERS])
+        row = {"filter": EVERY, "unit": "", "pose": pose, "frames": len(kept), "kept_pct": float(np.mean(kept) * 100)}
+        out.append(row | (kept_and_rejected(per_frame, kept) if pose == refined_name else {}))
     return pd.DataFrame(out)
+
+
+def kept_and_rejected(per_frame: dict[str, np.ndarray], kept: np.ndarray) -> dict[str, float]:
+    """The mean of each per-frame quality over the kept and over the rejected frames (NaN: none)."""
+    out = {}
+    for key, e in per_frame.items():
+        if len(e) == len(kept):
+            out |= {f"kept_{key}": float(e[kept].mean()) if kept.any() else np.nan}
+            out |= {f"rejected_{key}": float(e[~kept].mean()) if (~kept).any() else np.nan}
+    return out
+
+
+def row_network(store: Path, row: str, profile: SweepProfile) -> torch.nn.Module:
+    """The trained model of ``EXPERIMENT:ROW`` at `profile`, seed 0, from `store`'s models/ (trained
+    by a sweep or ``bench.train_row``); ValueError naming what is missing."""
+    experiment, sep, name = row.partition(":")
+    if not sep:
+        raise ValueError(f"{row!r} is not EXPERIMENT:ROW (e.g. 'ho3d:GCN-Contact w/o semi')")
+    try:
+        specs = {s.name: s for s in get_experiment(experiment).specs(profile, 1)}
+    except KeyError as err:
+        raise ValueError(str(err.args[0])) from None
+    if name not in specs or specs[name].config.train is None:
+        trained = ", ".join(n for n, s in specs.items() if s.config.train)
+        raise ValueError(f"{experiment} has no trained row {name!r}; its trained rows: {trained}")
+    spec = specs[name]
+    if spec.config.semi is not None:
+        raise ValueError(f"{name!r} is semi-supervised: the teacher of its stage is its pre-trained row")
+    path = model_dir(store, spec) / CHECKPOINT
+    if not path.is_file():
+        how = f"python -m bench.train_row {experiment} --row '{name}' --profile {profile.name} --out {store}"
+        raise ValueError(f"{path} does not exist: train it first ({how})")
+    return trained_model(store, spec)
 
 
 @refuses
@@ -160,6 +201,13 @@ def main(argv: list[str] | None = None) -> int:
         help="a trained run of the store (e.g. ho3d/GCN-Contact-w-o-semi-s0-c7bb6b54a7): "
         "refine towards its predicted contact, as the semi-supervised stage's first labelling pass does",
     )
+    ap.add_argument(
+        "--teacher-row",
+        metavar="EXPERIMENT:ROW",
+        help="the trained model of a row at --profile, seed 0, from the store's models/ (e.g. 'ho3d:GCN-Contact w/o semi' "
+        "after python -m bench.train_row), without a run record",
+    )
+    ap.add_argument("--frames", type=positive_int, help="that many frames spread over the split (default: all)")
     ap.add_argument("--store", type=existing_dir, default=REFERENCE_DIR, help="the folder holding runs/ and models/ (default: results)")
     ap.add_argument("--keep", type=float, default=0.5, help="calibrated thresholds keep at least this share of the refined candidates")
     args = parse_logged(ap, argv)
@@ -174,14 +222,27 @@ def main(argv: list[str] | None = None) -> int:
     profile = SWEEP_PROFILES[args.profile]
     semi = profile.semi  # the sweep profile's refinement, teacher input and thresholds
     teacher, seed, stem = None, 0, "filter_stats"
+    if args.teacher is not None and args.teacher_row is not None:
+        ap.error("--teacher and --teacher-row name one teacher each: give one")
     if args.teacher is not None:
         try:
             teacher, spec = recorded_network(args.store, args.teacher)
         except ValueError as err:
             ap.error(f"--teacher: {err}")
         seed, stem = spec.seed, f"filter_stats_{args.profile}_teacher"
-    df = filter_stats(args.dataset, args.split, profile.data, semi.filters, semi=semi, teacher=teacher, seed=seed, keep=args.keep)
-    df = df.assign(teacher=args.teacher or "", commit=short_commit(git_commit()))
+    if args.teacher_row is not None:
+        try:
+            teacher = row_network(args.store, args.teacher_row, profile)
+        except ValueError as err:
+            ap.error(f"--teacher-row: {err}")
+        stem = f"filter_stats_{args.profile}_teacher"
+    size = profile.sets.get(set_key(args.dataset, args.split))  # the profile's own size of the set, as its runs read it
+    data_profile = size.profile if size is not None and size.profile else profile.data
+    frames = args.frames or (size.samples if size is not None else None)
+    df = filter_stats(
+        args.dataset, args.split, data_profile, semi.filters, semi=semi, teacher=teacher, seed=seed, keep=args.keep, frames=frames
+    )
+    df = df.assign(teacher=args.teacher or args.teacher_row or "", data_profile=data_profile, commit=short_commit(git_commit()))
     path = write_text_atomic(args.out / f"{stem}.csv", df.to_csv(index=False))
     print(df.to_string(index=False, float_format=lambda x: f"{x:.3f}"))
     log.info("wrote %s", path)
