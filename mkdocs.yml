@@ -35,6 +35,7 @@ nav:
   - The harness:
       - Experiments and overrides: experiments.md
       - Tables, figures and claims: tables.md
+      - Power and the sweep's budget: power.md
       - Results: results.md
       - Cost: cost.md
       - Reproducibility: reproducibility.md
