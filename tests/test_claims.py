@@ -12,6 +12,7 @@ import pytest
 from scipy import stats
 
 from bench.core.experiments import SWEEP_PROFILES, get_experiment
+from bench.core.recorded import Recorded, matching_records, records_of
 from bench.core.store import RunSpec, RunStore
 from bench.report import claims
 from bench.report.bootstrap import paired_bootstrap, ratio_interval, side_mean
@@ -138,7 +139,7 @@ def test_stated_magnitude_and_equivalence_on_constructed_records(tmp_path: Path)
     cases = {(6.0, 0.2): HOLDS, (5.2, 0.05): CONTRADICTED, (5.6, 3.0): INCONCLUSIVE}
     for i, ((d2, noise), expected) in enumerate(cases.items()):
         write_ablation_d(tmp_path / str(i), {2: d2, 4: 5.0, 6: 5.0 if i < 2 else 6.0}, noise=noise)
-        recorded = claims.records_of(RunStore(tmp_path / str(i) / "runs"), SMOKE, 2)
+        recorded = records_of(RunStore(tmp_path / str(i) / "runs"), SMOKE, 2)
         row = evaluate_claim(d_claim(stated("1")), recorded)
         assert row["status"] == expected, (d2, noise, row)
         similar = evaluate_claim(d_claim(SIMILAR, "d=4", "d=6"), recorded)["status"]
@@ -189,7 +190,7 @@ def test_unknown_row_raises(tmp_path: Path) -> None:
     )
     write_ablation_d(tmp_path, {2: 6.0, 4: 5.0, 6: 5.02}, noise=0.2)
     with pytest.raises(ValueError, match=r"row 'd = 2', which experiment 'ablation_d' does not have; its rows: d=2, d=4, d=6"):
-        evaluate_claim(typo, claims.records_of(RunStore(tmp_path / "runs"), SMOKE, 2))
+        evaluate_claim(typo, records_of(RunStore(tmp_path / "runs"), SMOKE, 2))
 
 
 # ------------------------------------------------------------------ cost claims
@@ -422,7 +423,7 @@ def test_legacy_records_match_by_the_keys_they_hold(tmp_path: Path) -> None:
         data["run_id"] = RunSpec(record.experiment, record.name, record.config, record.seed, recorded=data["config"]).run_id
         store.remove(record.run_id)
         store.path(data["run_id"]).write_text(json.dumps(data))
-    found = claims.matching_records(store, "ablation_d", SMOKE, 2)
+    found = matching_records(store, "ablation_d", SMOKE, 2)
     assert sorted(found.rows) == ["d=2", "d=4"] and found.legacy == 4 and "world" in found.missing
     assert set(found.changed) == {"eval.obj_points"}
     df = check_claims(tmp_path, SMOKE, 2)
@@ -435,7 +436,7 @@ def test_legacy_records_match_by_the_keys_they_hold(tmp_path: Path) -> None:
 def test_not_testable_by_design() -> None:
     """Liu et al. is published numbers only: not testable on records, with the reason, tested on the paper."""
     liu = next(c for c in claims.CLAIMS if c.key == "t2-liu:ho3d_add_avg")
-    row = evaluate_claim(liu, lambda exp: claims.Recorded({}))
+    row = evaluate_claim(liu, lambda exp: Recorded({}))
     assert row["status"] == NOT_TESTABLE and "published numbers only" in row["why"]
 
 

@@ -28,7 +28,7 @@ def test_committed_records_are_all_read_by_the_current_experiments() -> None:
     made at (quick, or converged with up to 3 seeds): by its own run id, or, written before the
     world variants and the `fine` preset changed the ids, as the record of its row and seed
     (`matching_records`); none is left unread."""
-    from bench.report.claims import matching_records
+    from bench.core.recorded import matching_records
 
     store = RunStore(Path(__file__).resolve().parents[1] / "results" / "runs")
     grids = ((SWEEP_PROFILES["quick"], 1), (SWEEP_PROFILES["converged"], 3))

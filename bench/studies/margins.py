@@ -26,8 +26,8 @@ import pandas as pd
 
 from bench.core.cli import shared_parser
 from bench.core.experiments import EXPERIMENTS, ORACLE, SWEEP_PROFILES, get_experiment
+from bench.core.recorded import matching_records
 from bench.core.store import REFERENCE_DIR, RunRecord, RunStore
-from bench.report.claims import matching_records
 from bench.report.tables import write_study
 from s2contact.util.cli import HelpFormatter, existing_dir, parse_with_plugins, refuses
 
@@ -38,7 +38,7 @@ DEFAULT_METRICS = ("perturbed_joint_unaligned_mm", "contactpose_joint_unaligned_
 
 def margins(rows: dict[str, list[RunRecord]], reference: str, metrics: tuple[str, ...]) -> pd.DataFrame:
     """The module docstring's columns for every row of `rows` (records by row, as
-    `bench.report.claims.matching_records` gives them) but the reference and the oracle."""
+    `bench.core.recorded.matching_records` gives them) but the reference and the oracle."""
     if reference not in rows:
         raise ValueError(f"no records of the reference row {reference!r}; rows recorded: {', '.join(rows) or 'none'}")
     if ORACLE.name not in rows:

@@ -37,13 +37,13 @@ from backbones import build_contact_model
 from bench.core.cli import shared_parser
 from bench.core.experiments import EXPERIMENTS, SWEEP_PROFILES, SweepProfile
 from bench.core.machine import cpu_model
+from bench.core.recorded import records_of
 from bench.core.runner import model_dir, network_key, semi_dir
 from bench.core.store import REFERENCE_DIR, RunSpec, RunStore, git_commit, short_commit
 from bench.report.bootstrap import Interval
 from bench.report.claims.measured import claim_interval
 from bench.report.claims.paper import CLAIMS, Claim, paper_effect, paper_margin
 from bench.report.claims.power import MDD_TARGET_SHARE
-from bench.report.claims.records import records_of
 from bench.report.claims.verdicts import NotTestable
 from bench.report.plots import save_figure
 from s2contact.data import SampleDataset, SpreadSamples

@@ -29,8 +29,8 @@ import pandas as pd
 
 from bench.core.cli import shared_parser
 from bench.core.experiments import EXPERIMENTS, SWEEP_PROFILES, get_experiment
+from bench.core.recorded import matching_records
 from bench.core.store import REFERENCE_DIR, RunRecord, RunStore
-from bench.report.claims import matching_records
 from bench.report.tables import write_study
 from s2contact.train.filters import FILTERS
 from s2contact.util.cli import HelpFormatter, existing_dir, parse_with_plugins, refuses
@@ -52,7 +52,7 @@ def _sides(stage: dict, flt: str, quality: str) -> tuple[float | None, float | N
 
 
 def filter_quality(rows: dict[str, list[RunRecord]]) -> pd.DataFrame:
-    """The module docstring's columns for every row of `rows` (records by row, `bench.report.claims.matching_records`)
+    """The module docstring's columns for every row of `rows` (records by row, `bench.core.recorded.matching_records`)
     that has a semi-supervised history."""
     out = []
     for name, records in rows.items():

@@ -34,7 +34,7 @@ Writes ``claims.md`` and ``claims.tex`` (or ``claims_paper.*``).
 
 The package, one idea a module: `verdicts` (the verdicts, `Bound`, stated magnitudes and the declared
 margins), `paper` (`CLAIMS`, `PAPER_MISPRINTS`, the paper's effect and margin), `curves` (the
-training-curve statistics), `records` (the records a claim reads, `matching_records`, `legacy_note`),
+training-curve statistics), `records` (a claim side's per-sample values from the records `bench.core.recorded` reads, `legacy_note`),
 `power` (the MDD and its target), `measured` (one claim on the records), `cost` (`COST_CLAIMS` and their
 evaluation), `report` and `tex` (the markdown and LaTeX reports, `write_claims`), `cli` (`main`).
 """
@@ -57,7 +57,7 @@ from bench.report.claims.curves import CONVERGED_SHARE, CONVERGENCE, CURVES, INS
 from bench.report.claims.measured import evaluate_claim
 from bench.report.claims.paper import CLAIMS, PAPER_MISPRINTS, PAPER_SOURCE, Claim, Side, misprint, paper_effect, paper_margin
 from bench.report.claims.power import MDD_TARGET_SHARE, NO_POWER, power_note
-from bench.report.claims.records import EVALUATION_KEYS, Recorded, legacy_note, matching_records, records_of
+from bench.report.claims.records import legacy_note
 from bench.report.claims.report import INTRO, check_claims, check_on_paper, markdown, power_by_table, write_claims
 from bench.report.claims.tex import CLAIMS_PER_FLOAT, HEADING_WIDTH, TEX_COLUMNS, WHY_WIDTH, latex
 from bench.report.claims.verdicts import (
@@ -104,10 +104,6 @@ __all__ = [
     "misprint",
     "paper_effect",
     "paper_margin",
-    "Recorded",
-    "EVALUATION_KEYS",
-    "matching_records",
-    "records_of",
     "legacy_note",
     "MDD_TARGET_SHARE",
     "power_note",

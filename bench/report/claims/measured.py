@@ -4,10 +4,11 @@ from __future__ import annotations
 
 from collections.abc import Callable
 
+from bench.core.recorded import Recorded
 from bench.report.bootstrap import Interval, paired_bootstrap, side_mean
 from bench.report.claims.paper import Claim, misprint
 from bench.report.claims.power import _not_testable, _power
-from bench.report.claims.records import Recorded, _accepted_labels, _side_values
+from bench.report.claims.records import _accepted_labels, _side_values
 from bench.report.claims.verdicts import NotTestable, verdict
 
 

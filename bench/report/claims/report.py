@@ -10,12 +10,13 @@ import numpy as np
 import pandas as pd
 
 from bench.core.experiments import SweepProfile
+from bench.core.recorded import records_of
 from bench.core.store import RunStore
 from bench.report.bootstrap import improvement
 from bench.report.claims.cost import evaluate_cost_claims, read_cost_tables
 from bench.report.claims.measured import evaluate_claim
 from bench.report.claims.paper import CLAIMS, PAPER_SOURCE, _paper_values, misprint
-from bench.report.claims.records import legacy_note, records_of
+from bench.report.claims.records import legacy_note
 from bench.report.claims.tex import latex
 from bench.report.claims.verdicts import EQUIVALENCE_MARGIN, NOT_TESTABLE, VERDICTS, verdict
 from s2contact.util.io import write_text_atomic
