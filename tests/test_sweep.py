@@ -222,6 +222,11 @@ def test_the_same_model_is_trained_once_across_experiments() -> None:
     table4b = {s.name: s for s in get_experiment("ablation_d").specs(quick, 1)}
     assert model_dir(Path("r"), table1["GCN-Contact"]) == model_dir(Path("r"), table4b["d=4"])
     assert model_dir(Path("r"), table4b["d=2"]) != model_dir(Path("r"), table4b["d=4"])
+    # Table 5's semi-supervised rows start from one pre-trained model, so they keep their labelling
+    # passes in one folder (models/<model>/passes/) and refine their shared first pass once
+    table5 = {s.name: s for s in get_experiment("ablation_ssl").specs(quick, 1)}
+    semi_rows = [name for name, spec in table5.items() if spec.config.semi is not None]
+    assert len(semi_rows) >= 5 and len({model_dir(Path("r"), table5[name]) for name in semi_rows}) == 1
 
 
 @pytest.mark.slow

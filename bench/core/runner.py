@@ -8,7 +8,9 @@ trainer's checkpoint, so two experiments that train the same model (Table 1's GC
 Table 4's d = 4) train it once, and an interrupted training resumes. A semi-supervised stage lives
 in ``semi-<hash of its config>/`` inside its pre-trained model's folder, with its own checkpoint
 (student, optimiser, EMA teacher) and the exported pseudo labels of its last epoch
-(``pseudo_labels/``, `s2contact.data.pseudo_folder`).
+(``pseudo_labels/``, `s2contact.data.pseudo_folder`). The labelling passes of every semi-supervised
+stage on one pre-trained model are kept in its ``passes/`` (`s2contact.train.kept_passes`), so
+Table 5's rows, which differ in their filters only, refine their first pass once.
 """
 
 from __future__ import annotations
@@ -124,7 +126,8 @@ def execute(
         name, split = cfg.unlabelled_set
         source = {"dataset": name, "split": split, "profile": cfg.data_profile, "world": cfg.world, "run": spec.run_id}
         source |= {"root": cfg.data_roots[name]} if name in cfg.data_roots else {}
-        semi = SemiStage(cfg.semi, cfg.semi_train, cfg.dataset(name, split), semi_dir(out, spec), source)
+        passes = model_dir(out, spec) / "passes"  # shared by every semi-supervised stage on this model
+        semi = SemiStage(cfg.semi, cfg.semi_train, cfg.dataset(name, split), semi_dir(out, spec), source, passes)
     eval_sets = {set_name: (cfg.dataset(*pair), cfg.eval_config(set_name)) for set_name, pair in cfg.eval_sets.items()}
     network, label = network_key(out, spec)
     shared = EvaluationStore(out, network, label, spec.seed, device, reevaluate)

@@ -188,17 +188,26 @@ class Verdict:
         return not self.rejected_by
 
 
+def filter_scores(c: PoseCandidate, cfg: FilterConfig = FilterConfig(), names: Sequence[str] | None = None) -> dict[str, float]:
+    """The score of each filter in `names` (None: every filter, enabled or not) on `c`, in its
+    threshold's unit; `cfg` gives the scoring options (``ssim_crop``)."""
+    return {name: FILTERS[name].score(c, cfg) for name in (FILTERS if names is None else names)}
+
+
+def verdict(scores: Mapping[str, float], cfg: FilterConfig = FilterConfig()) -> Verdict:
+    """`cfg`'s verdict on a candidate whose filter `scores` are known: the enabled filters' scores
+    and those above their thresholds. ValueError when an enabled filter has no score."""
+    missing = [f.name for f in FILTERS.values() if getattr(cfg, f.enabled) and f.name not in scores]
+    if missing:
+        raise ValueError(f"no score of the enabled filter(s) {', '.join(missing)} to judge the candidate by")
+    kept = {f.name: float(scores[f.name]) for f in FILTERS.values() if getattr(cfg, f.enabled)}
+    return Verdict(kept, tuple(name for name, v in kept.items() if v > getattr(cfg, FILTERS[name].threshold)))
+
+
 def judge(c: PoseCandidate, cfg: FilterConfig = FilterConfig()) -> Verdict:
     """Run every enabled filter on `c` (each is scored even when an earlier one rejected, so the
     per-filter rejection counts of an epoch are each filter's own)."""
-    scores, rejected = {}, []
-    for f in FILTERS.values():
-        if not getattr(cfg, f.enabled):
-            continue
-        scores[f.name] = f.score(c, cfg)
-        if scores[f.name] > getattr(cfg, f.threshold):
-            rejected.append(f.name)
-    return Verdict(scores, tuple(rejected))
+    return verdict(filter_scores(c, cfg, [f.name for f in FILTERS.values() if getattr(cfg, f.enabled)]), cfg)
 
 
 def calibrated(cfg: FilterConfig, scores: Mapping[str, Sequence[float]], keep: float = 0.5) -> FilterConfig:

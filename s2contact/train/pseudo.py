@@ -14,21 +14,25 @@ root=DIR)`` reads an export back.
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass, field
+import hashlib
+from collections.abc import Callable, Mapping
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
+from typing import Any, Protocol
 
 import numpy as np
 import torch
 
 from backbones.ops import knn
 from s2contact.data.batch import BatchConfig
+from s2contact.data.fingerprint import fingerprint
 from s2contact.data.pseudo_folder import pseudo_meta, write_pseudo_folder
 from s2contact.data.registry import SampleDataset
 from s2contact.data.sample import HandParams, Sample
 from s2contact.geometry.metrics import contact_prf, joint_error_mm
 from s2contact.refine.diffcontact import RefineConfig
 from s2contact.refine.pipeline import predict_and_refine
-from s2contact.train.filters import FILTERS, FilterConfig, PoseCandidate, Verdict, judge
+from s2contact.train.filters import FILTERS, FilterConfig, PoseCandidate, Verdict, filter_scores, verdict
 from s2contact.util.logs import progress
 from s2contact.util.seeding import seed_for
 
@@ -46,7 +50,12 @@ class PseudoLabel:
     obj_pose: np.ndarray  # (4, 4) refined object pose
     obj_verts: np.ndarray  # (V, 3) refined object vertices
     verdict: Verdict
+    scores: dict[str, float] = field(default_factory=dict)  # every filter's score, enabled or not (`rejudged`)
     quality: dict[str, float] = field(default_factory=dict)  # against the truth the world knows (`label_quality`)
+
+    def rejudged(self, filters: FilterConfig) -> PseudoLabel:
+        """The same label with the verdict of `filters` (from its kept scores: no filter runs again)."""
+        return replace(self, verdict=verdict(self.scores, filters))
 
     def to_sample(self) -> Sample:
         """The label as a training sample (see the module docstring)."""
@@ -79,6 +88,7 @@ class LabellingPass:
     labels: list[PseudoLabel]
     epoch: int
     filters: FilterConfig
+    reused: bool = False  # read back from a kept pass (`KeptPasses`), not computed
 
     @property
     def accepted(self) -> list[PseudoLabel]:
@@ -107,6 +117,57 @@ class LabellingPass:
         return out
 
 
+class KeptPasses(Protocol):
+    """Where labelling passes are kept so that a pass is computed once for every stage that would
+    compute the same one (`s2contact.train.kept_passes.PassStore`): Table 5's rows differ in their
+    filters only, and their first pass starts from the same pre-trained teacher."""
+
+    def label_once(
+        self, key: Mapping[str, Any], unlabelled: SampleDataset, compute: Callable[[], list[PseudoLabel]]
+    ) -> tuple[list[PseudoLabel], bool]:
+        """The kept pass of `key` (labels in `unlabelled`'s order), or `compute()` kept; and whether
+        it was kept before."""
+
+
+def weights_digest(model: torch.nn.Module) -> str:
+    """SHA-1 of a network's state (names, dtypes, shapes and bytes of every parameter and buffer)."""
+    h = hashlib.sha1()
+    for name, t in model.state_dict().items():
+        t = t.detach().cpu().contiguous()
+        h.update(f"{name}:{t.dtype}:{tuple(t.shape)};".encode())
+        h.update(t.view(-1).view(torch.uint8).numpy().tobytes() if t.numel() else b"")
+    return h.hexdigest()
+
+
+def pass_key(
+    teacher: torch.nn.Module,
+    unlabelled: SampleDataset,
+    refine_cfg: RefineConfig,
+    filters: FilterConfig,
+    batch_cfg: BatchConfig,
+    batch_size: int,
+    device: torch.device,
+    seed: int,
+    epoch: int,
+) -> dict[str, Any]:
+    """Everything a labelling pass's candidates depend on: the teacher's weights, the frames, the
+    refinement, the teacher's input, the batching (restarts are drawn per batch), the device, the seed
+    and epoch, and the filters' scoring options; not the thresholds or which filters are on (the
+    verdict is taken from the kept scores)."""
+    return {
+        "teacher": weights_digest(teacher),
+        "set": [unlabelled.name, unlabelled.split],
+        "fingerprint": fingerprint(unlabelled),
+        "refine": asdict(refine_cfg),
+        "batch": asdict(batch_cfg),
+        "batch_size": batch_size,
+        "device": device.type,
+        "seed": seed,
+        "epoch": epoch,
+        "ssim_crop": filters.ssim_crop,
+    }
+
+
 @torch.no_grad()
 def make_pseudo_labels(
     teacher: torch.nn.Module,
@@ -118,10 +179,36 @@ def make_pseudo_labels(
     device: torch.device,
     seed: int,
     epoch: int,
+    kept: KeptPasses | None = None,
 ) -> LabellingPass:
     """Label every frame of `unlabelled` with `teacher` + refinement and judge each with the
-    filters; deterministic in (seed, epoch)."""
+    filters; deterministic in (seed, epoch). With `kept`, a pass already computed with the same
+    teacher weights, frames and settings (`pass_key`) is read back and judged by `filters`."""
     teacher.eval()
+
+    def compute() -> list[PseudoLabel]:
+        return _label(teacher, unlabelled, refine_cfg, filters, batch_cfg, batch_size, device, seed, epoch)
+
+    if kept is None:
+        labels, reused = compute(), False
+    else:
+        key = pass_key(teacher, unlabelled, refine_cfg, filters, batch_cfg, batch_size, device, seed, epoch)
+        labels, reused = kept.label_once(key, unlabelled, compute)
+    return LabellingPass([p.rejudged(filters) for p in labels], epoch, filters, reused)
+
+
+def _label(
+    teacher: torch.nn.Module,
+    unlabelled: SampleDataset,
+    refine_cfg: RefineConfig,
+    filters: FilterConfig,
+    batch_cfg: BatchConfig,
+    batch_size: int,
+    device: torch.device,
+    seed: int,
+    epoch: int,
+) -> list[PseudoLabel]:
+    """The pass itself: contact, refinement and every filter's score of each frame."""
     g = torch.Generator().manual_seed(seed_for("pseudo", seed, epoch))
     labels: list[PseudoLabel] = []
     for start in progress(range(0, len(unlabelled), batch_size), desc=f"pseudo labels {unlabelled.name} {unlabelled.split}", leave=False):
@@ -137,6 +224,7 @@ def make_pseudo_labels(
             params = s.init_hand_params or s.hand_params
             refined = params.moved(r.global_orient[b].cpu().numpy(), r.transl[b].cpu().numpy(), r.pose[b].cpu().numpy())
             hand_verts = r.vertices[b].cpu().numpy()
+            scores = filter_scores(PoseCandidate(s, hand_verts, faces, obj_verts), filters)
             labels.append(
                 PseudoLabel(
                     source=s,
@@ -147,7 +235,8 @@ def make_pseudo_labels(
                     hand_joints=r.joints[b].cpu().numpy(),
                     obj_pose=(r.obj_transform[b].cpu().double().numpy() @ start_pose.astype(np.float64)).astype(np.float32),
                     obj_verts=obj_verts,
-                    verdict=judge(PoseCandidate(s, hand_verts, faces, obj_verts), filters),
+                    verdict=verdict(scores, filters),
+                    scores=scores,
                     quality=label_quality(
                         s,
                         unlabelled.hidden_contact(start + b) if hasattr(unlabelled, "hidden_contact") else None,
@@ -157,7 +246,7 @@ def make_pseudo_labels(
                     ),
                 )
             )
-    return LabellingPass(labels, epoch, filters)
+    return labels
 
 
 def label_quality(

@@ -36,7 +36,7 @@ from s2contact.data.registry import SampleDataset
 from s2contact.hand.lbs import rodrigues
 from s2contact.refine.diffcontact import IMAGE_REFINE, RefineConfig
 from s2contact.train.filters import FilterConfig
-from s2contact.train.pseudo import LabellingPassDataset, export_pseudo_labels, make_pseudo_labels
+from s2contact.train.pseudo import KeptPasses, LabellingPassDataset, export_pseudo_labels, make_pseudo_labels
 from s2contact.train.trainer import SupervisedObjective, TrainConfig
 from s2contact.util.seeding import seed_for
 
@@ -135,11 +135,12 @@ class SemiSupervisedObjective:
         seed: int = 0,
         export_dir: Path | None = None,
         source: dict[str, str] | None = None,
+        kept: KeptPasses | None = None,
     ):
         if len(unlabelled) == 0:
             raise ValueError(f"{unlabelled!r}: the unlabelled set is empty")
         self.supervised, self.teacher, self.unlabelled, self.cfg, self.train = supervised, teacher, unlabelled, cfg, train
-        self.device, self.seed, self.export_dir = device, seed, export_dir
+        self.device, self.seed, self.export_dir, self.kept = device, seed, export_dir, kept
         self.source = source or {"dataset": unlabelled.name, "split": unlabelled.split}
         self.teacher.model.to(device)
         self.pseudo: LabellingPassDataset | None = None
@@ -158,6 +159,7 @@ class SemiSupervisedObjective:
             self.device,
             self.seed,
             epoch,
+            self.kept,
         )
         self.pseudo = LabellingPassDataset(labels, self.unlabelled)
         if self.export_dir is not None:
@@ -165,7 +167,7 @@ class SemiSupervisedObjective:
         self._order = torch.randperm(len(self.pseudo), generator=torch.Generator().manual_seed(seed_for("unlabelled", self.seed, epoch)))
         self._g = torch.Generator().manual_seed(seed_for("unlabelled-batch", self.seed, epoch))
         self._step = 0
-        return {**labels.stats(), "label_s": time.perf_counter() - t0}
+        return {**labels.stats(), "label_s": time.perf_counter() - t0, "labels_reused": float(labels.reused)}
 
     def unlabelled_batch(self) -> tuple[ContactBatch, torch.Tensor]:
         """The next batch of pseudo-labelled frames (cycling through the epoch's order) and its

@@ -23,6 +23,7 @@ import torch
 from s2contact.data import SampleDataset
 from s2contact.data.fingerprint import fingerprint
 from s2contact.refine.evaluate import EvalConfig, evaluate
+from s2contact.train.kept_passes import PassStore
 from s2contact.train.semi import EMATeacher, SemiConfig, SemiSupervisedObjective
 from s2contact.train.trainer import EpochLog, SupervisedObjective, TrainConfig, Trainer
 from s2contact.util.io import generation_lock
@@ -109,13 +110,15 @@ class SupervisedStage:
 @dataclass(frozen=True)
 class SemiStage:
     """S2Contact's semi-supervised stage on `unlabelled` frames, kept in `folder`; `source` names
-    where the frames came from in the exported pseudo labels."""
+    where the frames came from in the exported pseudo labels; `passes` is where labelling passes are
+    kept for every stage on the same pre-trained model (`s2contact.train.kept_passes`; None: not kept)."""
 
     cfg: SemiConfig
     train_cfg: TrainConfig
     unlabelled: SampleDataset
     folder: Path
     source: Mapping[str, Any]
+    passes: Path | None = None
 
 
 def run_stages(
@@ -159,6 +162,7 @@ def run_stages(
                 seed,
                 export_dir=semi.folder / "pseudo_labels",
                 source=dict(semi.source),
+                kept=None if semi.passes is None else PassStore(semi.passes),
             )
             with generation_lock(semi.folder):
                 result = Trainer(model, semi.train_cfg, device, seed, semi.folder).fit(supervised.train, student, supervised.val, objective)
