@@ -282,13 +282,13 @@ def test_semi_stage_resumes_after_a_kill(data: dict, supervised: SupervisedObjec
 
 def test_filter_stats_separate_true_from_estimated_poses(data: dict) -> None:
     from bench.core.experiments import SWEEP_PROFILES
-    from bench.studies.filter_stats import EVERY, REFINED, filter_stats
+    from bench.studies.filter_stats import EVERY, EVERY_CALIBRATED, REFINED, filter_stats
 
     semi = SWEEP_PROFILES["smoke"].semi
     df = filter_stats("synth_ho3d", "evaluation", "smoke", root=data["evaluation"].folder.parent, semi=semi).set_index(["filter", "pose"])
-    assert len(df) == 15 and (df["frames"] == len(data["evaluation"])).all() and df["kept_pct"].between(0, 100).all()
+    assert len(df) == 16 and (df["frames"] == len(data["evaluation"])).all() and df["kept_pct"].between(0, 100).all()
     every = df.xs(EVERY, level="filter")["kept_pct"]  # all thresholds at once: no more than the strictest keeps
-    singles = df.drop(index=[EVERY, "ssim full frame"], level="filter")["kept_pct"].groupby(level="pose").min()
+    singles = df.drop(index=[EVERY, EVERY_CALIBRATED, "ssim full frame"], level="filter")["kept_pct"].groupby(level="pose").min()
     assert len(every) == 3 and (every <= singles.loc[every.index]).all()
     # refined poses: each filter's kept and rejected labels' hand error, where it keeps some and rejects some
     refined = df.xs(REFINED, level="pose")
@@ -302,19 +302,22 @@ def test_filter_stats_separate_true_from_estimated_poses(data: dict) -> None:
 
 def test_filter_stats_with_a_teacher_report_label_quality_and_calibrate(data: dict) -> None:
     from bench.core.experiments import SWEEP_PROFILES
-    from bench.studies.filter_stats import TEACHER, filter_stats
+    from bench.studies.filter_stats import EVERY, EVERY_CALIBRATED, TEACHER, filter_stats
 
     semi = SWEEP_PROFILES["smoke"].semi
     root = data["evaluation"].folder.parent
     df = filter_stats("synth_ho3d", "train", "smoke", root=root, semi=semi, teacher=_model(), keep=0.5).set_index(["filter", "pose"])
     refined = df.xs(TEACHER, level="pose")
-    assert len(refined) == 5 and (refined["frames"] == len(data["unlabelled"])).all()
+    assert len(refined) == 6 and (refined["frames"] == len(data["unlabelled"])).all()
     assert refined["rejected_contact_f1"].notna().any() or refined["kept_contact_f1"].notna().all()
     for name in ("chamfer", "penetration", "ssim"):
         row = refined.loc[name]
         assert row["calibrated"] >= row["threshold"] or row["kept_pct"] >= 50.0  # raised only where it kept under half
         assert row["calibrated"] == row["threshold"] or row["p10"] <= row["calibrated"] <= row["p90"]
     assert np.isnan(refined.loc["ssim full frame", "calibrated"])
+    # together: calibration only raises thresholds, so the calibrated filters keep at least as many
+    assert refined.loc[EVERY, "kept_pct"] <= refined.loc[EVERY_CALIBRATED, "kept_pct"]
+    assert df.xs(EVERY_CALIBRATED, level="filter").index.tolist() == [TEACHER]
 
 
 def test_filter_stats_command_refuses_bad_teachers_and_shares(tmp_path: Path, capsys: pytest.CaptureFixture) -> None:

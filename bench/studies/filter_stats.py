@@ -52,6 +52,7 @@ log = logging.getLogger(__name__)
 
 
 EVERY = "every filter"  # the rows of all the filters together
+EVERY_CALIBRATED = "every filter, calibrated"  # the same on the refined poses at the calibrated thresholds
 REFINED = "refined (true contact)"
 TEACHER = "refined (teacher)"
 
@@ -103,7 +104,8 @@ def filter_stats(
     refinement and teacher input of the semi-supervised stage; `teacher`: refine towards its
     predicted contact, as that stage does, instead of the true contact; `frames`: that many frames
     spread over the split, None: all). The rows of the filters together (``every filter``) give the
-    share of the refined poses that all of `cfg`'s thresholds keep: the stage's acceptance rate."""
+    share of the refined poses that all of `cfg`'s thresholds keep: the stage's acceptance rate; the
+    row ``every filter, calibrated`` the share that the calibrated thresholds keep together."""
     ds = build_dataset(dataset, split, profile=profile, root=root)
     ds = ds if frames is None else SpreadSamples(ds, frames)
     full = FilterConfig(**{**cfg.__dict__, "ssim_crop": False})
@@ -148,9 +150,10 @@ def filter_stats(
             row["calibrated"] = getattr(cal, f.threshold) if name in FILTERS else np.nan
             row |= kept_and_rejected(per_frame, kept)
         out.append(row)
-    for pose in dict.fromkeys(p for _, p in rows):
-        kept = np.logical_and.reduce([np.asarray(rows[(n, pose)]) <= getattr(cfg, FILTERS[n].threshold) for n in FILTERS])
-        row = {"filter": EVERY, "unit": "", "pose": pose, "frames": len(kept), "kept_pct": float(np.mean(kept) * 100)}
+    together = [(EVERY, pose, cfg) for pose in dict.fromkeys(p for _, p in rows)] + [(EVERY_CALIBRATED, refined_name, cal)]
+    for name, pose, thresholds in together:
+        kept = np.logical_and.reduce([np.asarray(rows[(n, pose)]) <= getattr(thresholds, FILTERS[n].threshold) for n in FILTERS])
+        row = {"filter": name, "unit": "", "pose": pose, "frames": len(kept), "kept_pct": float(np.mean(kept) * 100)}
         out.append(row | (kept_and_rejected(per_frame, kept) if pose == refined_name else {}))
     return pd.DataFrame(out)
 
