@@ -57,13 +57,14 @@ def _image(iterations: int) -> object:
     return replace(REFINE_CONFIGS["image"], iterations=iterations)
 
 
-# Table 5's recalibrated row (the profiles' default is the paper's thresholds): on world v1's 48
-# HO-3D-like frames the paper's t_dist kept 79 % of the converged seed-0 teacher's refined candidates
-# but its t_pen and t_SSIM kept 2 and 1 of them, so they were raised to the candidates' median
-# (rounded up), `s2contact.train.filters.calibrated`: python -m bench.studies.filter_stats --profile
-# converged --teacher ho3d/GCN-Contact-w-o-semi-s0-c7bb6b54a7 (commit 183c9ee,
-# results/filter_stats_converged_teacher.csv)
-RECALIBRATED_FILTERS = FilterConfig(t_pen=28.96, t_ssim=0.454)
+# Table 5's recalibrated row (the profiles' default is the paper's thresholds): on 400 frames spread
+# over world v2's paper-size HO-3D-like training split, the paper's t_dist kept 77 % of the converged
+# seed-0 teacher's refined candidates but its t_pen and t_SSIM kept 14.75 % and 5 %, so they were
+# raised to the candidates' median (rounded up), `s2contact.train.filters.calibrated`:
+# python -m bench.studies.filter_stats --profile converged --teacher-row "ho3d:GCN-Contact w/o semi"
+# --frames 400 (commit c03e4e7, results/filter_stats_converged_teacher.csv; the v1 values of 183c9ee,
+# t_pen 28.96 and t_SSIM 0.454, are in results/archive/183c9ee-filter-stats-v1/)
+RECALIBRATED_FILTERS = FilterConfig(t_pen=19.70, t_ssim=0.420)
 
 SWEEP_PROFILES = {
     "smoke": SweepProfile(
@@ -403,7 +404,7 @@ register(
                 "gcn_contact",
                 _GCN,
                 semi={"filters": _RECALIBRATED},
-                note="placed at the median of a world-v1 teacher's refined candidates, of which the paper's values kept 2 and 1 of 48",
+                note="placed at the median of the teacher's refined candidates, of which the paper's values kept 14.75 and 5 % (all three together 0.25 %)",
             ),
             Variant("w/o L_Cham", "gcn_contact", _GCN, published_row="w/o L_Cham", semi={"filters": {"chamfer": False}}),
             Variant("w/o L_SDF", "gcn_contact", _GCN, published_row="w/o L_SDF", semi={"filters": {"penetration": False}}),
