@@ -16,7 +16,7 @@ from s2contact.refine.diffcontact import IMAGE_REFINE
 from s2contact.train import pseudo
 from s2contact.train.filters import FilterConfig
 from s2contact.train.kept_passes import PassStore, read_pass
-from s2contact.train.pseudo import make_pseudo_labels, pass_key
+from s2contact.train.pseudo import PassSettings, make_pseudo_labels, pass_key
 from s2contact.train.semi import EMATeacher, SemiConfig, SemiSupervisedObjective
 from s2contact.train.trainer import SupervisedObjective, TrainConfig
 
@@ -70,27 +70,28 @@ def test_a_kept_pass_reads_back_as_computed_and_is_judged_by_other_filters(frame
 
 def test_another_teacher_seed_or_refinement_is_another_pass(frames) -> None:
     a, b = _teacher(0), _teacher(1)
-    key = pass_key(a, frames, SEMI.refine, STRICT, SEMI.batch_config(), 4, CPU, 0, 0)
-    assert key == pass_key(_teacher(0), frames, SEMI.refine, LOOSE, SEMI.batch_config(), 4, CPU, 0, 0)  # thresholds are not in it
+    key = pass_key(a, frames, PassSettings(SEMI.refine, STRICT, SEMI.batch_config(), 4, CPU, 0, 0))
+    # thresholds are not in it
+    assert key == pass_key(_teacher(0), frames, PassSettings(SEMI.refine, LOOSE, SEMI.batch_config(), 4, CPU, 0, 0))
     others = [
-        pass_key(b, frames, SEMI.refine, STRICT, SEMI.batch_config(), 4, CPU, 0, 0),
-        pass_key(a, frames, replace(SEMI.refine, iterations=4), STRICT, SEMI.batch_config(), 4, CPU, 0, 0),
-        pass_key(a, frames, SEMI.refine, replace(STRICT, ssim_crop=False), SEMI.batch_config(), 4, CPU, 0, 0),
-        pass_key(a, frames, SEMI.refine, STRICT, SEMI.batch_config(), 4, CPU, 1, 0),
-        pass_key(a, frames, SEMI.refine, STRICT, SEMI.batch_config(), 4, CPU, 0, 1),
-        pass_key(a, frames, SEMI.refine, STRICT, SEMI.batch_config(), 8, CPU, 0, 0),
+        pass_key(b, frames, PassSettings(SEMI.refine, STRICT, SEMI.batch_config(), 4, CPU, 0, 0)),
+        pass_key(a, frames, PassSettings(replace(SEMI.refine, iterations=4), STRICT, SEMI.batch_config(), 4, CPU, 0, 0)),
+        pass_key(a, frames, PassSettings(SEMI.refine, replace(STRICT, ssim_crop=False), SEMI.batch_config(), 4, CPU, 0, 0)),
+        pass_key(a, frames, PassSettings(SEMI.refine, STRICT, SEMI.batch_config(), 4, CPU, 1, 0)),
+        pass_key(a, frames, PassSettings(SEMI.refine, STRICT, SEMI.batch_config(), 4, CPU, 0, 1)),
+        pass_key(a, frames, PassSettings(SEMI.refine, STRICT, SEMI.batch_config(), 8, CPU, 0, 0)),
     ]
     assert all(k != key for k in others)
     with torch.no_grad():
         next(a.parameters()).view(-1)[0] += 1e-6  # one weight moved: an EMA step later
-    assert pass_key(a, frames, SEMI.refine, STRICT, SEMI.batch_config(), 4, CPU, 0, 0) != key
+    assert pass_key(a, frames, PassSettings(SEMI.refine, STRICT, SEMI.batch_config(), 4, CPU, 0, 0)) != key
 
 
 def test_a_damaged_or_foreign_pass_file_is_named(frames, tmp_path: Path) -> None:
     teacher, store = _teacher(), PassStore(tmp_path)
     _labels(teacher, frames, STRICT, store)
     (path,) = tmp_path.glob("*.npz")
-    key = pass_key(teacher, frames, SEMI.refine, STRICT, SEMI.batch_config(), 4, CPU, 0, 0)
+    key = pass_key(teacher, frames, PassSettings(SEMI.refine, STRICT, SEMI.batch_config(), 4, CPU, 0, 0))
     with pytest.raises(ValueError, match="its key differs"):
         read_pass(path, key | {"seed": 5}, frames)
     path.write_bytes(path.read_bytes()[:100])

@@ -404,7 +404,10 @@ register(
                 "gcn_contact",
                 _GCN,
                 semi={"filters": _RECALIBRATED},
-                note="placed at the median of the teacher's refined candidates, of which the paper's values kept 14.75 and 5 % (all three together 0.25 %)",
+                note=(
+                    "placed at the median of the teacher's refined candidates, "
+                    "of which the paper's values kept 14.75 and 5 % (all three together 0.25 %)"
+                ),
             ),
             Variant("w/o L_Cham", "gcn_contact", _GCN, published_row="w/o L_Cham", semi={"filters": {"chamfer": False}}),
             Variant("w/o L_SDF", "gcn_contact", _GCN, published_row="w/o L_SDF", semi={"filters": {"penetration": False}}),

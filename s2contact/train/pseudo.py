@@ -139,17 +139,21 @@ def weights_digest(model: torch.nn.Module) -> str:
     return h.hexdigest()
 
 
-def pass_key(
-    teacher: torch.nn.Module,
-    unlabelled: SampleDataset,
-    refine_cfg: RefineConfig,
-    filters: FilterConfig,
-    batch_cfg: BatchConfig,
-    batch_size: int,
-    device: torch.device,
-    seed: int,
-    epoch: int,
-) -> dict[str, Any]:
+@dataclass(frozen=True)
+class PassSettings:
+    """What a labelling pass runs with besides its teacher and frames: the refinement, the filters,
+    the teacher's input (`batch_cfg`), the frames per batch, the device, the seed and the epoch."""
+
+    refine: RefineConfig
+    filters: FilterConfig
+    batch_cfg: BatchConfig
+    batch_size: int
+    device: torch.device
+    seed: int
+    epoch: int
+
+
+def pass_key(teacher: torch.nn.Module, unlabelled: SampleDataset, settings: PassSettings) -> dict[str, Any]:
     """Everything a labelling pass's candidates depend on: the teacher's weights, the frames, the
     refinement, the teacher's input, the batching (restarts are drawn per batch), the device, the seed
     and epoch, and the filters' scoring options; not the thresholds or which filters are on (the
@@ -158,13 +162,13 @@ def pass_key(
         "teacher": weights_digest(teacher),
         "set": [unlabelled.name, unlabelled.split],
         "fingerprint": fingerprint(unlabelled),
-        "refine": asdict(refine_cfg),
-        "batch": asdict(batch_cfg),
-        "batch_size": batch_size,
-        "device": device.type,
-        "seed": seed,
-        "epoch": epoch,
-        "ssim_crop": filters.ssim_crop,
+        "refine": asdict(settings.refine),
+        "batch": asdict(settings.batch_cfg),
+        "batch_size": settings.batch_size,
+        "device": settings.device.type,
+        "seed": settings.seed,
+        "epoch": settings.epoch,
+        "ssim_crop": settings.filters.ssim_crop,
     }
 
 
@@ -185,35 +189,24 @@ def make_pseudo_labels(
     filters; deterministic in (seed, epoch). With `kept`, a pass already computed with the same
     teacher weights, frames and settings (`pass_key`) is read back and judged by `filters`."""
     teacher.eval()
-
-    def compute() -> list[PseudoLabel]:
-        return _label(teacher, unlabelled, refine_cfg, filters, batch_cfg, batch_size, device, seed, epoch)
-
+    settings = PassSettings(refine_cfg, filters, batch_cfg, batch_size, device, seed, epoch)
     if kept is None:
-        labels, reused = compute(), False
+        labels, reused = _label(teacher, unlabelled, settings), False
     else:
-        key = pass_key(teacher, unlabelled, refine_cfg, filters, batch_cfg, batch_size, device, seed, epoch)
-        labels, reused = kept.label_once(key, unlabelled, compute)
+        labels, reused = kept.label_once(pass_key(teacher, unlabelled, settings), unlabelled, lambda: _label(teacher, unlabelled, settings))
     return LabellingPass([p.rejudged(filters) for p in labels], epoch, filters, reused)
 
 
-def _label(
-    teacher: torch.nn.Module,
-    unlabelled: SampleDataset,
-    refine_cfg: RefineConfig,
-    filters: FilterConfig,
-    batch_cfg: BatchConfig,
-    batch_size: int,
-    device: torch.device,
-    seed: int,
-    epoch: int,
-) -> list[PseudoLabel]:
+def _label(teacher: torch.nn.Module, unlabelled: SampleDataset, settings: PassSettings) -> list[PseudoLabel]:
     """The pass itself: contact, refinement and every filter's score of each frame."""
+    seed, epoch, device, batch_size = settings.seed, settings.epoch, settings.device, settings.batch_size
     g = torch.Generator().manual_seed(seed_for("pseudo", seed, epoch))
     labels: list[PseudoLabel] = []
     for start in progress(range(0, len(unlabelled), batch_size), desc=f"pseudo labels {unlabelled.name} {unlabelled.split}", leave=False):
         samples = [unlabelled[i] for i in range(start, min(start + batch_size, len(unlabelled)))]
-        step = predict_and_refine(teacher, samples, batch_cfg, refine_cfg, device, g, seed_for("pseudo-network", seed, epoch, start))
+        step = predict_and_refine(
+            teacher, samples, settings.batch_cfg, settings.refine, device, g, seed_for("pseudo-network", seed, epoch, start)
+        )
         r = step.result
         faces = step.hand.closed_faces.cpu().numpy()
         for b, s in enumerate(samples):
@@ -224,7 +217,7 @@ def _label(
             params = s.init_hand_params or s.hand_params
             refined = params.moved(r.global_orient[b].cpu().numpy(), r.transl[b].cpu().numpy(), r.pose[b].cpu().numpy())
             hand_verts = r.vertices[b].cpu().numpy()
-            scores = filter_scores(PoseCandidate(s, hand_verts, faces, obj_verts), filters)
+            scores = filter_scores(PoseCandidate(s, hand_verts, faces, obj_verts), settings.filters)
             labels.append(
                 PseudoLabel(
                     source=s,
@@ -235,7 +228,7 @@ def _label(
                     hand_joints=r.joints[b].cpu().numpy(),
                     obj_pose=(r.obj_transform[b].cpu().double().numpy() @ start_pose.astype(np.float64)).astype(np.float32),
                     obj_verts=obj_verts,
-                    verdict=verdict(scores, filters),
+                    verdict=verdict(scores, settings.filters),
                     scores=scores,
                     quality=label_quality(
                         s,
