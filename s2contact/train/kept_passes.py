@@ -26,8 +26,7 @@ from typing import Any
 import numpy as np
 
 from s2contact.data.registry import SampleDataset
-from s2contact.train.filters import Verdict
-from s2contact.train.pseudo import PseudoLabel
+from s2contact.train.pseudo import UNJUDGED, PseudoLabel
 from s2contact.util.io import generation_lock, write_bytes_atomic
 
 FORMAT = "s2contact-pass/1"
@@ -123,7 +122,7 @@ def read_pass(path: Path, key: Mapping[str, Any], unlabelled: SampleDataset) -> 
                     hand_joints=a["hand_joints"][i],
                     obj_pose=a["obj_pose"][i],
                     obj_verts=a["obj_verts"][lo:hi],
-                    verdict=Verdict({}, ()),
+                    verdict=UNJUDGED,
                     scores={f: float(v) for f, v in zip(filters, a["scores"][i], strict=True)},
                     quality={k: float(v) for k, v in zip(quality, a["quality"][i], strict=True) if not np.isnan(v)},
                 )

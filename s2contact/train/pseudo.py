@@ -36,6 +36,8 @@ from s2contact.train.filters import FILTERS, FilterConfig, PoseCandidate, Verdic
 from s2contact.util.logs import progress
 from s2contact.util.seeding import seed_for
 
+UNJUDGED = Verdict({}, ())  # a label's verdict before `PseudoLabel.rejudged`
+
 
 @dataclass(frozen=True)
 class PseudoLabel:
@@ -198,7 +200,7 @@ def make_pseudo_labels(
 
 
 def _label(teacher: torch.nn.Module, unlabelled: SampleDataset, settings: PassSettings) -> list[PseudoLabel]:
-    """The pass itself: contact, refinement and every filter's score of each frame."""
+    """The pass itself: contact, refinement and every filter's score of each frame, not yet judged."""
     seed, epoch, device, batch_size = settings.seed, settings.epoch, settings.device, settings.batch_size
     g = torch.Generator().manual_seed(seed_for("pseudo", seed, epoch))
     labels: list[PseudoLabel] = []
@@ -228,7 +230,7 @@ def _label(teacher: torch.nn.Module, unlabelled: SampleDataset, settings: PassSe
                     hand_joints=r.joints[b].cpu().numpy(),
                     obj_pose=(r.obj_transform[b].cpu().double().numpy() @ start_pose.astype(np.float64)).astype(np.float32),
                     obj_verts=obj_verts,
-                    verdict=verdict(scores, settings.filters),
+                    verdict=UNJUDGED,  # judged by the caller, from the scores
                     scores=scores,
                     quality=label_quality(
                         s,
