@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import argparse
 import json
 from pathlib import Path
 
@@ -20,6 +21,21 @@ def test_study_config_is_constant_lr_in_chunks_with_overrides() -> None:
     assert cfg.lr_schedule == "step" and cfg.lr_decay_epoch is None
     with pytest.raises(ValueError, match="not a multiple"):
         convergence.study_config(SWEEP_PROFILES["quick"], 250, 100, {})
+
+
+def test_the_study_names_the_commit_it_started_at(monkeypatch: pytest.MonkeyPatch) -> None:
+    """The rows name the commit of the code loaded at the start, not HEAD when a run finishes."""
+    import bench.core.store as store_mod
+
+    monkeypatch.setattr(store_mod, "git_commit", lambda where=None: "a" * 40)
+    store_mod.running_commit.cache_clear()
+    try:
+        args = argparse.Namespace(overrides=[], profile="smoke", steps=200, every=100, backbones="pointnet")
+        convergence.training_setup(args)
+        monkeypatch.setattr(store_mod, "git_commit", lambda where=None: "b" * 40)  # HEAD moves mid-study
+        assert convergence.running_commit() == "a" * 40
+    finally:
+        store_mod.running_commit.cache_clear()
 
 
 def test_plateau_is_the_first_step_after_which_nothing_improves_by_more_than_the_tolerance() -> None:

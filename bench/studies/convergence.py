@@ -202,7 +202,10 @@ def add_training_arguments(ap: argparse.ArgumentParser, overrides_help: str, ste
 
 def training_setup(args: argparse.Namespace, keep_schedule: bool = False) -> tuple[SweepProfile, TrainConfig, list[str]]:
     """The profile, the study's training config and the backbones of `add_training_arguments`'
-    flags; ValueError naming the bad override or backbone."""
+    flags; ValueError naming the bad override or backbone. Fixes the commit its rows name
+    (`running_commit`) now, before any world is generated or run trained: a commit made while the
+    study runs is not claimed by rows of code loaded before it."""
+    running_commit()
     words = parse_overrides(args.overrides)
     bad = [k for k in words if not k.startswith("train.")]
     if bad:
