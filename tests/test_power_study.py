@@ -9,10 +9,12 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from bench.core.experiments import SWEEP_PROFILES
+from bench.core.experiments import SWEEP_PROFILES, TRAIN_SET
+from bench.core.run_config import VAL_SPLIT
 from bench.report.bootstrap import paired_bootstrap
 from bench.report.claims.paper import CLAIMS
 from bench.studies import power
+from s2contact.data import build_dataset
 
 SMOKE = SWEEP_PROFILES["smoke"]
 
@@ -29,6 +31,7 @@ def test_the_sweep_work_is_counted_once_per_shared_network() -> None:
     assert one.semi_stages == 6  # w/ semi (= S2Contact = Table 3's), recalibrated, w/o L_Cham, L_SDF, L_cont, L_SSIM
     assert {k: 2 * v for k, v in one.trainings.items()} == two.trainings and two.semi_stages == 12
     assert {k: 2 * v for k, v in one.evaluations.items()} == two.evaluations
+    assert one.val_samples == len(build_dataset(TRAIN_SET[0], VAL_SPLIT, profile="smoke")) > 0  # the training set's validation split
     assert one.unlabelled_frames == 4 and one.set_sizes["perturbed"] == len(
         one.spec["perturbed"].config.dataset(*one.spec["perturbed"].config.eval_sets["perturbed"])
     )
@@ -37,11 +40,14 @@ def test_the_sweep_work_is_counted_once_per_shared_network() -> None:
 def test_sweep_hours_add_the_units_times_the_work() -> None:
     work = power.sweep_work(SMOKE, 1)
     units = {f"train step {b}": 1.0 for b in work.trainings} | {"label frame": 2.0, "semi step": 3.0}
+    units |= {f"val sample {b}": 0.5 for b in work.trainings}
     units |= {f"eval sample {s}": 4.0 for s in work.evaluations}
     sizes = dict.fromkeys(work.evaluations, 10)
     steps = SMOKE.train.epochs * SMOKE.train.max_steps_per_epoch
     semi = SMOKE.semi_train.epochs * (work.unlabelled_frames * 2.0 + SMOKE.semi_train.max_steps_per_epoch * 3.0)
-    expected = 12 * steps * 1.0 + 6 * semi + sum(work.evaluations.values()) * 10 * 4.0
+    # every epoch of the 12 trainings and the 6 stages validates on the validation split
+    validation = (12 * SMOKE.train.epochs + 6 * SMOKE.semi_train.epochs) * work.val_samples * 0.5
+    expected = 12 * steps * 1.0 + validation + 6 * semi + sum(work.evaluations.values()) * 10 * 4.0
     assert power.sweep_hours(work, SMOKE, units, sizes) == pytest.approx(expected / 3600)
     more = power.sweep_hours(work, SMOKE, units, sizes | {"perturbed": 20})
     assert more - power.sweep_hours(work, SMOKE, units, sizes) == pytest.approx(7 * 10 * 4.0 / 3600)
@@ -77,8 +83,8 @@ def test_the_tradeoff_carries_each_claims_spread_to_other_sizes() -> None:
     iv = paired_bootstrap(a, b, lower_is_better=True)
     claim = next(c for c in CLAIMS if c.key == "t1-baseline:perturbed_joint_unaligned_mm")
     work = power.sweep_work(SMOKE, 1)
-    units = {f"train step {k}": 0.0 for k in work.trainings} | {"label frame": 0.0, "semi step": 0.0}
-    units |= {f"eval sample {s}": 1.0 for s in work.evaluations}
+    units = {f"train step {k}": 0.0 for k in work.trainings} | {f"val sample {k}": 0.0 for k in work.trainings}
+    units |= {"label frame": 0.0, "semi step": 0.0} | {f"eval sample {s}": 1.0 for s in work.evaluations}
     df = power.tradeoff([(claim, iv, "")], {1: work}, SMOKE, units, [40, 160])
     assert df["mdd"].tolist() == pytest.approx([iv.mdd_at(40, 1), iv.mdd_at(160, 1)])
     assert df["target"].iloc[0] == pytest.approx(power.target_of(claim)) and df["set"].iloc[0] == "perturbed"
@@ -93,12 +99,13 @@ def test_a_store_without_records_is_refused_in_one_line(tmp_path: Path, capsys: 
 
 
 def test_every_unit_of_the_sweeps_work_is_measured() -> None:
-    """A training step of each backbone, a labelled frame and a step of the semi-supervised stage,
-    and a sample of each evaluation set: each timed after its warm-up, each a positive number of
+    """A training step and a validated sample of each backbone, a labelled frame and a step of the
+    semi-supervised stage, and a sample of each evaluation set: each timed after its warm-up, each a positive number of
     seconds (no value asserted: timings are the benchmarks' business)."""
     import torch
 
     work = power.sweep_work(SMOKE, 1)
     units = power.measure_units(work, SMOKE, 1, 1, torch.device("cpu"))
-    want = {f"train step {b}" for b in work.trainings} | {"label frame", "semi step"} | {f"eval sample {s}" for s in work.evaluations}
+    want = {f"{u} {b}" for b in work.trainings for u in ("train step", "val sample")}
+    want |= {"label frame", "semi step"} | {f"eval sample {s}" for s in work.evaluations}
     assert set(units) == want and all(v >= 0 for v in units.values()) and units["label frame"] > 0

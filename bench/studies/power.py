@@ -38,7 +38,7 @@ from bench.core.cli import shared_parser
 from bench.core.experiments import EXPERIMENTS, SWEEP_PROFILES, SweepProfile
 from bench.core.machine import cpu_model
 from bench.core.recorded import records_of
-from bench.core.runner import model_dir, network_key, semi_dir
+from bench.core.runner import model_dir, network_key, semi_dir, training_sets
 from bench.core.store import REFERENCE_DIR, RunSpec, RunStore, git_commit, short_commit
 from bench.report.bootstrap import Interval
 from bench.report.claims.measured import claim_interval
@@ -69,12 +69,14 @@ HEADLINE = {"t1-baseline:perturbed_joint_unaligned_mm": 1.2, "t2-contactopt:ho3d
 class Work:
     """What ``bench.sweep all`` does at a profile and seed count, shared as the sweep shares it:
     supervised trainings per backbone, semi-supervised stages (each labels `unlabelled_frames` per
-    pass), and evaluations per set, with each set's size and a run whose config builds it."""
+    pass), every epoch of both validated on `val_samples` samples of the training set's validation
+    split, and evaluations per set, with each set's size and a run whose config builds it."""
 
     seeds: int
     trainings: Mapping[str, int]
     semi_stages: int
     unlabelled_frames: int
+    val_samples: int
     evaluations: Mapping[str, int]
     set_sizes: Mapping[str, int]
     spec: Mapping[str, RunSpec]  # set -> a run that evaluates on it
@@ -90,11 +92,13 @@ def sweep_work(profile: SweepProfile, seeds: int) -> Work:
     evals: set[tuple[str, str, str]] = set()
     spec: dict[str, RunSpec] = {}
     semi_spec = None
+    val_samples = 0
     for exp in EXPERIMENTS.values():
         for s in exp.specs(profile, seeds):
             cfg = s.config
             if cfg.train is not None and cfg.backbone is not None:
                 trained[model_dir(out, s).name] = cfg.backbone
+                val_samples = val_samples or len(training_sets(s)[1])
             if cfg.semi is not None:
                 semi.add(semi_dir(out, s))
                 semi_spec = semi_spec or s
@@ -107,7 +111,7 @@ def sweep_work(profile: SweepProfile, seeds: int) -> Work:
     if semi_spec is not None and semi_spec.config.unlabelled_set is not None:
         frames = len(semi_spec.config.dataset(*semi_spec.config.unlabelled_set))
     counts = dict(Counter(e[1] for e in evals))
-    return Work(seeds, dict(Counter(trained.values())), len(semi), frames, counts, sizes, spec, semi_spec)
+    return Work(seeds, dict(Counter(trained.values())), len(semi), frames, val_samples, counts, sizes, spec, semi_spec)
 
 
 def _timed(fn: Callable[[], object]) -> float:
@@ -119,7 +123,8 @@ def _timed(fn: Callable[[], object]) -> float:
 def measure_units(work: Work, profile: SweepProfile, samples: int, steps: int, device: torch.device) -> dict[str, float]:
     """Seconds per unit of work on this machine, each after an untimed warm-up of the same code on
     one unit (first calls import and compile: seconds that a sweep pays once): a training step of
-    each backbone (`steps` steps of the profile's training), a labelled frame and a step of the
+    each backbone (`steps` steps of the profile's training), a validated sample of each backbone
+    (`samples` samples spread over the validation split), a labelled frame and a step of the
     semi-supervised stage (a labelling pass over `samples` frames, then `steps` steps), and an
     evaluated sample of each set (the oracle's refinement of `samples` samples spread over the set
     at its evaluation settings, in the evaluation's batches; the networks' forward passes are a
@@ -127,7 +132,8 @@ def measure_units(work: Work, profile: SweepProfile, samples: int, steps: int, d
     units: dict[str, float] = {}
     torch.manual_seed(0)
     train_spec = next(s for s in work.spec.values() if s.config.train is not None)
-    train = SpreadSamples(train_spec.config.dataset(*train_spec.config.train_set), steps * profile.train.batch_size)
+    train_set, val_set = training_sets(train_spec)
+    train, val = SpreadSamples(train_set, steps * profile.train.batch_size), SpreadSamples(val_set, samples)
 
     def fit(model: torch.nn.Module, cfg: TrainConfig, n: int, objective: Callable[[TrainConfig], Objective]) -> float:
         one = replace(cfg, epochs=1, max_steps_per_epoch=n, warmup_steps=0)
@@ -137,7 +143,11 @@ def measure_units(work: Work, profile: SweepProfile, samples: int, steps: int, d
         model = build_contact_model(backbone)
         fit(model, profile.train, 1, lambda c: SupervisedObjective.for_training_set(train, c))  # warm-up
         units[f"train step {backbone}"] = fit(model, profile.train, steps, lambda c: SupervisedObjective.for_training_set(train, c)) / steps
-        log.info("%s: %.2f s per training step", backbone, units[f"train step {backbone}"])
+        trainer, objective = Trainer(model, profile.train, device), SupervisedObjective.for_training_set(train, profile.train)
+        trainer.validate(SpreadSamples(val_set, 1), objective)  # warm-up
+        units[f"val sample {backbone}"] = _timed(lambda t=trainer, o=objective: t.validate(val, o)) / len(val)
+        step, val_sample = units[f"train step {backbone}"], units[f"val sample {backbone}"]
+        log.info("%s: %.2f s per training step, %.3f s per validated sample", backbone, step, val_sample)
     if work.semi_spec is not None:
         c = work.semi_spec.config
         assert c.backbone is not None and c.semi is not None and c.semi_train is not None and c.unlabelled_set is not None
@@ -171,11 +181,17 @@ def measure_units(work: Work, profile: SweepProfile, samples: int, steps: int, d
 
 def sweep_parts(work: Work, profile: SweepProfile, units: Mapping[str, float], sizes: Mapping[str, float]) -> dict[str, float]:
     """Hours of each part of ``bench.sweep all`` on this machine with each set evaluated on `sizes`
-    samples: ``training``, ``semi`` (one labelling pass of every unlabelled frame per epoch, then the
-    epoch's steps) and ``eval <set>``."""
+    samples: ``training``, ``validation`` (every epoch of both stages validated on the validation
+    split), ``semi`` (one labelling pass of every unlabelled frame per epoch, then the epoch's
+    steps) and ``eval <set>``."""
     steps = profile.train.epochs * profile.train.max_steps_per_epoch
     parts = {"training": sum(n * steps * units[f"train step {b}"] for b, n in work.trainings.items())}
     semi = profile.semi_train
+    validated = {b: n * profile.train.epochs for b, n in work.trainings.items()}  # (backbone -> validations)
+    if work.semi_spec is not None and work.semi_spec.config.backbone is not None:
+        backbone = work.semi_spec.config.backbone
+        validated[backbone] = validated.get(backbone, 0) + work.semi_stages * semi.epochs
+    parts["validation"] = sum(n * work.val_samples * units[f"val sample {b}"] for b, n in validated.items())
     per_pass = work.unlabelled_frames * units.get("label frame", 0.0) + semi.max_steps_per_epoch * units.get("semi step", 0.0)
     parts["semi"] = work.semi_stages * semi.epochs * per_pass
     parts |= {f"eval {name}": count * sizes[name] * units[f"eval sample {name}"] for name, count in work.evaluations.items()}
