@@ -53,3 +53,43 @@ def test_two_experiments_showing_one_model_write_one_evaluation(
     with pytest.raises(SystemExit) as refused:  # one line naming the file, exit status 2
         sweep.main(["ablation_d", "--profile", "smoke", "--out", str(tmp_path)])
     assert refused.value.code == 2 and f"corrupt evaluation record {files[0]}" in capsys.readouterr().err
+
+
+def test_an_evaluation_is_of_the_networks_weights(tmp_path: Path) -> None:
+    """A model folder retrained to other weights (its checkpoint lost, another CPU) is evaluated
+    again, never shown with the kept evaluation of the weights it no longer has; the same weights
+    read the kept one back without computing; the oracle's key has no weights."""
+    import torch
+
+    from bench.core.evaluations import EvaluationStore
+    from s2contact.data import build_dataset
+    from s2contact.refine.evaluate import EvalConfig
+    from s2contact.train.stages import SetEvaluation
+
+    ds, cfg = build_dataset("synth_contactpose", "test", profile="smoke"), EvalConfig()
+    store = EvaluationStore(tmp_path, {"model": "gcn_contact-abc"}, "gcn_contact-abc", 0, torch.device("cpu"))
+    computed: list[str] = []
+
+    def compute(value: float) -> SetEvaluation:
+        computed.append(str(value))
+        return SetEvaluation({"joint_mm": value}, {"id": ["a"], "joint_mm": [value]}, 1.0)
+
+    first, first_id = store.evaluate_once("contactpose", ds, "fp", cfg, "w1", lambda: compute(10.0))
+    again, again_id = store.evaluate_once("contactpose", ds, "fp", cfg, "w1", lambda: compute(99.0))
+    other, other_id = store.evaluate_once("contactpose", ds, "fp", cfg, "w2", lambda: compute(11.0))
+    assert computed == ["10.0", "11.0"] and again_id == first_id != other_id
+    assert again.metrics == first.metrics == {"joint_mm": 10.0} and other.metrics == {"joint_mm": 11.0}
+    assert json.loads((tmp_path / "evals" / f"{other_id}.json").read_text())["key"]["weights"] == "w2"
+    assert "weights" not in store.key(ds, "fp", cfg, None)
+
+
+def test_the_sweeps_evaluation_names_the_trained_weights(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    from bench.core.runner import trained_model
+    from s2contact.train.pseudo import weights_digest
+
+    _one_row(monkeypatch, "contactpose", "GCN-Contact")
+    assert sweep.main(["contactpose", "--profile", "smoke", "--out", str(tmp_path)]) == 0
+    (record,) = RunStore(tmp_path / "runs").records("contactpose")
+    kept = json.loads((tmp_path / "evals" / f"{record.extra.evaluations['contactpose']}.json").read_text())
+    spec = RunStore(tmp_path / "runs").spec(record.run_id)
+    assert kept["key"]["weights"] == weights_digest(trained_model(tmp_path, spec))

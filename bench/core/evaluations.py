@@ -5,7 +5,9 @@ same sets, so they show the same numbers).
 Layout: ``<out>/evals/<dataset>-<split>/<network>-<hash>.json``. The hash is of what decides the
 evaluation: the network (its model folder, which hashes everything that trained it, and its
 semi-supervised stage; or an untrained network's backbone, config and seed; or the oracle), the
-seed (refinement restarts are drawn from it), the set's content fingerprint, the evaluation
+seed (refinement restarts are drawn from it), the network's weights (`weights_digest`: a model
+folder retrained after its checkpoint was lost, on another CPU say, may hold other weights, and its
+evaluations are then made again rather than mixed), the set's content fingerprint, the evaluation
 settings and the device type. A record holds the metrics, the per-sample values, the seconds the
 evaluation took, and the code and machine it ran on (`versions`, `commit`). Writes are atomic and
 happen under the record's lock, so two workers that need one evaluation compute it once; a corrupt
@@ -42,8 +44,9 @@ class EvaluationStore:
         self.root = Path(out) / "evals"
         self.network, self.label, self.seed, self.device, self.reevaluate = dict(network), label, seed, device, reevaluate
 
-    def key(self, dataset: SampleDataset, fingerprint: str, cfg: EvalConfig) -> dict[str, Any]:
-        """Everything the evaluation depends on (its file name hashes this)."""
+    def key(self, dataset: SampleDataset, fingerprint: str, cfg: EvalConfig, weights: str | None) -> dict[str, Any]:
+        """Everything the evaluation depends on (its file name hashes this); `weights` is the
+        network's `weights_digest` (None: the oracle, which has none)."""
         return {
             "network": self.network,
             "seed": self.seed,
@@ -51,17 +54,23 @@ class EvaluationStore:
             "fingerprint": fingerprint,
             "eval": asdict(cfg),
             "device": self.device.type,
-        }
+        } | ({} if weights is None else {"weights": weights})
 
-    def path(self, dataset: SampleDataset, fingerprint: str, cfg: EvalConfig) -> Path:
-        digest = hashlib.sha1(json.dumps(self.key(dataset, fingerprint, cfg), sort_keys=True).encode()).hexdigest()[:12]
+    def path(self, dataset: SampleDataset, fingerprint: str, cfg: EvalConfig, weights: str | None) -> Path:
+        digest = hashlib.sha1(json.dumps(self.key(dataset, fingerprint, cfg, weights), sort_keys=True).encode()).hexdigest()[:12]
         return self.root / f"{slug(dataset.name)}-{slug(dataset.split)}" / f"{slug(self.label)}-{digest}.json"
 
     def evaluate_once(
-        self, set_name: str, dataset: SampleDataset, fingerprint: str, cfg: EvalConfig, compute: Callable[[], SetEvaluation]
+        self,
+        set_name: str,
+        dataset: SampleDataset,
+        fingerprint: str,
+        cfg: EvalConfig,
+        weights: str | None,
+        compute: Callable[[], SetEvaluation],
     ) -> tuple[SetEvaluation, str]:
         """The kept evaluation, or `compute()` written first; and its id (the path under ``evals/``)."""
-        path = self.path(dataset, fingerprint, cfg)
+        path = self.path(dataset, fingerprint, cfg, weights)
         eval_id = str(path.relative_to(self.root).with_suffix(""))
         with generation_lock(path):  # another worker needing the same evaluation waits, then reads it
             if path.is_file() and not self.reevaluate:
@@ -69,7 +78,7 @@ class EvaluationStore:
             evaluation = compute()
             record = {
                 "format": FORMAT,
-                "key": self.key(dataset, fingerprint, cfg),
+                "key": self.key(dataset, fingerprint, cfg, weights),
                 "metrics": {k: None if math.isnan(v) else float(v) for k, v in evaluation.metrics.items()},
                 "per_sample": dict(evaluation.per_sample),
                 "seconds": evaluation.seconds,

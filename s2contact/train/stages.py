@@ -24,6 +24,7 @@ from s2contact.data import SampleDataset
 from s2contact.data.fingerprint import fingerprint
 from s2contact.refine.evaluate import EvalConfig, evaluate
 from s2contact.train.kept_passes import PassStore
+from s2contact.train.pseudo import weights_digest
 from s2contact.train.semi import EMATeacher, SemiConfig, SemiSupervisedObjective
 from s2contact.train.trainer import EpochLog, SupervisedObjective, TrainConfig, Trainer
 from s2contact.util.io import generation_lock
@@ -92,9 +93,16 @@ class SharedEvaluations(Protocol):
     evaluated once, whichever runs show it (`bench.core.evaluations.EvaluationStore`)."""
 
     def evaluate_once(
-        self, set_name: str, dataset: SampleDataset, fingerprint: str, cfg: EvalConfig, compute: Callable[[], SetEvaluation]
+        self,
+        set_name: str,
+        dataset: SampleDataset,
+        fingerprint: str,
+        cfg: EvalConfig,
+        weights: str | None,
+        compute: Callable[[], SetEvaluation],
     ) -> tuple[SetEvaluation, str]:
-        """The kept evaluation of this network on `dataset` with `cfg`, or `compute()` kept; and its id."""
+        """The kept evaluation of this network with `weights` (`weights_digest`; None: the oracle)
+        on `dataset` with `cfg`, or `compute()` kept; and its id."""
 
 
 @dataclass(frozen=True)
@@ -175,6 +183,9 @@ def run_stages(
     metrics: dict[str, float] = {}
     per_sample: dict[str, Mapping[str, list]] = {}
     kept: dict[str, str] = {}
+    # a model folder retrained after its checkpoint was lost (on another CPU, say) may hold other
+    # weights: they are part of what a kept evaluation is of, so none is shown for weights it was not
+    weights = None if model is None else weights_digest(model)
     for set_name, (ds, eval_cfg) in eval_sets.items():
         data[f"{ds.name}/{ds.split}"] = fp = fingerprint(ds)
         t0 = time.perf_counter()
@@ -187,7 +198,7 @@ def run_stages(
         if shared is None:
             evaluation = compute()
         else:
-            evaluation, kept[set_name] = shared.evaluate_once(set_name, ds, fp, eval_cfg, compute)
+            evaluation, kept[set_name] = shared.evaluate_once(set_name, ds, fp, eval_cfg, weights, compute)
         metrics |= {f"{set_name}_{k}": v for k, v in evaluation.metrics.items()}
         per_sample[set_name] = evaluation.per_sample
         timings[f"eval_{set_name}_s"] = time.perf_counter() - t0
