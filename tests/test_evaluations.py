@@ -92,4 +92,4 @@ def test_the_sweeps_evaluation_names_the_trained_weights(tmp_path: Path, monkeyp
     (record,) = RunStore(tmp_path / "runs").records("contactpose")
     kept = json.loads((tmp_path / "evals" / f"{record.extra.evaluations['contactpose']}.json").read_text())
     spec = RunStore(tmp_path / "runs").spec(record.run_id)
-    assert kept["key"]["weights"] == weights_digest(trained_model(tmp_path, spec))
+    assert kept["key"]["weights"] == record.extra.weights == weights_digest(trained_model(tmp_path, spec))

@@ -43,6 +43,7 @@ class RunExtra:
     data: Mapping[str, str] | None = None  # "<dataset>/<split>" -> content fingerprint
     per_sample: Mapping[str, Mapping[str, list]] | None = None  # set -> sample ids and every metric per sample
     evaluations: Mapping[str, str] | None = None  # set -> the shared evaluation the metrics came from
+    weights: str | None = None  # `weights_digest` of the evaluated network (None: the oracle, or a record made before)
 
     def to_json(self) -> dict[str, Any]:
         """Plain JSON data, fields that are None left out."""
@@ -61,7 +62,7 @@ class RunExtra:
         if unknown:
             raise ValueError(f"{where}: extra has unknown key(s) {', '.join(unknown)}; known: {', '.join(sorted(known))}")
         values = dict(data)
-        kinds = {"params": int, "resumed_from_epoch": int, "semi_resumed_from_epoch": int, "pseudo_labels": str}
+        kinds = {"params": int, "resumed_from_epoch": int, "semi_resumed_from_epoch": int, "pseudo_labels": str, "weights": str}
         for key, kind in kinds.items():
             v = values.get(key)
             if v is not None and (not isinstance(v, kind) or isinstance(v, bool) or (kind is int and v < 0)):
@@ -202,7 +203,7 @@ def run_stages(
         metrics |= {f"{set_name}_{k}": v for k, v in evaluation.metrics.items()}
         per_sample[set_name] = evaluation.per_sample
         timings[f"eval_{set_name}_s"] = time.perf_counter() - t0
-    return metrics, timings, RunExtra(**extra, data=data, per_sample=per_sample, evaluations=kept or None)
+    return metrics, timings, RunExtra(**extra, data=data, per_sample=per_sample, evaluations=kept or None, weights=weights)
 
 
 def _compact(values: np.ndarray) -> list[float | None]:
