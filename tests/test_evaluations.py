@@ -11,7 +11,9 @@ import pytest
 
 from bench import sweep
 from bench.core.experiments import EXPERIMENTS, SWEEP_PROFILES, get_experiment
+from bench.core.runner import trained_model
 from bench.core.store import RunStore
+from s2contact.train.pseudo import weights_digest
 
 SMOKE = SWEEP_PROFILES["smoke"]
 
@@ -27,7 +29,7 @@ def test_two_experiments_showing_one_model_write_one_evaluation(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
 ) -> None:
     """Table 1's GCN-Contact and Table 4b's d = 4 are the same model: one model folder, one
-    evaluation on the ContactPose-like set, the same numbers in both records; ``--force`` evaluates
+    evaluation on the ContactPose-like set of its weights, the same numbers in both records; ``--force`` evaluates
     again, and a corrupt evaluation is refused naming its file."""
     _one_row(monkeypatch, "contactpose", "GCN-Contact")
     _one_row(monkeypatch, "ablation_d", "d=4")
@@ -42,6 +44,9 @@ def test_two_experiments_showing_one_model_write_one_evaluation(
     assert t1.metrics == t4b.metrics and t1.extra.per_sample == t4b.extra.per_sample
     kept = json.loads(files[0].read_text())
     assert kept["metrics"]["joint_mm"] == t1.metrics["contactpose_joint_mm"] and kept["key"]["set"] == ["synth_contactpose", "test"]
+    # the evaluation is of the trained weights, which both records name
+    weights = weights_digest(trained_model(tmp_path, store.spec(t1.run_id)))
+    assert kept["key"]["weights"] == t1.extra.weights == t4b.extra.weights == weights
 
     before = files[0].read_text()
     assert sweep.main(["ablation_d", "--profile", "smoke", "--out", str(tmp_path), "--force"]) == 0
@@ -81,15 +86,3 @@ def test_an_evaluation_is_of_the_networks_weights(tmp_path: Path) -> None:
     assert again.metrics == first.metrics == {"joint_mm": 10.0} and other.metrics == {"joint_mm": 11.0}
     assert json.loads((tmp_path / "evals" / f"{other_id}.json").read_text())["key"]["weights"] == "w2"
     assert "weights" not in store.key(ds, "fp", cfg, None)
-
-
-def test_the_sweeps_evaluation_names_the_trained_weights(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
-    from bench.core.runner import trained_model
-    from s2contact.train.pseudo import weights_digest
-
-    _one_row(monkeypatch, "contactpose", "GCN-Contact")
-    assert sweep.main(["contactpose", "--profile", "smoke", "--out", str(tmp_path)]) == 0
-    (record,) = RunStore(tmp_path / "runs").records("contactpose")
-    kept = json.loads((tmp_path / "evals" / f"{record.extra.evaluations['contactpose']}.json").read_text())
-    spec = RunStore(tmp_path / "runs").spec(record.run_id)
-    assert kept["key"]["weights"] == record.extra.weights == weights_digest(trained_model(tmp_path, spec))
