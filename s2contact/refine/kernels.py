@@ -48,6 +48,7 @@ def _kernel(
     g_cp, g_ca, g_cn, g_pp, g_pa, g_pn = grads
     B, M, _ = points.shape
     length = top + bottom
+    inv_r, inv_m = 1.0 / radius, 1.0 / M  # reciprocals once: a division costs several multiplications
     for b in range(lo, hi):
         total, depth_total = 0.0, 0.0
         for m in range(M):
@@ -59,22 +60,24 @@ def _kernel(
             sx, sy, sz = -length * nx, -length * ny, -length * nz  # the capsule axis
             num = wx * sx + wy * sy + wz * sz
             den = sx * sx + sy * sy + sz * sz
-            t = num / den
+            inv_den = 1.0 / den
+            t = num * inv_den
             tc = min(max(t, 0.0), 1.0)
             dx, dy, dz = wx - tc * sx, wy - tc * sy, wz - tc * sz
             d = np.sqrt(dx * dx + dy * dy + dz * dz)
-            x = d / radius + 1e-4
+            x = d * inv_r + 1e-4
             value = 1.0 / x
             delta = target[b, m] - min(value, 1.0)
             e = delta + asym * max(delta, 0.0)
             total += abs(e)
             # the backward of mean |e| through the capsule, as autograd takes it
-            g_contact = -np.sign(e) * (1.0 + asym if delta > 0 else 1.0) / M
-            g_d = -(g_contact if value <= 1.0 else 0.0) / (x * x) / radius
+            g_contact = -np.sign(e) * (1.0 + asym if delta > 0 else 1.0) * inv_m
+            g_d = -(g_contact if value <= 1.0 else 0.0) * value * value * inv_r
             k = g_d / d if d > 0 else 0.0
             gdx, gdy, gdz = k * dx, k * dy, k * dz  # gradient of diff = w - tc * axis
             g_t = -(gdx * sx + gdy * sy + gdz * sz) if 0.0 <= t <= 1.0 else 0.0
-            g_num, g_den = g_t / den, -g_t * num / (den * den)
+            g_num = g_t * inv_den
+            g_den = -g_num * t
             gwx, gwy, gwz = gdx + g_num * sx, gdy + g_num * sy, gdz + g_num * sz
             gsx = -tc * gdx + g_num * wx + 2.0 * g_den * sx
             gsy = -tc * gdy + g_num * wy + 2.0 * g_den * sy
@@ -96,18 +99,18 @@ def _kernel(
                 if depth > 0:
                     depth_total += depth
                     if point_grads:
-                        g_pp[b, m, 0] -= nx / M
-                        g_pp[b, m, 1] -= ny / M
-                        g_pp[b, m, 2] -= nz / M
+                        g_pp[b, m, 0] -= nx * inv_m
+                        g_pp[b, m, 1] -= ny * inv_m
+                        g_pp[b, m, 2] -= nz * inv_m
                     if anchor_grads:
-                        g_pa[b, i, 0] += nx / M
-                        g_pa[b, i, 1] += ny / M
-                        g_pa[b, i, 2] += nz / M
-                        g_pn[b, i, 0] -= rx / M
-                        g_pn[b, i, 1] -= ry / M
-                        g_pn[b, i, 2] -= rz / M
-        cost[b] = total / M
-        pen[b] = depth_total / M
+                        g_pa[b, i, 0] += nx * inv_m
+                        g_pa[b, i, 1] += ny * inv_m
+                        g_pa[b, i, 2] += nz * inv_m
+                        g_pn[b, i, 0] -= rx * inv_m
+                        g_pn[b, i, 1] -= ry * inv_m
+                        g_pn[b, i, 2] -= rz * inv_m
+        cost[b] = total * inv_m
+        pen[b] = depth_total * inv_m
 
 
 class _CapsuleCost(torch.autograd.Function):
