@@ -148,6 +148,28 @@ def test_nearest_search_is_exact_as_sets_move(share: int) -> None:
         NearestSearch(share=4)(query, ref)
 
 
+def test_coinciding_points_enter_the_trees_once_and_answers_stay_exact() -> None:
+    """Points drawn with replacement (repeats in queries and references, rows of a shared
+    partition moved rigidly alike) are merged in the trees, and every answer is brute force's (a
+    query gets its first occurrence's answer, ties the lowest index); when repeats stop
+    coinciding the trees are rebuilt unmerged and the answers stay exact."""
+    g = torch.Generator().manual_seed(1)
+    base = torch.rand(2, 120, 3, generator=g)
+    draw = torch.randint(0, 120, (2, 400), generator=g)  # with replacement: about a third repeats
+    obj = torch.stack([base[i, draw[i]] for i in range(2)]).repeat_interleave(3, 0)  # 2 samples x 3 rows
+    hand = torch.rand(6, 90, 3, generator=g)
+    to_hand, to_obj = NearestSearch(leaf=4, query_leaf=8, share=3), NearestSearch(leaf=4, query_leaf=8, share=3)
+    for step in range(3):
+        hand_now = hand + 0.05 * step * torch.randn(6, 90, 3, generator=g)
+        assert torch.equal(to_hand(obj, hand_now), nearest_reference(obj, hand_now)), step
+        assert torch.equal(to_obj(hand_now, obj), nearest_reference(hand_now, obj)), step
+        assert to_hand.merged == [True, False] and to_obj.merged == [False, True]
+    apart = obj + 1e-3 * torch.randn(obj.shape, generator=g)  # the repeats no longer coincide
+    assert torch.equal(to_hand(apart, hand), nearest_reference(apart, hand))
+    assert torch.equal(to_obj(hand, apart), nearest_reference(hand, apart))
+    assert to_hand.merged == [False, False] and to_obj.merged == [False, False]
+
+
 def test_serial_torch_keeps_the_kernels_threads() -> None:
     """Inside `serial_torch` torch runs on one thread and the row kernels on the threads it had;
     torch's count comes back afterwards, nested or not, even on an error."""

@@ -9,7 +9,10 @@ where it is now). Pruning only skips boxes that provably hold no point as near a
 answer is the exact nearest point whatever the sets did between calls: the argmin of squared
 distances computed in float64, as SciPy's cKDTree computes them; among exactly equal distances the
 lowest index wins. Refinement's restarts of one sample share one partition (`share`): they differ by
-a small rigid motion, so it serves them all. The kernels are compiled with numba (cached on disk);
+a small rigid motion, so it serves them all. Points that coincide (object points drawn with
+replacement) enter the trees once, as their first occurrence: a repeated query takes its first
+occurrence's answer, and a repeated reference point could only tie with it and lose on its index.
+The kernels are compiled with numba (cached on disk);
 `over_rows` spreads rows over torch's thread count (the kernels release the GIL), and
 `serial_torch` keeps that count for them while torch's own ops run on one thread.
 """
@@ -58,18 +61,16 @@ def over_rows(kernel: Callable[..., None], rows: int, *args: object) -> None:
 
 
 @numba.njit(cache=True)
-def _partition(points: np.ndarray, leaf: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, int]:
-    """Median splits of `points` (N, 3) along each node's widest axis until leaves hold <= `leaf` points.
+def _partition(points: np.ndarray, keep: np.ndarray, depth: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Median splits of the points `keep` (indices into `points` (N, 3)) along each node's widest
+    axis, `depth` levels deep.
 
-    Returns the permutation (N,) that puts each node's points together, node i's range
-    [start[i], end[i]) in it (heap order: root 1, children 2i and 2i + 1) and the depth D
-    (leaves are nodes 2^D .. 2^(D+1) − 1).
+    Returns the permutation of `keep` (len(keep),) that puts each node's points together, node i's
+    range [start[i], end[i]) in it (heap order: root 1, children 2i and 2i + 1; leaves are nodes
+    2^depth .. 2^(depth+1) − 1, some empty where `keep` is short).
     """
-    n = points.shape[0]
-    depth = 0
-    while -(-n // (1 << depth)) > leaf:
-        depth += 1
-    perm = np.arange(n)
+    n = keep.shape[0]
+    perm = keep.copy()
     start = np.zeros(1 << (depth + 1), np.int64)
     end = np.zeros(1 << (depth + 1), np.int64)
     end[1] = n
@@ -88,33 +89,70 @@ def _partition(points: np.ndarray, leaf: int) -> tuple[np.ndarray, np.ndarray, n
         perm[s:e] = perm[s:e][np.argsort(values, kind="mergesort")]
         mid = (s + e) // 2
         start[2 * node], end[2 * node], start[2 * node + 1], end[2 * node + 1] = s, mid, mid, e
-    return perm, start, end, depth
+    return perm, start, end
 
 
 @numba.njit(nogil=True, cache=True)
-def _partition_rows(points, leaf, perm, start, end, lo, hi) -> None:
-    """`_partition` of rows lo..hi − 1 of `points` (B, N, 3) into `perm`, `start`, `end`."""
+def _partition_rows(points, rep, counts, depths, perm, start, end, lo, hi) -> None:
+    """`_partition` of rows lo..hi − 1 of `points` (B, N, 3), each over its first occurrences
+    (where `rep` (B, N) points at itself), into `perm`, `start`, `end`."""
     for b in range(lo, hi):
-        perm[b], start[b], end[b], _ = _partition(points[b], leaf)
+        keep = np.empty(counts[b], np.int64)
+        n = 0
+        for i in range(rep.shape[1]):
+            if rep[b, i] == i:
+                keep[n] = i
+                n += 1
+        nodes = 2 << depths[b]
+        perm[b, : counts[b]], start[b, :nodes], end[b, :nodes] = _partition(points[b], keep, depths[b])
 
 
-def _partitions(points: np.ndarray, leaf: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, int]:
-    """`_partition` of every row of `points` (B, N, 3); every row has the same depth (same N)."""
+def first_occurrences(points: np.ndarray) -> np.ndarray:
+    """(B, N) index of the first point of each row of `points` (B, N, 3) with the same coordinates
+    (equal bits): a point's own index unless an earlier one coincides with it."""
+    rep = np.empty(points.shape[:2], np.int64)
+    for b, row in enumerate(points):
+        keys = np.ascontiguousarray(row).view(np.dtype((np.void, row.dtype.itemsize * 3)))[:, 0]
+        _, first, inverse = np.unique(keys, return_index=True, return_inverse=True)
+        rep[b] = first[inverse.reshape(-1)]
+    return rep
+
+
+def _partitions(points: np.ndarray, leaf: int, rep: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, int, np.ndarray]:
+    """`_partition` of every row of `points` (B, N, 3) over its first occurrences (`rep`, see
+    `first_occurrences`), each row as deep as its count needs for leaves of `leaf` points: a
+    tree (perm, start, end, depths (B,), rep), its arrays sized for the deepest row."""
     B, n, _ = points.shape
-    depth = 0
-    while -(-n // (1 << depth)) > leaf:
-        depth += 1
-    perm = np.empty((B, n), np.int64)
-    start, end = np.empty((B, 1 << (depth + 1)), np.int64), np.empty((B, 1 << (depth + 1)), np.int64)
-    over_rows(_partition_rows, B, points, leaf, perm, start, end)
-    return perm, start, end, depth
+    counts = (rep == np.arange(n)).sum(1)
+    depths = np.zeros(B, np.int64)
+    for b, count in enumerate(counts):
+        while -(-int(count) // (1 << int(depths[b]))) > leaf:
+            depths[b] += 1
+    nodes = 2 << int(depths.max())
+    perm = np.full((B, n), -1, np.int64)  # past a row's count: unused
+    start, end = np.zeros((B, nodes), np.int64), np.zeros((B, nodes), np.int64)
+    over_rows(_partition_rows, B, points, rep, counts, depths, perm, start, end)
+    return perm, start, end, depths, rep
+
+
+@numba.njit(nogil=True, cache=True)
+def _coincide(points, rep, share, bad, lo, hi) -> None:
+    """bad[b] = 1 where a point of row b no longer has the coordinates of its first occurrence
+    (`rep` of partition b // `share`)."""
+    for b in range(lo, hi):
+        r = rep[b // share]
+        for i in range(points.shape[1]):
+            j = r[i]
+            if j != i and (points[b, i, 0] != points[b, j, 0] or points[b, i, 1] != points[b, j, 1] or points[b, i, 2] != points[b, j, 2]):
+                bad[b] = 1
+                break
 
 
 @numba.njit(nogil=True, cache=True)
 def _refit(points, perm, start, end, depth, ordered, lo, hi) -> None:
     """Points (N, 3) in tree order into `ordered` (float64) and every node's box into `lo`, `hi`
     (nodes, 3): the leaves' from their points, the others' from their children."""
-    for i in range(perm.shape[0]):
+    for i in range(end[1]):
         for d in range(3):
             ordered[i, d] = points[perm[i], d]
     first = 1 << depth
@@ -152,19 +190,23 @@ def _span(ax, ay, az, bx, by, bz, lo, hi, node) -> float:
 def _nearest(query, q_tree, ref, r_tree, share, previous, out, lo, hi) -> None:
     """out[b, m] = index of the nearest `ref[b]` point of `query[b, m]` for rows lo..hi − 1 (see the
     module docstring); row b uses partition b // `share` of each tree; `previous` (B, M) are earlier
-    answers used as bounds, or all −1 for none."""
-    q_perms, q_starts, q_ends, q_depth = q_tree
-    r_perms, r_starts, r_ends, r_depth = r_tree
+    answers used as bounds, or all −1 for none. The trees hold first occurrences only: a query
+    takes its first occurrence's answer, and a reference point's first occurrence is the lowest
+    index at its distance."""
+    q_perms, q_starts, q_ends, q_depths, q_reps = q_tree
+    r_perms, r_starts, r_ends, r_depths, _ = r_tree
     warm = previous[0, 0] >= 0
-    first_leaf = 1 << r_depth
     M, N = query.shape[1], ref.shape[1]
-    qs, q_lo, q_hi = np.empty((M, 3)), np.empty((2 << q_depth, 3)), np.empty((2 << q_depth, 3))
-    rs, r_lo, r_hi = np.empty((N, 3)), np.empty((2 << r_depth, 3)), np.empty((2 << r_depth, 3))
-    leaves, gaps = np.empty(first_leaf, np.int64), np.empty(first_leaf)
-    stack, stack_gap = np.empty(2 * r_depth + 2, np.int64), np.empty(2 * r_depth + 2)
+    q_nodes, r_nodes = q_starts.shape[1], r_starts.shape[1]
+    qs, q_lo, q_hi = np.empty((M, 3)), np.empty((q_nodes, 3)), np.empty((q_nodes, 3))
+    rs, r_lo, r_hi = np.empty((N, 3)), np.empty((r_nodes, 3)), np.empty((r_nodes, 3))
+    leaves, gaps = np.empty(r_nodes // 2, np.int64), np.empty(r_nodes // 2)
+    stack, stack_gap = np.empty(r_nodes, np.int64), np.empty(r_nodes)
     bound = np.empty(M)
     for b in range(lo, hi):
         k = b // share
+        q_depth, r_depth = q_depths[k], r_depths[k]
+        first_leaf = 1 << r_depth
         q_perm, q_start, q_end = q_perms[k], q_starts[k], q_ends[k]
         r_perm, r_start, r_end = r_perms[k], r_starts[k], r_ends[k]
         _refit(query[b], q_perm, q_start, q_end, q_depth, qs, q_lo, q_hi)
@@ -228,6 +270,9 @@ def _nearest(query, q_tree, ref, r_tree, share, previous, out, lo, hi) -> None:
                         if d2 < best or (d2 == best and r_perm[i] < pick):
                             best, pick = d2, r_perm[i]
                 out[b, q_perm[j]] = pick
+        q_rep = q_reps[k]
+        for m in range(M):  # a first occurrence comes first: its answer is there
+            out[b, m] = out[b, q_rep[m]]
 
 
 class NearestSearch:
@@ -237,7 +282,10 @@ class NearestSearch:
     The trees are built from the first call's positions, one per `share` consecutive rows (from
     the first of them: refinement's restarts of one sample, which differ by a small rigid motion);
     any later positions give exact answers, only slower the farther the sets have moved from
-    their partition.
+    their partition. Points that coincide at the first call (object points drawn with replacement
+    from a mesh's vertices: about 30 % of 2,048 on the synthetic objects) enter the trees once;
+    every call checks that they still coincide in every row, and rebuilds the trees without
+    merging any when they do not.
     """
 
     def __init__(self, leaf: int = 8, query_leaf: int = 16, share: int = 1):
@@ -245,15 +293,32 @@ class NearestSearch:
         self.trees: tuple | None = None
         self.previous: np.ndarray | None = None
 
+    def _build(self, q: np.ndarray, r: np.ndarray, merge: bool) -> None:
+        """Both trees from the first row of each `share` rows, coinciding points merged or not."""
+        firsts = slice(None, None, self.share)
+        reps = [first_occurrences(x[firsts]) if merge else np.tile(np.arange(x.shape[1]), (x[firsts].shape[0], 1)) for x in (q, r)]
+        self.trees = (_partitions(q[firsts], self.query_leaf, reps[0]), _partitions(r[firsts], self.leaf, reps[1]))
+        self.merged = [bool((rep != np.arange(rep.shape[1])).any()) for rep in reps]
+
+    def _still_coincide(self, q: np.ndarray, r: np.ndarray) -> bool:
+        for x, tree, merged in zip((q, r), self.trees, self.merged):
+            if merged:
+                bad = np.zeros(x.shape[0], np.uint8)
+                over_rows(_coincide, x.shape[0], x, tree[4], self.share, bad)
+                if bad.any():
+                    return False
+        return True
+
     def __call__(self, query: torch.Tensor, ref: torch.Tensor) -> torch.Tensor:
         q = query.detach().cpu().float().contiguous().numpy()  # the kernels compute in float64
         r = ref.detach().cpu().float().contiguous().numpy()
         if self.trees is None:
             if q.shape[0] % self.share:
                 raise ValueError(f"NearestSearch(share={self.share}) needs a multiple of {self.share} rows, got {q.shape[0]}")
-            firsts = slice(None, None, self.share)
-            self.trees = (_partitions(q[firsts], self.query_leaf), _partitions(r[firsts], self.leaf))
+            self._build(q, r, merge=True)
             self.previous = -np.ones(q.shape[:2], np.int64)
+        elif not self._still_coincide(q, r):
+            self._build(q, r, merge=False)
         out = np.empty(q.shape[:2], np.int64)
         over_rows(_nearest, q.shape[0], q, self.trees[0], r, self.trees[1], self.share, self.previous, out)
         self.previous = out
