@@ -69,7 +69,7 @@ def test_an_evaluation_is_of_the_networks_weights(tmp_path: Path) -> None:
     from bench.core.evaluations import EvaluationStore
     from s2contact.data import build_dataset
     from s2contact.refine.evaluate import EvalConfig
-    from s2contact.train.stages import SetEvaluation
+    from s2contact.train.stages import EvaluationOf, SetEvaluation
 
     ds, cfg = build_dataset("synth_contactpose", "test", profile="smoke"), EvalConfig()
     store = EvaluationStore(tmp_path, {"model": "gcn_contact-abc"}, "gcn_contact-abc", 0, torch.device("cpu"))
@@ -79,10 +79,10 @@ def test_an_evaluation_is_of_the_networks_weights(tmp_path: Path) -> None:
         computed.append(str(value))
         return SetEvaluation({"joint_mm": value}, {"id": ["a"], "joint_mm": [value]}, 1.0)
 
-    first, first_id = store.evaluate_once("contactpose", ds, "fp", cfg, "w1", lambda: compute(10.0))
-    again, again_id = store.evaluate_once("contactpose", ds, "fp", cfg, "w1", lambda: compute(99.0))
-    other, other_id = store.evaluate_once("contactpose", ds, "fp", cfg, "w2", lambda: compute(11.0))
+    first, first_id = store.evaluate_once(EvaluationOf("contactpose", ds, "fp", cfg, "w1"), lambda: compute(10.0))
+    again, again_id = store.evaluate_once(EvaluationOf("contactpose", ds, "fp", cfg, "w1"), lambda: compute(99.0))
+    other, other_id = store.evaluate_once(EvaluationOf("contactpose", ds, "fp", cfg, "w2"), lambda: compute(11.0))
     assert computed == ["10.0", "11.0"] and again_id == first_id != other_id
     assert again.metrics == first.metrics == {"joint_mm": 10.0} and other.metrics == {"joint_mm": 11.0}
     assert json.loads((tmp_path / "evals" / f"{other_id}.json").read_text())["key"]["weights"] == "w2"
-    assert "weights" not in store.key(ds, "fp", cfg, None)
+    assert "weights" not in store.key(EvaluationOf("contactpose", ds, "fp", cfg, None))

@@ -28,9 +28,7 @@ from typing import Any
 import torch
 
 from bench.core.store import RecordError, running_commit, slug, versions
-from s2contact.data import SampleDataset
-from s2contact.refine.evaluate import EvalConfig
-from s2contact.train.stages import SetEvaluation
+from s2contact.train.stages import EvaluationOf, SetEvaluation
 from s2contact.util.io import generation_lock, write_text_atomic
 
 FORMAT = "s2contact-eval/1"
@@ -44,33 +42,24 @@ class EvaluationStore:
         self.root = Path(out) / "evals"
         self.network, self.label, self.seed, self.device, self.reevaluate = dict(network), label, seed, device, reevaluate
 
-    def key(self, dataset: SampleDataset, fingerprint: str, cfg: EvalConfig, weights: str | None) -> dict[str, Any]:
-        """Everything the evaluation depends on (its file name hashes this); `weights` is the
-        network's `weights_digest` (None: the oracle, which has none)."""
+    def key(self, of: EvaluationOf) -> dict[str, Any]:
+        """Everything the evaluation depends on (its file name hashes this); an oracle's has no weights."""
         return {
             "network": self.network,
             "seed": self.seed,
-            "set": [dataset.name, dataset.split],
-            "fingerprint": fingerprint,
-            "eval": asdict(cfg),
+            "set": [of.dataset.name, of.dataset.split],
+            "fingerprint": of.fingerprint,
+            "eval": asdict(of.cfg),
             "device": self.device.type,
-        } | ({} if weights is None else {"weights": weights})
+        } | ({} if of.weights is None else {"weights": of.weights})
 
-    def path(self, dataset: SampleDataset, fingerprint: str, cfg: EvalConfig, weights: str | None) -> Path:
-        digest = hashlib.sha1(json.dumps(self.key(dataset, fingerprint, cfg, weights), sort_keys=True).encode()).hexdigest()[:12]
-        return self.root / f"{slug(dataset.name)}-{slug(dataset.split)}" / f"{slug(self.label)}-{digest}.json"
+    def path(self, of: EvaluationOf) -> Path:
+        digest = hashlib.sha1(json.dumps(self.key(of), sort_keys=True).encode()).hexdigest()[:12]
+        return self.root / f"{slug(of.dataset.name)}-{slug(of.dataset.split)}" / f"{slug(self.label)}-{digest}.json"
 
-    def evaluate_once(
-        self,
-        set_name: str,
-        dataset: SampleDataset,
-        fingerprint: str,
-        cfg: EvalConfig,
-        weights: str | None,
-        compute: Callable[[], SetEvaluation],
-    ) -> tuple[SetEvaluation, str]:
+    def evaluate_once(self, of: EvaluationOf, compute: Callable[[], SetEvaluation]) -> tuple[SetEvaluation, str]:
         """The kept evaluation, or `compute()` written first; and its id (the path under ``evals/``)."""
-        path = self.path(dataset, fingerprint, cfg, weights)
+        path = self.path(of)
         eval_id = str(path.relative_to(self.root).with_suffix(""))
         with generation_lock(path):  # another worker needing the same evaluation waits, then reads it
             if path.is_file() and not self.reevaluate:
@@ -78,7 +67,7 @@ class EvaluationStore:
             evaluation = compute()
             record = {
                 "format": FORMAT,
-                "key": self.key(dataset, fingerprint, cfg, weights),
+                "key": self.key(of),
                 "metrics": {k: None if math.isnan(v) else float(v) for k, v in evaluation.metrics.items()},
                 "per_sample": dict(evaluation.per_sample),
                 "seconds": evaluation.seconds,

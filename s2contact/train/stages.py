@@ -89,21 +89,24 @@ class SetEvaluation:
     seconds: float
 
 
+@dataclass(frozen=True)
+class EvaluationOf:
+    """What a kept evaluation is of: a network with `weights` (`weights_digest`; None: the oracle)
+    on `dataset` (content `fingerprint`), shown as the set `set_name`, with the settings `cfg`."""
+
+    set_name: str
+    dataset: SampleDataset
+    fingerprint: str
+    cfg: EvalConfig
+    weights: str | None
+
+
 class SharedEvaluations(Protocol):
     """Where evaluations are kept so that a network evaluated on a set with given settings is
     evaluated once, whichever runs show it (`bench.core.evaluations.EvaluationStore`)."""
 
-    def evaluate_once(
-        self,
-        set_name: str,
-        dataset: SampleDataset,
-        fingerprint: str,
-        cfg: EvalConfig,
-        weights: str | None,
-        compute: Callable[[], SetEvaluation],
-    ) -> tuple[SetEvaluation, str]:
-        """The kept evaluation of this network with `weights` (`weights_digest`; None: the oracle)
-        on `dataset` with `cfg`, or `compute()` kept; and its id."""
+    def evaluate_once(self, of: EvaluationOf, compute: Callable[[], SetEvaluation]) -> tuple[SetEvaluation, str]:
+        """The kept evaluation `of`, or `compute()` kept; and its id."""
 
 
 @dataclass(frozen=True)
@@ -199,7 +202,7 @@ def run_stages(
         if shared is None:
             evaluation = compute()
         else:
-            evaluation, kept[set_name] = shared.evaluate_once(set_name, ds, fp, eval_cfg, weights, compute)
+            evaluation, kept[set_name] = shared.evaluate_once(EvaluationOf(set_name, ds, fp, eval_cfg, weights), compute)
         metrics |= {f"{set_name}_{k}": v for k, v in evaluation.metrics.items()}
         per_sample[set_name] = evaluation.per_sample
         timings[f"eval_{set_name}_s"] = time.perf_counter() - t0
