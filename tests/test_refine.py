@@ -168,6 +168,13 @@ def test_coinciding_points_enter_the_trees_once_and_answers_stay_exact() -> None
     assert torch.equal(to_hand(apart, hand), nearest_reference(apart, hand))
     assert torch.equal(to_obj(hand, apart), nearest_reference(hand, apart))
     assert to_hand.merged == [False, False] and to_obj.merged == [False, False]
+    # repeats in a partition's first row that other rows of it do not repeat: never merged there
+    rows = obj.clone()
+    rows[1] += 1e-3 * torch.randn(rows[1].shape, generator=g)
+    fresh = NearestSearch(leaf=4, query_leaf=8, share=3)
+    assert torch.equal(fresh(hand, rows), nearest_reference(hand, rows)) and fresh.merged == [False, False]
+    fresh = NearestSearch(leaf=4, query_leaf=8, share=3)
+    assert torch.equal(fresh(rows, hand), nearest_reference(rows, hand)) and fresh.merged == [False, False]
 
 
 def test_serial_torch_keeps_the_kernels_threads() -> None:

@@ -317,7 +317,7 @@ class NearestSearch:
                 raise ValueError(f"NearestSearch(share={self.share}) needs a multiple of {self.share} rows, got {q.shape[0]}")
             self._build(q, r, merge=True)
             self.previous = -np.ones(q.shape[:2], np.int64)
-        elif not self._still_coincide(q, r):
+        if not self._still_coincide(q, r):  # in every row, not only the partitions' first
             self._build(q, r, merge=False)
         out = np.empty(q.shape[:2], np.int64)
         over_rows(_nearest, q.shape[0], q, self.trees[0], r, self.trees[1], self.share, self.previous, out)
