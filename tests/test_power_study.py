@@ -3,18 +3,21 @@ the size each target needs, and the MDD carried to other sizes."""
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
 import pytest
 
-from bench.core.experiments import SWEEP_PROFILES, TRAIN_SET
+from bench.core.experiments import SWEEP_PROFILES, TRAIN_SET, get_experiment
 from bench.core.run_config import VAL_SPLIT
+from bench.core.store import RunSpec, RunStore
 from bench.report.bootstrap import paired_bootstrap
 from bench.report.claims.paper import CLAIMS
 from bench.studies import power
 from s2contact.data import build_dataset
+from s2contact.train.stages import RunExtra
 
 SMOKE = SWEEP_PROFILES["smoke"]
 
@@ -96,6 +99,33 @@ def test_a_store_without_records_is_refused_in_one_line(tmp_path: Path, capsys: 
     with pytest.raises(SystemExit):
         power.main(["--store", str(tmp_path), "--out", str(tmp_path), "--profile", "smoke"])
     assert "no record at profile smoke measures a claim with a target" in capsys.readouterr().err
+
+
+def test_a_spread_is_borrowed_from_records_trained_otherwise_only_when_asked(tmp_path: Path) -> None:
+    """Records of Table 4b trained for another number of epochs are other networks: they give no
+    interval at the profile, and with `borrow` they give the spread, the note naming the difference."""
+    rng = np.random.default_rng(0)
+    difficulty = rng.gamma(4.0, 2.0, 40)
+    store = RunStore(tmp_path / "runs")
+    for spec in get_experiment("ablation_d").specs(SMOKE, 2):
+        if spec.config.backbone is None:  # the oracle row
+            continue
+        values = difficulty + spec.config.model["d"] + rng.normal(0, 0.2, 40)
+        per = {"id": [f"s{i}" for i in range(40)], "joint_unaligned_mm": values.tolist()}
+        store.write(
+            spec, {"contactpose_joint_unaligned_mm": float(values.mean())}, {"total_s": 1.0}, RunExtra(per_sample={"contactpose": per})
+        )
+        data = json.loads(store.path(spec.run_id).read_text())
+        data["config"]["train"]["epochs"] = SMOKE.train.epochs + 2
+        data["run_id"] = RunSpec(spec.experiment, spec.name, spec.config, spec.seed, recorded=data["config"]).run_id
+        store.remove(spec.run_id)
+        store.path(data["run_id"]).write_text(json.dumps(data))
+    key = "t4b-d2:contactpose_joint_unaligned_mm"
+    assert key not in {c.key for c, _, _ in power.intervals(store, SMOKE, 2)}
+    found = {c.key: (iv, note) for c, iv, note in power.intervals(store, SMOKE, 2, borrow=True)}
+    iv, note = found[key]
+    assert iv.estimate == pytest.approx(-2.0, abs=0.3) and iv.samples == 40  # d = 2 is 2 mm worse than d = 4 and iv.seeds == (2, 2)
+    assert note == f"borrowed from records trained with train.epochs {SMOKE.train.epochs + 2} (profile {SMOKE.train.epochs})"
 
 
 def test_every_unit_of_the_sweeps_work_is_measured() -> None:

@@ -28,6 +28,9 @@ class Recorded:
 
 
 EVALUATION_KEYS = ("eval.", "image_eval.")  # settings a profile may change after its runs were trained and evaluated
+# the training settings: records that differ in them are other networks, read only to borrow a spread
+# (`bench.studies.power --borrow-spread`, before a profile has records of its own)
+TRAINING_KEYS = ("train.", "semi_train.")
 
 
 def _flat(config: Mapping, prefix: str = "") -> dict[str, object]:
@@ -37,17 +40,20 @@ def _flat(config: Mapping, prefix: str = "") -> dict[str, object]:
     return out
 
 
-def _differences(held: Mapping[str, object], want: Mapping[str, object]) -> dict[str, tuple[str, str]] | None:
-    """The evaluation settings where a record's config (`held`) differs from a run's (`want`); None
-    where they differ in anything else the record holds (another model, training or data)."""
+def _differences(held: Mapping[str, object], want: Mapping[str, object], free: tuple[str, ...]) -> dict[str, tuple[str, str]] | None:
+    """The settings under the `free` prefixes where a record's config (`held`) differs from a run's
+    (`want`); None where they differ in anything else the record holds (another model, training or data)."""
     diff = {k: (str(v), str(want.get(k))) for k, v in held.items() if k not in want or want[k] != v}
-    return diff if all(k.startswith(EVALUATION_KEYS) and k in want for k in diff) else None
+    return diff if all(k.startswith(free) and k in want for k in diff) else None
 
 
-def matching_records(store: RunStore, experiment: str, profile: SweepProfile, seeds: int) -> Recorded:
+def matching_records(
+    store: RunStore, experiment: str, profile: SweepProfile, seeds: int, free: tuple[str, ...] = EVALUATION_KEYS
+) -> Recorded:
     """Each run of `experiment` at `profile` (seeds < `seeds`): its own record, or else the record of
-    its row and seed that agrees with the run's config on every key the record holds, evaluation
-    settings (`EVALUATION_KEYS`) excepted; the fewest such differences first, then the latest. A
+    its row and seed that agrees with the run's config on every key the record holds, the settings
+    under the `free` prefixes (the evaluation's, `EVALUATION_KEYS`) excepted; the fewest such
+    differences first, then the latest. A
     record written before the config gained a field (the world variant, a per-set refinement) lacks
     it and ran with the field's legacy value, so the committed records stay readable by later code;
     `Recorded` says what differs."""
@@ -64,7 +70,7 @@ def matching_records(store: RunStore, experiment: str, profile: SweepProfile, se
         near = [
             (d, r)
             for r in pool
-            if (r.name, r.seed) == (spec.name, spec.seed) and (d := _differences(_flat(r.config_json), want)) is not None
+            if (r.name, r.seed) == (spec.name, spec.seed) and (d := _differences(_flat(r.config_json), want, free)) is not None
         ]
         if not near:
             continue
@@ -77,6 +83,6 @@ def matching_records(store: RunStore, experiment: str, profile: SweepProfile, se
     return Recorded(rows, legacy, frozenset(missing), {k: frozenset(v) for k, v in changed.items()})
 
 
-def records_of(store: RunStore, profile: SweepProfile, seeds: int) -> Callable[[str], Recorded]:
+def records_of(store: RunStore, profile: SweepProfile, seeds: int, free: tuple[str, ...] = EVALUATION_KEYS) -> Callable[[str], Recorded]:
     """`matching_records` of each experiment, read once."""
-    return functools.cache(lambda experiment: matching_records(store, experiment, profile, seeds))
+    return functools.cache(lambda experiment: matching_records(store, experiment, profile, seeds, free))

@@ -5,7 +5,9 @@ the records at ``--profile`` give its paired-bootstrap interval, and `Interval.m
 spread to ``--samples`` test samples and ``--seed-counts`` seeds (the seeds' part of the variance
 scales as 1 / seeds, the samples' part as 1 / samples). A semi-supervised row without records is
 stood in for by the supervised row it starts from (`PROXIES`, named in the output): the same
-network class on the same samples, so a spread of the same order.
+network class on the same samples, so a spread of the same order. Before a profile has records of its
+own (its training settings changed), ``--borrow-spread`` takes the spread from records trained
+otherwise, and the output names each difference.
 
 The cost is the sweep's work (`sweep_work`: the networks ``bench.sweep all`` trains and the
 evaluations it makes, counted as the sweep shares them) times unit costs measured here on this
@@ -37,7 +39,7 @@ from backbones import build_contact_model
 from bench.core.cli import shared_parser
 from bench.core.experiments import EXPERIMENTS, SWEEP_PROFILES, SweepProfile
 from bench.core.machine import cpu_model
-from bench.core.recorded import records_of
+from bench.core.recorded import EVALUATION_KEYS, TRAINING_KEYS, Recorded, records_of
 from bench.core.runner import model_dir, network_key, semi_dir, training_sets
 from bench.core.store import REFERENCE_DIR, RunSpec, RunStore, git_commit, short_commit
 from bench.report.bootstrap import Interval
@@ -208,16 +210,32 @@ def target_of(claim: Claim) -> float:
     return paper_margin(claim, paper_effect(claim)) * MDD_TARGET_SHARE
 
 
-def intervals(store: RunStore, profile: SweepProfile, seeds: int) -> list[tuple[Claim, Interval, str]]:
+def _trained_otherwise(recorded: Callable[[str], Recorded], claim: Claim) -> str:
+    """The training settings in which the records `claim` reads differ from the profile's ('' where none)."""
+    experiments = {claim.experiment, claim.b_experiment or claim.experiment}
+    diffs = sorted(
+        f"{k} {held} (profile {want})"
+        for e in experiments
+        for k, pairs in recorded(e).changed.items()
+        if k.startswith(TRAINING_KEYS)
+        for held, want in pairs
+    )
+    return f"borrowed from records trained with {', '.join(diffs)}" if diffs else ""
+
+
+def intervals(store: RunStore, profile: SweepProfile, seeds: int, borrow: bool = False) -> list[tuple[Claim, Interval, str]]:
     """(claim, interval, stand-in note) of every claim with a target that the records can measure,
-    a semi-supervised row without records stood in for by its `PROXIES` row."""
-    recorded = records_of(store, profile, seeds)
+    a semi-supervised row without records stood in for by its `PROXIES` row; with `borrow`, records
+    that differ from the profile in training settings (`TRAINING_KEYS`) give the spread, and the
+    note names the differences."""
+    recorded = records_of(store, profile, seeds, EVALUATION_KEYS + TRAINING_KEYS if borrow else EVALUATION_KEYS)
     out = []
     for claim in CLAIMS:
         if claim.untestable or not target_of(claim) > 0:
             continue
+        borrowed = _trained_otherwise(recorded, claim)
         try:
-            out.append((claim, claim_interval(claim, recorded)[0], ""))
+            out.append((claim, claim_interval(claim, recorded)[0], borrowed))
             continue
         except NotTestable as why:
             a, b = (replace(side, row=PROXIES.get(side.row, side.row)) for side in (claim.a, claim.b))
@@ -229,7 +247,7 @@ def intervals(store: RunStore, profile: SweepProfile, seeds: int) -> list[tuple[
         except NotTestable as why:
             log.info("%s: %s", claim.key, why)
             continue
-        out.append((claim, iv, f"the spread of {a.row} vs {b.row}"))
+        out.append((claim, iv, "; ".join(filter(None, (f"the spread of {a.row} vs {b.row}", borrowed)))))
     return out
 
 
@@ -333,6 +351,12 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--measure", type=positive_int, default=32, help="samples (and frames) timed per set: one evaluation batch")
     ap.add_argument("--steps", type=positive_int, default=10, help="training steps timed per backbone")
     ap.add_argument("--budget-hours", type=float, default=16.0, help="the sweep's budget on this machine (issue 26: 16)")
+    ap.add_argument(
+        "--borrow-spread",
+        action="store_true",
+        help="take the spread from records trained with other settings (train., semi_train.: a profile without records of its own); "
+        "the stand_in column names each difference",
+    )
     args = parse_with_plugins(ap, argv, intermixed=True)
     try:
         sizes = sorted({positive_int(w) for w in args.samples.split(",")})
@@ -341,9 +365,10 @@ def main(argv: list[str] | None = None) -> int:
         ap.error(f"--samples / --seed-counts: {err}")
     profile = SWEEP_PROFILES[args.profile]
     device = resolve_device(args.device)
-    found = intervals(RunStore(args.store / "runs"), profile, args.seeds)
+    found = intervals(RunStore(args.store / "runs"), profile, args.seeds, args.borrow_spread)
     if not found:
-        ap.error(f"{args.store / 'runs'}: no record at profile {args.profile} measures a claim with a target")
+        hint = "" if args.borrow_spread else " (--borrow-spread reads records trained otherwise)"
+        ap.error(f"{args.store / 'runs'}: no record at profile {args.profile} measures a claim with a target{hint}")
     works = {s: sweep_work(profile, s) for s in seed_counts}
     units = measure_units(works[seed_counts[0]], profile, args.measure, args.steps, device)
     root = args.out / "power" / profile.name
