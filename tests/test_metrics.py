@@ -17,6 +17,7 @@ from s2contact.geometry.metrics import (
     mesh_error_mm,
     procrustes_align,
 )
+from s2contact.geometry.sdf import surface_distance
 
 
 def _rot(a: float) -> np.ndarray:
@@ -73,6 +74,21 @@ def test_contact_coverage_counts_within_2mm_either_side() -> None:
     radii = [0.05, 0.051, 0.0519, 0.053, 0.049, 0.0481, 0.047, 0.06]  # on, +1, +1.9, +3, −1, −1.9, −3, +10 mm
     verts = np.array([r * direction for r in radii])
     assert contact_coverage(verts, sphere) == pytest.approx(100 * 5 / 8)
+
+
+def test_surface_distance_is_the_brute_force_minimum_over_every_face() -> None:
+    """Against the closest point on each of a lumpy mesh's triangles, taken one by one, for points
+    inside, outside and far; a single point gets its own answer."""
+    rng = np.random.default_rng(3)
+    mesh = trimesh.creation.icosphere(subdivisions=2, radius=0.04)
+    mesh.vertices *= rng.uniform(0.8, 1.2, (len(mesh.vertices), 1))  # not a sphere: the closest face is not the radial one
+    points = rng.normal(0.0, 0.04, (60, 3))
+    tris = mesh.triangles[None].repeat(len(points), 0).reshape(-1, 3, 3)
+    closest = trimesh.triangles.closest_point(tris, points.repeat(len(mesh.faces), 0))
+    brute = np.linalg.norm(closest - points.repeat(len(mesh.faces), 0), axis=1).reshape(len(points), -1).min(1)
+    np.testing.assert_allclose(surface_distance(points, mesh), brute, atol=1e-12)
+    assert surface_distance(points[:1], mesh) == pytest.approx(brute[:1], abs=1e-12)
+    assert surface_distance(np.zeros((0, 3)), mesh).shape == (0,)
 
 
 def test_contact_prf() -> None:

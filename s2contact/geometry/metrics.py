@@ -16,6 +16,8 @@ from __future__ import annotations
 import numpy as np
 import trimesh
 
+from s2contact.geometry.sdf import surface_distance
+
 M_TO_MM = 1000.0
 M3_TO_CM3 = 1e6
 
@@ -94,8 +96,7 @@ def _contains(mesh: trimesh.Trimesh, points: np.ndarray, chunk: int = 2048) -> n
 
 def contact_coverage(hand_verts: np.ndarray, obj_mesh: trimesh.Trimesh, threshold: float = 0.002) -> float:
     """Contact coverage (%): hand vertices (V, 3) within `threshold` metres of the object surface."""
-    _, dist, _ = trimesh.proximity.closest_point(obj_mesh, np.asarray(hand_verts, dtype=np.float64))
-    return float(np.mean(dist <= threshold) * 100.0)
+    return float(np.mean(surface_distance(hand_verts, obj_mesh) <= threshold) * 100.0)
 
 
 def contact_prf(pred: np.ndarray, target: np.ndarray, threshold: float = 0.5) -> tuple[float, float, float]:

@@ -16,24 +16,41 @@ import torch.nn.functional as F
 import trimesh
 
 
-def signed_distance(points: np.ndarray, mesh: trimesh.Trimesh) -> np.ndarray:
-    """Exact signed distance (N,) of `points` (N, 3) to `mesh`, negative inside (metres).
-
-    The magnitude is the distance to the closest point on the mesh (`closest_points_on_mesh`,
-    exact); the sign comes from `signed_distance_to_mesh`, whose magnitude is only approximate.
-    """
+def _queries(points: np.ndarray, mesh: trimesh.Trimesh) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """`points` (N, 3) as point-cloud-utils takes them, a single one asked twice (it mishandles a
+    single query: keep the first answer), and the mesh's vertices and faces."""
     points = np.ascontiguousarray(points, dtype=np.float64)
     if points.ndim != 2 or points.shape[1] != 3:
         raise ValueError(f"points must be (N, 3), got {points.shape}")
-    n = len(points)
-    if n == 0:
+    asked = np.repeat(points, 2, axis=0) if len(points) == 1 else points
+    return asked, np.asarray(mesh.vertices, dtype=np.float64), np.asarray(mesh.faces, dtype=np.int32)
+
+
+def surface_distance(points: np.ndarray, mesh: trimesh.Trimesh) -> np.ndarray:
+    """Exact distance (N,) of `points` (N, 3) to the closest point on `mesh`'s surface (metres).
+
+    point-cloud-utils' `closest_points_on_mesh` (an AABB tree): on the HO-3D-like evaluation's
+    hands and objects it is 16× faster than `trimesh.proximity.closest_point`, whose candidate
+    faces sometimes miss the closest one (its distances were up to 16 µm too long, never shorter).
+    """
+    asked, v, f = _queries(points, mesh)
+    if len(asked) == 0:
         return np.zeros(0)
-    if n == 1:  # point-cloud-utils mishandles a single query: ask twice, keep one
-        points = np.repeat(points, 2, axis=0)
-    v, f = np.asarray(mesh.vertices, dtype=np.float64), np.asarray(mesh.faces, dtype=np.int32)
-    sign, _, _ = pcu.signed_distance_to_mesh(points, v, f)
-    dist, _, _ = pcu.closest_points_on_mesh(points, v, f)
-    return np.where(np.asarray(sign) < 0, -np.asarray(dist), np.asarray(dist))[:n]
+    return np.asarray(pcu.closest_points_on_mesh(asked, v, f)[0])[: len(points)]
+
+
+def signed_distance(points: np.ndarray, mesh: trimesh.Trimesh) -> np.ndarray:
+    """Exact signed distance (N,) of `points` (N, 3) to `mesh`, negative inside (metres).
+
+    The magnitude is `surface_distance`'s (exact); the sign comes from `signed_distance_to_mesh`,
+    whose magnitude is only approximate.
+    """
+    asked, v, f = _queries(points, mesh)
+    if len(asked) == 0:
+        return np.zeros(0)
+    sign = np.asarray(pcu.signed_distance_to_mesh(asked, v, f)[0])
+    dist = np.asarray(pcu.closest_points_on_mesh(asked, v, f)[0])
+    return np.where(sign < 0, -dist, dist)[: len(points)]
 
 
 @dataclass
