@@ -1175,7 +1175,7 @@ CASES: list[tuple[str, Callable[[Path], object], type[Exception], str]] = [
             "--out",
             str(t),
             "--profile",
-            "converged",
+            "converged-quick",  # the committed records
             "--seeds",
             "3",
         ),

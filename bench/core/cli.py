@@ -31,7 +31,8 @@ def _shared() -> dict[str, tuple[str, dict[str, Any]]]:
             {
                 "default": "quick",
                 "choices": sorted(SWEEP_PROFILES),
-                "help": "sweep profile: smoke (CI), quick (minutes), converged (the committed tables), paper",
+                "help": "sweep profile: smoke (CI), quick (minutes), converged (trained where data and steps stop paying), "
+                "converged-quick (the committed records, until converged replaces them), paper",
             },
         ),
         "world": (

@@ -2,8 +2,10 @@
 
 A run is one (model variant, training, evaluation, seed); its config is plain JSON data (the run
 store hashes it). Sizes come from a sweep profile (`SWEEP_PROFILES`): `smoke` for CI (seconds), `quick`
-for the README's main job (minutes on 2 cores), `converged` for the committed tables (trained to the
-measured plateau, the paper's refinement), `paper` for the paper's settings. A variant with
+for the README's main job (minutes on 2 cores), `converged` for the committed tables (trained on
+the paper-size world where more data and steps stop paying, the paper's refinement),
+`converged-quick` for the committed records until `converged` replaces them, `paper` for the
+paper's settings. A variant with
 `semi` set is pre-trained like the others, then trained semi-supervised (`s2contact.train.semi`) with the
 profile's `SemiConfig` plus the variant's overrides (e.g. a filter switched off) on the unlabelled
 HO-3D-like training frames. Image-based evaluation sets (HO-3D-, DexYCB-like) use the profile's
@@ -66,6 +68,39 @@ def _image(iterations: int) -> object:
 # t_pen 28.96 and t_SSIM 0.454, are in results/archive/183c9ee-filter-stats-v1/)
 RECALIBRATED_FILTERS = FilterConfig(t_pen=19.70, t_ssim=0.420)
 
+# the committed world-v1 records' profile, kept to read them until `converged` replaces them (issue 26,
+# item 6): trains past the plateau of the convergence study (bench.studies.convergence: about
+# 100-130 real steps at the paper's lr 1e-3; its committed CSV labels them 400-500,
+# docs/training.md) for 400 steps (warm-up + cosine) on the quick world's 102 training grasps, and
+# refines with the paper's settings and its 2,048 object points (512 move the oracle's end from the
+# truth from 8.3 to 11.9 mm: results/ceiling/); the pseudo-label thresholds are the paper's (Table 5
+# adds a row with RECALIBRATED_FILTERS)
+CONVERGED_QUICK = SweepProfile(
+    "converged-quick",
+    "quick",
+    TrainConfig(epochs=16, batch_size=16, obj_points=512, max_steps_per_epoch=25, lr_schedule="cosine", warmup_steps=20),
+    EvalConfig(batch_size=32, refine=REFINE_CONFIGS["contactpose"]),
+    # one epoch of 100 steps: the teacher labels the 2,400 frames once (the paper does not say how
+    # often it relabels; a pass in each of 4 epochs of 25 steps made the stage 26.6 of sweep all's
+    # 36.2 hours at 3 seeds on 2 cores, results/power/converged-f368148/)
+    TrainConfig(epochs=1, batch_size=16, obj_points=512, max_steps_per_epoch=100),
+    SemiConfig(obj_points=512),
+    EvalConfig(batch_size=32, refine=REFINE_CONFIGS["image"], hand_object_metrics=True),
+    {
+        # the semi-supervised stage acts on the paper-size HO-3D-like training split (60 sequences
+        # of 40 frames, 2,400 frames), as the paper uses HO-3D's whole training split
+        set_key(*UNLABELLED_SET): SetSize(profile="paper"),
+        # test sets from the paper-size world, sized by the power study (python -m
+        # bench.studies.power, results/power/converged/: at 3 seeds, 767 Perturbed samples and
+        # 368 HO-3D-like frames bring the MDDs to the issue's 1.2 mm and 0.35 mm); ContactPose's
+        # 354 grasps and 200 DexYCB-like frames cost little beside them
+        set_key(*EVAL_SET_PAIRS["perturbed"]): SetSize(profile="paper", samples=800),
+        set_key(*EVAL_SET_PAIRS["ho3d"]): SetSize(profile="paper", samples=400),
+        set_key(*EVAL_SET_PAIRS["contactpose"]): SetSize(profile="paper"),
+        set_key(*EVAL_SET_PAIRS["dexycb"]): SetSize(profile="paper", samples=200),
+    },
+)
+
 SWEEP_PROFILES = {
     "smoke": SweepProfile(
         "smoke",
@@ -85,35 +120,16 @@ SWEEP_PROFILES = {
         SemiConfig(refine=_image(100), obj_points=512),
         EvalConfig(batch_size=32, obj_points=512, refine=_image(100), hand_object_metrics=True),
     ),
-    # trains past the plateau of the convergence study (bench.studies.convergence: about 100-130 real steps
-    # at the paper's lr 1e-3; its committed CSV labels them 400-500, docs/training.md) for 400 steps
-    # (warm-up + cosine) on the quick world, and refines with the paper's settings and its 2,048
-    # object points (512 move the oracle's end from the truth from 8.3 to 11.9 mm: results/ceiling/); the
-    # pseudo-label thresholds are the paper's (Table 5 adds a row with RECALIBRATED_FILTERS)
-    "converged": SweepProfile(
-        "converged",
-        "quick",
-        TrainConfig(epochs=16, batch_size=16, obj_points=512, max_steps_per_epoch=25, lr_schedule="cosine", warmup_steps=20),
-        EvalConfig(batch_size=32, refine=REFINE_CONFIGS["contactpose"]),
-        # one epoch of 100 steps: the teacher labels the 2,400 frames once (the paper does not say how
-        # often it relabels; a pass in each of 4 epochs of 25 steps made the stage 26.6 of sweep all's
-        # 36.2 hours at 3 seeds on 2 cores, results/power/converged-f368148/)
-        TrainConfig(epochs=1, batch_size=16, obj_points=512, max_steps_per_epoch=100),
-        SemiConfig(obj_points=512),
-        EvalConfig(batch_size=32, refine=REFINE_CONFIGS["image"], hand_object_metrics=True),
-        {
-            # the semi-supervised stage acts on the paper-size HO-3D-like training split (60 sequences
-            # of 40 frames, 2,400 frames), as the paper uses HO-3D's whole training split
-            set_key(*UNLABELLED_SET): SetSize(profile="paper"),
-            # test sets from the paper-size world, sized by the power study (python -m
-            # bench.studies.power, results/power/converged/: at 3 seeds, 767 Perturbed samples and
-            # 368 HO-3D-like frames bring the MDDs to the issue's 1.2 mm and 0.35 mm); ContactPose's
-            # 354 grasps and 200 DexYCB-like frames cost little beside them
-            set_key(*EVAL_SET_PAIRS["perturbed"]): SetSize(profile="paper", samples=800),
-            set_key(*EVAL_SET_PAIRS["ho3d"]): SetSize(profile="paper", samples=400),
-            set_key(*EVAL_SET_PAIRS["contactpose"]): SetSize(profile="paper"),
-            set_key(*EVAL_SET_PAIRS["dexycb"]): SetSize(profile="paper", samples=200),
-        },
+    "converged-quick": CONVERGED_QUICK,
+    # `converged-quick` trained on the paper-size world's 1,414 training grasps (x 16 perturbations) for
+    # 800 steps in 8 epochs of 100, where the data-scaling study's validation NLL stops paying
+    # (bench.studies.data_scaling, docs/training.md "The converged profile"); an epoch of 100 steps
+    # keeps its validation on the 800 test samples a small share of it
+    "converged": replace(
+        CONVERGED_QUICK,
+        name="converged",
+        train=replace(CONVERGED_QUICK.train, epochs=8, max_steps_per_epoch=100),
+        sets={set_key(*TRAIN_SET): SetSize(profile="paper"), **CONVERGED_QUICK.sets},
     ),
     "paper": SweepProfile(
         "paper",
