@@ -32,6 +32,7 @@ def test_the_sweep_work_is_counted_once_per_shared_network() -> None:
     assert one.trainings == {"pointnet2": 1, "dgcnn": 1, "gcn_contact": 6, "pointnet": 1, "gcn_contact_combined": 3}
     assert one.evaluations == {"perturbed": 7, "contactpose": 15, "ho3d": 18, "dexycb": 3}
     assert one.semi_stages == 6  # w/ semi (= S2Contact = Table 3's), recalibrated, w/o L_Cham, L_SDF, L_cont, L_SSIM
+    assert one.semi_teachers == 1 and two.semi_teachers == 2  # every stage of a seed starts from its GCN-Contact w/o semi
     assert {k: 2 * v for k, v in one.trainings.items()} == two.trainings and two.semi_stages == 12
     assert {k: 2 * v for k, v in one.evaluations.items()} == two.evaluations
     assert one.val_samples == len(build_dataset(TRAIN_SET[0], VAL_SPLIT, profile="smoke")) > 0  # the training set's validation split
@@ -47,10 +48,12 @@ def test_sweep_hours_add_the_units_times_the_work() -> None:
     units |= {f"eval sample {s}": 4.0 for s in work.evaluations}
     sizes = dict.fromkeys(work.evaluations, 10)
     steps = SMOKE.train.epochs * SMOKE.train.max_steps_per_epoch
-    semi = SMOKE.semi_train.epochs * (work.unlabelled_frames * 2.0 + SMOKE.semi_train.max_steps_per_epoch * 3.0)
+    # the first labelling pass once for the seed's one teacher, the later ones per stage; every stage's steps
+    passes = 1 + 6 * (SMOKE.semi_train.epochs - 1)
+    semi = passes * work.unlabelled_frames * 2.0 + 6 * SMOKE.semi_train.epochs * SMOKE.semi_train.max_steps_per_epoch * 3.0
     # every epoch of the 12 trainings and the 6 stages validates on the validation split
     validation = (12 * SMOKE.train.epochs + 6 * SMOKE.semi_train.epochs) * work.val_samples * 0.5
-    expected = 12 * steps * 1.0 + validation + 6 * semi + sum(work.evaluations.values()) * 10 * 4.0
+    expected = 12 * steps * 1.0 + validation + semi + sum(work.evaluations.values()) * 10 * 4.0
     assert power.sweep_hours(work, SMOKE, units, sizes) == pytest.approx(expected / 3600)
     more = power.sweep_hours(work, SMOKE, units, sizes | {"perturbed": 20})
     assert more - power.sweep_hours(work, SMOKE, units, sizes) == pytest.approx(7 * 10 * 4.0 / 3600)

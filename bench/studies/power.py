@@ -71,12 +71,14 @@ HEADLINE = {"t1-baseline:perturbed_joint_unaligned_mm": 1.2, "t2-contactopt:ho3d
 class Work:
     """What ``bench.sweep all`` does at a profile and seed count, shared as the sweep shares it:
     supervised trainings per backbone, semi-supervised stages (each labels `unlabelled_frames` per
-    pass), every epoch of both validated on `val_samples` samples of the training set's validation
-    split, and evaluations per set, with each set's size and a run whose config builds it."""
+    pass; the first pass is its pre-trained network's, shared by that network's stages), every
+    epoch of both validated on `val_samples` samples of the training set's validation split, and
+    evaluations per set, with each set's size and a run whose config builds it."""
 
     seeds: int
     trainings: Mapping[str, int]
     semi_stages: int
+    semi_teachers: int  # the stages' distinct pre-trained networks: each labels its first pass once for all its stages
     unlabelled_frames: int
     val_samples: int
     evaluations: Mapping[str, int]
@@ -91,6 +93,7 @@ def sweep_work(profile: SweepProfile, seeds: int) -> Work:
     out = Path("work")  # the folders' names only: nothing is read or written
     trained: dict[str, str] = {}
     semi: set[Path] = set()
+    teachers: set[str] = set()
     evals: set[tuple[str, str, str]] = set()
     spec: dict[str, RunSpec] = {}
     semi_spec = None
@@ -103,6 +106,7 @@ def sweep_work(profile: SweepProfile, seeds: int) -> Work:
                 val_samples = val_samples or len(training_sets(s)[1])
             if cfg.semi is not None:
                 semi.add(semi_dir(out, s))
+                teachers.add(model_dir(out, s).name)
                 semi_spec = semi_spec or s
             network = repr(sorted(network_key(out, s)[0].items())) + str(s.seed)
             for set_name in cfg.eval_sets:
@@ -113,7 +117,8 @@ def sweep_work(profile: SweepProfile, seeds: int) -> Work:
     if semi_spec is not None and semi_spec.config.unlabelled_set is not None:
         frames = len(semi_spec.config.dataset(*semi_spec.config.unlabelled_set))
     counts = dict(Counter(e[1] for e in evals))
-    return Work(seeds, dict(Counter(trained.values())), len(semi), frames, val_samples, counts, sizes, spec, semi_spec)
+    trainings = dict(Counter(trained.values()))
+    return Work(seeds, trainings, len(semi), len(teachers), frames, val_samples, counts, sizes, spec, semi_spec)
 
 
 def _timed(fn: Callable[[], object]) -> float:
@@ -184,8 +189,8 @@ def measure_units(work: Work, profile: SweepProfile, samples: int, steps: int, d
 def sweep_parts(work: Work, profile: SweepProfile, units: Mapping[str, float], sizes: Mapping[str, float]) -> dict[str, float]:
     """Hours of each part of ``bench.sweep all`` on this machine with each set evaluated on `sizes`
     samples: ``training``, ``validation`` (every epoch of both stages validated on the validation
-    split), ``semi`` (one labelling pass of every unlabelled frame per epoch, then the epoch's
-    steps) and ``eval <set>``."""
+    split), ``semi`` (a labelling pass of every unlabelled frame per epoch, the first one per
+    pre-trained network, then the epoch's steps) and ``eval <set>``."""
     steps = profile.train.epochs * profile.train.max_steps_per_epoch
     parts = {"training": sum(n * steps * units[f"train step {b}"] for b, n in work.trainings.items())}
     semi = profile.semi_train
@@ -194,8 +199,10 @@ def sweep_parts(work: Work, profile: SweepProfile, units: Mapping[str, float], s
         backbone = work.semi_spec.config.backbone
         validated[backbone] = validated.get(backbone, 0) + work.semi_stages * semi.epochs
     parts["validation"] = sum(n * work.val_samples * units[f"val sample {b}"] for b, n in validated.items())
-    per_pass = work.unlabelled_frames * units.get("label frame", 0.0) + semi.max_steps_per_epoch * units.get("semi step", 0.0)
-    parts["semi"] = work.semi_stages * semi.epochs * per_pass
+    # the first pass is labelled once per pre-trained network (`s2contact.train.kept_passes`), later ones per stage
+    passes = work.semi_teachers + work.semi_stages * (semi.epochs - 1)
+    labelling = passes * work.unlabelled_frames * units.get("label frame", 0.0)
+    parts["semi"] = labelling + work.semi_stages * semi.epochs * semi.max_steps_per_epoch * units.get("semi step", 0.0)
     parts |= {f"eval {name}": count * sizes[name] * units[f"eval sample {name}"] for name, count in work.evaluations.items()}
     return {k: v / 3600 for k, v in parts.items()}
 
@@ -214,11 +221,13 @@ def _trained_otherwise(recorded: Callable[[str], Recorded], claim: Claim) -> str
     """The training settings in which the records `claim` reads differ from the profile's ('' where none)."""
     experiments = {claim.experiment, claim.b_experiment or claim.experiment}
     diffs = sorted(
-        f"{k} {held} (profile {want})"
-        for e in experiments
-        for k, pairs in recorded(e).changed.items()
-        if k.startswith(TRAINING_KEYS)
-        for held, want in pairs
+        {
+            f"{k} {held} (profile {want})"
+            for e in experiments
+            for k, pairs in recorded(e).changed.items()
+            if k.startswith(TRAINING_KEYS)
+            for held, want in pairs
+        }
     )
     return f"borrowed from records trained with {', '.join(diffs)}" if diffs else ""
 
