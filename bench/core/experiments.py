@@ -60,13 +60,14 @@ def _image(iterations: int) -> object:
 
 
 # Table 5's recalibrated row (the profiles' default is the paper's thresholds): on 400 frames spread
-# over world v2's paper-size HO-3D-like training split, the paper's t_dist kept 77 % of the converged
-# seed-0 teacher's refined candidates but its t_pen and t_SSIM kept 14.75 % and 5 %, so they were
-# raised to the candidates' median (rounded up), `s2contact.train.filters.calibrated`:
+# over world v2's paper-size HO-3D-like training split, the paper's t_dist kept 78 % of the converged
+# seed-0 teacher's refined candidates but its t_pen and t_SSIM kept 13 % and 5 %, so they were raised
+# to the candidates' median (rounded up), `s2contact.train.filters.calibrated`:
 # python -m bench.studies.filter_stats --profile converged --teacher-row "ho3d:GCN-Contact w/o semi"
-# --frames 400 (commit c03e4e7, results/filter_stats_converged_teacher.csv; the v1 values of 183c9ee,
-# t_pen 28.96 and t_SSIM 0.454, are in results/archive/183c9ee-filter-stats-v1/)
-RECALIBRATED_FILTERS = FilterConfig(t_pen=19.70, t_ssim=0.420)
+# --frames 400 (commit c226b63, results/filter_stats_converged_teacher.csv; the converged-quick
+# teacher's 19.70 and 0.420 of c03e4e7 are in results/archive/c03e4e7-filter-stats-converged-quick-teacher/,
+# world v1's 28.96 and 0.454 of 183c9ee in results/archive/183c9ee-filter-stats-v1/)
+RECALIBRATED_FILTERS = FilterConfig(t_pen=22.22, t_ssim=0.430)
 
 # the committed world-v1 records' profile, kept to read them until `converged` replaces them (issue 26,
 # item 6): trains past the plateau of the convergence study (bench.studies.convergence: about
@@ -91,7 +92,7 @@ CONVERGED_QUICK = SweepProfile(
         # of 40 frames, 2,400 frames), as the paper uses HO-3D's whole training split
         set_key(*UNLABELLED_SET): SetSize(profile="paper"),
         # test sets from the paper-size world, sized by the power study (python -m
-        # bench.studies.power, results/power/converged/: at 3 seeds, 767 Perturbed samples and
+        # bench.studies.power, results/power/converged-210843d/: at 3 seeds, 767 Perturbed samples and
         # 368 HO-3D-like frames bring the MDDs to the issue's 1.2 mm and 0.35 mm); ContactPose's
         # 354 grasps and 200 DexYCB-like frames cost little beside them
         set_key(*EVAL_SET_PAIRS["perturbed"]): SetSize(profile="paper", samples=800),
