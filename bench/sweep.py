@@ -19,6 +19,7 @@ import argparse
 import json
 import logging
 import sys
+from dataclasses import replace
 from pathlib import Path
 
 import pandas as pd
@@ -62,7 +63,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument(
         "--prune",
         action="store_true",
-        help="delete the experiment's records at this profile that no longer match its grid (made with an older config)",
+        help="delete the experiment's records at this profile that no longer match its default grid (made with an older "
+        "config, or with KEY=VALUE overrides); not together with overrides",
     )
     ap.add_argument("--executor", default="local", choices=list(EXECUTORS), help="where runs execute (bench.core.executors)")
     ap.add_argument("--workers", type=bounded_int(1, 1024), default=2, help="process executor: worker processes")
@@ -87,6 +89,8 @@ def main(argv: list[str] | None = None) -> int:
         ap.error(str(err.args[0]))
     try:
         overrides = run_overrides(args)
+        if args.prune and overrides:  # the overridden grid would count every default record as stale
+            raise ValueError("--prune compares the records with the default grid; give it without KEY=VALUE overrides and --data")
         # every row's config before any work (model.* keys per backbone), and the real data it reads
         configs = [s.config for exp in experiments for s in exp.specs(SWEEP_PROFILES[args.profile], 1, overrides)]
         for cfg in {json.dumps(c.to_json(), sort_keys=True): c for c in configs}.values():
@@ -110,12 +114,11 @@ def main(argv: list[str] | None = None) -> int:
             args.gpus_per_run,
             plugins=plugins,
             verbosity=args.verbosity,
-            reevaluate=args.force,
         ),
     )
     for exp in experiments:
         if args.prune:
-            for run_id in prune(RunStore(args.out / "runs"), exp, profile, args.seeds, overrides):
+            for run_id in prune(RunStore(args.out / "runs"), exp, profile, args.seeds):
                 log.info("pruned %s (its config is no longer in the grid)", run_id)
         run_experiment(exp, profile, args.seeds, args.out, args.device, args.force, executor, overrides, args.wide)
     if args.name == "all":  # the user's --import modules are loaded in this process already
@@ -129,14 +132,19 @@ def main(argv: list[str] | None = None) -> int:
     return 0
 
 
-def prune(store: RunStore, exp: Experiment, profile: SweepProfile, seeds: int, overrides: Overrides = None) -> list[str]:
+def prune(store: RunStore, exp: Experiment, profile: SweepProfile, seeds: int) -> list[str]:
     """Delete `exp`'s records of this profile's data and seeds < `seeds` whose config is not in the
-    grid any more (a changed default); records of other profiles or more seeds stay."""
-    keep = {s.run_id for s in exp.specs(profile, seeds, overrides)}
+    default grid any more (a changed default, or made with overrides); records of other profiles or
+    more seeds stay."""
+    keep = {s.run_id for s in exp.specs(profile, seeds)}
     stale = [
         run_id
         for run_id, r in store.raw_records(exp.name)  # a stale record may hold a config the current RunConfig no longer reads
-        if r.get("config", {}).get("data_profile") == profile.data and r.get("seed", seeds) < seeds and run_id not in keep
+        if isinstance(config := r.get("config"), dict)
+        and config.get("data_profile") == profile.data
+        and isinstance(seed := r.get("seed"), int)
+        and seed < seeds
+        and run_id not in keep
     ]
     for run_id in stale:
         store.remove(run_id)
@@ -160,13 +168,11 @@ def run_experiment(
     specs = exp.specs(profile, seeds, overrides)
     pending = []
     for i, spec in enumerate(specs, 1):
-        if force:
-            store.remove(spec)
-        if store.has(spec):
+        if not force and store.has(spec):  # forced: the old record stays until its run replaces it
             log.info("[%d/%d] %s seed %d: recorded, skipped", i, len(specs), spec.name, spec.seed)
         else:
             pending.append(spec)
-    run_specs(executor[0], pending, out, device, executor[1])
+    run_specs(executor[0], pending, out, device, replace(executor[1], reevaluate=force))
     df, csv, tex = write_experiment_table(exp, profile, seeds, store, out, overrides)
     reference_csv = REFERENCE_DIR / csv.name
     beside = reference_csv.is_file() and reference_csv.resolve() != csv.resolve()

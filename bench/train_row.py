@@ -11,19 +11,33 @@ from __future__ import annotations
 import argparse
 import logging
 import os
+from collections.abc import Mapping
+from typing import Any
 
 import torch
 
 from backbones import build_contact_model
 from bench.core.cli import shared_parser
-from bench.core.experiments import SWEEP_PROFILES, get_experiment
+from bench.core.experiments import SWEEP_PROFILES, SweepProfile, get_experiment
 from bench.core.run_config import add_run_arguments, check_real_data, run_overrides
 from bench.core.runner import model_dir, training_sets
+from bench.core.store import RunSpec
 from s2contact.train.trainer import SupervisedObjective, Trainer
 from s2contact.util.cli import HelpFormatter, parse_with_plugins, refuses, seed_int
 from s2contact.util.device import resolve_device
 
 log = logging.getLogger(__name__)
+
+
+def row_spec(experiment: str, row: str, profile: SweepProfile, seed: int, overrides: Mapping[str, Any] | None = None) -> RunSpec:
+    """The sweep's spec of `experiment`'s `row` at `seed`, so that the model trained here is the one
+    the sweep evaluates; KeyError naming the rows for an unknown one. A row's config is the same
+    for every seed, so only seed 0's grid is built."""
+    exp = get_experiment(experiment)
+    configs = {s.name: s.config for s in exp.specs(profile, 1, overrides)}
+    if row not in configs:
+        raise KeyError(f"{exp.name} has no row {row!r}; it has {', '.join(configs)}")
+    return RunSpec(exp.name, row, configs[row], seed)
 
 
 @refuses
@@ -41,16 +55,11 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--seed", type=seed_int, default=0)
     args = parse_with_plugins(ap, argv, intermixed=True)
     try:
-        exp = get_experiment(args.experiment)
         overrides = run_overrides(args)
-        specs = {s.name: s for s in exp.specs(SWEEP_PROFILES[args.profile], args.seed + 1, overrides) if s.seed == args.seed}
-        if args.row in specs:
-            check_real_data([specs[args.row].config], overrides)
+        spec = row_spec(args.experiment, args.row, SWEEP_PROFILES[args.profile], args.seed, overrides)
+        check_real_data([spec.config], overrides)
     except (KeyError, ValueError) as err:
         ap.error(str(err.args[0]))
-    if args.row not in specs:
-        ap.error(f"{exp.name} has no row {args.row!r}; it has {', '.join(specs)}")
-    spec = specs[args.row]
     run = spec.config
     if run.train is None:
         ap.error(f"{args.row!r} is not trained")

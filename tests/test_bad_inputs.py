@@ -31,6 +31,7 @@ from backbones import build_contact_model
 from bench import predict, sweep
 from bench import train_row as bench_train
 from bench.cost import table as cost
+from bench.cost.pyg import main as pyg_main
 from bench.cost.speedup import main as speedup_main
 from bench.report.claims import main as claims_main
 from bench.report.plots import main as plots_main
@@ -568,6 +569,16 @@ CASES: list[tuple[str, Callable[[Path], object], type[Exception], str]] = [
     ),
     ("cost-out-file", lambda t: cli(cost.main, "--out", a_file(t)), UsageError, r"--out: .*results\.txt exists and is not a folder"),
     ("cost-device-unknown", lambda t: cli(cost.main, "--device", "tpu"), UsageError, r"--device: device must be one of"),
+    (
+        "cost-world-inputs-other-hand",
+        lambda t: cli(cost.main, "--inputs", "world", "--hand-points", "100", "--out", str(t)),
+        UsageError,
+        r"world inputs have 778 hand points and 25 features; got hand_points=100",
+    ),
+    ("cost-out-unwritable", lambda t: cli(cost.main, "--out", locked(t)), UsageError, r"--out .*: cannot write in"),
+    ("pyg-unknown-backbone", lambda t: cli(pyg_main, "--backbones", "foo", "--out", str(t)), UsageError, r"unknown backbone 'foo'"),
+    ("pyg-no-impl", lambda t: cli(pyg_main, "--backbones", "pointnet", "--out", str(t)), UsageError, r"pointnet has no EdgeConv"),
+    ("pyg-out-unwritable", lambda t: cli(pyg_main, "--out", locked(t)), UsageError, r"--out .*: cannot write in"),
     # bench.sweep and bench.train_row: refused while parsing, before any run
     (
         "sweep-out-file",
@@ -1069,6 +1080,12 @@ CASES: list[tuple[str, Callable[[Path], object], type[Exception], str]] = [
         r"--import boommod: importing \S+boommod\.py failed \(RuntimeError: boom\)",
     ),
     ("cache-unwritable", lambda t: with_env(CACHE_ENV, locked(t), cache_root), ValueError, r"\$S2CONTACT_CACHE \S+: cannot write in"),
+    (
+        "train-row-unknown-at-the-largest-seed",  # one seed's grid, not every seed's below it
+        lambda t: cli(bench_train.main, "ablation_d", "--row", "d=9", "--seed", str(2**32 - 1), "--profile", "smoke"),
+        UsageError,
+        r"ablation_d has no row 'd=9'; it has d=2, d=4, d=6",
+    ),
     (
         "train-seed-huge",
         lambda t: cli(bench_train.main, "ablation_d", "--row", "d=4", "--seed", str(2**70)),

@@ -38,7 +38,7 @@ from s2contact.data.registry import build_dataset
 from s2contact.data.sample import BACKGROUND, HAND, OBJECT
 from s2contact.geometry.contact import capsule_contact
 from s2contact.hand import MANO, MANO_ENV, build_hand_model
-from s2contact.util.safe_pickle import DisallowedGlobal
+from s2contact.util.safe_pickle import DisallowedGlobal, LoaderError, MissingFile
 
 FLIP = np.diag([1.0, -1.0, -1.0, 1.0])
 
@@ -125,7 +125,7 @@ def test_contactpose_needs_mano(contactpose, monkeypatch: pytest.MonkeyPatch) ->
 
 
 def test_contactpose_bad_inputs(contactpose, mano_path, tmp_path: Path) -> None:
-    with pytest.raises(FileNotFoundError, match="no-such-root"):
+    with pytest.raises(MissingFile, match="no-such-root"):
         build_dataset("contactpose", "train", root=tmp_path / "no-such-root", mano_path=mano_path)
     root = copy_tree(contactpose[0], tmp_path / "cp")
     grasp = root / "full1_handoff" / "banana"
@@ -136,15 +136,15 @@ def test_contactpose_bad_inputs(contactpose, mano_path, tmp_path: Path) -> None:
     fits = grasp / "mano_fits_15.json"
     text = fits.read_text()
     fits.write_text(text[: len(text) // 2])
-    with pytest.raises(ValueError, match=r"banana/mano_fits_15\.json: not valid JSON"):
+    with pytest.raises(LoaderError, match=r"banana/mano_fits_15\.json: not valid JSON"):
         first()
     data = json.loads(text)
     data[1]["pose"] = data[1]["pose"][:10]
     fits.write_text(json.dumps(data))
-    with pytest.raises(ValueError, match=r"mano_fits_15\.json: field 'pose' must have shape \(18\)"):
+    with pytest.raises(LoaderError, match=r"mano_fits_15\.json: field 'pose' must have shape \(18\)"):
         first()
     fits.unlink()
-    with pytest.raises(FileNotFoundError, match=r"banana/mano_fits_15\.json: no such file"):
+    with pytest.raises(MissingFile, match=r"banana/mano_fits_15\.json: no such file"):
         first()
     fits.write_text(text)
 
@@ -152,17 +152,17 @@ def test_contactpose_bad_inputs(contactpose, mano_path, tmp_path: Path) -> None:
     mesh = trimesh.load(ply, process=False)
     mesh.vertices[3] = np.nan
     mesh.export(ply)
-    with pytest.raises(ValueError, match=r"banana\.ply: field 'vertices' has NaN"):
+    with pytest.raises(LoaderError, match=r"banana\.ply: field 'vertices' has NaN"):
         first()
 
     ann = grasp / "annotations.json"
     ann_text = ann.read_text()
     ann.write_text(json.dumps({"frames": []}))
-    with pytest.raises(ValueError, match=r"banana/annotations\.json: field 'hands' is missing"):
+    with pytest.raises(LoaderError, match=r"banana/annotations\.json: field 'hands' is missing"):
         first()
     ann.write_text(ann_text)
     (root / "full2_use" / "spoon").mkdir()
-    with pytest.raises(ValueError, match=r"full2_use/spoon: unknown ContactPose object 'spoon'"):
+    with pytest.raises(LoaderError, match=r"full2_use/spoon: unknown ContactPose object 'spoon'"):
         first()
 
 
@@ -193,12 +193,12 @@ def test_perturbed_contactpose(perturbed, mano_path) -> None:
 
 
 def test_perturbed_contactpose_bad_inputs(perturbed, mano_path, tmp_path: Path) -> None:
-    with pytest.raises(FileNotFoundError, match=r"perturbed_contactpose_train\.pkl: no such file"):
+    with pytest.raises(MissingFile, match=r"perturbed_contactpose_train\.pkl: no such file"):
         build_dataset("perturbed_contactpose", "train", root=perturbed[0])
     raw = (perturbed[0] / "perturbed_contactpose_test.pkl").read_bytes()
     path = tmp_path / "perturbed_contactpose_test.pkl"
     path.write_bytes(raw[: len(raw) // 2])
-    with pytest.raises(ValueError, match=r"perturbed_contactpose_test\.pkl: not a readable pickle, truncated"):
+    with pytest.raises(LoaderError, match=r"perturbed_contactpose_test\.pkl: not a readable pickle, truncated"):
         build_dataset("perturbed_contactpose", "test", root=tmp_path)
     path.write_bytes(pickle.dumps([{"ho_gt": datetime.date(2020, 1, 1), "ho_aug": None}]))
     with pytest.raises(DisallowedGlobal, match=r"perturbed_contactpose_test\.pkl: the pickle refers to datetime\.date"):
@@ -213,7 +213,7 @@ def test_perturbed_contactpose_bad_inputs(perturbed, mano_path, tmp_path: Path) 
         ("obj_verts", np.full((200, 3), np.nan, np.float32), r"entry 0 ho_gt: field 'obj_verts' has NaN"),
     ):
         write_perturbed_contactpose(path, mano_path, vertex_counts=(200,), per_grasp=1, edit=broken(field, value))
-        with pytest.raises(ValueError, match=message):
+        with pytest.raises(LoaderError, match=message):
             build_dataset("perturbed_contactpose", "test", root=tmp_path)
 
 
@@ -265,10 +265,10 @@ def test_ho3d_bad_inputs(ho3d, mano_path, tmp_path: Path) -> None:
     meta = load_pickle(meta_path, "HO-3D meta")  # the fixture we wrote, read the way the loader reads it
     ds = build_dataset("ho3d", "train", root=root, mano_path=mano_path)
     cases = [
-        ({**meta, "objName": "999_unicorn"}, ValueError, r"0000\.pkl: field 'objName' names an unknown object '999_unicorn'"),
-        ({k: v for k, v in meta.items() if k != "handBeta"}, ValueError, r"0000\.pkl: field 'handBeta' is missing"),
-        ({**meta, "handPose": np.zeros(45)}, ValueError, r"0000\.pkl: field 'handPose' must have shape \(48\)"),
-        ({**meta, "objTrans": np.array([0, np.nan, 0])}, ValueError, r"0000\.pkl: field 'objTrans' has NaN"),
+        ({**meta, "objName": "999_unicorn"}, LoaderError, r"0000\.pkl: field 'objName' names an unknown object '999_unicorn'"),
+        ({k: v for k, v in meta.items() if k != "handBeta"}, LoaderError, r"0000\.pkl: field 'handBeta' is missing"),
+        ({**meta, "handPose": np.zeros(45)}, LoaderError, r"0000\.pkl: field 'handPose' must have shape \(48\)"),
+        ({**meta, "objTrans": np.array([0, np.nan, 0])}, LoaderError, r"0000\.pkl: field 'objTrans' has NaN"),
         ({**meta, "extra": datetime.date(2020, 1, 1)}, DisallowedGlobal, r"0000\.pkl: the pickle refers to datetime\.date"),
     ]
     for bad, error, message in cases:
@@ -276,13 +276,13 @@ def test_ho3d_bad_inputs(ho3d, mano_path, tmp_path: Path) -> None:
         with pytest.raises(error, match=message):
             ds[0]
     meta_path.write_bytes(pickle.dumps(meta, protocol=2)[:100])
-    with pytest.raises(ValueError, match=r"0000\.pkl: not a readable pickle"):
+    with pytest.raises(LoaderError, match=r"0000\.pkl: not a readable pickle"):
         ds[0]
     meta_path.unlink()
-    with pytest.raises(FileNotFoundError, match=r"meta/0000\.pkl: no such file"):
+    with pytest.raises(MissingFile, match=r"meta/0000\.pkl: no such file"):
         ds[0]
     (root / "evaluation.txt").unlink()
-    with pytest.raises(FileNotFoundError, match=r"evaluation\.txt: no such file"):
+    with pytest.raises(MissingFile, match=r"evaluation\.txt: no such file"):
         build_dataset("ho3d", "evaluation", root=root)
 
 
@@ -332,19 +332,23 @@ def test_dexycb_bad_inputs(dexycb, mano_path, tmp_path: Path) -> None:
     with np.load(label) as data:
         arrays = dict(data)
     np.savez(label, **{**arrays, "pose_m": np.zeros((1, 48), np.float32)})
-    with pytest.raises(ValueError, match=r"labels_000000\.npz: field 'pose_m' must have shape \(1, 51\)"):
+    with pytest.raises(LoaderError, match=r"labels_000000\.npz: field 'pose_m' must have shape \(1, 51\)"):
         ds[0]
     np.savez(label, **{k: v for k, v in arrays.items() if k != "seg"})
-    with pytest.raises(ValueError, match=r"labels_000000\.npz: field\(s\) 'seg' missing"):
+    with pytest.raises(LoaderError, match=r"labels_000000\.npz: field\(s\) 'seg' missing"):
         ds[0]
     label.write_bytes(raw[: len(raw) // 2])
-    with pytest.raises(ValueError, match=r"labels_000000\.npz: not a readable \.npz"):
+    with pytest.raises(LoaderError, match=r"labels_000000\.npz: not a readable \.npz"):
+        ds[0]
+    label.write_bytes(raw)
+    (label.parent / "color_000000.jpg").unlink()  # a frame lost from a partial copy: found when it is read
+    with pytest.raises(MissingFile, match=r"color_000000\.jpg: no such file"):
         ds[0]
     meta_path = root / DEXYCB_SUBJECT / "20200709_141754" / "meta.yml"
     meta_path.write_text(meta_path.read_text().replace("- 5", "- 42"))
-    with pytest.raises(ValueError, match=r"meta\.yml: field 'ycb_ids' holds unknown YCB object id 42"):
+    with pytest.raises(LoaderError, match=r"meta\.yml: field 'ycb_ids' holds unknown YCB object id 42"):
         build_dataset("dexycb", "s0_train", root=root, mano_path=mano_path)
-    with pytest.raises(FileNotFoundError, match="DexYCB root"):
+    with pytest.raises(MissingFile, match="DexYCB root"):
         build_dataset("dexycb", "s0_train", root=tmp_path / "missing", mano_path=mano_path)
 
 
@@ -356,7 +360,7 @@ def test_dexycb_subject_folders(dexycb, mano_path, tmp_path: Path) -> None:
     (root / DEXYCB_SUBJECT).rename(root / "20200709-weiy")
     assert len(build_dataset("dexycb", "s0_train", root=root, mano_path=mano_path)) == released > 0
     (root / DEXYCB_SUBJECT).mkdir()
-    with pytest.raises(ValueError, match=r"subject 1 is there twice, as 20200709-subject-01/ and 20200709-weiy/"):
+    with pytest.raises(LoaderError, match=r"subject 1 is there twice, as 20200709-subject-01/ and 20200709-weiy/"):
         build_dataset("dexycb", "s0_train", root=root, mano_path=mano_path)
     (root / DEXYCB_SUBJECT).rmdir()
     (root / "20200709-weiy").rename(root / "subject-one")

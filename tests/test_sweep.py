@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import shutil
 from pathlib import Path
 from types import SimpleNamespace
 
@@ -114,6 +115,30 @@ def test_rerun_skips_and_force_reruns(smoke_run: Path, capsys: pytest.CaptureFix
     assert quiet.err == "" and "untrained K=10" in quiet.out  # -q: the table alone
 
 
+def test_force_reruns_and_an_interrupted_force_loses_no_record(smoke_run: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    from bench.core import executors
+
+    out = tmp_path / "store"
+    shutil.copytree(smoke_run, out)
+    store = RunStore(out / "runs")
+    specs = get_experiment("ablation_k").specs(SWEEP_PROFILES["smoke"], 1)
+    before = {s.run_id: store.path(s).read_bytes() for s in specs}
+    real, calls = executors.execute, []
+
+    def stops_at_second(spec, out, device, reevaluate=False):
+        calls.append(reevaluate)
+        if len(calls) == 2:
+            raise KeyboardInterrupt  # Ctrl-C during the second forced run
+        return real(spec, out, device, reevaluate)
+
+    monkeypatch.setattr(executors, "execute", stops_at_second)
+    with pytest.raises(KeyboardInterrupt):
+        sweep.main(["ablation_k", "--profile", "smoke", "--out", str(out), "--force"])
+    assert calls == [True, True]  # recorded runs ran again, their evaluations computed again
+    assert all(store.has(s) for s in specs)  # the records not yet rerun are kept, not deleted up front
+    assert [s.name for s in specs if store.path(s).read_bytes() != before[s.run_id]] == [specs[0].name]
+
+
 @pytest.mark.slow
 def test_same_seed_gives_byte_identical_tables(smoke_run: Path, tmp_path: Path) -> None:
     assert sweep.main(["ablation_k", "--profile", "smoke", "--out", str(tmp_path)]) == 0
@@ -163,8 +188,32 @@ def test_prune_deletes_only_stale_records_of_the_profile(tmp_path: Path) -> None
     data = json.loads(store.path(old).read_text())
     data["config"]["eval"] = {"an": "older config"}
     store.path(old).write_text(json.dumps(data))
+    (tmp_path / exp.name / "not-a-record.json").write_text("[1, 2]")  # logged and left alone
+    (tmp_path / exp.name / "truncated.json").write_text('{"config": ')
     assert sweep.prune(store, exp, profile, 1) == [old.run_id]
     assert not store.path(old).exists() and all(store.has(s) for s in (*current, more_seeds, other_profile))
+    assert (tmp_path / exp.name / "not-a-record.json").exists() and (tmp_path / exp.name / "truncated.json").exists()
+
+
+def test_train_row_trains_the_sweeps_model_of_its_seed() -> None:
+    from bench.train_row import row_spec
+
+    profile = SWEEP_PROFILES["smoke"]
+    grid = {(s.name, s.seed): s for s in get_experiment("ablation_d").specs(profile, 3)}
+    for seed in (0, 2):
+        spec = row_spec("ablation_d", "d=4", profile, seed)
+        assert spec == grid[("d=4", seed)] and spec.run_id == grid[("d=4", seed)].run_id
+    assert row_spec("ablation_d", "d=4", profile, 2**32 - 1).seed == 2**32 - 1
+    with pytest.raises(KeyError, match="ablation_d has no row 'd=9'; it has d=2, d=4, d=6"):
+        row_spec("ablation_d", "d=9", profile, 0)
+
+
+def test_prune_with_overrides_is_refused(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """An overridden grid would count every default record as stale; the sweep refuses before any work."""
+    with pytest.raises(SystemExit) as err:
+        sweep.main(["ablation_d", "--profile", "smoke", "--out", str(tmp_path / "out"), "--prune", "train.epochs=2"])
+    assert err.value.code == 2 and "--prune compares the records with the default grid" in capsys.readouterr().err
+    assert not (tmp_path / "out").exists()
 
 
 def test_table_mean_and_std_over_seeds(tmp_path: Path) -> None:

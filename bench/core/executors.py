@@ -45,6 +45,7 @@ def run_and_record(
     reevaluate: bool = False,
 ) -> str:
     """Execute `spec` and write its record under ``out/runs``; returns its run id (any process).
+    `reevaluate` (``--force``): run it even when recorded, replacing its record and evaluations.
     `plugins` are the user's modules and the folders they came from (``--import``): a worker in
     another process imports them first, so their backbones and experiments are registered there.
     A worker of another process logs at the sweep's `verbosity` (None: leave logging as it is)."""
@@ -57,7 +58,7 @@ def run_and_record(
     if threads:
         torch.set_num_threads(threads)
     store = RunStore(Path(out) / "runs")
-    with store.claim(spec) as todo:  # another sweep on this store may be running it
+    with store.claim(spec, force=reevaluate) as todo:  # another sweep on this store may be running it
         if todo:
             t0 = time.perf_counter()
             metrics, timings, extra = execute(spec, Path(out), resolve_device(device), reevaluate)
@@ -82,7 +83,7 @@ class ExecutorConfig:
     gpus_per_run: int = 0
     plugins: tuple[tuple[str, ...], tuple[str, ...]] = ((), ())  # (--import modules, their folders) for workers
     verbosity: int = 0  # -q / -v of the sweep, for workers in other processes
-    reevaluate: bool = False  # compute shared evaluations again (the sweep's --force)
+    reevaluate: bool = False  # run recorded runs again and compute their evaluations again (the sweep's --force)
 
 
 def _local(specs: list[RunSpec], out: Path, device: str, cfg: ExecutorConfig, report: Callable[[str], None]) -> None:

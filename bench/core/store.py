@@ -39,6 +39,7 @@ import functools
 import hashlib
 import importlib.metadata
 import json
+import logging
 import math
 import os
 import re
@@ -55,6 +56,8 @@ from bench.core.run_config import RunConfig
 from s2contact.train.stages import RunExtra
 from s2contact.util.io import generation_lock, write_text_atomic
 from s2contact.util.safe_pickle import LoaderError
+
+log = logging.getLogger(__name__)
 
 FORMAT = "s2contact-run/1"
 RECORD_KEYS = (
@@ -436,30 +439,36 @@ class RunStore:
         return sorted(out, key=lambda r: (r.experiment, r.name, r.seed, r.run_id))
 
     def raw_records(self, experiment: str) -> list[tuple[str, dict[str, Any]]]:
-        """(run id, JSON object) of every record file of `experiment` that parses as JSON, unchecked:
-        for pruning records made with a config layout that `RunRecord` no longer reads."""
+        """(run id, JSON object) of every record file of `experiment` that parses as a JSON object,
+        unchecked: for pruning records made with a config layout that `RunRecord` no longer reads.
+        A file that does not is logged and left alone."""
         if not _EXPERIMENT_RE.match(experiment):
             raise ValueError(f"not an experiment name: {experiment!r}")
         out = []
-        for path in sorted((self.root / experiment).glob("*.json")):
+        for path in sorted((self.root / experiment).glob("[!.]*.json")):
             try:
                 data = json.loads(path.read_text(encoding="utf-8"))
-            except (UnicodeDecodeError, json.JSONDecodeError):
+            except (UnicodeDecodeError, json.JSONDecodeError, OSError) as err:
+                log.warning("%s: not a readable run record, left alone (%s)", path, err)
                 continue
-            if not path.name.startswith(".") and isinstance(data, dict):
+            if isinstance(data, dict):
                 out.append((f"{experiment}/{path.stem}", data))
+            else:
+                log.warning("%s: not a run record (a JSON %s, not an object), left alone", path, type(data).__name__)
         return out
 
     @contextmanager
-    def claim(self, spec: RunSpec) -> Iterator[bool]:
+    def claim(self, spec: RunSpec, force: bool = False) -> Iterator[bool]:
         """Hold the run's claim (an ``flock`` on ``.<record>.lock`` beside its record) for the block;
         yields True when the run still has to be done, False when another process recorded it while
-        this one waited. Two sweeps, or two executors, on one store so evaluate each run once."""
+        this one waited. Two sweeps, or two executors, on one store so evaluate each run once.
+        `force` (``--force``): True even when recorded, the old record kept until the new one
+        replaces it."""
         with generation_lock(self.path(spec)):
-            yield not self.has(spec)
+            yield force or not self.has(spec)
 
     def remove(self, spec_or_id: RunSpec | str) -> None:
-        """Delete the record (for ``--force``); no error when there is none."""
+        """Delete the record (for ``--prune``); no error when there is none."""
         self.path(spec_or_id).unlink(missing_ok=True)
 
     def _load(self, path: Path, run_id: str) -> RunRecord:

@@ -90,8 +90,13 @@ class Workload:
         )
 
     @classmethod
-    def from_args(cls, args: argparse.Namespace) -> Workload:
-        return cls(batch=args.batch, hand_points=args.hand_points, object_points=args.object_points, source=args.inputs)
+    def from_args(cls, p: argparse.ArgumentParser, args: argparse.Namespace) -> Workload:
+        """The workload of `add_arguments`' flags; one that cannot be (``--inputs world`` with other
+        ``--hand-points``) ends the command as a bad flag does."""
+        try:
+            return cls(batch=args.batch, hand_points=args.hand_points, object_points=args.object_points, source=args.inputs)
+        except ValueError as err:
+            p.error(str(err))
 
     def inputs(self, device: torch.device | str = "cpu", batch: int | None = None) -> tuple[torch.Tensor, torch.Tensor]:
         """(pos, feat) of shapes (B, N, 3) and (B, N, F), from `source`; the same on every call."""

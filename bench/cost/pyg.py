@@ -31,7 +31,7 @@ from bench.core.cli import shared_parser
 from bench.core.machine import cpu_isa, cpu_model
 from bench.cost.counting import Workload
 from bench.cost.speedup import forward, max_relative_gap, seconds, train_step
-from s2contact.util.cli import parse_with_plugins, positive_int
+from s2contact.util.cli import parse_with_plugins, positive_int, refuses, writable_dir
 from s2contact.util.io import write_text_atomic
 from s2contact.util.runtime import openmp_spin, tune_allocator
 
@@ -144,6 +144,7 @@ def compare(name: str, work: Workload, repeats: int) -> list[dict[str, Any]]:
     ]
 
 
+@refuses
 def main(argv: Sequence[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="python -m bench.cost.pyg", description=__doc__.splitlines()[0], parents=[shared_parser("out")])
     p.add_argument("--backbones", default="dgcnn,gcn_contact", help="comma-separated names of backbones with an impl field")
@@ -151,15 +152,25 @@ def main(argv: Sequence[str] | None = None) -> int:
     p.add_argument("--repeats", type=positive_int, default=3, help="interleaved timed runs per form")
     args = parse_with_plugins(p, argv)
     names = [n.strip() for n in args.backbones.split(",") if n.strip()]
+    if not names:
+        p.error(f"--backbones {args.backbones!r} names no backbone")
     for name in names:
-        if "impl" not in get_backbone_spec(name).config_keys():
+        try:
+            spec = get_backbone_spec(name)
+        except KeyError as err:
+            p.error(str(err.args[0]))
+        if "impl" not in spec.config_keys():
             p.error(f"{name} has no EdgeConv reference form; PyG forms exist for backbones with an impl field")
+    try:
+        writable_dir(args.out)
+    except ValueError as err:
+        p.error(str(err))
     try:
         import torch_geometric
     except ImportError:
         p.error("torch_geometric is not installed: pip install -e '.[pyg]'")
     allocator = tune_allocator()
-    work = Workload.from_args(args)
+    work = Workload.from_args(p, args)
     print(
         f"# {cpu_model()} ({cpu_isa()}, {torch.get_num_threads()} threads), allocator {allocator}, {openmp_spin()}, batch {work.batch}, "
         f"N = {work.points} ({work.source} inputs), torch_geometric {torch_geometric.__version__}; {KNN_NOTE}"

@@ -157,7 +157,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     except ValueError as err:
         refuse(p, err, args.verbosity > 0)
     allocator = tune_allocator()
-    work = Workload.from_args(args)
+    work = Workload.from_args(p, args)
     print(
         f"# {cpu_model()} ({cpu_isa()}, {torch.get_num_threads()} threads), allocator {allocator}, {openmp_spin()}, "
         f"batch {work.batch}, N = {work.points} ({work.source} inputs)"

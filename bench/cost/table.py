@@ -43,7 +43,7 @@ from bench.cost.counting import (
 from bench.cost.latex import cost_latex
 from bench.report.claims import FORMS, MAC_BY_D, NOT_TESTABLE, TIMINGS, evaluate_cost_claims
 from bench.report.tables import write_table
-from s2contact.util.cli import non_negative_int, parse_with_plugins, refuses
+from s2contact.util.cli import non_negative_int, parse_with_plugins, refuses, writable_dir
 from s2contact.util.device import resolve_device
 from s2contact.util.io import write_text_atomic
 from s2contact.util.logs import progress
@@ -266,6 +266,11 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
     bad = sorted(set(args.impls) - set(IMPLS)) or ([] if args.impls else [repr(args.impl)])
     if bad:
         p.error(f"--impl: unknown form(s) {', '.join(bad)}; choose from {', '.join(IMPLS)}")
+    args.work = Workload.from_args(p, args)
+    try:
+        writable_dir(args.out)
+    except ValueError as err:
+        p.error(str(err))
     return args
 
 
@@ -306,7 +311,7 @@ class CostRun:
 @refuses
 def main(argv: Sequence[str] | None = None) -> int:
     args = parse_args(argv)
-    run = CostRun(args.out, args.device, tuple(args.backbone_names), tuple(args.impls), Workload.from_args(args), args.repeats, args.sweep)
+    run = CostRun(args.out, args.device, tuple(args.backbone_names), tuple(args.impls), args.work, args.repeats, args.sweep)
     run_cost(run, f"python -m bench.cost {shlex.join(sys.argv[1:] if argv is None else argv)}")
     return 0
 

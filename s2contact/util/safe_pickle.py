@@ -51,6 +51,10 @@ class LoaderError(ValueError):
     so every pre-check that catches ValueError catches it."""
 
 
+class MissingFile(LoaderError, FileNotFoundError):
+    """A file or folder a loader needs is not there; both a LoaderError and a FileNotFoundError."""
+
+
 class DisallowedGlobal(LoaderError, pickle.UnpicklingError):
     """A pickle refers to a class or function outside the allow-list."""
 

@@ -24,7 +24,7 @@ from s2contact.data.sample import HandParams
 from s2contact.data.transforms import reframe_hand, rt_matrix, transform_points
 from s2contact.geometry.objects import MAX_EXTENT_M, diameter
 from s2contact.hand.mano import MANO, resolve_mano_path
-from s2contact.util.safe_pickle import safe_load
+from s2contact.util.safe_pickle import LoaderError, MissingFile, safe_load
 
 OPENGL_TO_OPENCV = np.diag([1.0, -1.0, -1.0, 1.0])
 """Flips y and z: OpenGL camera coordinates (z < 0 in front) -> OpenCV (z > 0 in front)."""
@@ -33,13 +33,13 @@ OPENGL_TO_OPENCV = np.diag([1.0, -1.0, -1.0, 1.0])
 # ------------------------------------------------------------------ files
 def require_dir(path: Path, what: str) -> Path:
     if not path.is_dir():
-        raise FileNotFoundError(f"{path}: no such folder ({what})")
+        raise MissingFile(f"{path}: no such folder ({what})")
     return path
 
 
 def require_file(path: Path, what: str) -> Path:
     if not path.is_file():
-        raise FileNotFoundError(f"{path}: no such file ({what})")
+        raise MissingFile(f"{path}: no such file ({what})")
     return path
 
 
@@ -48,7 +48,7 @@ def read_json(path: Path, what: str) -> Any:
     try:
         return json.loads(path.read_text())
     except (json.JSONDecodeError, UnicodeDecodeError) as err:
-        raise ValueError(f"{path}: not valid JSON, truncated or corrupt? ({err})") from err
+        raise LoaderError(f"{path}: not valid JSON, truncated or corrupt? ({err})") from err
 
 
 def read_yaml(path: Path, what: str) -> Any:
@@ -56,7 +56,7 @@ def read_yaml(path: Path, what: str) -> Any:
     try:
         return yaml.safe_load(path.read_text())
     except (yaml.YAMLError, UnicodeDecodeError) as err:
-        raise ValueError(f"{path}: not valid YAML, truncated or corrupt? ({err})") from err
+        raise LoaderError(f"{path}: not valid YAML, truncated or corrupt? ({err})") from err
 
 
 def read_npz(path: Path, keys: Sequence[str], what: str) -> dict[str, np.ndarray]:
@@ -66,10 +66,10 @@ def read_npz(path: Path, keys: Sequence[str], what: str) -> dict[str, np.ndarray
         with np.load(path, allow_pickle=False) as data:
             arrays = {k: data[k] for k in keys if k in data.files}
     except (zipfile.BadZipFile, zlib.error, EOFError, OSError, ValueError) as err:
-        raise ValueError(f"{path}: not a readable .npz, truncated or corrupt? ({err})") from err
+        raise LoaderError(f"{path}: not a readable .npz, truncated or corrupt? ({err})") from err
     missing = [k for k in keys if k not in arrays]
     if missing:
-        raise ValueError(f"{path}: field(s) {', '.join(map(repr, missing))} missing ({what})")
+        raise LoaderError(f"{path}: field(s) {', '.join(map(repr, missing))} missing ({what})")
     return arrays
 
 
@@ -78,7 +78,7 @@ def read_image(path: Path, what: str, flags: int = cv2.IMREAD_COLOR) -> np.ndarr
     require_file(path, what)
     image = cv2.imread(str(path), flags)
     if image is None:
-        raise ValueError(f"{path}: could not be decoded as an image ({what})")
+        raise LoaderError(f"{path}: could not be decoded as an image ({what})")
     return image
 
 
@@ -103,11 +103,11 @@ def get_field(record: Any, key: str, source: str | Path) -> Any:
     """`record[key]` with an error naming the file and field when `record` is not a mapping or
     lacks the field (or holds None there)."""
     if not isinstance(record, Mapping):
-        raise ValueError(f"{source}: expected a mapping with field {key!r}, got {type(record).__name__}")
+        raise LoaderError(f"{source}: expected a mapping with field {key!r}, got {type(record).__name__}")
     if key not in record:
-        raise ValueError(f"{source}: field {key!r} is missing")
+        raise LoaderError(f"{source}: field {key!r} is missing")
     if record[key] is None:
-        raise ValueError(f"{source}: field {key!r} is None (not annotated)")
+        raise LoaderError(f"{source}: field {key!r} is None (not annotated)")
     return record[key]
 
 
@@ -117,15 +117,15 @@ def as_array(value: Any, source: str | Path, name: str, shape: tuple[int | None,
     try:
         arr = np.asarray(value, dtype=np.float64)
     except (TypeError, ValueError) as err:
-        raise ValueError(f"{source}: field {name!r} is not numeric ({err})") from err
+        raise LoaderError(f"{source}: field {name!r} is not numeric ({err})") from err
     core = tuple(s for s in shape if s != 1)
     if not _fits(arr.shape, shape) and _fits(np.squeeze(arr).shape, core) and None not in shape:
         arr = arr.reshape(shape)
     if not _fits(arr.shape, shape):
         want = "(" + ", ".join("N" if s is None else str(s) for s in shape) + ")"
-        raise ValueError(f"{source}: field {name!r} must have shape {want}, got {arr.shape}")
+        raise LoaderError(f"{source}: field {name!r} must have shape {want}, got {arr.shape}")
     if not np.isfinite(arr).all():
-        raise ValueError(f"{source}: field {name!r} has NaN or infinite values")
+        raise LoaderError(f"{source}: field {name!r} has NaN or infinite values")
     return arr
 
 
@@ -153,10 +153,10 @@ def quat_to_matrix(q: np.ndarray) -> np.ndarray:
 def pose_matrix(pose: Any, source: str | Path, name: str) -> np.ndarray:
     """A ``{rotation: quaternion (w, x, y, z), translation: [3]}`` dict -> 4x4 matrix."""
     if not isinstance(pose, Mapping):
-        raise ValueError(f"{source}: field {name!r} must be a dict {{rotation, translation}}, got {type(pose).__name__}")
+        raise LoaderError(f"{source}: field {name!r} must be a dict {{rotation, translation}}, got {type(pose).__name__}")
     q = array_field(pose, "rotation", f"{source} ({name})", (4,))
     if np.linalg.norm(q) < 1e-8:
-        raise ValueError(f"{source}: field {name!r} has a zero rotation quaternion")
+        raise LoaderError(f"{source}: field {name!r} has a zero rotation quaternion")
     return rt_matrix(quat_to_matrix(q), array_field(pose, "translation", f"{source} ({name})", (3,)))
 
 
@@ -177,7 +177,7 @@ class LazyMano:
         try:
             self.path = resolve_mano_path(self.path)
         except FileNotFoundError as err:
-            raise FileNotFoundError(f"dataset {self.dataset!r} needs MANO to turn its hand parameters into vertices. {err}") from None
+            raise MissingFile(f"dataset {self.dataset!r} needs MANO to turn its hand parameters into vertices. {err}") from None
         self._layer: MANO | None = None
 
     def params(self, global_orient: np.ndarray, pose: np.ndarray, betas: np.ndarray, transl: np.ndarray) -> HandParams:
@@ -219,10 +219,10 @@ def check_mesh(verts: Any, faces: Any, source: str | Path, names: tuple[str, str
     v = as_array(verts, source, names[0], (None, 3)).astype(np.float32)
     f = np.asarray(faces)
     if f.ndim != 2 or f.shape[1] != 3 or len(f) == 0 or f.dtype.kind not in "iu":
-        raise ValueError(f"{source}: field {names[1]!r} must be a non-empty (F, 3) integer array, got {f.shape} {f.dtype}")
+        raise LoaderError(f"{source}: field {names[1]!r} must be a non-empty (F, 3) integer array, got {f.shape} {f.dtype}")
     f = f.astype(np.int64)
     if f.min() < 0 or f.max() >= len(v):
-        raise ValueError(f"{source}: field {names[1]!r} indexes outside the {len(v)} {names[0]}")
+        raise LoaderError(f"{source}: field {names[1]!r} indexes outside the {len(v)} {names[0]}")
     return v, f
 
 
@@ -232,9 +232,9 @@ def load_trimesh(path: Path, what: str, **kwargs: Any) -> trimesh.Trimesh:
     try:
         mesh = trimesh.load(path, force="mesh", process=False, **kwargs)
     except Exception as err:  # trimesh raises many types for malformed files
-        raise ValueError(f"{path}: could not be read as a mesh ({err})") from err
+        raise LoaderError(f"{path}: could not be read as a mesh ({err})") from err
     if not isinstance(mesh, trimesh.Trimesh) or len(mesh.faces) == 0:
-        raise ValueError(f"{path}: the mesh is empty (no faces)")
+        raise LoaderError(f"{path}: the mesh is empty (no faces)")
     return mesh
 
 
@@ -248,5 +248,5 @@ def load_object_model(path: Path, name: str) -> ObjectModel:
     mesh = load_trimesh(path, f"model of object {name!r}", skip_materials=True, maintain_order=True)
     verts, faces = check_mesh(mesh.vertices, mesh.faces, path)
     if np.ptp(verts, axis=0).max() > MAX_EXTENT_M:
-        raise ValueError(f"{path}: largest extent {np.ptp(verts, axis=0).max():.3g} m is implausible; is it in millimetres?")
+        raise LoaderError(f"{path}: largest extent {np.ptp(verts, axis=0).max():.3g} m is implausible; is it in millimetres?")
     return ObjectModel(name, verts, faces, diameter(mesh), bool(mesh.is_watertight))

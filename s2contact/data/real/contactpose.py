@@ -35,6 +35,7 @@ from s2contact.data.sample import Sample
 from s2contact.geometry.contact import capsule_contact, normalize_thermal
 from s2contact.geometry.objects import diameter
 from s2contact.util.logs import progress
+from s2contact.util.safe_pickle import LoaderError, MissingFile
 
 CONTACTPOSE_SPLITS = ("train", "test")
 PARTICIPANTS = tuple(range(1, 51))
@@ -100,7 +101,7 @@ MAX_BETA = 10.0  # MANO shape coefficients are standard deviations: beyond, not 
 def _hands(path: Path) -> list[dict]:
     hands = get_field(read_json(path, "ContactPose grasp annotations"), "hands", path)
     if not isinstance(hands, list) or len(hands) != 2 or not all(isinstance(h, dict) and isinstance(h.get("valid"), bool) for h in hands):
-        raise ValueError(f"{path}: field 'hands' must be a [left, right] list of dicts with 'valid' true or false")
+        raise LoaderError(f"{path}: field 'hands' must be a [left, right] list of dicts with 'valid' true or false")
     return hands
 
 
@@ -110,12 +111,12 @@ def scan_grasps(root: Path, participants: tuple[int, ...] = PARTICIPANTS) -> lis
     sessions = [(p, i, root / f"full{p}_{i}") for p in participants for i in sorted(INTENTS)]
     sessions = [s for s in sessions if s[2].is_dir()]
     if not sessions:
-        raise FileNotFoundError(f"{root}: no ContactPose grasp folders (full<participant>_<use|handoff>/<object>/)")
+        raise MissingFile(f"{root}: no ContactPose grasp folders (full<participant>_<use|handoff>/<object>/)")
     grasps = []
     for p, intent, folder in progress(sessions, desc="ContactPose grasps", leave=False):
         for obj_dir in sorted(d for d in folder.iterdir() if d.is_dir() and d.name not in NOT_GRASPS):
             if obj_dir.name not in OBJECTS:
-                raise ValueError(f"{obj_dir}: unknown ContactPose object {obj_dir.name!r}; known: {', '.join(OBJECTS)}")
+                raise LoaderError(f"{obj_dir}: unknown ContactPose object {obj_dir.name!r}; known: {', '.join(OBJECTS)}")
             hands = _hands(obj_dir / "annotations.json")
             if [k for k, h in enumerate(hands) if h["valid"]] == [RIGHT]:
                 grasps.append(ContactPoseGrasp(p, intent, obj_dir.name, obj_dir, bool(hands[RIGHT].get("moving", False))))
@@ -134,21 +135,21 @@ def load_grasp(grasp: ContactPoseGrasp, mano: LazyMano) -> Sample:
     mesh = load_trimesh(ply, "ContactPose contact map")
     verts, faces = check_mesh(mesh.vertices, mesh.faces, ply)
     if mesh.visual.kind != "vertex":
-        raise ValueError(f"{ply}: no per-vertex colours; ContactPose keeps the contact map in their red channel")
+        raise LoaderError(f"{ply}: no per-vertex colours; ContactPose keeps the contact map in their red channel")
     red = np.asarray(mesh.visual.vertex_colors)[:, 0].astype(np.float32)
     obj_contact = normalize_thermal(torch.from_numpy(red)).numpy()
 
     fits_path = grasp.folder / MANO_FITS
     fits = read_json(fits_path, "ContactPose MANO fits")
     if not isinstance(fits, list) or len(fits) != 2:
-        raise ValueError(f"{fits_path}: expected a [left, right] list of MANO fits")
+        raise LoaderError(f"{fits_path}: expected a [left, right] list of MANO fits")
     fit = fits[RIGHT]
     if not isinstance(fit, dict) or not fit.get("valid"):
-        raise ValueError(f"{fits_path}: field 'valid' of the right hand's fit is false, but annotations.json marks that hand valid")
+        raise LoaderError(f"{fits_path}: field 'valid' of the right hand's fit is false, but annotations.json marks that hand valid")
     pose = array_field(fit, "pose", fits_path, (3 + NCOMPS,))
     betas = array_field(fit, "betas", fits_path, (10,))
     if np.abs(betas).max() > MAX_BETA:
-        raise ValueError(f"{fits_path}: field 'betas' holds {np.abs(betas).max():.3g}, expected within ±{MAX_BETA:g} standard deviations")
+        raise LoaderError(f"{fits_path}: field 'betas' holds {np.abs(betas).max():.3g}, expected within ±{MAX_BETA:g} standard deviations")
     hTm = np.linalg.inv(pose_matrix(get_field(fit, "mTc", fits_path), fits_path, "mTc"))
     params = mano.params(pose[:3], pose[3:], betas, np.zeros(3))
     hand_verts, hand_joints, hand_params = mano.posed(params, hTm)

@@ -47,6 +47,7 @@ from s2contact.data.registry import SampleDataset, register_dataset
 from s2contact.data.sample import BACKGROUND, HAND, OBJECT, Camera, Sample
 from s2contact.data.transforms import rt_matrix, transform_points
 from s2contact.util.logs import progress
+from s2contact.util.safe_pickle import LoaderError, MissingFile
 
 log = logging.getLogger(__name__)
 
@@ -106,7 +107,7 @@ def _whole(meta: object, key: str, path: Path, many: bool = False) -> Any:
     items = value if many and isinstance(value, list) and value else [value]
     if (many and not isinstance(value, list)) or not all(isinstance(v, int) and not isinstance(v, bool) for v in items):
         want = "a non-empty list of whole numbers" if many else "a whole number"
-        raise ValueError(f"{path}: field {key!r} is {value!r}, expected {want}")
+        raise LoaderError(f"{path}: field {key!r} is {value!r}, expected {want}")
     return value
 
 
@@ -175,10 +176,10 @@ class DexYCBDataset(SampleDataset):
         for i, names in enumerate(zip(SUBJECTS, PRE_RELEASE_SUBJECTS)):
             found = [self.root / n for n in names if (self.root / n).is_dir()]
             if len(found) == 2:
-                raise ValueError(f"{self.root}: subject {i + 1} is there twice, as {names[0]}/ and {names[1]}/; keep one")
+                raise LoaderError(f"{self.root}: subject {i + 1} is there twice, as {names[0]}/ and {names[1]}/; keep one")
             subjects += [(i, found[0])] if found else []
         if not subjects:
-            raise FileNotFoundError(
+            raise MissingFile(
                 f"{self.root}: no DexYCB subject folders; looked for the released names {', '.join(SUBJECTS)} "
                 f"and the pre-release names {', '.join(PRE_RELEASE_SUBJECTS)}"
             )
@@ -201,19 +202,19 @@ class DexYCBDataset(SampleDataset):
         meta = read_yaml(meta_path, "DexYCB sequence meta")
         sides = get_field(meta, "mano_sides", meta_path)
         if not isinstance(sides, list) or not sides:
-            raise ValueError(f"{meta_path}: field 'mano_sides' must be a non-empty list such as [right]")
+            raise LoaderError(f"{meta_path}: field 'mano_sides' must be a non-empty list such as [right]")
         if sides[0] != "right":
             self.skipped_left_sequences += 1
             return
         ycb_ids = _whole(meta, "ycb_ids", meta_path, many=True)
         grasp = _whole(meta, "ycb_grasp_ind", meta_path)
         if not 0 <= grasp < len(ycb_ids):
-            raise ValueError(f"{meta_path}: field 'ycb_grasp_ind' {grasp} is outside ycb_ids {ycb_ids}")
+            raise LoaderError(f"{meta_path}: field 'ycb_grasp_ind' {grasp} is outside ycb_ids {ycb_ids}")
         if ycb_ids[grasp] not in YCB_CLASSES:
-            raise ValueError(f"{meta_path}: field 'ycb_ids' holds unknown YCB object id {ycb_ids[grasp]} (known: 1-21)")
+            raise LoaderError(f"{meta_path}: field 'ycb_ids' holds unknown YCB object id {ycb_ids[grasp]} (known: 1-21)")
         calib = get_field(meta, "mano_calib", meta_path)
         if not isinstance(calib, list) or not calib or not isinstance(calib[0], str):
-            raise ValueError(f"{meta_path}: field 'mano_calib' must be a non-empty list of calibration names, got {calib!r}")
+            raise LoaderError(f"{meta_path}: field 'mano_calib' must be a non-empty list of calibration names, got {calib!r}")
         calib = calib[0]
         mano_path = self.root / "calibration" / f"mano_{calib}" / "mano.yml"
         betas = array_field(read_yaml(mano_path, "DexYCB MANO calibration"), "betas", mano_path, (10,))
@@ -221,10 +222,10 @@ class DexYCBDataset(SampleDataset):
         self.sequences.append(_Sequence(folder, ycb_ids[grasp], grasp, len(ycb_ids), betas))
         serials = get_field(meta, "serials", meta_path)
         if not isinstance(serials, list) or not serials or not all(isinstance(s, (str, int)) and not isinstance(s, bool) for s in serials):
-            raise ValueError(f"{meta_path}: field 'serials' must be a non-empty list of camera serials, got {serials!r}")
+            raise LoaderError(f"{meta_path}: field 'serials' must be a non-empty list of camera serials, got {serials!r}")
         frames = _whole(meta, "num_frames", meta_path)
         if frames < 1:
-            raise ValueError(f"{meta_path}: field 'num_frames' is {frames}, expected a whole number >= 1")
+            raise LoaderError(f"{meta_path}: field 'num_frames' is {frames}, expected a whole number >= 1")
         for serial in (str(s) for s in serials):
             camera = require_dir(folder / serial, "DexYCB camera folder")
             self._intrinsics(serial)
@@ -268,7 +269,7 @@ class DexYCBDataset(SampleDataset):
         seg = labels["seg"]
         for path, array, what in ((depth_path, depth, "depth"), (label_path, seg, "field 'seg'")):
             if array.shape != (height, width):
-                raise ValueError(f"{path}: {what} has shape {array.shape}, the colour image ({height}, {width})")
+                raise LoaderError(f"{path}: {what} has shape {array.shape}, the colour image ({height}, {width})")
         mask = np.full((height, width), BACKGROUND, np.uint8)
         mask[seg == seq.object_id], mask[seg == SEG_HAND] = OBJECT, HAND
 

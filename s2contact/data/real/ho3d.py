@@ -40,6 +40,7 @@ from s2contact.data.real.common import (
 from s2contact.data.registry import SampleDataset, register_dataset
 from s2contact.data.sample import BACKGROUND, HAND, OBJECT, Camera, Sample
 from s2contact.data.transforms import rotation_matrix, rt_matrix, transform_points
+from s2contact.util.safe_pickle import LoaderError, MissingFile
 
 HO3D_SPLITS = ("train", "evaluation")
 DEPTH_SCALE = 0.00012498664727900177  # metres per unit of R + 256·G
@@ -62,16 +63,16 @@ def read_frame_list(path: Path) -> list[tuple[str, str]]:
     try:
         text = path.read_text(encoding="utf-8")
     except UnicodeDecodeError as err:
-        raise ValueError(f"{path}: not a text file of SEQ/id lines ({err})") from None
+        raise LoaderError(f"{path}: not a text file of SEQ/id lines ({err})") from None
     for number, line in enumerate(text.splitlines(), 1):
         if not line.strip():
             continue
         parts = line.strip().split("/")
         if len(parts) != 2 or not all(parts) or {".", ".."} & set(parts):
-            raise ValueError(f"{path}: line {number} {line!r} is not SEQ/id")
+            raise LoaderError(f"{path}: line {number} {line!r} is not SEQ/id")
         frames.append((parts[0], parts[1]))
     if not frames:
-        raise ValueError(f"{path}: lists no frames")
+        raise LoaderError(f"{path}: lists no frames")
     return frames
 
 
@@ -105,7 +106,7 @@ class HO3DDataset(SampleDataset):
         self.frames = read_frame_list(root / f"{split}.txt")
         for seq, fid in self.frames:  # every listed frame is there (one stat each), so a sweep does not fail mid-way
             if not (self.split_dir / seq / "meta" / f"{fid}.pkl").is_file():
-                raise FileNotFoundError(
+                raise MissingFile(
                     f"{root / f'{split}.txt'} lists {seq}/{fid}, but {self.split_dir / seq / 'meta' / f'{fid}.pkl'} is missing"
                 )
         self.models_dir = Path(cfg.models_dir) if cfg.models_dir is not None else root / "models"
@@ -117,11 +118,11 @@ class HO3DDataset(SampleDataset):
 
     def _model(self, name: object, meta_path: Path) -> ObjectModel:
         if not isinstance(name, str):
-            raise ValueError(f"{meta_path}: field 'objName' must be a string, got {type(name).__name__}")
+            raise LoaderError(f"{meta_path}: field 'objName' must be a string, got {type(name).__name__}")
         if name not in self._models:
             path = self.models_dir / name / "textured_simple.obj"
             if not path.is_file():
-                raise ValueError(f"{meta_path}: field 'objName' names an unknown object {name!r} (no model at {path})")
+                raise LoaderError(f"{meta_path}: field 'objName' names an unknown object {name!r} (no model at {path})")
             self._models[name] = load_object_model(path, name)
         return self._models[name]
 
@@ -139,7 +140,7 @@ class HO3DDataset(SampleDataset):
         depth_path = folder / "depth" / f"{fid}.png"
         depth = read_depth(depth_path)
         if depth.shape != (height, width):
-            raise ValueError(f"{depth_path}: depth is {depth.shape[1]}x{depth.shape[0]}, the RGB {width}x{height}")
+            raise LoaderError(f"{depth_path}: depth is {depth.shape[1]}x{depth.shape[0]}, the RGB {width}x{height}")
         info: dict[str, str | int | float] = {
             "id": f"{self.split}/{seq}/{fid}",
             "sequence": seq,

@@ -38,6 +38,7 @@ from s2contact.data.registry import SampleDataset, register_dataset
 from s2contact.data.sample import HAND_JOINTS, HAND_VERTICES, HandParams, Sample
 from s2contact.data.transforms import reframe_hand, transform_points
 from s2contact.geometry.objects import diameter
+from s2contact.util.safe_pickle import LoaderError
 
 PERTURBED_SPLITS = ("train", "test")
 FILES = {"train": "perturbed_contactpose_train.pkl", "test": "perturbed_contactpose_test.pkl"}
@@ -105,14 +106,14 @@ class _Grasp:
 def _state(record: Any, key: str, source: str) -> dict[str, Any]:
     value = get_field(record, key, source)
     if not isinstance(value, HandObjectState):
-        raise ValueError(f"{source}: field {key!r} must be a {'.'.join(HAND_OBJECT)}, got {type(value).__name__}")
+        raise LoaderError(f"{source}: field {key!r} must be a {'.'.join(HAND_OBJECT)}, got {type(value).__name__}")
     return vars(value)
 
 
 def _hand(state: dict[str, Any], source: str) -> _Hand:
     is_left = state.get("is_left")  # ContactOpt's HandObject: None or False for its right hands
     if not (is_left is None or (isinstance(is_left, (bool, np.bool_)) and not is_left)):
-        raise ValueError(
+        raise LoaderError(
             f"{source}: field 'is_left' is {is_left!r}, expected False: a left hand, which this loader would read as a right one "
             "(ContactOpt's Perturbed ContactPose holds right hands only)"
         )
@@ -140,7 +141,7 @@ def read_perturbed(path: Path) -> tuple[list[_Grasp], list[tuple[int, _Hand]]]:
     """The grasps (deduplicated) and, per entry, (grasp index, perturbed hand) of one pickle."""
     data = load_pickle(path, "ContactOpt Perturbed ContactPose pickle", {HAND_OBJECT: HandObjectState})
     if not isinstance(data, list) or not data:
-        raise ValueError(f"{path}: expected a non-empty list of samples, got {type(data).__name__}")
+        raise LoaderError(f"{path}: expected a non-empty list of samples, got {type(data).__name__}")
     grasps: list[_Grasp] = []
     by_id: dict[int, int] = {}
     entries = []
