@@ -34,7 +34,9 @@ from bench.cost import table as cost
 from bench.cost.pyg import main as pyg_main
 from bench.cost.speedup import main as speedup_main
 from bench.report.claims import main as claims_main
+from bench.report.claims.cost import read_cost_tables
 from bench.report.plots import main as plots_main
+from bench.report.plots import plot_cost
 from bench.studies.ceiling import main as ceiling_main
 from bench.studies.convergence import main as convergence_main
 from bench.studies.filter_stats import main as filter_stats_main
@@ -48,6 +50,7 @@ from s2contact.geometry.objects import load_mesh, make_object
 from s2contact.hand import MANO, MANO_ENV, load_mano_file
 from s2contact.refine.pipeline import hand_model_for
 from s2contact.train.trainer import CHECKPOINT, TrainConfig, Trainer, load_checkpoint, load_weights
+from s2contact.util.safe_pickle import LoaderError
 
 
 class UsageError(Exception):
@@ -135,6 +138,11 @@ def _good_state(**model: torch.Tensor) -> dict:
 def a_file(tmp: Path) -> str:
     (tmp / "results.txt").write_text("not a folder")
     return str(tmp / "results.txt")
+
+
+def a_csv(tmp: Path, text: str, name: str = "cost.csv") -> Path:
+    (tmp / name).write_text(text)
+    return tmp / name
 
 
 def a_json(tmp: Path, value: object) -> Path:
@@ -578,6 +586,15 @@ CASES: list[tuple[str, Callable[[Path], object], type[Exception], str]] = [
     ("cost-out-unwritable", lambda t: cli(cost.main, "--out", locked(t)), UsageError, r"--out .*: cannot write in"),
     ("pyg-unknown-backbone", lambda t: cli(pyg_main, "--backbones", "foo", "--out", str(t)), UsageError, r"unknown backbone 'foo'"),
     ("pyg-no-impl", lambda t: cli(pyg_main, "--backbones", "pointnet", "--out", str(t)), UsageError, r"pointnet has no EdgeConv"),
+    # a stale or broken cost.csv, as bench.report.plots, bench.report.claims and sweep all read it
+    (
+        "cost-csv-without-device",
+        lambda t: plot_cost(a_csv(t, "model,config,batch,points,params,gmacs,mac_gb,peak_train_mib\nx,,1,2,3,4,5,6\n"), t),
+        LoaderError,
+        r"cost\.csv: lacks column\(s\) device; write it again",
+    ),
+    ("cost-csv-empty", lambda t: read_cost_tables(a_csv(t, "").parent), LoaderError, r"cost\.csv: not a readable CSV table"),
+    ("cost-csv-header-only", lambda t: read_cost_tables(a_csv(t, "model,gmacs\n").parent), LoaderError, r"cost\.csv: has no rows"),
     ("pyg-out-unwritable", lambda t: cli(pyg_main, "--out", locked(t)), UsageError, r"--out .*: cannot write in"),
     # bench.sweep and bench.train_row: refused while parsing, before any run
     (

@@ -255,7 +255,24 @@ def test_corrupt_record_raises_naming_the_file(tmp_path: Path) -> None:
     path.write_text(json.dumps(rec))
     with pytest.raises(RecordError, match=r"missing metrics"):
         store.read(s)
-    store.remove(s)  # --force path: removing a corrupt record works
+    # hand-edited fields of the wrong JSON type: one RecordError naming the file and the field
+    for key, value, message in (
+        ("eval_sets", [], r"eval_sets"),
+        ("set_sizes", [1], r"set_sizes"),
+        ("eval_set_refine", [1], r"eval_set_refine"),
+    ):
+        path.write_text(json.dumps({**rec, "metrics": {"m": 1.0}, "config": {**rec["config"], key: value}}))
+        with pytest.raises(RecordError, match=re.escape(str(path)) + ".*" + message):
+            store.read(s)
+    for key, value, message in (
+        ("versions", [1], r"field 'versions' must be a JSON object"),
+        ("commit", 7, r"field 'commit' must be a string, got int"),
+        ("finished", "yesterday", r"field 'finished' is 'yesterday', not an ISO 8601 time"),
+    ):
+        path.write_text(json.dumps({**rec, "metrics": {"m": 1.0}, key: value}))
+        with pytest.raises(RecordError, match=re.escape(str(path)) + ": " + message):
+            store.read(s)
+    store.remove(s)  # --prune path: removing a corrupt record works
     assert [r.name for r in store.records()] == ["K=10"]
 
 

@@ -176,23 +176,29 @@ class RunConfig:
         def pair(key: str) -> tuple[str, str] | None:
             return None if data.get(key) is None else tuple(data[key])
 
+        def mapping(key: str) -> dict[str, Any]:
+            value = {} if data.get(key) is None else data[key]
+            if not isinstance(value, dict):
+                raise ValueError(f"run config: field {key!r} must be a JSON object, got {type(value).__name__}")
+            return value
+
         return cls(
             backbone=data["backbone"],
-            model=dict(data["model"]),
+            model=dict(mapping("model")),
             data_profile=data["data_profile"],
             train_set=pair("train_set"),
             train=stage(TrainConfig, "train"),
             eval=from_dict(EvalConfig, data["eval"]),
-            eval_sets={k: tuple(v) for k, v in data["eval_sets"].items()},
+            eval_sets={k: tuple(v) for k, v in mapping("eval_sets").items()},
             image_eval=stage(EvalConfig, "image_eval"),
             image_eval_sets=tuple(data.get("image_eval_sets") or ()),
-            eval_set_refine={k: dict(v) for k, v in (data.get("eval_set_refine") or {}).items()},
+            eval_set_refine={k: dict(v) for k, v in mapping("eval_set_refine").items()},
             semi=stage(SemiConfig, "semi"),
             semi_train=stage(TrainConfig, "semi_train"),
             unlabelled_set=pair("unlabelled_set"),
-            data_roots=dict(data.get("data_roots") or {}),
+            data_roots=dict(mapping("data_roots")),
             world=data.get("world", LEGACY_WORLD),
-            set_sizes={k: from_dict(SetSize, v) for k, v in (data.get("set_sizes") or {}).items()},
+            set_sizes={k: from_dict(SetSize, v) for k, v in mapping("set_sizes").items()},
         )
 
     def with_overrides(self, overrides: Mapping[str, Any]) -> RunConfig:

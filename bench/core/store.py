@@ -280,10 +280,19 @@ class RunRecord:
             numbers[key] = {k: float("nan") if v is None else float(v) for k, v in values.items()}
         if not isinstance(record["extra"], dict) or not isinstance(record["config"], dict):
             raise RecordError(f"corrupt run record {path}: config and extra must be JSON objects")
+        if not isinstance(record["versions"], dict):
+            raise RecordError(f"corrupt run record {path}: field 'versions' must be a JSON object (the environment it ran in)")
+        for key in ("commit", "finished"):
+            if not isinstance(record[key], str):
+                raise RecordError(f"corrupt run record {path}: field {key!r} must be a string, got {type(record[key]).__name__}")
+        try:
+            datetime.fromisoformat(record["finished"])
+        except ValueError:
+            raise RecordError(f"corrupt run record {path}: field 'finished' is {record['finished']!r}, not an ISO 8601 time") from None
         try:
             config = RunConfig.from_json(record["config"])
             extra = RunExtra.from_json(record["extra"], f"run record {path}")
-        except (ValueError, TypeError) as err:
+        except (ValueError, TypeError, AttributeError) as err:  # AttributeError: a list where a section's dict belongs
             raise RecordError(f"corrupt run record {path}: {err}") from None
         return cls(
             experiment=record["experiment"],

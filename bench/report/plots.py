@@ -31,14 +31,13 @@ from bench.core.cli import report_store, shared_parser
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
-import pandas as pd
 
 from bench.core.experiments import SWEEP_PROFILES, SweepProfile, Variant, get_experiment
 from bench.core.store import RunRecord, RunStore
 from bench.report.experiment import commits
 from bench.report.published import published
 from s2contact.util.cli import parse_with_plugins, refuses
-from s2contact.util.io import write_bytes_atomic
+from s2contact.util.io import read_csv_checked, write_bytes_atomic
 
 ABLATIONS = {"ablation_k": "k", "ablation_d": "d", "ablation_combined": "k"}
 DPI = 300
@@ -139,13 +138,13 @@ def plot_cost(cost_csv: Path, out: Path) -> Path | None:
     (on a CPU run it is counted live-tensor memory, not a GPU's)."""
     if not cost_csv.is_file():
         return None
-    df = pd.read_csv(cost_csv)
     columns = [
         ("params", "parameters (millions)", 1e-6),
         ("gmacs", "multiply-adds (G)", 1.0),
         ("mac_gb", "memory access (GB)", 1.0),
         ("peak_train_mib", "peak training memory (GiB)", 1 / 1024),
     ]
+    df = read_csv_checked(cost_csv, ("model", "config", "batch", "points", "device", *(c for c, _, _ in columns)))
     device = str(df["device"].iloc[0])
     columns[-1] = ("peak_train_mib", f"peak training memory (GiB, {'counted on CPU' if device == 'cpu' else device})", 1 / 1024)
     fig, axes = plt.subplots(2, 2, figsize=(7.0, 5.4))

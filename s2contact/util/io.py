@@ -11,8 +11,12 @@ import tempfile
 from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from filelock import FileLock, Timeout
+
+if TYPE_CHECKING:
+    import pandas as pd
 
 TMP_INFIX = ".tmp-"  # temporary folders are ``.<name>.tmp-<random>`` beside their target
 
@@ -93,6 +97,26 @@ def read_json_index(path: str | os.PathLike[str], missing: str) -> dict:
     if not isinstance(data, dict):
         raise LoaderError(f"{path}: expected a JSON object, got {type(data).__name__}")
     return data
+
+
+def read_csv_checked(path: str | os.PathLike[str], columns: tuple[str, ...] = ()) -> pd.DataFrame:
+    """The table in the CSV `path`, with at least the `columns`; a `LoaderError` naming the file
+    when it cannot be read, is empty or lacks one (a stale file from an older command, say)."""
+    import pandas as pd
+
+    from s2contact.util.safe_pickle import LoaderError
+
+    try:
+        df = pd.read_csv(path)
+    except (pd.errors.EmptyDataError, pd.errors.ParserError, UnicodeDecodeError) as err:
+        raise LoaderError(f"{path}: not a readable CSV table ({' '.join(str(err).split())})") from err
+    except OSError as err:
+        raise LoaderError(f"{path}: cannot be read ({err.strerror or err})") from err
+    missing = [c for c in columns if c not in df.columns]
+    if missing or df.empty:
+        what = f"lacks column(s) {', '.join(missing)}" if missing else "has no rows"
+        raise LoaderError(f"{path}: {what}; write it again with the command that made it")
+    return df
 
 
 @contextmanager

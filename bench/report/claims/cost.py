@@ -14,6 +14,7 @@ import pandas as pd
 from bench.report.bootstrap import Interval, ratio_interval
 from bench.report.claims.power import NO_POWER, _not_testable
 from bench.report.claims.verdicts import CONTRADICTED, EQUIVALENCE_MARGIN, HOLDS, INCONCLUSIVE, NotTestable
+from s2contact.util.io import read_csv_checked
 
 FORMS: dict[str, tuple[str, str]] = {  # a cost table's forms: impl -> (its rows' `model` suffix, what its claims describe)
     "default": ("", "as this harness runs"),
@@ -283,4 +284,4 @@ def evaluate_cost_claims(cost: pd.DataFrame | None, by_d: pd.DataFrame | None = 
 
 def read_cost_tables(out: Path) -> tuple[pd.DataFrame | None, pd.DataFrame | None, pd.DataFrame | None]:
     """``cost.csv``, `MAC_BY_D` and `TIMINGS` under `out`, each None where it is not there."""
-    return tuple(pd.read_csv(out / name) if (out / name).is_file() else None for name in ("cost.csv", MAC_BY_D, TIMINGS))  # type: ignore[return-value]
+    return tuple(read_csv_checked(out / name) if (out / name).is_file() else None for name in ("cost.csv", MAC_BY_D, TIMINGS))  # type: ignore[return-value]
