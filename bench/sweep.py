@@ -25,7 +25,7 @@ from pathlib import Path
 import pandas as pd
 
 from bench.core.cli import shared_parser
-from bench.core.executors import EXECUTORS, ExecutorConfig, run_specs
+from bench.core.executors import EXECUTORS, ExecutorConfig, check_executor, run_specs
 from bench.core.experiments import EXPERIMENTS, SWEEP_PROFILES, Experiment, SweepProfile, get_experiment
 from bench.core.run_config import add_run_arguments, check_real_data, run_overrides
 from bench.core.store import REFERENCE_DIR, RunStore
@@ -97,6 +97,7 @@ def main(argv: list[str] | None = None) -> int:
             cfg.check_points()
         check_real_data(configs, overrides)
         writable_dir(args.out)
+        check_executor(args.executor)
         cache_root()  # $S2CONTACT_CACHE names a folder
     except ValueError as err:
         ap.error(str(err))

@@ -19,6 +19,7 @@ from s2contact.train.kept_passes import PassStore, read_pass
 from s2contact.train.pseudo import PassSettings, make_pseudo_labels, pass_key
 from s2contact.train.semi import EMATeacher, SemiConfig, SemiSupervisedObjective
 from s2contact.train.trainer import SupervisedObjective, TrainConfig
+from s2contact.util.safe_pickle import LoaderError, MissingFile
 
 CPU = torch.device("cpu")
 SEMI = SemiConfig(refine=replace(IMAGE_REFINE, iterations=3), obj_points=128, label_batch_size=4)
@@ -92,10 +93,29 @@ def test_a_damaged_or_foreign_pass_file_is_named(frames, tmp_path: Path) -> None
     _labels(teacher, frames, STRICT, store)
     (path,) = tmp_path.glob("*.npz")
     key = pass_key(teacher, frames, PassSettings(SEMI.refine, STRICT, SEMI.batch_config(), 4, CPU, 0, 0))
-    with pytest.raises(ValueError, match="its key differs"):
+    with pytest.raises(LoaderError, match="its key differs"):
         read_pass(path, key | {"seed": 5}, frames)
-    path.write_bytes(path.read_bytes()[:100])
-    with pytest.raises(ValueError, match=f"corrupt labelling pass {path}.*delete it"):
+
+    class LostFrame:  # the frames' own copy lost a file: its error, not the pass's
+        def __len__(self) -> int:
+            return len(frames)
+
+        def __getitem__(self, i: int) -> object:
+            raise MissingFile("/data/HO3D_v2/train/MC1/rgb/0003.jpg: no such file (HO-3D colour image)")
+
+    with pytest.raises(MissingFile, match=r"0003\.jpg: no such file"):
+        read_pass(path, key, LostFrame())
+    raw = path.read_bytes()
+    with np.load(path) as z:
+        arrays = dict(z)
+    np.savez(path, **{**arrays, "hand_verts": arrays["hand_verts"][:-1]})
+    with pytest.raises(LoaderError, match=f"corrupt labelling pass {path}: field\\(s\\) hand_verts do not hold one entry per label"):
+        read_pass(path, key, frames)
+    np.savez(path, **{k: v for k, v in arrays.items() if k != "scores"})
+    with pytest.raises(LoaderError, match=r"field\(s\) scores missing; delete it to label again"):
+        read_pass(path, key, frames)
+    path.write_bytes(raw[:100])
+    with pytest.raises(LoaderError, match=f"corrupt labelling pass {path}: not a readable .npz.*delete it"):
         _labels(teacher, frames, STRICT, store)
 
 

@@ -195,6 +195,21 @@ def test_prune_deletes_only_stale_records_of_the_profile(tmp_path: Path) -> None
     assert (tmp_path / exp.name / "not-a-record.json").exists() and (tmp_path / exp.name / "truncated.json").exists()
 
 
+@pytest.mark.parametrize(("executor", "module"), [("ray", "ray"), ("slurm", "submitit")])
+def test_an_executor_whose_package_is_missing_is_refused_before_any_work(
+    executor: str, module: str, tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    import importlib.util
+
+    found = importlib.util.find_spec
+    monkeypatch.setattr(importlib.util, "find_spec", lambda name, *a: None if name == module else found(name, *a))
+    with pytest.raises(SystemExit) as err:
+        sweep.main(["ablation_d", "--profile", "smoke", "--out", str(tmp_path / "out"), "--executor", executor])
+    message = f"--executor {executor} needs {module}, which is not installed: pip install 's2contact-bench[{executor}]'"
+    assert err.value.code == 2 and message in capsys.readouterr().err
+    assert not (tmp_path / "out").exists()
+
+
 def test_train_row_trains_the_sweeps_model_of_its_seed() -> None:
     from bench.train_row import row_spec
 

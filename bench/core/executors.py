@@ -16,6 +16,7 @@ in flight. Runs are deterministic in their seed, so every executor gives the sam
 
 from __future__ import annotations
 
+import importlib.util
 import logging
 import os
 import time
@@ -103,10 +104,8 @@ def _process(specs: list[RunSpec], out: Path, device: str, cfg: ExecutorConfig, 
 
 
 def _ray(specs: list[RunSpec], out: Path, device: str, cfg: ExecutorConfig, report: Callable[[str], None]) -> None:
-    try:
-        import ray
-    except ImportError as err:
-        raise RuntimeError("--executor ray needs Ray: pip install 's2contact-bench[ray]'") from err
+    import ray
+
     started = not ray.is_initialized()
     if started:
         ray.init(address=cfg.address, include_dashboard=False, log_to_driver=True)
@@ -123,10 +122,8 @@ def _ray(specs: list[RunSpec], out: Path, device: str, cfg: ExecutorConfig, repo
 
 
 def _slurm(specs: list[RunSpec], out: Path, device: str, cfg: ExecutorConfig, report: Callable[[str], None]) -> None:
-    try:
-        import submitit
-    except ImportError as err:
-        raise RuntimeError("--executor slurm needs submitit: pip install 's2contact-bench[slurm]'") from err
+    import submitit
+
     executor = submitit.AutoExecutor(folder=out / "slurm" / "%j", cluster=cfg.cluster)
     params: dict[str, object] = {"timeout_min": cfg.timeout_min, "cpus_per_task": cfg.cpus_per_run}
     if executor.cluster == "slurm":
@@ -146,6 +143,16 @@ def _slurm(specs: list[RunSpec], out: Path, device: str, cfg: ExecutorConfig, re
 
 
 EXECUTORS: Registry[Callable[..., None]] = Registry("executor", {"local": _local, "process": _process, "ray": _ray, "slurm": _slurm})
+NEEDS = {"ray": ("ray", "s2contact-bench[ray]"), "slurm": ("submitit", "s2contact-bench[slurm]")}  # executor: (module, extra)
+
+
+def check_executor(name: str) -> None:
+    """ValueError, before any work, when executor `name` is unknown or its package is not installed."""
+    if name not in EXECUTORS:
+        raise ValueError(f"unknown executor {name!r}; available: {', '.join(EXECUTORS)}")
+    module, extra = NEEDS.get(name, (None, ""))
+    if module is not None and importlib.util.find_spec(module) is None:
+        raise ValueError(f"--executor {name} needs {module}, which is not installed: pip install '{extra}'")
 
 
 def run_specs(
@@ -157,9 +164,6 @@ def run_specs(
     report: Callable[[str], None] = log.info,
 ) -> None:
     """Run `specs` with executor `name`, each record written to ``out/runs`` by its worker."""
-    try:
-        executor = EXECUTORS[name]
-    except KeyError as err:
-        raise ValueError(err.args[0]) from None
+    check_executor(name)
     if specs:
-        executor(specs, out, device, cfg, report)
+        EXECUTORS[name](specs, out, device, cfg, report)

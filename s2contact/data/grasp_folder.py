@@ -28,14 +28,14 @@ from pathlib import Path
 
 import numpy as np
 import torch
-import trimesh
 
 from s2contact.data.perturb import PerturbConfig, perturb_hand
 from s2contact.data.registry import SampleDataset, register_dataset
 from s2contact.data.sample import HandParams, Sample
-from s2contact.geometry.objects import ObjectMesh
+from s2contact.geometry.objects import ObjectMesh, read_trimesh
 from s2contact.hand import build_hand_model
-from s2contact.util.io import generation_lock, read_json_index, remove_stale_temporaries, write_dir_atomic
+from s2contact.util.io import generation_lock, read_json_index, read_npy, remove_stale_temporaries, write_dir_atomic
+from s2contact.util.safe_pickle import LoaderError
 
 FORMAT = "s2contact-grasps/1"
 ARRAYS = ("hand_params", "hand_verts", "hand_joints", "hand_contact", "obj_contact", "obj_offsets")
@@ -100,7 +100,6 @@ def write_grasp_folder(
 def _check_index(index: dict, index_file: Path, root: Path) -> None:
     """index.json's fields of the types the folder's readers expect; each object's mesh a file inside
     the folder. LoaderError naming the file and the field."""
-    from s2contact.util.safe_pickle import LoaderError
 
     def bad(field: str, want: str) -> LoaderError:
         value = json.dumps(index.get(field))
@@ -137,9 +136,9 @@ class GraspFolder:
         self.index = read_json_index(index_file, "not a grasp folder (no index.json); write one with `python -m s2contact.data.grasp`")
         for key in ("format", "objects", "hand", "grasps", "splits"):
             if key not in self.index:
-                raise ValueError(f"{index_file}: missing field {key!r}")
+                raise LoaderError(f"{index_file}: missing field {key!r}")
         if self.index["format"] != FORMAT:
-            raise ValueError(f"{index_file}: format {self.index['format']!r}, expected {FORMAT!r}")
+            raise LoaderError(f"{index_file}: format {self.index['format']!r}, expected {FORMAT!r}")
         _check_index(self.index, index_file, self.root)
         self.arrays = {name: self._load(name) for name in ARRAYS}
         G = len(self.index["grasps"])
@@ -153,28 +152,22 @@ class GraspFolder:
             ("obj_offsets", (G + 1,)),
         ):
             if self.arrays[name].shape != shape:
-                raise ValueError(f"{self.root / (name + '.npy')}: shape {self.arrays[name].shape}, expected {shape}")
+                raise LoaderError(f"{self.root / (name + '.npy')}: shape {self.arrays[name].shape}, expected {shape}")
         for split, ids in self.index["splits"].items():
             bad = [i for i in ids if isinstance(i, bool) or not isinstance(i, int) or not 0 <= i < G]
             if bad:
-                raise ValueError(f"{index_file}: split {split!r} lists grasp ids {bad[:5]} outside 0..{G - 1}")
+                raise LoaderError(f"{index_file}: split {split!r} lists grasp ids {bad[:5]} outside 0..{G - 1}")
         unknown = sorted({g.get("object") for g in self.index["grasps"]} - set(self.index["objects"]), key=str)
         if unknown:
-            raise ValueError(f"{index_file}: grasps name objects {unknown} that the folder does not have")
+            raise LoaderError(f"{index_file}: grasps name objects {unknown} that the folder does not have")
         if self.arrays["obj_offsets"][-1] != len(self.arrays["obj_contact"]):
-            raise ValueError(
+            raise LoaderError(
                 f"{self.root / 'obj_offsets.npy'}: offsets end at {self.arrays['obj_offsets'][-1]}, "
                 f"obj_contact has {len(self.arrays['obj_contact'])} values"
             )
 
     def _load(self, name: str, folder: Path | None = None) -> np.ndarray:
-        path = (folder or self.root) / f"{name}.npy"
-        if not path.is_file():
-            raise FileNotFoundError(f"{path}: missing array of the grasp folder")
-        try:
-            return np.load(path, mmap_mode="r", allow_pickle=False)
-        except (ValueError, OSError) as err:
-            raise ValueError(f"{path}: unreadable or truncated array ({err})") from err
+        return read_npy((folder or self.root) / f"{name}.npy", "grasp folder")
 
     @cached_property
     def hand_model(self) -> torch.nn.Module:
@@ -188,7 +181,7 @@ class GraspFolder:
     def _objects(self) -> dict[str, ObjectMesh]:
         out = {}
         for name, info in self.index["objects"].items():
-            mesh = trimesh.load(self.root / info["mesh"], process=False, force="mesh")
+            mesh = read_trimesh(self.root / info["mesh"], f"mesh file (object {name!r} of the grasp folder)")
             out[name] = ObjectMesh(name, mesh, float(info["diameter"]))
         return out
 
@@ -209,7 +202,7 @@ class GraspFolder:
         a, b = self.arrays["obj_offsets"][g], self.arrays["obj_offsets"][g + 1]
         verts = np.asarray(self.arrays["hand_verts"][g])
         if not np.isfinite(verts).all():
-            raise ValueError(f"{self.root / 'hand_verts.npy'}: grasp {g} has NaN or infinite vertices")
+            raise LoaderError(f"{self.root / 'hand_verts.npy'}: grasp {g} has NaN or infinite vertices")
         return Sample(
             object_name=obj.name,
             obj_verts=np.asarray(obj.mesh.vertices, dtype=np.float32),

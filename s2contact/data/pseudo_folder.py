@@ -31,7 +31,7 @@ import numpy as np
 from s2contact.data.grasp_folder import split_params
 from s2contact.data.registry import SampleDataset, register_dataset
 from s2contact.data.sample import HandParams, Sample
-from s2contact.util.io import read_json_index, write_dir_atomic
+from s2contact.util.io import read_json_index, read_npy, write_dir_atomic
 from s2contact.util.safe_pickle import LoaderError
 
 FORMAT = "s2contact-pseudo-labels/1"
@@ -107,7 +107,7 @@ class PseudoLabelFolder(SampleDataset):
         index_file = self.root / "index.json"
         self.index = read_json_index(index_file, "not a pseudo-label folder (no index.json)")
         if self.index.get("format") != FORMAT:
-            raise ValueError(f"{index_file}: format {self.index.get('format')!r}, expected {FORMAT!r}")
+            raise LoaderError(f"{index_file}: format {self.index.get('format')!r}, expected {FORMAT!r}")
         labels, objects = self.index.get("labels"), self.index.get("objects")
         if not isinstance(labels, list) or not all(isinstance(x, dict) and {"id", "source", "object", "scores"} <= set(x) for x in labels):
             raise LoaderError(f"{index_file}: field 'labels' is not a list of {{id, source, object, scores}} objects")
@@ -122,10 +122,7 @@ class PseudoLabelFolder(SampleDataset):
                 raise LoaderError(f"{index_file}: object {name!r} names faces {o['faces']!r}, which is not a file in {self.root}")
         self.arrays = {}
         for name in (*_PER_LABEL, *_PER_VERTEX, "obj_offsets"):
-            path = self.root / f"{name}.npy"
-            if not path.is_file():
-                raise FileNotFoundError(f"{path}: missing array of the pseudo-label folder")
-            self.arrays[name] = _load(path)
+            self.arrays[name] = read_npy(self.root / f"{name}.npy", "pseudo-label folder")
         S = len(self.index["labels"])
         offsets = np.asarray(self.arrays["obj_offsets"])
         if offsets.ndim != 1 or len(offsets) == 0 or offsets[0] != 0 or (np.diff(offsets) < 0).any():
@@ -134,11 +131,11 @@ class PseudoLabelFolder(SampleDataset):
         for name, arr in self.arrays.items():
             want = S + 1 if name == "obj_offsets" else vertices if name in _PER_VERTEX else S
             if len(arr) != want:
-                raise ValueError(f"{self.root / (name + '.npy')}: {len(arr)} rows, expected {want} for {S} labels")
+                raise LoaderError(f"{self.root / (name + '.npy')}: {len(arr)} rows, expected {want} for {S} labels")
 
     @cached_property
     def _faces(self) -> dict[str, np.ndarray]:
-        return {n: _load(self.root / o["faces"], mmap=False) for n, o in self.index["objects"].items()}
+        return {n: read_npy(self.root / o["faces"], "pseudo-label folder", mmap=False) for n, o in self.index["objects"].items()}
 
     def __len__(self) -> int:
         return len(self.index["labels"])
@@ -165,14 +162,6 @@ class PseudoLabelFolder(SampleDataset):
             meta=pseudo_meta(info["source"], info["scores"]),
             **row,
         )
-
-
-def _load(path: Path, mmap: bool = True) -> np.ndarray:
-    """One array of the folder; LoaderError naming the file when it is not a readable .npy of numbers."""
-    try:
-        return np.load(path, mmap_mode="r" if mmap else None, allow_pickle=False)
-    except (ValueError, OSError, EOFError) as err:
-        raise LoaderError(f"{path}: unreadable or truncated array ({err})") from err
 
 
 @register_dataset(

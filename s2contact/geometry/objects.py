@@ -21,6 +21,7 @@ from scipy.spatial.distance import pdist
 from shapely.geometry import Point
 
 from backbones.registry import Registry
+from s2contact.util.safe_pickle import LoaderError, MissingFile
 
 Split = Literal["contactpose", "held_out"]
 MESH_SUFFIXES = (".ply", ".obj", ".stl")
@@ -208,6 +209,20 @@ def load_object(name_or_path: str | Path) -> ObjectMesh:
 
 
 # ------------------------------------------------------------------ users' meshes
+def read_trimesh(path: Path, what: str, **kwargs: object) -> trimesh.Trimesh:
+    """`trimesh.load` of one mesh without processing (the file's vertex order kept); `MissingFile` or
+    `LoaderError` naming the file and `what` it is (``**kwargs`` go to trimesh)."""
+    if not path.is_file():
+        raise MissingFile(f"{path}: no such {what}")
+    try:
+        mesh = trimesh.load(path, force="mesh", process=False, **kwargs)
+    except Exception as err:  # trimesh raises many types for malformed files
+        raise LoaderError(f"{path}: could not be read as a mesh ({err})") from err
+    if not isinstance(mesh, trimesh.Trimesh) or len(mesh.faces) == 0:
+        raise LoaderError(f"{path}: the mesh is empty (no faces)")
+    return mesh
+
+
 def load_mesh(path: str | Path, scale: float = 1.0, name: str | None = None, centre: bool = True) -> ObjectMesh:
     """Load a user's object mesh (.ply, .obj, .stl) in metres, checked and repaired where possible,
     and subdivided to edges of at most 1 cm like the procedural objects (per-vertex contact labels
@@ -221,16 +236,9 @@ def load_mesh(path: str | Path, scale: float = 1.0, name: str | None = None, cen
     path = Path(path)
     if path.suffix.lower() not in MESH_SUFFIXES:
         raise ValueError(f"{path}: unsupported mesh format {path.suffix!r}; use one of {', '.join(MESH_SUFFIXES)}")
-    if not path.is_file():
-        raise FileNotFoundError(f"{path}: no such mesh file")
     if not (isinstance(scale, (int, float)) and math.isfinite(scale) and scale > 0):
         raise ValueError(f"{path}: scale must be a positive number, got {scale!r}")
-    try:
-        mesh = trimesh.load(path, force="mesh", process=False)  # not processed yet: repair would hide NaN vertices
-    except Exception as err:  # trimesh raises many types for malformed files
-        raise ValueError(f"{path}: could not be read as a mesh ({err})") from err
-    if not isinstance(mesh, trimesh.Trimesh) or len(mesh.faces) == 0:
-        raise ValueError(f"{path}: the mesh is empty (no faces)")
+    mesh = read_trimesh(path, "mesh file")  # not processed yet: repair would hide NaN vertices
     bad = int((~np.isfinite(mesh.vertices)).any(axis=1).sum())
     if bad:
         raise ValueError(f"{path}: {bad} vertices have NaN or infinite coordinates")

@@ -28,10 +28,12 @@ import numpy as np
 from s2contact.data.registry import SampleDataset
 from s2contact.train.pseudo import UNJUDGED, PseudoLabel
 from s2contact.util.io import generation_lock, write_bytes_atomic
+from s2contact.util.safe_pickle import LoaderError
 
 FORMAT = "s2contact-pass/1"
 _STACKED = ("hand_contact", "hand_verts", "hand_joints", "obj_pose")  # the same shape in every frame
 _RAGGED = ("obj_contact", "obj_verts")  # one row per object vertex
+_PER_FRAME = (*_STACKED, "global_orient", "transl", "pose")  # one entry per label
 
 
 class PassStore:
@@ -93,40 +95,61 @@ def _table(rows: list[list[float]], width: int) -> np.ndarray:
 
 def read_pass(path: Path, key: Mapping[str, Any], unlabelled: SampleDataset) -> list[PseudoLabel]:
     """The labels kept in `path` with their frames from `unlabelled`; verdicts are empty until judged
-    (`PseudoLabel.rejudged`). ValueError naming the file when it is not the pass of `key`."""
+    (`PseudoLabel.rejudged`). `LoaderError` naming the file when it is not the pass of `key` over
+    these frames; a frame that cannot be read raises its own error, which names the frame's file."""
+    n = len(unlabelled)
+    a = _read_arrays(path, key, n)
+    filters, quality, offsets = [str(f) for f in a["filters"]], [str(k) for k in a["quality_keys"]], a["offsets"]
+    labels = []
+    for i in range(n):
+        s = unlabelled[i]
+        lo, hi = int(offsets[i]), int(offsets[i + 1])
+        if hi - lo != len(s.input_obj_verts):
+            raise _corrupt(path, f"label {i} has {hi - lo} object vertices, its frame {len(s.input_obj_verts)}")
+        params = s.init_hand_params or s.hand_params
+        labels.append(
+            PseudoLabel(
+                source=s,
+                hand_contact=a["hand_contact"][i],
+                obj_contact=a["obj_contact"][lo:hi],
+                hand_params=params.moved(a["global_orient"][i], a["transl"][i], a["pose"][i]),
+                hand_verts=a["hand_verts"][i],
+                hand_joints=a["hand_joints"][i],
+                obj_pose=a["obj_pose"][i],
+                obj_verts=a["obj_verts"][lo:hi],
+                verdict=UNJUDGED,
+                scores={f: float(v) for f, v in zip(filters, a["scores"][i], strict=True)},
+                quality={k: float(v) for k, v in zip(quality, a["quality"][i], strict=True) if not np.isnan(v)},
+            )
+        )
+    return labels
+
+
+def _read_arrays(path: Path, key: Mapping[str, Any], frames: int) -> dict[str, np.ndarray]:
+    """The arrays of the pass file `path`, checked to be the pass of `key` over `frames` frames with
+    every field of every label."""
     try:
         with np.load(path, allow_pickle=False) as z:
             a = {name: z[name] for name in z.files}
-        if str(a["format"]) != FORMAT:
-            raise ValueError(f"format {str(a['format'])!r}, expected {FORMAT!r}")
-        if str(a["key"]) != _key_json(key):
-            raise ValueError("it holds another pass (its key differs)")
-        n, offsets = len(unlabelled), a["offsets"]
-        if len(offsets) != n + 1:
-            raise ValueError(f"{len(offsets) - 1} labels for the {n} frames of {unlabelled.name} {unlabelled.split}")
-        filters, quality = [str(f) for f in a["filters"]], [str(k) for k in a["quality_keys"]]
-        labels = []
-        for i in range(n):
-            s = unlabelled[i]
-            lo, hi = int(offsets[i]), int(offsets[i + 1])
-            if hi - lo != len(s.input_obj_verts):
-                raise ValueError(f"label {i} has {hi - lo} object vertices, its frame {len(s.input_obj_verts)}")
-            params = s.init_hand_params or s.hand_params
-            labels.append(
-                PseudoLabel(
-                    source=s,
-                    hand_contact=a["hand_contact"][i],
-                    obj_contact=a["obj_contact"][lo:hi],
-                    hand_params=params.moved(a["global_orient"][i], a["transl"][i], a["pose"][i]),
-                    hand_verts=a["hand_verts"][i],
-                    hand_joints=a["hand_joints"][i],
-                    obj_pose=a["obj_pose"][i],
-                    obj_verts=a["obj_verts"][lo:hi],
-                    verdict=UNJUDGED,
-                    scores={f: float(v) for f, v in zip(filters, a["scores"][i], strict=True)},
-                    quality={k: float(v) for k, v in zip(quality, a["quality"][i], strict=True) if not np.isnan(v)},
-                )
-            )
-        return labels
-    except (OSError, ValueError, KeyError, IndexError, EOFError, zipfile.BadZipFile) as err:
-        raise ValueError(f"corrupt labelling pass {path}: {err}; delete it to label again") from None
+    except (OSError, ValueError, EOFError, zipfile.BadZipFile) as err:
+        raise _corrupt(path, f"not a readable .npz ({err})") from None
+    missing = sorted({"format", "key", "filters", "quality_keys", "scores", "quality", "offsets", *_PER_FRAME, *_RAGGED} - set(a))
+    if missing:
+        raise _corrupt(path, f"field(s) {', '.join(missing)} missing")
+    if str(a["format"]) != FORMAT:
+        raise _corrupt(path, f"format {str(a['format'])!r}, expected {FORMAT!r}")
+    if str(a["key"]) != _key_json(key):
+        raise _corrupt(path, "it holds another pass (its key differs)")
+    offsets = a["offsets"]
+    if offsets.ndim != 1 or len(offsets) != frames + 1 or offsets[0] != 0 or np.any(np.diff(offsets) < 0):
+        raise _corrupt(path, f"{len(offsets) - 1} labels for the {frames} frames")
+    short = [name for name in _PER_FRAME if len(a[name]) != frames] + [name for name in _RAGGED if len(a[name]) != offsets[-1]]
+    widths = {"scores": len(a["filters"]), "quality": len(a["quality_keys"])}
+    short += [name for name, width in widths.items() if a[name].shape != (frames, width)]
+    if short:
+        raise _corrupt(path, f"field(s) {', '.join(short)} do not hold one entry per label")
+    return a
+
+
+def _corrupt(path: Path, why: str) -> LoaderError:
+    return LoaderError(f"corrupt labelling pass {path}: {why}; delete it to label again")

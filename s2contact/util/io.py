@@ -16,6 +16,7 @@ from typing import TYPE_CHECKING
 from filelock import FileLock, Timeout
 
 if TYPE_CHECKING:
+    import numpy as np
     import pandas as pd
 
 TMP_INFIX = ".tmp-"  # temporary folders are ``.<name>.tmp-<random>`` beside their target
@@ -81,12 +82,13 @@ def remove_stale_temporaries(root: str | os.PathLike[str]) -> list[Path]:
 
 
 def read_json_index(path: str | os.PathLike[str], missing: str) -> dict:
-    """The JSON object in `path`; a missing file raises FileNotFoundError with `missing` appended,
-    invalid JSON a ValueError naming the file."""
+    """The JSON object in `path`; a missing file raises `MissingFile` with `missing` appended,
+    invalid JSON a `LoaderError` naming the file."""
+    from s2contact.util.safe_pickle import LoaderError, MissingFile
+
     path = Path(path)
     if not path.is_file():
-        raise FileNotFoundError(f"{path}: {missing}")
-    from s2contact.util.safe_pickle import LoaderError
+        raise MissingFile(f"{path}: {missing}")
 
     try:
         data = json.loads(path.read_text(encoding="utf-8"))
@@ -97,6 +99,22 @@ def read_json_index(path: str | os.PathLike[str], missing: str) -> dict:
     if not isinstance(data, dict):
         raise LoaderError(f"{path}: expected a JSON object, got {type(data).__name__}")
     return data
+
+
+def read_npy(path: str | os.PathLike[str], what: str, mmap: bool = True) -> np.ndarray:
+    """One ``.npy`` array of a folder a loader reads (memory-mapped unless `mmap` is False, no
+    pickled objects); `MissingFile` or `LoaderError` naming the file and the folder's kind `what`."""
+    import numpy as np
+
+    from s2contact.util.safe_pickle import LoaderError, MissingFile
+
+    path = Path(path)
+    if not path.is_file():
+        raise MissingFile(f"{path}: missing array of the {what}")
+    try:
+        return np.load(path, mmap_mode="r" if mmap else None, allow_pickle=False)
+    except (ValueError, OSError, EOFError) as err:
+        raise LoaderError(f"{path}: unreadable or truncated array ({err})") from err
 
 
 def read_csv_checked(path: str | os.PathLike[str], columns: tuple[str, ...] = ()) -> pd.DataFrame:

@@ -17,12 +17,11 @@ from typing import Any
 import cv2
 import numpy as np
 import torch
-import trimesh
 import yaml
 
 from s2contact.data.sample import HandParams
 from s2contact.data.transforms import reframe_hand, rt_matrix, transform_points
-from s2contact.geometry.objects import MAX_EXTENT_M, diameter
+from s2contact.geometry.objects import MAX_EXTENT_M, diameter, read_trimesh
 from s2contact.hand.mano import MANO, resolve_mano_path
 from s2contact.util.safe_pickle import LoaderError, MissingFile, safe_load
 
@@ -226,18 +225,6 @@ def check_mesh(verts: Any, faces: Any, source: str | Path, names: tuple[str, str
     return v, f
 
 
-def load_trimesh(path: Path, what: str, **kwargs: Any) -> trimesh.Trimesh:
-    """`trimesh.load` without processing (vertex order kept), with errors naming the file."""
-    require_file(path, what)
-    try:
-        mesh = trimesh.load(path, force="mesh", process=False, **kwargs)
-    except Exception as err:  # trimesh raises many types for malformed files
-        raise LoaderError(f"{path}: could not be read as a mesh ({err})") from err
-    if not isinstance(mesh, trimesh.Trimesh) or len(mesh.faces) == 0:
-        raise LoaderError(f"{path}: the mesh is empty (no faces)")
-    return mesh
-
-
 def load_object_model(path: Path, name: str) -> ObjectModel:
     """A YCB ``textured_simple.obj`` (metres) with the file's vertices, textures skipped.
 
@@ -245,7 +232,7 @@ def load_object_model(path: Path, name: str) -> ObjectModel:
     since the datasets' object poses refer to the file's coordinates) and `watertight` says so:
     the intersection-volume metric then uses the mesh as is.
     """
-    mesh = load_trimesh(path, f"model of object {name!r}", skip_materials=True, maintain_order=True)
+    mesh = read_trimesh(path, f"file (model of object {name!r})", skip_materials=True, maintain_order=True)
     verts, faces = check_mesh(mesh.vertices, mesh.faces, path)
     if np.ptp(verts, axis=0).max() > MAX_EXTENT_M:
         raise LoaderError(f"{path}: largest extent {np.ptp(verts, axis=0).max():.3g} m is implausible; is it in millimetres?")

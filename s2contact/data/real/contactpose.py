@@ -29,11 +29,11 @@ import numpy as np
 import torch
 
 from s2contact.data.grasp import INTENTS
-from s2contact.data.real.common import LazyMano, array_field, check_mesh, get_field, load_trimesh, pose_matrix, read_json, require_dir
+from s2contact.data.real.common import LazyMano, array_field, check_mesh, get_field, pose_matrix, read_json, require_dir
 from s2contact.data.registry import SampleDataset, register_dataset
 from s2contact.data.sample import Sample
 from s2contact.geometry.contact import capsule_contact, normalize_thermal
-from s2contact.geometry.objects import diameter
+from s2contact.geometry.objects import diameter, read_trimesh
 from s2contact.util.logs import progress
 from s2contact.util.safe_pickle import LoaderError, MissingFile
 
@@ -132,7 +132,7 @@ def split_grasps(grasps: list[ContactPoseGrasp], split: str, train_fraction: flo
 def load_grasp(grasp: ContactPoseGrasp, mano: LazyMano) -> Sample:
     """One grasp: object mesh with thermal contact, the right hand from its MANO fit, capsule contact."""
     ply = grasp.folder / f"{grasp.object}.ply"
-    mesh = load_trimesh(ply, "ContactPose contact map")
+    mesh = read_trimesh(ply, "file (ContactPose contact map)")
     verts, faces = check_mesh(mesh.vertices, mesh.faces, ply)
     if mesh.visual.kind != "vertex":
         raise LoaderError(f"{ply}: no per-vertex colours; ContactPose keeps the contact map in their red channel")
