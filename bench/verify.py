@@ -171,11 +171,13 @@ def main(argv: list[str] | None = None) -> int:
         f"exit status 1 naming the run and metric (default {DEFAULT_TOLERANCE:g}: reproduced up to rounding, as on the recording "
         "machine; another machine rounds differently, so give e.g. 0.05 there)",
     )
-    args = parse_with_plugins(ap, argv)
+    args = parse_with_plugins(ap, argv, writes="--out")
     try:
         experiments = [get_experiment(n) for n in args.experiments] or list(EXPERIMENTS.values())
     except KeyError as err:
         ap.error(str(err.args[0]))
+    if args.out is not None and Path(args.out).resolve() == Path(args.store).resolve():
+        ap.error(f"--out {args.out} is the --store itself; the reruns go to a scratch folder, so the records they are compared with stay")
     store = RunStore(args.store / "runs")
     recorded = [s for e in experiments for s in e.specs(SWEEP_PROFILES[args.profile], args.seeds) if store.has(s)]
     if not recorded:

@@ -11,6 +11,7 @@ ContactPose entries and hand files, CLI numbers, output paths, the cache variabl
 from __future__ import annotations
 
 import contextlib
+import importlib
 import io
 import json
 import os
@@ -1443,6 +1444,26 @@ REFUSALS: dict[str, Callable[[Path], tuple[Callable[[list[str]], object], list[s
         ["folder", "--root", str(grasp_folder(t, lambda i: None)), "--index", "7", "--out", str(t / "s.png")],
     ),
 }
+
+
+STUDIES = ["ceiling", "convergence", "data_scaling", "estimator_fit", "filter_stats", "learnability", "perturb_fit", "power"]
+STUDIES += ["thermal_fit", "margins contactpose", "pseudo_quality ho3d", "readout contactpose/x"]
+
+
+@pytest.mark.parametrize("command", STUDIES)
+def test_every_study_refuses_an_unwritable_out_before_any_work(tmp_path: Path, command: str) -> None:
+    """What a study writes is checked first, so that it never fails at its first write after hours."""
+    module, *argv = command.split()
+    main = importlib.import_module(f"bench.studies.{module}").main
+    code, err = exit_and_stderr(main, [*argv, "--out", locked(tmp_path)])
+    assert code == 2 and err.startswith(f"python -m bench.studies.{module}: error: --out ") and "cannot write in" in err, err
+
+
+def test_verify_refuses_its_own_store_as_scratch(tmp_path: Path) -> None:
+    from bench import verify
+
+    code, err = exit_and_stderr(verify.main, ["--store", str(tmp_path), "--out", str(tmp_path)])
+    assert code == 2 and "is the --store itself" in err
 
 
 @pytest.mark.parametrize("name", REFUSALS)

@@ -75,6 +75,10 @@ def test_a_smoke_study_writes_its_table_and_figure_and_reads_back_finished_runs(
     done.write_text(json.dumps(rows))
     assert convergence.main(argv) == 0
     assert pd.read_csv(root / "convergence.csv")["val_contact_f1"].iloc[0] == 0.123
+    done.write_text(json.dumps(rows)[:40])  # a damaged record: one line naming it, not a traceback
+    with pytest.raises(SystemExit) as refused:
+        convergence.main(argv)
+    assert refused.value.code == 2 and f"{done}: not a readable list of rows" in capsys.readouterr().err
 
 
 def test_bad_arguments_are_refused(tmp_path: Path) -> None:

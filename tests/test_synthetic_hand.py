@@ -4,6 +4,7 @@ flexion, joint limits, shape parameters, PCA pose space) and its model contract.
 from __future__ import annotations
 
 import itertools
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -27,6 +28,7 @@ from s2contact.hand.synthetic import (
     shaped_spec,
     synthetic_hand_data,
 )
+from s2contact.util.safe_pickle import LoaderError
 
 # OpenPose joint ids
 WRIST, INDEX_MCP, MIDDLE_TIP, LITTLE_MCP = 0, 5, 12, 17
@@ -332,6 +334,19 @@ def test_fit_recovers_a_known_subspace() -> None:
     np.testing.assert_allclose(np.linalg.norm(top @ Q, axis=0), 1.0, atol=1e-5)  # the first two span {u, v}
     np.testing.assert_allclose(out["explained"][:2], [0.25 / 0.29, 0.04 / 0.29], atol=1e-6)
     assert out["explained"][:2].sum() == pytest.approx(1.0, abs=1e-6) and out["explained"][2:].max() < 1e-10
+
+
+def test_a_pose_pca_without_variance_is_neither_fitted_nor_read(tmp_path: Path) -> None:
+    for poses, message in ((np.zeros((0, 45)), "at least 2 grasp poses, got 0"), (np.ones((3, 45)), "all the same")):
+        with pytest.raises(ValueError, match=message):
+            fit(poses)
+    nan = tmp_path / "pca.npz"
+    np.savez(nan, components=np.full((45, 45), np.nan, np.float32), mean=np.zeros(45, np.float32))
+    with pytest.raises(LoaderError, match=r"pca\.npz: the pose PCA must be finite"):
+        load_pose_pca(nan)
+    nan.write_bytes(b"PK\x03\x04 truncated")
+    with pytest.raises(LoaderError, match=r"pca\.npz: not a readable pose PCA"):
+        load_pose_pca(nan)
 
 
 # ------------------------------------------------------------------ contract

@@ -120,7 +120,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--obj-points", type=positive_int, default=2048, help="object points per sample (the paper's 2,048)")
     ap.add_argument("--inputs", default="as is,truth", help=f"comma-separated, of: {', '.join(INPUTS)}")
     ap.add_argument("--settings", default="paper,start", help=f"comma-separated, of: {', '.join(SETTINGS)}")
-    args = parse_with_plugins(ap, argv)
+    args = parse_with_plugins(ap, argv, writes="--out")
     inputs, settings = ([w.strip() for w in text.split(",") if w.strip()] for text in (args.inputs, args.settings))
     for given, known, what in ((inputs, INPUTS, "--inputs"), (settings, SETTINGS, "--settings")):
         bad = [w for w in given if w not in known]

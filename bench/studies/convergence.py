@@ -49,6 +49,7 @@ from s2contact.train.trainer import SupervisedObjective, TrainConfig, Trainer
 from s2contact.util.cli import HelpFormatter, non_negative_float, parse_with_plugins, positive_int, refuses
 from s2contact.util.device import resolve_device
 from s2contact.util.io import write_text_atomic
+from s2contact.util.safe_pickle import LoaderError
 
 log = logging.getLogger(__name__)
 CHANCE_NLL = math.log(10)  # class-weighted NLL of a uniform prediction over the 10 bins, per term
@@ -131,7 +132,7 @@ def run_one(
     folder = root / "-".join([backbone, *(f"{k}{v}" for k, v in tags.items()), f"s{seed}", digest])
     done = folder / "rows.json"
     if done.is_file():
-        return json.loads(done.read_text())
+        return _finished_rows(done)
     folder.mkdir(parents=True, exist_ok=True)
     torch.manual_seed(seed)
     model = build_contact_model(backbone)
@@ -167,6 +168,18 @@ def run_one(
             }
         )
     write_text_atomic(done, json.dumps(rows, indent=1))
+    return rows
+
+
+def _finished_rows(done: Path) -> list[dict]:
+    """The rows a finished run kept in `done`; `LoaderError` naming the file when they are not a
+    list of rows (a hand edit, a foreign file), which is deleted to run it again."""
+    try:
+        rows = json.loads(done.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as err:
+        raise LoaderError(f"{done}: not a readable list of rows ({err}); delete it to run this training again") from None
+    if not isinstance(rows, list) or not rows or not all(isinstance(r, dict) and "step" in r for r in rows):
+        raise LoaderError(f"{done}: not a list of rows with a 'step' each; delete it to run this training again")
     return rows
 
 
@@ -234,7 +247,7 @@ def main(argv: list[str] | None = None) -> int:
         "training steps per backbone",
         "plateau: later improvement of the NLL share below this",
     )
-    args = parse_with_plugins(ap, argv, intermixed=True)
+    args = parse_with_plugins(ap, argv, intermixed=True, writes="--out")
     try:
         profile, cfg, backbones = training_setup(args)
     except (KeyError, ValueError) as err:

@@ -193,7 +193,7 @@ def main(argv: list[str] | None = None) -> int:
         "--grasps", default=f"102,200,400,800,{ALL}", help=f"training subset sizes N, comma-separated ({ALL}: every pool grasp)"
     )
     ap.add_argument("--val-participants", type=positive_int, default=5, help="last training participants held out for validation")
-    args = parse_with_plugins(ap, argv, intermixed=True)
+    args = parse_with_plugins(ap, argv, intermixed=True, writes="--out")
     try:
         profile, cfg, backbones = training_setup(args, keep_schedule=True)
         perturbed = build_dataset(*TRAIN_SET, profile=args.data_profile, world=args.world)

@@ -138,7 +138,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--set", default="ho3d", choices=image_sets, help="an image-based evaluation set")
     ap.add_argument("--replicates", type=positive_int, default=8, help="independent estimator draws of the set's true frames")
     ap.add_argument("--refine", action="store_true", help="refine towards the true contact instead: the check")
-    args = parse_with_plugins(ap, argv)
+    args = parse_with_plugins(ap, argv, writes="--out")
     profile, spec, device = SWEEP_PROFILES[args.profile], EVAL_SETS[args.set], resolve_device(args.device)
     command = " ".join(["python -m bench.studies.estimator_fit", *(sys.argv[1:] if argv is None else argv)])
     truth = build_dataset(spec.dataset, spec.split, profile=profile.data, world=args.world)

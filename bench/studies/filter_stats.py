@@ -194,7 +194,9 @@ def row_network(store: Path, row: str, profile: SweepProfile) -> torch.nn.Module
 @refuses
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(
-        description=__doc__.splitlines()[0], parents=[shared_parser("out", profile={"help": "sweep profile: data size and refinement"})]
+        prog="python -m bench.studies.filter_stats",
+        description=__doc__.splitlines()[0],
+        parents=[shared_parser("out", profile={"help": "sweep profile: data size and refinement"})],
     )
     ap.add_argument("--dataset", default="synth_ho3d")
     ap.add_argument("--split", default="train")
@@ -213,7 +215,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--frames", type=positive_int, help="that many frames spread over the split (default: all)")
     ap.add_argument("--store", type=existing_dir, default=REFERENCE_DIR, help="the folder holding runs/ and models/ (default: results)")
     ap.add_argument("--keep", type=float, default=0.5, help="calibrated thresholds keep at least this share of the refined candidates")
-    args = parse_logged(ap, argv)
+    args = parse_logged(ap, argv, writes="--out")
     if not 0.0 < args.keep <= 1.0:
         ap.error(f"--keep must lie in (0, 1], got {args.keep}")
     try:

@@ -132,7 +132,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--test-samples", type=positive_int, default=200, help="the test set's first N samples")
     ap.add_argument("--obj-points", type=positive_int, default=2048, help="object points per sample")
     ap.add_argument("--steps", type=positive_int, default=600, help="Adam steps of each MLP (batches of 4096 points)")
-    args = parse_with_plugins(ap, argv)
+    args = parse_with_plugins(ap, argv, writes="--out")
     data = SWEEP_PROFILES[args.profile].data
     df = probe_inputs(args.set, data, args.train_samples, args.test_samples, args.obj_points, args.steps, world=args.world)
     path = Path(args.out) / "learnability" / f"{args.set}-{args.world}.csv"

@@ -91,7 +91,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--reference", default="untrained GCN-Contact", help="the untrained row every trained row is measured against")
     ap.add_argument("--metrics", default=",".join(DEFAULT_METRICS), help="comma-separated run metrics (lower is better)")
     ap.add_argument("--store", type=existing_dir, default=REFERENCE_DIR, help="the folder holding runs/ (default: results)")
-    args = parse_with_plugins(ap, argv)
+    args = parse_with_plugins(ap, argv, writes="--out")
     get_experiment(args.experiment)
     rows = matching_records(RunStore(args.store / "runs"), args.experiment, SWEEP_PROFILES[args.profile], args.seeds).rows
     try:

@@ -102,7 +102,7 @@ def main(argv: list[str] | None = None) -> int:
     )
     ap.add_argument("--data", default="quick", choices=sorted(CONTACTPOSE_PROFILES), help="the world size whose grasps to use")
     ap.add_argument("--draws", type=positive_int, default=200, help="rotation + pose draws per test grasp")
-    args = parse_with_plugins(ap, argv)
+    args = parse_with_plugins(ap, argv, writes="--out")
     folder = generate_contactpose(CONTACTPOSE_PROFILES[args.data], world=get_world("v1"))  # the grasps; every variant has the same
     spread = grasp_spread(folder)
     disp = Displacements(folder, PerturbConfig(), args.draws, seed=0)

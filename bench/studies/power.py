@@ -366,7 +366,7 @@ def main(argv: list[str] | None = None) -> int:
         help="take the spread from records trained with other settings (train., semi_train.: a profile without records of its own); "
         "the stand_in column names each difference",
     )
-    args = parse_with_plugins(ap, argv, intermixed=True)
+    args = parse_with_plugins(ap, argv, intermixed=True, writes="--out")
     try:
         sizes = sorted({positive_int(w) for w in args.samples.split(",")})
         seed_counts = sorted({positive_int(w) for w in args.seed_counts.split(",")})

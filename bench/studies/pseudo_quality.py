@@ -95,7 +95,7 @@ def main(argv: list[str] | None = None) -> int:
     )
     ap.add_argument("experiment", choices=sorted(EXPERIMENTS))
     ap.add_argument("--store", type=existing_dir, default=REFERENCE_DIR, help="the folder holding runs/ (default: results)")
-    args = parse_with_plugins(ap, argv)
+    args = parse_with_plugins(ap, argv, writes="--out")
     get_experiment(args.experiment)
     df = filter_quality(matching_records(RunStore(args.store / "runs"), args.experiment, SWEEP_PROFILES[args.profile], args.seeds).rows)
     if df.empty:

@@ -132,7 +132,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--set", default="perturbed", help="one of the run's evaluation sets")
     ap.add_argument("--samples", type=positive_int, default=None, help="the first N samples of the set (default: all)")
     ap.add_argument("--fit-samples", type=positive_int, default=64, help="training samples the threshold is fitted on")
-    args = parse_with_plugins(ap, argv)
+    args = parse_with_plugins(ap, argv, writes="--out")
     try:
         model, spec = recorded_network(args.store, args.run)
     except ValueError as err:

@@ -94,7 +94,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument(
         "--data", default="quick", choices=sorted(CONTACTPOSE_PROFILES), help="the ContactPose-like world size whose grasps to use"
     )
-    args = parse_with_plugins(ap, argv)
+    args = parse_with_plugins(ap, argv, writes="--out")
     folder = generate_contactpose(CONTACTPOSE_PROFILES[args.data], world=get_world("v1"))  # the grasps; every variant has the same
     faces = SyntheticHand(ncomps=15).faces.numpy()
     grasps = folder.index["grasps"]

@@ -11,6 +11,7 @@ the initial hand estimate projected over the image (its silhouette outline and j
 from __future__ import annotations
 
 import argparse
+import io
 import logging
 from pathlib import Path
 
@@ -26,6 +27,7 @@ from s2contact.data.registry import build_dataset
 from s2contact.data.sample import Sample
 from s2contact.hand import build_hand_model
 from s2contact.util.cli import parse_logged, refuse, refuses, writable_dir
+from s2contact.util.io import write_bytes_atomic
 
 _GREY = np.array([0.78, 0.78, 0.8])
 _LIGHT = np.array([0.3, -0.5, 0.8]) / np.linalg.norm([0.3, -0.5, 0.8])
@@ -104,10 +106,10 @@ def _save(fig: plt.Figure, title: str, out: str | Path) -> Path:
     fig.suptitle(title, fontsize=9)
     fig.tight_layout()
     out = Path(out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(out, dpi=90)
+    buf = io.BytesIO()  # written whole or not at all: an interrupted picture never replaces the last one
+    fig.savefig(buf, format=out.suffix[1:].lower() or "png", dpi=90)
     plt.close(fig)
-    return out
+    return write_bytes_atomic(out, buf.getvalue())
 
 
 def show_hand(out: str | Path) -> Path:

@@ -430,8 +430,21 @@ def load_pose_pca(path: Path = PCA_FILE) -> tuple[np.ndarray, np.ndarray]:
         raise FileNotFoundError(
             f"{path}: the synthetic hand's pose PCA is missing; regenerate it with `python -m s2contact.data.grasp.fit_pca`"
         )
-    with np.load(path, allow_pickle=False) as z:
-        return z["components"], z["mean"]
+    import zipfile
+
+    from s2contact.util.safe_pickle import LoaderError
+
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            components, mean = z["components"], z["mean"]
+    except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile) as err:
+        raise LoaderError(f"{path}: not a readable pose PCA ({err}); regenerate it with `python -m s2contact.data.grasp.fit_pca`") from err
+    if components.shape != (45, 45) or mean.shape != (45,) or not (np.isfinite(components).all() and np.isfinite(mean).all()):
+        raise LoaderError(
+            f"{path}: the pose PCA must be finite (45, 45) components and a (45,) mean, got {components.shape} and {mean.shape}; "
+            "regenerate it with `python -m s2contact.data.grasp.fit_pca`"
+        )
+    return components, mean
 
 
 class SyntheticHand(SkinnedHand):

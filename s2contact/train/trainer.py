@@ -36,6 +36,7 @@ from s2contact.geometry.metrics import contact_prf
 from s2contact.train.schedules import LR_SCHEDULES, lr_at
 from s2contact.util.io import write_bytes_atomic
 from s2contact.util.logs import progress
+from s2contact.util.safe_pickle import LoaderError
 from s2contact.util.seeding import seed_for, seeded_global_rng
 
 log = logging.getLogger(__name__)
@@ -386,7 +387,7 @@ class Trainer:
             return 0
         state = load_checkpoint(path)
         if state["config"] != asdict(self.cfg):
-            raise ValueError(f"{path}: the checkpoint was made with another training config; remove it or use its config")
+            raise LoaderError(f"{path}: the checkpoint was made with another training config; remove it or use its config")
         load_weights(self.model, path, state)
         self.optimizer.load_state_dict(state["optimizer"])
         objective.load_state_dict(state.get("objective", {}))  # checkpoints of supervised runs before the semi stage have none
@@ -401,24 +402,24 @@ def load_checkpoint(path: str | Path) -> dict:
     try:
         state = torch.load(path, map_location="cpu", weights_only=True)
     except Exception as err:  # torch raises several types for truncated or foreign files
-        raise ValueError(f"{path}: not a readable checkpoint ({err})") from err
+        raise LoaderError(f"{path}: not a readable checkpoint ({err})") from err
     if not isinstance(state, dict):
-        raise ValueError(f"{path}: not a checkpoint (holds a {type(state).__name__}, not a dict)")
+        raise LoaderError(f"{path}: not a checkpoint (holds a {type(state).__name__}, not a dict)")
     missing = {"model", "optimizer", "epoch", "config", "history"} - set(state)
     if missing:
-        raise ValueError(f"{path}: checkpoint misses {', '.join(sorted(missing))}")
+        raise LoaderError(f"{path}: checkpoint misses {', '.join(sorted(missing))}")
     weights = state["model"]
     if not isinstance(weights, dict) or not all(isinstance(v, torch.Tensor) for v in weights.values()):
-        raise ValueError(f"{path}: the checkpoint's 'model' is not a state dict of tensors")
+        raise LoaderError(f"{path}: the checkpoint's 'model' is not a state dict of tensors")
     broken = [k for k, v in weights.items() if v.is_floating_point() and not bool(torch.isfinite(v).all())]
     if broken:  # a diverged training: evaluating it would record finite metrics of a broken model
-        raise ValueError(f"{path}: weights {', '.join(broken[:5])} hold NaN or infinite values (a diverged training?)")
+        raise LoaderError(f"{path}: weights {', '.join(broken[:5])} hold NaN or infinite values (a diverged training?)")
     return state
 
 
 def load_weights(model: torch.nn.Module, path: str | Path, state: dict | None = None, advice: str = "delete it to train again") -> dict:
     """`load_checkpoint(path)` (or its `state`, already read) with its weights loaded into `model`;
-    weights of other names or shapes raise ValueError naming the file, the first misfits and what
+    weights of other names or shapes raise LoaderError naming the file, the first misfits and what
     to do (`advice`: a checkpoint of another model in a store is deleted and trained again)."""
     state = load_checkpoint(path) if state is None else state
     own, weights = model.state_dict(), state["model"]
@@ -427,7 +428,7 @@ def load_weights(model: torch.nn.Module, path: str | Path, state: dict | None = 
     misfits += [f"{k} missing" for k in own if k not in weights] + [f"{k} not in the model" for k in weights if k not in own]
     if misfits:
         more = f" and {len(misfits) - 3} more" if len(misfits) > 3 else ""
-        raise ValueError(
+        raise LoaderError(
             f"{path}: the checkpoint's weights do not fit the model ({'; '.join(misfits[:3])}{more}): "
             f"it was made for another model; {advice}"
         )

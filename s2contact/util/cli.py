@@ -204,24 +204,36 @@ def add_import_argument(ap: argparse.ArgumentParser) -> None:
     )
 
 
-def parse_logged(ap: argparse.ArgumentParser, argv: list[str] | None, intermixed: bool = False) -> argparse.Namespace:
+def parse_logged(
+    ap: argparse.ArgumentParser, argv: list[str] | None, intermixed: bool = False, writes: str | None = None
+) -> argparse.Namespace:
     """Add ``-q`` / ``-v``, parse `argv` (`intermixed`: positionals may follow options) and set up
-    logging at that verbosity (`s2contact.util.logs`); `args.verbosity` is -1, 0 or 1."""
+    logging at that verbosity (`s2contact.util.logs`); `args.verbosity` is -1, 0 or 1. `writes`: the
+    flag of the folder the command writes in (``--out``), checked with `writable_dir` before any work
+    when given."""
     ap.add_argument("-q", "--quiet", dest="quiet", action="count", default=0, help="warnings only, no progress bars")
     ap.add_argument("-v", "--verbose", dest="verbose", action="count", default=0, help="debug messages too")
     args = ap.parse_intermixed_args(argv) if intermixed else ap.parse_args(argv)
     args.verbosity = max(-1, min(1, args.verbose - args.quiet))
     setup_logging(args.verbosity)
     _PARSED.append((ap, args))
+    folder = getattr(args, writes.lstrip("-").replace("-", "_")) if writes else None
+    if folder is not None:
+        try:
+            writable_dir(Path(folder), writes)
+        except ValueError as err:
+            refuse(ap, err, args.verbosity > 0)
     return args
 
 
-def parse_with_plugins(ap: argparse.ArgumentParser, argv: list[str] | None, intermixed: bool = False) -> argparse.Namespace:
+def parse_with_plugins(
+    ap: argparse.ArgumentParser, argv: list[str] | None, intermixed: bool = False, writes: str | None = None
+) -> argparse.Namespace:
     """`parse_logged` with ``--import``: the user's modules are imported; `args.plugin_paths` are the
     folders they came from, for workers. A module that cannot be imported fails with argparse's
     usage line."""
     add_import_argument(ap)
-    args = parse_logged(ap, argv, intermixed)
+    args = parse_logged(ap, argv, intermixed, writes)
     try:
         args.plugin_paths = import_plugins(args.imports)
     except ValueError as err:

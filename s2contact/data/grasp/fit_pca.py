@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from s2contact.hand.synthetic import PCA_FILE
-from s2contact.util.cli import parse_logged
+from s2contact.util.cli import parse_logged, positive_int, refuses, seed_int, writable_dir
 from s2contact.util.io import write_bytes_atomic
 from s2contact.util.logs import progress
 
@@ -41,28 +41,41 @@ def _poses(task: tuple[str, int, int, int]) -> np.ndarray:
 
 
 def fit(poses: np.ndarray) -> dict[str, np.ndarray]:
-    """PCA of poses (N, 45): orthonormal components (45, 45) as rows, mean (45,), variance ratio."""
+    """PCA of poses (N, 45): orthonormal components (45, 45) as rows, mean (45,), variance ratio;
+    ValueError for fewer than two poses, or poses that do not vary (no variance to explain)."""
+    if len(poses) < 2:
+        raise ValueError(f"the pose PCA needs at least 2 grasp poses, got {len(poses)}")
     mean = poses.mean(0)
     _, s, vt = np.linalg.svd(poses - mean, full_matrices=True)
     var = np.zeros(45)
     var[: len(s)] = s**2
+    if not var.sum() > 0:
+        raise ValueError(f"the {len(poses)} grasp poses are all the same: no variance for the pose PCA")
     return {"components": vt.astype(np.float32), "mean": mean.astype(np.float32), "explained": (var / var.sum()).astype(np.float32)}
 
 
+@refuses
 def main(argv: list[str] | None = None) -> None:
     from s2contact.geometry.objects import list_objects
 
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--shapes", type=int, default=6, help="random hand shapes per object")
-    ap.add_argument("--per", type=int, default=12, help="grasps per shape and intent")
-    ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--workers", type=int, default=None)
-    ap.add_argument("--out", type=Path, default=PCA_FILE)
+    ap = argparse.ArgumentParser(prog="python -m s2contact.data.grasp.fit_pca", description=__doc__.splitlines()[0])
+    ap.add_argument("--shapes", type=positive_int, default=6, help="random hand shapes per object")
+    ap.add_argument("--per", type=positive_int, default=12, help="grasps per shape and intent")
+    ap.add_argument("--seed", type=seed_int, default=0)
+    ap.add_argument("--workers", type=positive_int, default=None)
+    ap.add_argument("--out", type=Path, default=PCA_FILE, help="the .npz to write (default: the packaged PCA the synthetic hand reads)")
     args = parse_logged(ap, argv)
+    try:
+        writable_dir(args.out.parent)
+    except ValueError as err:
+        ap.error(str(err))
     tasks = [(name, args.shapes, args.per, args.seed) for name in list_objects()]
     with ProcessPoolExecutor(args.workers) as pool:
         poses = np.concatenate(list(progress(pool.map(_poses, tasks), total=len(tasks), desc="grasps for the pose PCA")))
-    result = fit(poses)
+    try:
+        result = fit(poses)
+    except ValueError as err:  # nothing is written over the PCA the hand reads
+        ap.error(f"{err}; more --shapes or --per")
     result["count"] = np.array(len(poses))
     import io
 
