@@ -6,11 +6,15 @@ ops in `backbones.ops` rather than repeat them.
 
 from __future__ import annotations
 
+import contextlib
+import io
 import subprocess
 import sys
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
+import pytest
 import torch
 
 from s2contact.data import Sample, build_dataset, vertex_normals
@@ -160,3 +164,12 @@ def save_checkpoint(model: torch.nn.Module, path: Path) -> Path:
     path.parent.mkdir(parents=True, exist_ok=True)
     torch.save({"model": model.state_dict(), "optimizer": {}, "epoch": 1, "config": {}, "history": []}, path)
     return path
+
+
+def refusal(main: Callable[[list[str]], object], argv: list[str]) -> str:
+    """The stderr of a command that refuses `argv` as a user error (exit status 2, argparse's way)."""
+    err = io.StringIO()
+    with contextlib.redirect_stderr(err), pytest.raises(SystemExit) as exit_:
+        main(argv)
+    assert exit_.value.code == 2, (exit_.value.code, err.getvalue())
+    return err.getvalue()

@@ -9,6 +9,7 @@ import numpy as np
 import pandas as pd
 import pytest
 import torch
+from _helpers import refusal
 
 from bench.studies import ceiling
 from s2contact.data import FirstSamples, build_dataset
@@ -40,8 +41,7 @@ def test_the_command_writes_the_oracle_table(tmp_path: Path, monkeypatch: pytest
     assert df.loc[("truth", "start"), "joint_unaligned_mm"] == pytest.approx(0.0, abs=1e-3)  # no iterations: the truth stays
     assert df.loc[("as is", "start"), "joint_unaligned_mm"] == pytest.approx(df.loc[("as is", "start"), "before_joint_unaligned_mm"])
     assert df.loc[("as is", "paper"), "joint_unaligned_mm"] < df.loc[("as is", "paper"), "before_joint_unaligned_mm"]
-    with pytest.raises(SystemExit):
-        ceiling.main(["--inputs", "nope", "--out", str(tmp_path)])
+    assert "--inputs: unknown 'nope'; known: as is, truth" in refusal(ceiling.main, ["--inputs", "nope", "--out", str(tmp_path)])
 
 
 def test_the_fine_preset_keeps_the_truth_closer_than_the_perturbed_setting(sweep_cache) -> None:

@@ -135,15 +135,20 @@ def d_claim(bound: Bound, a: str = "d=4", b: str = "d=2") -> Claim:
 
 def test_stated_magnitude_and_equivalence_on_constructed_records(tmp_path: Path) -> None:
     """Records with a known effect: "by 1 mm" holds on a 1 mm effect, is contradicted on a tight 0.2 mm
-    one, inconclusive on a noisy one; "similar" holds on equal rows and is contradicted 1 mm apart."""
-    cases = {(6.0, 0.2): HOLDS, (5.2, 0.05): CONTRADICTED, (5.6, 3.0): INCONCLUSIVE}
-    for i, ((d2, noise), expected) in enumerate(cases.items()):
-        write_ablation_d(tmp_path / str(i), {2: d2, 4: 5.0, 6: 5.0 if i < 2 else 6.0}, noise=noise)
+    one, inconclusive on a noisy one; "similar" (d = 4 against d = 6) holds on equal rows, is
+    contradicted on tight rows 1 mm apart and inconclusive on noisy ones."""
+    cases = {  # (d = 2, d = 6, noise) -> ("by 1 mm", "similar")
+        (6.0, 5.0, 0.2): (HOLDS, HOLDS),
+        (5.2, 5.0, 0.05): (CONTRADICTED, HOLDS),
+        (5.6, 6.0, 3.0): (INCONCLUSIVE, INCONCLUSIVE),
+        (6.0, 6.0, 0.2): (HOLDS, CONTRADICTED),
+    }
+    for i, ((d2, d6, noise), (by_one, similar)) in enumerate(cases.items()):
+        write_ablation_d(tmp_path / str(i), {2: d2, 4: 5.0, 6: d6}, noise=noise)
         recorded = records_of(RunStore(tmp_path / str(i) / "runs"), SMOKE, 2)
         row = evaluate_claim(d_claim(stated("1")), recorded)
-        assert row["status"] == expected, (d2, noise, row)
-        similar = evaluate_claim(d_claim(SIMILAR, "d=4", "d=6"), recorded)["status"]
-        assert similar == [HOLDS, HOLDS, CONTRADICTED][i] or (i == 2 and similar == INCONCLUSIVE)
+        assert row["status"] == by_one, (d2, noise, row)
+        assert evaluate_claim(d_claim(SIMILAR, "d=4", "d=6"), recorded)["status"] == similar, (d6, noise)
 
 
 def test_semi_supervised_claims_need_accepted_pseudo_labels(tmp_path: Path) -> None:

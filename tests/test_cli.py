@@ -31,7 +31,7 @@ def test_the_shared_flags_check_their_values(argv: list[str], capsys: pytest.Cap
     with pytest.raises(SystemExit) as exit_:
         ap.parse_args(argv)
     assert exit_.value.code == 2
-    assert argv[0] in capsys.readouterr().err
+    assert f"argument {argv[0]}:" in capsys.readouterr().err  # the error line names the refused flag
 
 
 def test_an_unknown_shared_flag_is_refused_by_name() -> None:

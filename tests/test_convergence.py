@@ -8,6 +8,7 @@ from pathlib import Path
 
 import pandas as pd
 import pytest
+from _helpers import refusal
 
 from bench.core.experiments import SWEEP_PROFILES
 from bench.studies import convergence
@@ -82,7 +83,5 @@ def test_a_smoke_study_writes_its_table_and_figure_and_reads_back_finished_runs(
 
 
 def test_bad_arguments_are_refused(tmp_path: Path) -> None:
-    with pytest.raises(SystemExit):
-        convergence.main(["--backbones", "nope", "--out", str(tmp_path)])
-    with pytest.raises(SystemExit):
-        convergence.main(["model.k=5", "--out", str(tmp_path)])
+    assert "unknown backbone 'nope'; registered: pointnet" in refusal(convergence.main, ["--backbones", "nope", "--out", str(tmp_path)])
+    assert "model.k: the study takes train.* overrides only" in refusal(convergence.main, ["model.k=5", "--out", str(tmp_path)])

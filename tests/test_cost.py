@@ -53,6 +53,7 @@ def test_flops_are_linear_in_batch() -> None:
     assert three == 3 * one
 
 
+@pytest.mark.usefixtures("sweep_cache")
 def test_world_inputs_are_the_worlds_test_samples() -> None:
     """``source="world"``: the embedded world's first test samples as the network sees them (hand
     first, contact frame), the same on every call, and the same network inputs a sweep batch of

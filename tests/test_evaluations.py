@@ -15,6 +15,8 @@ from bench.core.runner import trained_model
 from bench.core.store import RunStore
 from s2contact.train.pseudo import weights_digest
 
+pytestmark = pytest.mark.usefixtures("sweep_cache")  # worlds in the session's cache, never the user's
+
 SMOKE = SWEEP_PROFILES["smoke"]
 
 

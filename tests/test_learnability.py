@@ -6,12 +6,14 @@ import math
 
 import numpy as np
 import pandas as pd
+import pytest
 import torch
 
 from bench.studies import learnability
 from s2contact.geometry.contact import class_weights
 
 
+@pytest.mark.usefixtures("sweep_cache")  # the world in the session's cache, never the user's
 def test_the_reference_predictors_on_the_smoke_world(tmp_path) -> None:
     assert (
         learnability.main(

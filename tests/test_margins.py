@@ -8,6 +8,7 @@ from types import SimpleNamespace
 
 import pandas as pd
 import pytest
+from _helpers import refusal
 
 from bench.core.experiments import ORACLE, SWEEP_PROFILES, get_experiment
 from bench.core.store import RunStore
@@ -59,5 +60,5 @@ def test_margins_command_on_a_store(tmp_path: Path) -> None:
     assert margins.main(argv) == 0
     df = pd.read_csv(tmp_path / "o" / "margins" / "contactpose.csv")
     assert list(df["row"]) == ["GCN-Contact"] and df["margin"].tolist() == [3.0] and df["seeds"].tolist() == [2]
-    with pytest.raises(SystemExit):
-        margins.main([*argv[:-2], "--reference", "Baseline", "--out", str(tmp_path / "p")])
+    err = refusal(margins.main, [*argv[:-2], "--reference", "Baseline", "--out", str(tmp_path / "p")])
+    assert "no records of the reference row 'Baseline'; rows recorded: " in err

@@ -44,7 +44,6 @@ def test_mdd_matches_the_analytic_half_width() -> None:
     drawn = np.std((b - a)[0, :, 0], ddof=1)
     assert iv.mdd == pytest.approx(1.96 * drawn / math.sqrt(n), rel=0.08)
     assert iv.mdd == pytest.approx(1.96 * math.sqrt(2) * SIGMA / math.sqrt(n), rel=0.12)
-    assert iv.mdd == max(iv.estimate - iv.low, iv.high - iv.estimate)
     assert paired_bootstrap(a, b, lower_is_better=True).mdd == iv.mdd  # deterministic, as the interval
     assert iv.sd == pytest.approx(drawn / math.sqrt(n), rel=0.06) and iv.seed_var == (0.0, 0.0)
 

@@ -19,6 +19,8 @@ from bench.studies import power
 from s2contact.data import build_dataset
 from s2contact.train.stages import RunExtra
 
+pytestmark = pytest.mark.usefixtures("sweep_cache")  # worlds in the session's cache, never the user's
+
 SMOKE = SWEEP_PROFILES["smoke"]
 
 
@@ -127,7 +129,7 @@ def test_a_spread_is_borrowed_from_records_trained_otherwise_only_when_asked(tmp
     assert key not in {c.key for c, _, _ in power.intervals(store, SMOKE, 2)}
     found = {c.key: (iv, note) for c, iv, note in power.intervals(store, SMOKE, 2, borrow=True)}
     iv, note = found[key]
-    assert iv.estimate == pytest.approx(-2.0, abs=0.3) and iv.samples == 40  # d = 2 is 2 mm worse than d = 4 and iv.seeds == (2, 2)
+    assert iv.estimate == pytest.approx(-2.0, abs=0.3) and iv.samples == 40 and iv.seeds == (2, 2)  # d = 2 is 2 mm worse than d = 4
     assert note == f"borrowed from records trained with train.epochs {SMOKE.train.epochs + 2} (profile {SMOKE.train.epochs})"
 
 

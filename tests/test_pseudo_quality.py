@@ -7,7 +7,7 @@ from pathlib import Path
 from types import SimpleNamespace
 
 import pandas as pd
-import pytest
+from _helpers import refusal
 
 from bench.core.experiments import SWEEP_PROFILES, get_experiment
 from bench.core.store import RunStore
@@ -72,5 +72,5 @@ def test_pseudo_quality_command_on_a_store(tmp_path: Path) -> None:
     assert pseudo_quality.main(argv) == 0
     df = pd.read_csv(tmp_path / "o" / "pseudo_quality" / "ho3d.csv")
     assert set(df["row"]) == {"S2Contact"} and len(df) == 6 and "commit" in df
-    with pytest.raises(SystemExit):  # Table 1 has no semi-supervised row
-        pseudo_quality.main(["contactpose", *argv[1:-2], "--out", str(tmp_path / "p")])
+    err = refusal(pseudo_quality.main, ["contactpose", *argv[1:-2], "--out", str(tmp_path / "p")])  # Table 1 has no semi row
+    assert "contactpose at smoke: no semi-supervised run is recorded in" in err

@@ -9,7 +9,7 @@ from pathlib import Path
 import pandas as pd
 import pytest
 import torch
-from _helpers import random_cloud
+from _helpers import random_cloud, refusal
 
 from backbones import build_contact_model
 from bench.cost import pyg
@@ -53,5 +53,4 @@ def test_cli(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     assert list(df["form"]) == ["pyg", "reference", "default"]
     assert (df["forward_gap"] < 1e-5).all() and (df[["forward_ms", "train_ms", "pyg_over_train"]] > 0).all().all()
     assert pyg.KNN_NOTE in capsys.readouterr().out
-    with pytest.raises(SystemExit):
-        pyg.main(["--backbones", "pointnet2", "--out", str(tmp_path)])
+    assert "pointnet2 has no EdgeConv reference form" in refusal(pyg.main, ["--backbones", "pointnet2", "--out", str(tmp_path)])

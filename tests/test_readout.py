@@ -8,7 +8,7 @@ from pathlib import Path
 import pandas as pd
 import pytest
 import torch
-from _helpers import save_checkpoint
+from _helpers import refusal, save_checkpoint
 
 from backbones import CONTACT_BINS, build_contact_model
 from bench.core.experiments import SWEEP_PROFILES, get_experiment
@@ -50,6 +50,7 @@ def test_scores_are_mean_per_sample_prf() -> None:
     assert (precision, recall) == (1.0, 0.75) and math.isclose(f1, (1 + 2 / 3) / 2)
 
 
+@pytest.mark.usefixtures("sweep_cache")
 def test_readout_of_a_smoke_run(tmp_path: Path) -> None:
     """End to end on a recorded smoke run of Table 1: one row per readout, the fitted threshold
     from the grid, scores in [0, 1], the CSV written; unknown runs and the oracle are refused."""
@@ -68,7 +69,6 @@ def test_readout_of_a_smoke_run(tmp_path: Path) -> None:
     fitted = float(df["readout"][3].split("> ")[1].split(" ")[0])
     assert fitted in readout.THRESHOLDS
     assert df[["precision", "recall", "f1"]].apply(lambda c: c.between(0, 1)).all().all() and set(df["samples"]) == {2}
-    with pytest.raises(SystemExit):
-        readout.main(["contactpose/nope-s0-0000000000", "--store", str(tmp_path)])
-    with pytest.raises(SystemExit):
-        readout.main([specs["ground-truth contact (oracle)"].run_id, "--store", str(tmp_path)])
+    out = ["--store", str(tmp_path), "--out", str(tmp_path / "o")]
+    assert "contactpose/nope-s0-0000000000: no such run recorded in" in refusal(readout.main, ["contactpose/nope-s0-0000000000", *out])
+    assert "is the oracle: it has no network" in refusal(readout.main, [specs["ground-truth contact (oracle)"].run_id, *out])

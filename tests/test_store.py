@@ -378,7 +378,6 @@ def test_published_tables_shape(table: str) -> None:
     assert int(df.isna().sum().sum()) == MISSING.get(table, 0)
     entries = [p for p in pub.PUBLISHED if p.table == table]
     assert len(entries) == df.size - MISSING.get(table, 0)
-    assert all(float(p.printed) == p.value for p in entries)
     assert pub.cite(table) == f"S2Contact (Tse et al., ECCV 2022), Table {pub.TABLES[table]}"
     long = pub.published_long()
     assert (

@@ -9,6 +9,7 @@ from types import SimpleNamespace
 
 import numpy as np
 import pytest
+from _helpers import refusal
 
 from bench import sweep
 from bench.core.experiments import EXPERIMENTS, SWEEP_PROFILES, get_experiment
@@ -70,12 +71,10 @@ def test_list(capsys: pytest.CaptureFixture[str]) -> None:
 
 
 def test_unknown_experiment_and_bad_seeds() -> None:
-    with pytest.raises(SystemExit):
-        sweep.main(["table99"])
+    assert "unknown experiment 'table99'; available: contactpose" in refusal(sweep.main, ["table99"])
     with pytest.raises(KeyError, match="available: contactpose"):
         get_experiment("table99")
-    with pytest.raises(SystemExit):
-        sweep.main(["ablation_k", "--seeds", "0"])
+    assert "--seeds: must be a whole number >= 1, got 0" in refusal(sweep.main, ["ablation_k", "--seeds", "0"])
 
 
 def test_smoke_sweep_writes_records_and_tables(smoke_run: Path) -> None:
@@ -102,7 +101,7 @@ def test_smoke_sweep_writes_records_and_tables(smoke_run: Path) -> None:
     assert oracle.metrics["ho3d_joint_mm"] < oracle.metrics["ho3d_before_joint_mm"]
 
 
-def test_rerun_skips_and_force_reruns(smoke_run: Path, capsys: pytest.CaptureFixture[str]) -> None:
+def test_rerun_skips_and_quiet_prints_the_table_alone(smoke_run: Path, capsys: pytest.CaptureFixture[str]) -> None:
     tex = (smoke_run / "table4_ablation.tex").read_bytes()
     capsys.readouterr()
     sweep.main(["ablation_k", "--profile", "smoke", "--out", str(smoke_run)])
@@ -359,8 +358,14 @@ def test_help_does_not_load_the_slow_modules() -> None:
     import sys
 
     slow = ("matplotlib", "bench.cost.counting", "bench.report.claims")
-    probe = f"import sys, bench.sweep; print(sorted(m for m in {slow!r} if m in sys.modules))"
-    assert subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, check=True).stdout.strip() == "[]"
+    probe = (
+        "import contextlib, io, sys, bench.sweep\n"
+        "with contextlib.redirect_stdout(io.StringIO()), contextlib.suppress(SystemExit):\n"
+        "    bench.sweep.main(['--help'])\n"
+        f"print(sorted(m for m in {slow!r} if m in sys.modules))"
+    )
+    out = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, check=True).stdout
+    assert out.strip() == "[]"
 
 
 def _tiny(monkeypatch: pytest.MonkeyPatch) -> None:

@@ -186,7 +186,8 @@ def test_folder_dataset_reads_the_same_samples(world) -> None:
     with pytest.MonkeyPatch.context() as mp:
         mp.setenv("S2CONTACT_CACHE", str(world["cache"]))
         synth = build_dataset("synth_perturbed_contactpose", "train", profile="smoke", world="v1")
-    for a, b in zip(_all(perturbed), _all(synth)):
+    assert len(perturbed) == len(synth) > 0
+    for a, b in zip(_all(perturbed), _all(synth), strict=True):
         np.testing.assert_array_equal(a.init_hand_verts, b.init_hand_verts)
     with pytest.raises(TypeError, match="unexpected options for an unperturbed folder dataset: per_train"):
         build_dataset("folder", "train", root=root, per_train=2)

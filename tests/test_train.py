@@ -52,7 +52,7 @@ def test_training_histogram_is_the_expected_input_count(data) -> None:
     assert h.sum().item() == pytest.approx(len(train) * (778 + 100))
     s = train[0]
     one = torch.bincount(torch.as_tensor(np.floor(np.clip(s.hand_contact * 10, 0, 9))).long(), minlength=10).double()
-    assert (h >= one * 0).all() and h[0] > h[9]  # most points are not in contact
+    assert (h >= one).all() and h[0] > h[9]  # every sample's bins are in the sum; most points are not in contact
     w = class_weights(h)
     p = h / h.sum()
     assert float((w.double() * p).sum()) == pytest.approx(1.0, rel=1e-5)

@@ -11,6 +11,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 import pytest
+from _helpers import refusal
 from test_synthetic_datasets import _sample
 
 from bench import sweep, verify
@@ -144,5 +145,5 @@ def test_verify_reruns_and_reports_what_differs(
 
 
 def test_verify_refuses_an_empty_store(tmp_path: Path) -> None:
-    with pytest.raises(SystemExit):
-        verify.main(["ablation_d", "--profile", "smoke", "--store", str(tmp_path)])
+    err = refusal(verify.main, ["ablation_d", "--profile", "smoke", "--store", str(tmp_path)])
+    assert f"no recorded runs of ablation_d at profile smoke in {tmp_path / 'runs'}" in err

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 import torch
 import trimesh
-from _helpers import builds_after_the_lock
+from _helpers import builds_after_the_lock, refusal
 from scipy.ndimage import binary_dilation
 
 from s2contact.data import BACKGROUND, HAND, OBJECT, build_dataset
@@ -111,8 +111,7 @@ def test_show_writes_pictures(tmp_path: Path, cache: Path, ho3d) -> None:
     for name in ("hand.png", "frame.png"):
         data = (tmp_path / name).read_bytes()
         assert data[:8] == b"\x89PNG\r\n\x1a\n" and len(data) > 20_000
-    with pytest.raises(SystemExit):
-        show_main([*frame, "--index", "99", "--out", str(tmp_path / "x.png")])
+    assert "--index 99 is outside" in refusal(show_main, [*frame, "--index", "99", "--out", str(tmp_path / "x.png")])
 
 
 def test_grasp_command_on_a_user_mesh(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
@@ -169,14 +168,14 @@ def test_grasp_command_is_reproducible_and_never_replaces_what_is_not_its_own(tm
     mine = tmp_path / "mine"
     mine.mkdir()
     (mine / "thesis.tex").write_text("precious")
-    with pytest.raises(SystemExit):
-        grasp_main([str(mesh), "--n", "2", "--out", str(mine)])
+    assert "is not empty and is not a grasp folder (no index.json); refusing to replace it" in refusal(
+        grasp_main, [str(mesh), "--n", "2", "--out", str(mine)]
+    )
     assert (mine / "thesis.tex").read_text() == "precious" and sorted(p.name for p in mine.iterdir()) == ["thesis.tex"]
 
     before = first.arrays["hand_params"].copy()
     for other in (["--seed", "1"], ["--n", "3"], ["--scale", "1.01"]):
-        with pytest.raises(SystemExit):
-            grasp_main([str(mesh), "--n", "2", "--out", str(tmp_path / "g1"), *other])
+        assert "holds grasps generated with" in refusal(grasp_main, [str(mesh), "--n", "2", "--out", str(tmp_path / "g1"), *other])
     np.testing.assert_array_equal(GraspFolder(tmp_path / "g1").arrays["hand_params"], before)
     grasp_main([str(mesh), "--n", "2", "--out", str(tmp_path / "g1"), "--seed", "1", "--force", "--workers", "1"])
     assert GraspFolder(tmp_path / "g1").index["config"]["seed"] == 1
@@ -191,6 +190,5 @@ def test_grasp_command_is_reproducible_and_never_replaces_what_is_not_its_own(tm
     ],
 )
 def test_grasp_command_rejects_bad_numbers(tmp_path: Path, capsys: pytest.CaptureFixture[str], args: list[str], message: str) -> None:
-    with pytest.raises(SystemExit):
-        grasp_main([str(tmp_path / "any.ply"), "--out", str(tmp_path / "g"), *args])
-    assert message in capsys.readouterr().err and not (tmp_path / "g").exists()
+    assert message in refusal(grasp_main, [str(tmp_path / "any.ply"), "--out", str(tmp_path / "g"), *args])
+    assert not (tmp_path / "g").exists()
