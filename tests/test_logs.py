@@ -65,3 +65,27 @@ def test_progress_only_on_rank_zero_terminals(monkeypatch: pytest.MonkeyPatch) -
     monkeypatch.setenv("RANK", "0")
     logs.setup_logging(-1)  # -q
     assert not logs.show_progress()
+
+
+def test_without_a_terminal_a_long_loop_logs_progress_lines(monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]) -> None:
+    """A sweep under nohup has no terminal: its loops log a line per interval, with no carriage
+    returns, and a new postfix waits for the next line."""
+    monkeypatch.delenv("RANK", raising=False)
+    logs.setup_logging(0)
+    assert not logs.show_progress()  # pytest's captured stderr is no terminal
+    for _ in logs.progress(range(5), desc="short"):  # shorter than LOG_EVERY_S: nothing
+        pass
+    assert capsys.readouterr().err == ""
+    monkeypatch.setattr(logs, "LOG_EVERY_S", 0.0)  # a line at every update
+    bar = logs.progress(range(3), desc="epoch 1/8", leave=False)
+    for _ in bar:
+        bar.set_postfix(loss="4.1000")
+    err = capsys.readouterr().err
+    lines = err.splitlines()
+    assert [line.split(" (")[0] for line in lines] == ["epoch 1/8: 0/3", "epoch 1/8: 1/3", "epoch 1/8: 2/3", "epoch 1/8: 3/3"]
+    assert "\r" not in err and all("elapsed" in line for line in lines) and lines[-1].endswith(", loss=4.1000")
+    monkeypatch.setenv("RANK", "1")  # other ranks log nothing
+    assert list(logs.progress(range(2), desc="x")) == [0, 1] and capsys.readouterr().err == ""
+    monkeypatch.setenv("RANK", "0")
+    logs.setup_logging(-1)  # -q: nothing either
+    assert list(logs.progress(range(2), desc="x")) == [0, 1] and capsys.readouterr().err == ""
