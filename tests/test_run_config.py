@@ -25,13 +25,13 @@ def test_every_run_config_round_trips_through_json(profile: str) -> None:
 
 def test_committed_records_are_all_read_by_the_current_experiments() -> None:
     """Every record under results/runs is read by its experiment's default grid at the profile it was
-    made at (quick, or converged-quick with up to 3 seeds): by its own run id, or, written before the
+    made at (quick, converged-quick with up to 3 seeds, or the regeneration's converged with 3): by its own run id, or, written before the
     world variants and the `fine` preset changed the ids, as the record of its row and seed
     (`matching_records`); none is left unread."""
     from bench.core.recorded import matching_records
 
     store = RunStore(Path(__file__).resolve().parents[1] / "results" / "runs")
-    grids = ((SWEEP_PROFILES["quick"], 1), (SWEEP_PROFILES["converged-quick"], 3))
+    grids = ((SWEEP_PROFILES["quick"], 1), (SWEEP_PROFILES["converged-quick"], 3), (SWEEP_PROFILES["converged"], 3))
     read = {
         r.run_id
         for e in EXPERIMENTS
