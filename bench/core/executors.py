@@ -148,8 +148,10 @@ NEEDS = {"ray": ("ray", "s2contact-bench[ray]"), "slurm": ("submitit", "s2contac
 
 def check_executor(name: str) -> None:
     """ValueError, before any work, when executor `name` is unknown or its package is not installed."""
-    if name not in EXECUTORS:
-        raise ValueError(f"unknown executor {name!r}; available: {', '.join(EXECUTORS)}")
+    try:
+        EXECUTORS[name]
+    except KeyError as err:  # the registry's message: the name and the executors it has
+        raise ValueError(err.args[0]) from None
     module, extra = NEEDS.get(name, (None, ""))
     if module is not None and importlib.util.find_spec(module) is None:
         raise ValueError(f"--executor {name} needs {module}, which is not installed: pip install '{extra}'")
