@@ -32,6 +32,7 @@ from bench.report.claims import (
     main,
     stated,
 )
+from bench.report.claims import tex as claims_tex
 from s2contact.train.stages import RunExtra
 from s2contact.train.trainer import EpochLog
 
@@ -474,3 +475,15 @@ def test_timing_claims_need_repeats_and_carry_a_t_interval() -> None:
     on_gpu = cost_table(gcn_contact={"cuda_peak_train_mib": 10.0, "device": "cuda:0 (NVIDIA H100)"}, dgcnn={"cuda_peak_train_mib": 15.0})
     gpu = claims.evaluate_cost_claims(on_gpu).set_index("key").loc["cost-memory-dgcnn:peak_train_mib"]
     assert gpu["effect"] == 1.5 and gpu["status"] == CONTRADICTED and "GPU memory measured on" in gpu["why"]
+
+
+def test_claims_latex_prints_minus_signs_and_no_negative_zero() -> None:
+    row = {"table": "ablation_d", "claim": "S2Contact's d = 4 beats d = 2", "line": 341, "metric": "contactpose_joint_mm"}
+    row |= {"bound": "|effect| < 5% of B", "status": HOLDS, "effect": -2.04, "low": -8.4, "high": 5.2, "mdd": 0.004, "why": ""}
+    df = pd.DataFrame([row, row | {"effect": -0.4}])  # the interval's error (3.5) keeps no decimal
+    tex = claims_tex.latex(df, "Claims", "claims", measured=True)
+    assert r"{\raggedright $-$2 [$-$8, 5]}" in tex and r"{\raggedright 0 [$-$8, 5]}" in tex  # -0.4 rounds to 0, not "-0"
+    assert r"\textbar{}effect\textbar{}" in tex and r"\textit{S$^2$Contact's d = 4" in tex
+    assert r"\renewcommand{\thetable}{C1}" in tex
+    on_paper = claims_tex.latex(df.assign(paper="1 vs 2"), "On the paper", "claims_paper", measured=False)
+    assert r"\renewcommand{\thetable}{P1}" in on_paper  # both reports fit one document without two "Table C1"

@@ -125,7 +125,7 @@ def test_cli_writes_tables(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -
     assert set(df["commit"]) == {commit}  # every file names the command and commit that made it
     tex = (tmp_path / "cost.tex").read_text()
     assert tex.splitlines()[0] == f"% python -m bench.cost {' '.join(argv)}; commit {commit}"
-    assert r"\toprule" in tex and r"\bottomrule" in tex and r"gcn\_contact" in tex
+    assert r"\toprule" in tex and r"\bottomrule" in tex and "\nGCN-Contact & " in tex and "gcn" not in tex.partition("\n")[2]
     by_d = pd.read_csv(tmp_path / paper_claims.MAC_BY_D)
     assert list(by_d["d"]) == list(cost.SWEEP_VALUES["d"]) and set(by_d["form"]) == {"default"}
     assert set(by_d["backbone"]) == {"gcn_contact"} and set(by_d["batch"]) == {2} and set(by_d["commit"]) == {commit}
@@ -276,6 +276,17 @@ def test_no_share_above_the_ceiling() -> None:
     assert math.isnan(share) and "beat the GEMM ceiling 100.0: no share reported" in note
     share, note = ceiling_share(50.0, 100.0, peak=80.0)
     assert share == 0.5 and "above the theoretical peak 80.0" in note
+
+
+def test_the_cost_caption_carries_the_measurements_notes() -> None:
+    above = "GEMM ceiling 171.4 GFLOP/s above the theoretical peak 156.5: the peak's figures are wrong"
+    beat = "forward 90.0 GFLOP/s beat the GEMM ceiling 80.0: no share reported"
+    df = pd.DataFrame({"model": ["pointnet2", "gcn_contact", "dgcnn"], "ceiling_note": [above, f"{beat}; {above}", float("nan")]})
+    notes = cost.ceiling_notes(df)
+    assert notes == [above, f"GCN-Contact: {beat}"]  # once each, a model's own note under its paper name
+    caption = cost.cost_caption("batch 64", 5, notes)
+    assert caption.endswith(f"in bold. Note: {above}. Note: GCN-Contact: {beat}.")
+    assert cost.ceiling_notes(df.drop(columns="ceiling_note")) == [] and cost.cost_caption("x", 0).endswith("in bold.")
 
 
 def test_timed_row_names_its_machine_and_ceiling(tmp_path: Path) -> None:

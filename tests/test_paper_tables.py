@@ -16,7 +16,7 @@ import pytest
 
 from bench.core.experiments import EXPERIMENTS, RECALIBRATED_FILTERS, SWEEP_PROFILES, Variant, get_experiment
 from bench.core.store import RunStore
-from bench.report.captions import Facts, main_caption, thresholds
+from bench.report.captions import Facts, companion_caption, main_caption, mdd_text, thresholds
 from bench.report.experiment import build_table, frames, latex
 from bench.report.latex_table import MIDRULE, header_lines
 from bench.report.layout import LAYOUTS, layout
@@ -154,6 +154,39 @@ def test_captions_state_the_deviations(tmp_path: Path) -> None:
 def test_escaping_hostile_text() -> None:
     escaped = latex_escape(HOSTILE)
     assert escaped == r"a\&b\_c\%d\$e\#f\{g\}h\textasciitilde{}i\textasciicircum{}j\textbackslash{}k\textless{}l\textgreater{}m"
+    # OT1 prints | as an em dash; a Unicode minus is no text-mode glyph of the default fonts
+    assert latex_escape("|effect| < 5 %, −2") == r"\textbar{}effect\textbar{} \textless{} 5 \%, $-$2"
+
+
+def test_minimum_detectable_differences_print_two_significant_digits() -> None:
+    assert [mdd_text(v) for v in (1.0, 3.0, 1.14, 0.88, 0.0512, 9.96, 12.3, 104.2)] == [
+        "1.0",
+        "3.0",
+        "1.1",
+        "0.88",
+        "0.051",
+        "10",
+        "12",
+        "104",
+    ]
+    assert mdd_text(0.0) == "n/a (both rows agree on every sample)"  # a zero-width interval detects nothing
+
+
+def test_captions_explain_only_what_their_table_shows(tmp_path: Path) -> None:
+    exp1, exp2 = get_experiment("contactpose"), get_experiment("ho3d")
+    fr1, fr2 = [(exp1, table("contactpose", tmp_path / "1"))], [(exp2, table("ho3d", tmp_path / "2"))]
+    facts = Facts(CONVERGED, 3)
+    one, two = main_caption(layout("table1_contactpose"), fr1, facts), main_caption(layout("table2_ho3d"), fr2, facts)
+    assert "ADD-0.1D" not in one and "cm$^3$" not in one and "averaged over seeds" not in one  # hand errors only
+    assert r"ADD-0.1D in \%, coverage in \%, intersection in cm$^3$." in two
+    assert r"Ours after $\pm$: the standard deviation over test frames" in two  # Table 2's intersection cell
+    c1, c2 = companion_caption(layout("table1_contactpose"), fr1, facts), companion_caption(layout("table2_ho3d"), fr2, facts)
+    assert "untrained: the network with its initial weights" in c1 and "untrained" not in c2
+    assert "before refinement: the input" in c1 and "Initial Pose: the input" in c2 and "oracle (true contact): refinement" in c2
+    assert "PA: after Procrustes alignment" in c1
+    main, companion = latex(exp2, fr2[0][1], SMOKE, 1)
+    assert r"\caption[Error rates on \emph{HO-3D} (s2contact-bench).]{Error rates on" in main  # the list of tables' entry
+    assert r"\caption[Every measured row and column of Table 2 (s2contact-bench).]{" in companion
 
 
 def test_unknown_layout() -> None:

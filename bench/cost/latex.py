@@ -9,6 +9,7 @@ from collections.abc import Sequence
 import pandas as pd
 
 from bench.report.latex_table import header_lines, table_float, tabular
+from bench.report.names import model_name
 from bench.report.tables import latex_escape
 
 NUMBER = "S4"  # the supplementary material's Table 4 reports these costs
@@ -30,7 +31,7 @@ BLOCKS: tuple[tuple[Column, ...], ...] = (
         ("gflops", ("GFLOP/s", "fwd"), ".1f", False),
         ("gemm_gflops_ceiling", ("GFLOP/s", "GEMM"), ".1f", False),
         ("gemm_fraction", ("", "of GEMM"), ".1%", False),
-        ("train_ms_x", ("× PointNet++", "time"), ".2f", False),
+        ("train_ms_x", ("× PointNet++", "fwd+bwd"), ".2f", False),
     ),
 )
 
@@ -43,7 +44,7 @@ def _block(df: pd.DataFrame, columns: Sequence[Column]) -> list[str]:
         if bold and df[col].notna().any():
             least = latex_escape(format(df[col].min(), fmt))
             cells[col] = [rf"\textbf{{{v}}}" if v == least else v for v in cells[col]]
-    body = [[latex_escape(str(model)), *(cells[col][i] for col, *_ in present)] for i, model in enumerate(df["model"])]
+    body = [[latex_escape(model_name(str(model))), *(cells[col][i] for col, *_ in present)] for i, model in enumerate(df["model"])]
     head = header_lines(["model"], [tuple(latex_escape(t) for t in path) for _, path, _, _ in present])
     return tabular("l" + "r" * len(present), head, body)
 

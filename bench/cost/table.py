@@ -42,6 +42,7 @@ from bench.cost.counting import (
 )
 from bench.cost.latex import cost_latex
 from bench.report.claims import FORMS, MAC_BY_D, NOT_TESTABLE, TIMINGS, evaluate_cost_claims
+from bench.report.names import model_name
 from bench.report.tables import write_table
 from s2contact.util.cli import non_negative_int, parse_with_plugins, refuses, writable_dir
 from s2contact.util.device import resolve_device
@@ -193,14 +194,28 @@ def mac_by_d(impls: Sequence[str], work: Workload) -> pd.DataFrame:
     return pd.DataFrame(rows, columns=["backbone", "form", "d", "mac_gb", "batch", "points", "inputs"])
 
 
-def cost_caption(setting: str, repeats: int) -> str:
-    """The cost table's caption: what ran, and what each number is."""
+def cost_caption(setting: str, repeats: int, notes: Sequence[str] = ()) -> str:
+    """The cost table's caption: what ran, what each number is, and the measurement's `notes` (a GEMM
+    ceiling above the theoretical peak, a share not reported: `counting.ceiling_share`)."""
     return (
         f"Cost per backbone ({setting}). GMACs: fvcore multiply-adds; MAC: bytes every op reads and writes; peak: live "
         "tensors counted by PyTorch's MemTracker on fake tensors (the same on every device: not a device's memory); "
         + (f"times: medians of {repeats} repeats, every model timed in turn in one process; " if repeats > 0 else "")
         + "ratios against PointNet++; the least of each count and time in bold."
+        + "".join(f" Note: {n}." for n in notes)
     )
+
+
+def ceiling_notes(df: pd.DataFrame) -> list[str]:
+    """The distinct notes of `df`'s ``ceiling_note`` column (none without timings); a note on one
+    model's forward rate names the model."""
+    if "ceiling_note" not in df:
+        return []
+    notes: dict[str, None] = {}
+    for model, note in zip(df["model"], df["ceiling_note"], strict=True):
+        for part in note.split("; ") if isinstance(note, str) and note else ():
+            notes[f"{model_name(model)}: {part}" if part.startswith("forward") else part] = None
+    return list(notes)
 
 
 def print_claims(verdicts: pd.DataFrame) -> None:
@@ -357,7 +372,7 @@ def run_cost(run: CostRun, command: str | None = None) -> list[Path]:
     df, timings = measure_cases(cases_for(names, list(run.impls)), work, device, run.repeats)
     df = add_ratios(df, BASELINE).assign(commit=commit)
     by_d = mac_by_d(run.impls if "gcn_contact" in names else (), work).assign(commit=commit)
-    tex = cost_latex(df, cost_caption(header[2:], run.repeats), "tab:cost", made_by[2:-1])
+    tex = cost_latex(df, cost_caption(header[2:], run.repeats, ceiling_notes(df)), "tab:cost", made_by[2:-1])
     paths = [*write_table(df, run.out, "cost", tex)]
     paths.append(write_text_atomic(run.out / MAC_BY_D, by_d.to_csv(index=False)))
     paths.append(write_text_atomic(run.out / TIMINGS, timings.to_csv(index=False)))

@@ -8,9 +8,9 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field, fields
 
 from bench.core.configs import with_overrides
-from bench.core.experiments import SweepProfile
+from bench.core.experiments import ORACLE, SweepProfile
 from bench.report.layout import PaperLayout
-from bench.report.paper_table import DATASETS, TYPOS, Frames, row_labels
+from bench.report.paper_table import DATASETS, SHORT_LABELS, SPREAD, TYPOS, Frames, row_labels
 from bench.report.tables import latex_escape
 from s2contact.train.filters import FilterConfig
 
@@ -107,15 +107,40 @@ def simulated(layout: PaperLayout, frames: Frames) -> str:
     return " ".join(out)
 
 
+# the unit of each kind of column other than the hand errors, named as a caption states it
+UNITS = (("add_", r"ADD-0.1D in \%"), ("coverage", r"coverage in \%"), ("intersection", "intersection in cm$^3$"))
+
+
 def convention(frames: Frames) -> str:
-    """Which hand errors are Procrustes-aligned (the paper reports ContactPose without alignment)."""
+    """Which hand errors are Procrustes-aligned (the paper reports ContactPose without alignment), and
+    the units of the other columns the table has."""
     unaligned = {}
     for exp, _ in frames:
         for c in exp.columns:
             if c.published and not c.beside and "_joint" in c.metric:
                 unaligned.setdefault(c.metric.partition("_")[0], "unaligned" in c.metric)
     parts = [rf"\emph{{{DATASETS.get(s, s)}}} {'without alignment' if u else 'after Procrustes alignment'}" for s, u in unaligned.items()]
-    return f"Hand errors in mm: {', '.join(parts)}, as the paper reports them; ADD-0.1D and coverage in \\%, intersection in cm$^3$."
+    kinds = {c.metric.partition("_")[2] for exp, _ in frames for c in exp.columns if c.published}
+    units = [unit for prefix, unit in UNITS if any(k.startswith(prefix) for k in kinds)]
+    return f"Hand errors in mm: {', '.join(parts)}, as the paper reports them" + (f"; {', '.join(units)}." if units else ".")
+
+
+def spread(frames: Frames) -> str:
+    """What "±" after a measured mean is: the spread over test frames, as the paper prints it."""
+    if not any(c.metric.endswith(SPREAD) for exp, _ in frames for c in exp.columns):
+        return ""
+    return (
+        r"Ours after $\pm$: the standard deviation over test frames (as the paper's), averaged over seeds and shown at "
+        "its mean's precision; the spread over seeds is in the CSV."
+    )
+
+
+def mdd_text(value: float) -> str:
+    """A minimum detectable difference as a caption prints it: two significant digits (none dropped),
+    whole units from 10 up; a zero interval says that every sample agrees, not that any difference shows."""
+    if value == 0:
+        return "n/a (both rows agree on every sample)"
+    return f"{value:.0f}" if abs(value) >= 10 else f"{value:#.2g}".rstrip(".")
 
 
 def power(layout: PaperLayout, facts: Facts) -> str:
@@ -125,7 +150,7 @@ def power(layout: PaperLayout, facts: Facts) -> str:
         return ""
     labels = row_labels(layout)
     a, b = (labels.get(r, r) for r in layout.contrast)
-    values = ", ".join(f"{latex_escape(k)} {v:.2g}" for k, v in shown.items())
+    values = ", ".join(f"{latex_escape(k)} {mdd_text(v)}" for k, v in shown.items())
     return (
         f"Minimum detectable difference between {a} and {b} (paired bootstrap over samples and seeds, 95 \\%, "
         f"bench.report.bootstrap): {values}."
@@ -144,6 +169,7 @@ def main_caption(layout: PaperLayout, frames: Frames, facts: Facts) -> str:
         world(frames, facts),
         protocol(facts),
         convention(frames),
+        spread(frames),
         thresholds(frames, facts.profile),
         simulated(layout, frames),
         bold_rule(layout, frames),
@@ -152,21 +178,29 @@ def main_caption(layout: PaperLayout, frames: Frames, facts: Facts) -> str:
     return " ".join(p for p in parts if p) + typo(frames, layout)
 
 
-REFERENCES = (
-    "oracle (true contact): refinement towards the ground-truth contact, the ceiling",
-    "before refinement / Initial Pose: the input refinement starts from",
-    "untrained: the network with its initial weights, the floor",
-)
+def references(frames: Frames) -> str:
+    """What each reference row of the frames' experiments is (the companion holds them all)."""
+    variants = [v for exp, _ in frames for v in exp.variants]
+    inputs = dict.fromkeys(name for exp, _ in frames for name, _ in exp.reference_rows)
+    shown = []
+    if any(v.name == ORACLE.name for v in variants):
+        shown.append(f"{latex_escape(SHORT_LABELS[ORACLE.name])}: refinement towards the ground-truth contact, the ceiling")
+    shown += [f"{latex_escape(name)}: the input refinement starts from" for name in inputs]
+    if any(not v.trained and v.backbone is not None for v in variants):
+        shown.append("untrained: the network with its initial weights, the floor")
+    return f"References: {'; '.join(shown)}." if shown else ""
 
 
 def companion_caption(layout: PaperLayout, frames: Frames, facts: Facts) -> str:
     """The companion's caption: what it adds to the paper's table, and the same deviations."""
+    aligned = any(c.beside and "_joint" in c.metric for exp, _ in frames for c in exp.columns)
     parts = [
         f"Every measured row and column of Table {layout.number} (ours only), with the rows the paper does not have "
-        f"(other networks and references) and the columns it does not print; PA: after Procrustes alignment. "
-        f"References: {'; '.join(REFERENCES)}.",
+        f"(other networks and references) and the columns it does not print" + ("; PA: after Procrustes alignment." if aligned else "."),
+        references(frames),
         world(frames, facts),
         protocol(facts),
+        spread(frames),
         thresholds(frames, facts.profile),
         simulated(layout, frames),
         "Bold: the best trained network of each column within a block at the shown precision (ties all bold), never a reference.",

@@ -48,15 +48,16 @@ def tabular(align: str, head: list[str], body: Sequence[Line]) -> list[str]:
     return [rf"\begin{{tabular}}{{{align}}}", r"\toprule", *head, r"\midrule", *rows, r"\bottomrule", r"\end{tabular}"]
 
 
-def table_float(number: str, caption: str, label: str, lines: list[str], comment: str = "") -> str:
-    """A ``table`` float numbered `number` (the paper's; local to the float), its caption above."""
+def table_float(number: str, caption: str, label: str, lines: list[str], comment: str = "", short: str = "") -> str:
+    """A ``table`` float numbered `number` (the paper's; local to the float), its caption above;
+    `short`, where given, is its entry in a list of tables (the full caption runs to a paragraph)."""
     out = [f"% {comment}"] if comment else []
     out += [
         r"\begin{table}[t]",
         r"\centering",
         rf"\renewcommand{{\thetable}}{{{number}}}",
         rf"\setlength{{\tabcolsep}}{{{COLSEP}}}",
-        rf"\caption{{{caption}}}",
+        rf"\caption[{short}]{{{caption}}}" if short else rf"\caption{{{caption}}}",
         rf"\label{{{label}}}",
         FIT,
         *lines[:-1],

@@ -288,7 +288,8 @@ def main_latex(layout: PaperLayout, frames: Frames, caption: str, comment: str) 
     head, body = main_lines(layout, frames)
     stub = 1 + layout.tagged + layout.stacked
     lines = tabular(_align(stub, len(layout.columns)), head, body)
-    return table_float(layout.number, f"{layout.caption} {caption}", layout.label, lines, comment)
+    first = layout.caption.split(". ")[0].removesuffix(".")
+    return table_float(layout.number, f"{layout.caption} {caption}", layout.label, lines, comment, f"{first} (s2contact-bench).")
 
 
 def companion_latex(layout: PaperLayout, frames: Frames, caption: str, comment: str) -> str:
@@ -297,4 +298,5 @@ def companion_latex(layout: PaperLayout, frames: Frames, caption: str, comment: 
     width = len(body[0]) if body and body[0] is not MIDRULE else len(head)
     columns = len(_companion_columns(frames))
     lines = tabular(_align(width - columns, columns), head, body)
-    return table_float(f"{layout.number} (companion)", caption, f"{layout.label}-companion", lines, comment)
+    short = f"Every measured row and column of Table {layout.number} (s2contact-bench)."
+    return table_float(f"{layout.number} (companion)", caption, f"{layout.label}-companion", lines, comment, short)

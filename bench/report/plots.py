@@ -35,6 +35,7 @@ import numpy as np
 from bench.core.experiments import SWEEP_PROFILES, SweepProfile, Variant, get_experiment
 from bench.core.store import RunRecord, RunStore
 from bench.report.experiment import commits
+from bench.report.names import BACKBONE_NAMES
 from bench.report.published import published
 from s2contact.util.cli import parse_with_plugins, refuses
 from s2contact.util.io import read_csv_checked, write_bytes_atomic
@@ -42,14 +43,6 @@ from s2contact.util.io import read_csv_checked, write_bytes_atomic
 ABLATIONS = {"ablation_k": "k", "ablation_d": "d", "ablation_combined": "k"}
 DPI = 300
 PRINT_STYLE = {"font.size": 8, "axes.titlesize": 9, "axes.labelsize": 8, "legend.fontsize": 7, "xtick.labelsize": 7, "ytick.labelsize": 7}
-# the paper's names of the registered backbones (a plug-in backbone shows its registry id)
-BACKBONE_NAMES = {
-    "pointnet": "PointNet",
-    "pointnet2": "PointNet++",
-    "dgcnn": "DGCNN",
-    "gcn_contact": "GCN-Contact",
-    "gcn_contact_combined": "GCN-Contact\n(combined K-NN)",
-}
 # one colour per pseudo-label filter in every panel and figure (accepted labels are black)
 FILTER_COLORS = {"chamfer": "tab:blue", "penetration": "tab:orange", "ssim": "tab:green"}
 SEED_STYLES = ("-", "--", ":", "-.")  # seed s draws with SEED_STYLES[s % 4]; the colour says the model
@@ -129,7 +122,7 @@ def plot_ablation(store: RunStore, experiment: str, profile: SweepProfile, seeds
 
 def backbone_label(model: str, config: object = None) -> str:
     """The paper's name of a backbone (a plug-in's registry id), with its config variant below."""
-    return BACKBONE_NAMES.get(model, model) + (f"\n{config}" if isinstance(config, str) and config else "")
+    return BACKBONE_NAMES.get(model, model).replace(" (", "\n(") + (f"\n{config}" if isinstance(config, str) and config else "")
 
 
 def plot_cost(cost_csv: Path, out: Path) -> Path | None:

@@ -24,6 +24,8 @@ _LATEX_ESCAPES = {
     "^": r"\textasciicircum{}",
     "<": r"\textless{}",
     ">": r"\textgreater{}",
+    "|": r"\textbar{}",
+    "−": r"$-$",
     "×": r"$\times$",
     "±": r"$\pm$",
     "³": r"$^3$",

@@ -18,6 +18,12 @@ TEX_COLUMNS: dict[bool, tuple[tuple[str, str], ...]] = {
     False: (("metric", "66pt"), ("test", "66pt"), ("verdict", ""), ("effect", ""), ("paper (A vs B)", "76pt")),
 }
 HEADING_WIDTH, WHY_WIDTH = "300pt", "128pt"  # a claim's wording across the columns; why a claim is not testable
+FLOAT_PREFIX = {True: "C", False: "P"}  # float numbers C1, C2 ... (measured) and P1 ... (on the paper's numbers): both fit one document
+
+
+def _text(text: str) -> str:
+    """Plain `text` as LaTeX, the method's name as the paper typesets it (S$^2$Contact)."""
+    return latex_escape(text).replace("S2Contact", r"S$^2$Contact")
 
 
 def _wrap(text: str, width: str) -> str:
@@ -27,7 +33,7 @@ def _wrap(text: str, width: str) -> str:
 
 def _heading(text: str, line: int, span: int) -> str:
     """A claim's wording and its paper line, across `span` columns."""
-    wording = _wrap(rf"\textit{{{latex_escape(text)}}} (line {line})", HEADING_WIDTH)
+    wording = _wrap(rf"\textit{{{_text(text)}}} (line {line})", HEADING_WIDTH)
     return rf"\multicolumn{{{span}}}{{l}}{{{wording}}}"
 
 
@@ -42,22 +48,30 @@ def _digits(r: pd.Series) -> int:
     return decimals((r["high"] - r["low"]) / 2 / 1.96, 3)
 
 
+def _number(value: float, digits: int) -> str:
+    """`value` at `digits` decimals as LaTeX: a minus sign in math mode, and no "-0" for a value that rounds to zero."""
+    text = f"{value:.{digits}f}"
+    if float(text) == 0:
+        return text.lstrip("-")
+    return f"$-${text[1:]}" if text.startswith("-") else text
+
+
 def _cells(r: pd.Series, measured: bool) -> list[str]:
     (_, w_metric), (_, w_test), _, (_, w_effect), (_, w_last) = TEX_COLUMNS[measured]
     cells = [
         _wrap(latex_escape(r["metric"].replace("_", " ")), w_metric),
-        _wrap(latex_escape(r["bound"]), w_test),
+        _wrap(_text(r["bound"]), w_test),
         latex_escape(r["status"]),
     ]
     if pd.isna(r["effect"]):
         return [*cells, rf"\multicolumn{{2}}{{l}}{{{_wrap(latex_escape(r['why']), WHY_WIDTH)}}}"]
     if measured:
         k = _digits(r)
-        effect = f"{r['effect']:.{k}f} [{r['low']:.{k}f}, {r['high']:.{k}f}]"
-        last = "" if pd.isna(r["mdd"]) else f"{r['mdd']:.{k}f}"
+        effect = f"{_number(r['effect'], k)} [{_number(r['low'], k)}, {_number(r['high'], k)}]"
+        last = "" if pd.isna(r["mdd"]) else _number(r["mdd"], k)
     else:
-        effect, last = f"{r['effect']:.3f}", r["paper"]
-    return [*cells, _wrap(latex_escape(effect), w_effect), _wrap(latex_escape(last), w_last)]
+        effect, last = _number(r["effect"], 3), latex_escape(r["paper"])
+    return [*cells, _wrap(effect, w_effect), _wrap(last, w_last)]
 
 
 def latex(df: pd.DataFrame, title: str, stem: str, measured: bool) -> str:
@@ -81,6 +95,6 @@ def latex(df: pd.DataFrame, title: str, stem: str, measured: bool) -> str:
             n += 1
             chunks = -(-len(claims) // CLAIMS_PER_FLOAT)
             part_of = f" ({part // CLAIMS_PER_FLOAT + 1} of {chunks})" if chunks > 1 else ""
-            caption = latex_escape(f"{title}: {group}{part_of}.")
-            floats.append(table_float(f"C{n}", caption, f"tab:{stem}-{n}", tabular(align, head, body)))
+            caption = _text(f"{title}: {group}{part_of}.")
+            floats.append(table_float(f"{FLOAT_PREFIX[measured]}{n}", caption, f"tab:{stem}-{n}", tabular(align, head, body)))
     return "\n".join(floats)
