@@ -16,7 +16,6 @@ from bench.core.store import git_commit, short_commit
 from bench.cost import table as cost
 from bench.cost.counting import MemoryAccessCounter, Workload, ceiling_share, count_flops, count_memory_access, peak_memory
 from bench.report import claims as paper_claims
-from bench.report.tables import booktabs
 from s2contact.util.device import resolve_device
 from s2contact.util.io import write_bytes_atomic, write_text_atomic
 
@@ -215,19 +214,6 @@ def test_cli_rejects_unknown_backbone(tmp_path: Path, capsys: pytest.CaptureFixt
         cost.main(["--backbones", "nope", "--repeats", "0", "--out", str(tmp_path)])
     assert exit_.value.code == 2 and "unknown backbone(s) nope" in capsys.readouterr().err
     assert not (tmp_path / "cost.csv").exists()
-
-
-def test_booktabs_bolds_best_and_escapes() -> None:
-    df = pd.DataFrame({"model": ["a_b", "c"], "ms": [2.0, 1.0]})
-    tex = booktabs(df, "cap 5%", "tab:x", {"ms": ".1f"}, bold_min=["ms"])
-    assert r"a\_b & 2.0 \\" in tex and r"c & \textbf{1.0} \\" in tex and r"cap 5\%" in tex
-
-
-def test_booktabs_bolds_ties_at_display_precision() -> None:
-    """1.04 and 1.01 both print 1.0: both bold; 1.06 prints 1.1 and is not (the best was chosen unrounded)."""
-    df = pd.DataFrame({"model": ["a", "b", "c"], "ms": [1.04, 1.01, 1.06]})
-    tex = booktabs(df, "cap", "tab:x", {"ms": ".1f"}, bold_min=["ms"])
-    assert r"a & \textbf{1.0} \\" in tex and r"b & \textbf{1.0} \\" in tex and r"c & 1.1 \\" in tex
 
 
 def test_write_text_atomic_leaves_no_partial_file(tmp_path: Path) -> None:

@@ -378,18 +378,9 @@ def test_published_tables_shape(table: str) -> None:
     assert int(df.isna().sum().sum()) == MISSING.get(table, 0)
     entries = [p for p in pub.PUBLISHED if p.table == table]
     assert len(entries) == df.size - MISSING.get(table, 0)
-    assert pub.cite(table) == f"S2Contact (Tse et al., ECCV 2022), Table {pub.TABLES[table]}"
-    long = pub.published_long()
-    assert (
-        long[long.table == table]
-        .pivot(index="row", columns="column", values="value")
-        .reindex(index=df.index, columns=df.columns)
-        .equals(df)
-    )
 
 
-def test_cite_and_unknown_table() -> None:
-    assert pub.cite("table4_ablation") == "S2Contact (Tse et al., ECCV 2022), Table 4"
+def test_source_and_unknown_table() -> None:
     assert pub.SOURCE == "Tse et al., S2Contact, ECCV 2022"
     with pytest.raises(KeyError, match="table4_ablation"):
         pub.published("table9")

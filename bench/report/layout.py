@@ -64,10 +64,6 @@ class PaperLayout:
     def tagged(self) -> bool:
         return any(b.tag for b in self.blocks)
 
-    @property
-    def transposed(self) -> bool:
-        return any(c.row for c in self.columns)
-
 
 _DOWN, _UP = r"$\downarrow$", r"$\uparrow$"
 _HAND = (Col("joint", ("Hand error", rf"joint {_DOWN}")), Col("mesh", ("Hand error", rf"mesh {_DOWN}")))

@@ -4,7 +4,7 @@ Source: Tse et al., "S2Contact: Graph-based Network for 3D Hand-Object Contact E
 Semi-Supervised Learning", ECCV 2022; transcribed from the paper's LaTeX. Each number is one
 `Published` (table, row, column, value, printed text); `published(table)` gives one table as a
 DataFrame (index ``row`` in the paper's order, columns in the order below, NaN where the paper prints
-"-"); `cite(table)` the citation for a caption.
+"-").
 
 Units: hand errors (``*joint``, ``*mesh``) are mean end-point errors in mm (lower is better);
 ``add_*`` is the object ADD-0.1D score in % (higher is better); ``coverage`` is contact coverage in %
@@ -207,19 +207,9 @@ def published(table: str) -> pd.DataFrame:
     return df
 
 
-def published_long() -> pd.DataFrame:
-    """Every published number as a tidy frame: table, row, column, value, printed, bold."""
-    return pd.DataFrame([vars(p) for p in PUBLISHED], columns=["table", "row", "column", "value", "printed", "bold"])
-
-
 def lookup(table: str, row: str | None, column: str) -> Published | None:
     """The paper's number at (`row`, `column`) of `table`, or None where it prints none."""
     return next((p for p in PUBLISHED if p.table == table and p.row == row and p.column == column), None)
-
-
-def cite(table: str) -> str:
-    """E.g. ``S2Contact (Tse et al., ECCV 2022), Table 4``."""
-    return f"S2Contact (Tse et al., ECCV 2022), Table {TABLES[_check(table)]}"
 
 
 UNITS: dict[str, str] = {

@@ -1,4 +1,4 @@
-"""Tables as CSV and booktabs LaTeX, written atomically."""
+"""Tables as CSV and their LaTeX, written atomically; LaTeX escaping for every generated table."""
 
 from __future__ import annotations
 
@@ -35,44 +35,6 @@ _LATEX_ESCAPES = {
 def latex_escape(text: str) -> str:
     """`text` as LaTeX that prints it (every special character, and < > that OT1 prints as ¡ ¿)."""
     return "".join(_LATEX_ESCAPES.get(ch, ch) for ch in text)
-
-
-def booktabs(
-    df: pd.DataFrame,
-    caption: str,
-    label: str,
-    formats: dict[str, str] | None = None,
-    bold_min: Sequence[str] = (),
-    bold_max: Sequence[str] = (),
-) -> str:
-    """A booktabs ``table`` of `df`: numbers through `formats` (column -> format spec), the best value
-    of each `bold_min` / `bold_max` column in bold, first column left-aligned."""
-    formats = formats or {}
-    best: dict[str, object] = {c: df[c].min() for c in bold_min if c in df} | {c: df[c].max() for c in bold_max if c in df}
-
-    def shown(col: str, value: object) -> str:
-        return format(value, formats[col]) if col in formats and not isinstance(value, str) else str(value)
-
-    def cell(col: str, value: object) -> str:
-        if isinstance(value, float) and pd.isna(value):
-            return "--"
-        text = latex_escape(shown(col, value))
-        # bold at display precision: every row that prints the best value is bold, ties together
-        return rf"\textbf{{{text}}}" if col in best and shown(col, value) == shown(col, best[col]) else text
-
-    lines = [
-        r"\begin{table}[t]",
-        r"\centering",
-        rf"\caption{{{latex_escape(caption)}}}",
-        rf"\label{{{label}}}",
-        r"\begin{tabular}{l" + "r" * (len(df.columns) - 1) + "}",
-        r"\toprule",
-        " & ".join(latex_escape(str(c)) for c in df.columns) + r" \\",
-        r"\midrule",
-    ]
-    lines += [" & ".join(cell(c, row[c]) for c in df.columns) + r" \\" for _, row in df.iterrows()]
-    lines += [r"\bottomrule", r"\end{tabular}", r"\end{table}", ""]
-    return "\n".join(lines)
 
 
 def write_table(df: pd.DataFrame, out_dir: str | Path, stem: str, latex: str) -> tuple[Path, Path]:
