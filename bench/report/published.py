@@ -11,7 +11,7 @@ Units: hand errors (``*joint``, ``*mesh``) are mean end-point errors in mm (lowe
 (higher is better); ``intersection_mean`` / ``intersection_std`` are the hand-object intersection volume
 in cm³ (the paper's "mean ± std"; lower is better). `UNITS` and `better` say the same per column.
 
-Tables, rows and columns (rows named as below; `PAPER_LABELS` gives the label printed where it differs):
+Tables, rows and columns (rows named as below; `bench.report.layout` holds the labels the paper prints):
 
 ``table1_contactpose`` (Table 1, hand error in mm, refining ContactPose grasps; the paper's layout is
 transposed, datasets as rows and models as column groups):
@@ -24,7 +24,7 @@ transposed, datasets as rows and models as column groups):
     ``intersection_mean``, ``intersection_std``.
 ``table3_dexycb`` (Table 3, cross-dataset generalisation on DexYCB; same columns as Table 2):
     rows ``w/o semi-supervised``, ``semi-supervised``.
-``table4_ablation`` (Table 4, GCN-Contact design choices; `TABLE4_GROUPS`):
+``table4_ablation`` (Table 4, GCN-Contact design choices):
     rows (a) ``K=5``, ``K=10``, ``K=15`` (K neighbours, no dilation), (b) ``d=2``, ``d=4``, ``d=6``
     (dilation with K=10), (c) ``K*=5``, ``K*=10``, ``K*=25`` (one combined K-NN, d=4);
     columns ``contactpose_joint``, ``contactpose_mesh`` (ContactPose), ``ho3d_joint``, ``ho3d_mesh``,
@@ -136,12 +136,6 @@ _GRID: dict[str, dict[str, tuple[str, ...]]] = {
     },
 }
 
-TABLE4_GROUPS: dict[str, tuple[str, ...]] = {
-    "a": ("K=5", "K=10", "K=15"),  # K neighbours, no dilation
-    "b": ("d=2", "d=4", "d=6"),  # dilation d, K=10
-    "c": ("K*=5", "K*=10", "K*=25"),  # combined K-NN, d=4
-}
-
 # The rows the paper prints in bold, every cell of each (its LaTeX has \\textbf on all of them and on no
 # other cell): reproduced as printed, never recomputed (Table 5 bolds w/ semi although w/o L_Cham's
 # hand errors are lower; Table 4 bolds K*=10 only, not its tie 11.97 with K*=25).
@@ -151,19 +145,6 @@ BOLD_ROWS: dict[str, tuple[str, ...]] = {
     "table3_dexycb": ("semi-supervised",),
     "table4_ablation": ("K=10", "d=4", "K*=10"),
     "table5_ablation_ssl": ("w/ semi",),
-}
-
-# Labels the paper prints where they differ from the row names here (citations dropped).
-PAPER_LABELS: dict[tuple[str, str], str] = {
-    ("table1_contactpose", "GCN-Contact"): "Ours",
-    ("table1_contactpose", "DGCNN"): "DGCNN [Wang et al.]",
-    ("table2_ho3d", "Initial Pose"): "Initial Pose [Hasson et al.]",
-    ("table2_ho3d", "ContactOpt"): "ContactOpt [Grady et al.]",
-    ("table2_ho3d", "S2Contact"): "Ours",
-    ("table5_ablation_ssl", "w/o L_Cham"): "w/o $\\mathcal{L}_{Cham}$",
-    ("table5_ablation_ssl", "w/o L_SDF"): "w/o $\\mathcal{L}_{SDF}$",
-    ("table5_ablation_ssl", "w/o L_cont"): "w/o $\\mathcal{L}_{cont}$",
-    ("table5_ablation_ssl", "w/o L_SSIM"): "w/o $\\mathcal{L}_{SSIM}$",
 }
 
 # Numbers the paper gives in its text, not in a table, as (table, row, column, printed): Sec. 5.2's mean
