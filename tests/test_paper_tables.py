@@ -183,7 +183,11 @@ def test_captions_explain_only_what_their_table_shows(tmp_path: Path) -> None:
     c1, c2 = companion_caption(layout("table1_contactpose"), fr1, facts), companion_caption(layout("table2_ho3d"), fr2, facts)
     assert "untrained: the network with its initial weights" in c1 and "untrained" not in c2
     assert "before refinement: the input" in c1 and "Initial Pose: the input" in c2 and "oracle (true contact): refinement" in c2
-    assert "PA: after Procrustes alignment" in c1
+    assert "PA: after Procrustes alignment" in c1 and "the true hand itself" not in c1  # no measured input here
+    before = table("contactpose", tmp_path / "3")
+    before.loc[before["row"] == "before refinement", ["perturbed_joint_unaligned_mm", "contactpose_joint_unaligned_mm"]] = [80.0, 0.0]
+    c3 = companion_caption(layout("table1_contactpose"), [(exp1, before)], facts)
+    assert r"before refinement: the input refinement starts from (on \emph{ContactPose} the true hand itself, hence 0)" in c3
     main, companion = latex(exp2, fr2[0][1], SMOKE, 1)
     assert r"\caption[Error rates on \emph{HO-3D} (s2contact-bench).]{Error rates on" in main  # the list of tables' entry
     assert r"\caption[Every measured row and column of Table 2 (s2contact-bench).]{" in companion

@@ -178,6 +178,19 @@ def main_caption(layout: PaperLayout, frames: Frames, facts: Facts) -> str:
     return " ".join(p for p in parts if p) + typo(frames, layout)
 
 
+def _at_truth(frames: Frames, row: str) -> str:
+    """Where input row `row` has no hand error (the set refines the true hand itself), said so."""
+    zero = {
+        c.metric.partition("_")[0]
+        for exp, df in frames
+        if "row" in df
+        for c in exp.columns
+        if "_joint" in c.metric and not c.beside and c.metric in df and (df.loc[df["row"] == row, c.metric] == 0).any()
+    }
+    sets = ", ".join(rf"\emph{{{DATASETS.get(s, s)}}}" for s in sorted(zero))
+    return f" (on {sets} the true hand itself, hence 0)" if zero else ""
+
+
 def references(frames: Frames) -> str:
     """What each reference row of the frames' experiments is (the companion holds them all)."""
     variants = [v for exp, _ in frames for v in exp.variants]
@@ -185,7 +198,7 @@ def references(frames: Frames) -> str:
     shown = []
     if any(v.name == ORACLE.name for v in variants):
         shown.append(f"{latex_escape(SHORT_LABELS[ORACLE.name])}: refinement towards the ground-truth contact, the ceiling")
-    shown += [f"{latex_escape(name)}: the input refinement starts from" for name in inputs]
+    shown += [f"{latex_escape(name)}: the input refinement starts from{_at_truth(frames, name)}" for name in inputs]
     if any(not v.trained and v.backbone is not None for v in variants):
         shown.append("untrained: the network with its initial weights, the floor")
     return f"References: {'; '.join(shown)}." if shown else ""
