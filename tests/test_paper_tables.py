@@ -119,6 +119,7 @@ def test_table4_is_one_table_with_three_blocks(tmp_path: Path) -> None:
     assert main.count(r"\begin{table}") == 1 and r"\renewcommand{\thetable}{4}" in main and r"\label{table:ab_graph}" in main
     assert r"\renewcommand{\thetable}{4 (companion)}" in companion
     assert companion.split(r"\begin{tabular}")[1].count("oracle (true contact)") == 1  # the shared references once
+    assert "untrained $K=10$ & " in companion and "untrained K=10" not in companion  # as the paper writes its K = 10 row
 
 
 def test_header_groups_are_underlined() -> None:

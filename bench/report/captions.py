@@ -197,7 +197,7 @@ def references(frames: Frames) -> str:
     inputs = dict.fromkeys(name for exp, _ in frames for name, _ in exp.reference_rows)
     shown = []
     if any(v.name == ORACLE.name for v in variants):
-        shown.append(f"{latex_escape(SHORT_LABELS[ORACLE.name])}: refinement towards the ground-truth contact, the ceiling")
+        shown.append(f"{SHORT_LABELS[ORACLE.name]}: refinement towards the ground-truth contact, the ceiling")
     shown += [f"{latex_escape(name)}: the input refinement starts from{_at_truth(frames, name)}" for name in inputs]
     if any(not v.trained and v.backbone is not None for v in variants):
         shown.append("untrained: the network with its initial weights, the floor")

@@ -207,7 +207,9 @@ def main_lines(layout: PaperLayout, frames: Frames) -> tuple[list[str], list[Lin
 
 
 _GROUPS = (("joint", "Hand error"), ("mesh", "Hand error"), ("add_", "ADD-0.1D"), ("coverage", "Contact"), ("intersection", "Contact"))
-SHORT_LABELS = {ORACLE.name: "oracle (true contact)"}  # the companion's label column stays narrow
+# the companion's LaTeX labels of rows the paper does not print, where the row's name is not one: the
+# label column stays narrow, and Table 4's untrained row reads as its K = 10 row does
+SHORT_LABELS = {ORACLE.name: "oracle (true contact)", "untrained K=10": "untrained $K=10$"}
 
 
 def companion_header(c: Column) -> tuple[str, str]:
@@ -252,7 +254,7 @@ def companion_lines(layout: PaperLayout, frames: Frames) -> tuple[list[str], lis
         by_row, kinds, paper_rows = df.set_index("row"), row_kinds(exp), _paper_rows(exp)
         networks = {v.name for v in exp.variants if v.backbone is not None}
         own = [n for n in by_row.index if n in networks]
-        name = {n: labels.get(paper_rows.get(n, ""), latex_escape(SHORT_LABELS.get(n, n))) for n in by_row.index}
+        name = {n: labels.get(paper_rows.get(n, ""), SHORT_LABELS.get(n, latex_escape(n))) for n in by_row.index}
         tag = next((tags[paper_rows[n]] for n in own if paper_rows.get(n) in tags), "")
         blocks.append((tag, [(name[n], by_row.loc[n], kinds[n]) for n in own]))
         if not shared:
