@@ -66,8 +66,14 @@ def test_figures_from_constructed_records(tmp_path: Path) -> None:
 
 
 def test_one_colour_per_model_a_style_per_seed_and_at_most_four_panels_a_row() -> None:
-    names = [f"model {i}" for i in range(12)]  # more models than tab10 has colours
-    assert len(set(model_colors(names).values())) == 12 and len(set(model_colors(names[:3]).values())) == 3
+    plugins = [(f"model {i}", None) for i in range(12)]  # more models than the palette's eight colours
+    assert len(set(model_colors(plugins).values())) == 12 and len(set(model_colors(plugins[:3]).values())) == 3
+    # a backbone keeps its colour from figure to figure (Table 1's Baseline is Table 2's ContactOpt); a
+    # second model of one backbone takes a free colour
+    table1 = model_colors([("Baseline", "pointnet2"), ("DGCNN", "dgcnn"), ("GCN-Contact", "gcn_contact")])
+    table2 = model_colors([("ContactOpt", "pointnet2"), ("GCN-Contact w/o semi", "gcn_contact"), ("S2Contact", "gcn_contact")])
+    assert table1["Baseline"] == table2["ContactOpt"] and table1["GCN-Contact"] == table2["GCN-Contact w/o semi"]
+    assert len(set(table2.values())) == 3
     assert len(set(SEED_STYLES)) == len(SEED_STYLES) >= 3
     assert grid(15) == (4, 4) and grid(3) == (1, 3) and grid(4) == (1, 4) and grid(5) == (2, 4)
 

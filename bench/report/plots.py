@@ -22,6 +22,8 @@ from __future__ import annotations
 import argparse
 import io
 import logging
+import re
+import textwrap
 from pathlib import Path
 
 import matplotlib
@@ -30,23 +32,29 @@ from bench.core.cli import report_store, shared_parser
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt
+import matplotlib.ticker
 import numpy as np
 
 from bench.core.experiments import SWEEP_PROFILES, SweepProfile, Variant, get_experiment
 from bench.core.store import RunRecord, RunStore
 from bench.report.experiment import commits
-from bench.report.names import BACKBONE_NAMES
-from bench.report.published import published
+from bench.report.names import BACKBONE_NAMES, model_colors
+from bench.report.paper_table import DATASETS
+from bench.report.published import TABLES, published
 from s2contact.util.cli import parse_with_plugins, refuses
 from s2contact.util.io import read_csv_checked, write_bytes_atomic
 
 ABLATIONS = {"ablation_k": "k", "ablation_d": "d", "ablation_combined": "k"}
+ABLATION_LABELS = {"ablation_k": "$K$ (neighbours)", "ablation_d": "$d$ (dilation)", "ablation_combined": "$K^*$ (combined neighbours)"}
 DPI = 300
 PRINT_STYLE = {"font.size": 8, "axes.titlesize": 9, "axes.labelsize": 8, "legend.fontsize": 7, "xtick.labelsize": 7, "ytick.labelsize": 7}
 # one colour per pseudo-label filter in every panel and figure (accepted labels are black)
-FILTER_COLORS = {"chamfer": "tab:blue", "penetration": "tab:orange", "ssim": "tab:green"}
+FILTER_COLORS = {"chamfer": "#0072B2", "penetration": "#E69F00", "ssim": "#009E73"}  # Okabe-Ito
+FILTER_LOSSES = {"chamfer": "L_Cham", "penetration": "L_SDF", "ssim": "L_SSIM"}  # Table 5's name of each filter
 SEED_STYLES = ("-", "--", ":", "-.")  # seed s draws with SEED_STYLES[s % 4]; the colour says the model
 PANELS_PER_ROW = 4
+FULL_WIDTH, COLUMN_WIDTH = 6.9, 3.3  # inches: a two-column paper's text and column widths, so 8 pt prints as 8 pt
+FOOTER_PT = 6
 HAND_COLOR, INPUT_COLOR, OBJECT_COLOR = np.array([0.95, 0.6, 0.35]), np.array([0.5, 0.85, 0.5]), np.array([0.55, 0.65, 0.85])
 matplotlib.rcParams.update(PRINT_STYLE)
 
@@ -57,8 +65,10 @@ log = logging.getLogger(__name__)
 def save_figure(fig: plt.Figure, path: Path, provenance: str) -> Path:
     """Write `fig` as ``path`` (PNG, `DPI`) and beside it as PDF, with its provenance (command,
     profile, seeds, commits) in a footer and in each file's metadata; returns the PNG's path."""
+    fig.draw_without_rendering()  # a constrained layout places its axes and legends at draw time
     lowest = fig.get_tightbbox(fig.canvas.get_renderer()).y0 / fig.get_figheight()  # below every legend and label
-    fig.text(0.0, min(lowest, 0.0) - 0.01, provenance, fontsize=5, color="grey", ha="left", va="top")
+    gap = 1.5 * FOOTER_PT / 72 / fig.get_figheight()  # a line and a half of the footer's type below the lowest artist
+    fig.text(0.0, min(lowest, 0.0) - gap, provenance, fontsize=FOOTER_PT, color="grey", ha="left", va="top")
     for suffix, meta in (
         (".pdf", {"Creator": "s2contact-bench", "Subject": provenance}),
         (".png", {"Software": "s2contact-bench", "Description": provenance}),
@@ -90,9 +100,9 @@ def plot_ablation(store: RunStore, experiment: str, profile: SweepProfile, seeds
         return None
     paper = published(exp.published_table)
     sets = list(dict.fromkeys(c.metric.split("_", 1)[0] for c in exp.columns if "_joint" in c.metric))
-    fig, axes = plt.subplots(1, len(sets), figsize=(4.5 * len(sets), 3.4), squeeze=False)
+    fig, axes = plt.subplots(1, len(sets), figsize=(min(FULL_WIDTH, COLUMN_WIDTH * len(sets)), 2.6), squeeze=False)
     for ax, name in zip(axes[0], sets):
-        for kind, marker in (("joint", "o"), ("mesh", "s")):
+        for kind, marker, above in (("joint", "o", True), ("mesh", "s", False)):
             col = next(c for c in exp.columns if c.metric.startswith(f"{name}_{kind}") and c.published and not c.beside)
             metric = col.metric
             by_x: dict[float, list[float]] = {}
@@ -106,17 +116,23 @@ def plot_ablation(store: RunStore, experiment: str, profile: SweepProfile, seeds
             mean = [np.nanmean(by_x[x]) for x in xs]
             std = [np.nanstd(by_x[x], ddof=1) if len(by_x[x]) > 1 else 0.0 for x in xs]
             line = ax.errorbar(xs, mean, yerr=std, marker=marker, capsize=3, label=f"{kind} (measured)")
-            for x, y in zip(xs, mean):  # each marker labelled with its value, as the table prints it (mm)
-                ax.annotate(f"{y:.1f}", (x, y), xytext=(4, 3), textcoords="offset points", fontsize=6, color=line[0].get_color())
+            for x, y in zip(xs, mean):  # each marker labelled with its value, as the table prints it (mm); joint above, mesh below
+                offset, va = ((4, 3), "bottom") if above else ((4, -3), "top")
+                ax.annotate(f"{y:.1f}", (x, y), xytext=offset, textcoords="offset points", fontsize=6, va=va, color=line[0].get_color())
             if marks:
                 mx = sorted(marks)
                 ax.plot(mx, [marks[x] for x in mx], marker=marker, ls="--", mfc="none", color=line[0].get_color(), label=f"{kind} (paper)")
         aligned = "unaligned" if "unaligned" in metric else "Procrustes-aligned"
-        xlabel = param.upper() if param == "k" else param
-        ax.set(xlabel=xlabel, ylabel=f"hand error (mm, {aligned})", title=f"{exp.name}: {name} test split")
+        ax.set(xlabel=ABLATION_LABELS[experiment], ylabel=f"hand error (mm, {aligned})", title=f"{DATASETS.get(name, name)}-like test set")
+        ax.set_xticks(xs)
         ax.grid(alpha=0.3)
-        ax.legend(fontsize=7)
-    fig.suptitle(f"profile {profile.name}, {seeds} seed(s)", fontsize=8)
+        handles, labels = ax.get_legend_handles_labels()
+        order = sorted(range(len(labels)), key=lambda i: "(paper)" in labels[i])  # measured first, then the paper's
+        ax.legend([handles[i] for i in order], [labels[i] for i in order], fontsize=6)
+    fig.suptitle(
+        f"Table {TABLES[exp.published_table]}: profile {profile.name}, mean and std over {seeds} seed(s), the paper dashed", fontsize=8
+    )
+    fig.tight_layout()
     return save_figure(fig, out / "figures" / f"{experiment}.png", _provenance(profile, seeds, [r for _, r in pairs]))
 
 
@@ -142,22 +158,22 @@ def plot_cost(cost_csv: Path, out: Path) -> Path | None:
     columns[-1] = ("peak_train_mib", f"peak training memory (GiB, {'counted on CPU' if device == 'cpu' else device})", 1 / 1024)
     fig, axes = plt.subplots(2, 2, figsize=(7.0, 5.4))
     labels = [backbone_label(m, c).replace("\n", " ") for m, c in zip(df["model"], df["config"])]
-    colors = model_colors(labels)
+    colors = model_colors(list(zip(labels, df["model"], strict=True)))
     for ax, (col, title, scale) in zip(axes.ravel(), columns):
         ax.bar(range(len(df)), df[col] * scale, color=[colors[name] for name in labels])
         ax.set_xticks(range(len(df)), labels, rotation=30, ha="right", rotation_mode="anchor")
         ax.set_title(title)
         ax.ticklabel_format(axis="y", style="plain", useOffset=False)
         ax.grid(axis="y", alpha=0.3)
-    fig.suptitle(f"batch {df['batch'].iloc[0]}, {df['points'].iloc[0]} points, {df['device'].iloc[0]} ({cost_csv.name})")
+    fig.suptitle(f"batch {df['batch'].iloc[0]}, {df['points'].iloc[0]} points per cloud, measured on {device}")
     fig.tight_layout()
-    return save_figure(fig, out / "figures" / "cost.png", f"python -m bench.cost (read from {cost_csv.name})")
+    made = " ".join(sorted(set(df["commit"].astype(str)))) if "commit" in df else "not recorded"
+    return save_figure(fig, out / "figures" / "cost.png", f"python -m bench.cost (read from {cost_csv.name}, commit {made})")
 
 
-def model_colors(names: list[str]) -> dict[str, tuple]:
-    """One colour per model (row name), in the experiment's order: tab10, then tab20 past ten models."""
-    cmap = plt.get_cmap("tab10" if len(names) <= 10 else "tab20")
-    return {name: cmap(i % cmap.N) for i, name in enumerate(names)}
+def mathtext(name: str) -> str:
+    """A row name with its loss terms as the paper typesets them: ``w/o L_Cham`` -> w/o $\\mathcal{L}_{Cham}$."""
+    return re.sub(r"L_(\w+)", r"$\\mathcal{L}_{\1}$", name)
 
 
 def grid(panels: int) -> tuple[int, int]:
@@ -172,12 +188,14 @@ def plot_training(store: RunStore, experiment: str, profile: SweepProfile, seeds
     pairs = [(v, r) for v, r in _records(store, experiment, profile, seeds) if r.extra.history]
     if not pairs:
         return None
-    colors = model_colors(list(dict.fromkeys(v.name for v, _ in pairs)))
-    fig, (ax_t, ax_v) = plt.subplots(1, 2, figsize=(10, 3.6))
+    colors = model_colors(list(dict.fromkeys((v.name, v.backbone) for v, _ in pairs)))
+    fig, (ax_t, ax_v) = plt.subplots(1, 2, figsize=(FULL_WIDTH, 3.2), layout="constrained")
     for v, r in pairs:
         hist = r.extra.history + (r.extra.semi_history or ())
         epochs = np.arange(1, len(hist) + 1)
+        # a run without a semi-supervised stage on top: the semi runs share its supervised epochs and would hide it
         style = {"color": colors[v.name], "ls": SEED_STYLES[r.seed % len(SEED_STYLES)], "marker": ".", "lw": 1}
+        style["zorder"] = 2 if r.extra.semi_history else 3
         ax_t.plot(epochs, [h.train["loss"] for h in hist], **style)
         ax_v.plot(epochs, [h.val.get("loss", np.nan) for h in hist], **style)
     starts = sorted({len(r.extra.history) for _, r in pairs if r.extra.semi_history})
@@ -187,14 +205,17 @@ def plot_training(store: RunStore, experiment: str, profile: SweepProfile, seeds
     ax_t.set(xlabel="epoch", ylabel="training loss (sum of terms)", title=f"{experiment}: training split")
     # log scale: one run whose mean is carried by an exploding sample (Trainer.validate's loss_median) hides the rest
     ax_v.set(xlabel="epoch", ylabel="test-split loss (mean, log scale)", title=f"{experiment}: labelled test split", yscale="log")
+    plain = matplotlib.ticker.FuncFormatter(lambda y, _: f"{y:g}")  # 4, not 4×10⁰, on a range within one decade
+    ax_v.yaxis.set_major_formatter(plain)
+    ax_v.yaxis.set_minor_formatter(plain)
     for ax in (ax_t, ax_v):
         ax.grid(alpha=0.3)
-    models = [plt.Line2D([], [], color=c, marker=".", label=n) for n, c in colors.items()]
+        ax.xaxis.set_major_locator(matplotlib.ticker.MaxNLocator(integer=True))
+    models = [plt.Line2D([], [], color=c, marker=".", label=mathtext(n)) for n, c in colors.items()]
     seeds_shown = sorted({r.seed for _, r in pairs})
     seed_lines = [plt.Line2D([], [], color="black", ls=SEED_STYLES[s % len(SEED_STYLES)], label=f"seed {s}") for s in seeds_shown]
-    ax_v.legend(handles=models, fontsize=6, title="model", title_fontsize=6, loc="upper left", bbox_to_anchor=(1.02, 1))
-    ax_t.legend(handles=seed_lines + ax_t.get_legend_handles_labels()[0], fontsize=6)
-    fig.tight_layout()
+    handles = models + seed_lines + ax_t.get_legend_handles_labels()[0]
+    fig.legend(handles=handles, loc="outside lower center", ncol=min(4, len(handles)), fontsize=7, frameon=False)
     return save_figure(fig, out / "figures" / f"training_{experiment}.png", _provenance(profile, seeds, [r for _, r in pairs]))
 
 
@@ -205,7 +226,7 @@ def plot_pseudo_labels(store: RunStore, experiment: str, profile: SweepProfile, 
     if not pairs:
         return None
     rows, cols = grid(len(pairs))
-    fig, axes = plt.subplots(rows, cols, figsize=(2.3 * cols, 2.4 * rows), squeeze=False, sharey=True)
+    fig, axes = plt.subplots(rows, cols, figsize=(FULL_WIDTH, 1.9 * rows + 0.5), squeeze=False, sharey=True, layout="constrained")
     for ax in axes.ravel()[len(pairs) :]:
         ax.set_visible(False)
     for ax, (v, r) in zip(axes.ravel(), pairs):
@@ -220,17 +241,22 @@ def plot_pseudo_labels(store: RunStore, experiment: str, profile: SweepProfile, 
                     marker=".",
                     ls="--",
                     color=color,
-                    label=f"rejected by {name}",
+                    label=f"rejected by {name} ({mathtext(FILTER_LOSSES[name])})",
                 )
-        ax.set(xlabel="semi-supervised epoch", title=f"{v.name}, seed {r.seed}\n({stages[0]['pseudo_candidates']:.0f} frames)")
+        name = mathtext("\n".join(textwrap.wrap(v.name, 22)))
+        ax.set(xlabel="semi-supervised epoch", title=f"{name}\nseed {r.seed}, {stages[0]['pseudo_candidates']:.0f} frames")
         ax.set_xticks(epochs)
         ax.grid(alpha=0.3)
     for row in axes:
         row[0].set_ylabel("pseudo labels")
     handles = [plt.Line2D([], [], color="black", marker="o", label="accepted")]
-    handles += [plt.Line2D([], [], color=c, marker=".", ls="--", label=f"rejected by {n}") for n, c in FILTER_COLORS.items()]
-    fig.legend(handles=handles, loc="lower center", ncol=len(handles), bbox_to_anchor=(0.5, -0.08), frameon=False)
-    fig.tight_layout()
+    handles += [
+        plt.Line2D([], [], color=c, marker=".", ls="--", label=f"rejected by {n} ({mathtext(FILTER_LOSSES[n])})")
+        for n, c in FILTER_COLORS.items()
+    ]
+    fig.legend(
+        handles=handles, loc="outside lower center", ncol=len(handles), frameon=False, title="a frame may be rejected by several filters"
+    )
     return save_figure(fig, out / "figures" / f"pseudo_labels_{experiment}.png", _provenance(profile, seeds, [r for _, r in pairs]))
 
 
@@ -256,7 +282,8 @@ def plot_qualitative(out: Path, experiment: str, profile: SweepProfile, frames: 
     cfg = first.eval_config(set_name)
     faces = hand_faces((samples[0].init_hand_params or samples[0].hand_params).model).numpy()
     cols = 2 * len(specs) + 2
-    fig = plt.figure(figsize=(1.45 * cols, 1.6 * frames))
+    side = FULL_WIDTH * 0.9 / cols  # the colour bar takes the last tenth
+    fig = plt.figure(figsize=(FULL_WIDTH, side * 1.15 * frames + 0.6))
     results = []
     for spec in specs:
         g = torch.Generator().manual_seed(seed_for("qualitative", spec.seed))
@@ -277,30 +304,36 @@ def plot_qualitative(out: Path, experiment: str, profile: SweepProfile, frames: 
         for spec, r in zip(specs, results):  # predicted contact on the object mesh: each vertex takes its nearest drawn point's
             nearest = knn(torch.as_tensor(obj)[None], r.batch.obj_points[row : row + 1], 1)[1][0, :, 0]
             panels.append(("contact", obj, r.target_obj[row, nearest].numpy(), f"{spec.name}:\ncontact"))
-        if s.obj_contact is not None:
-            panels.append(("contact", obj, s.obj_contact, "true contact"))
+        # a frame without true contact keeps its column empty, so that every column stays under its title
+        panels.append(
+            ("contact", obj, s.obj_contact, "true contact") if s.obj_contact is not None else ("empty", obj, None, "true contact")
+        )
         for spec, r in zip(specs, results):
             panels.append(("hands", r.result.vertices[row].numpy(), s.input_hand[0], f"{spec.name}:\nrefined hand"))
         panels.append(("hands", s.hand_verts, s.input_hand[0], "true hand"))
         for col, (kind, a, b, title) in enumerate(panels):
             ax = fig.add_subplot(frames, cols, row * cols + col + 1, projection="3d")
-            if kind == "contact":
+            if kind == "empty":
+                ax.set_axis_off()
+                ax.set_title(title if row == 0 else "")
+            elif kind == "contact":
                 draw_mesh(ax, a, s.obj_faces, contact_colors(b))
                 frame_axes(ax, obj, title if row == 0 else "")
             else:
                 draw_mesh(ax, obj, s.obj_faces, OBJECT_COLOR)
                 draw_mesh(ax, b, faces, INPUT_COLOR)
                 draw_mesh(ax, a, faces, HAND_COLOR)
-                frame_axes(ax, np.concatenate([a, s.hand_verts]), title if row == 0 else "")
-            ax.title.set_fontsize(7)
-    fig.subplots_adjust(left=0, right=0.9, bottom=0.04, top=0.86, wspace=-0.15, hspace=0.0)
+                frame_axes(ax, np.concatenate([a, b, obj]), title if row == 0 else "")  # everything the panel draws
+            ax.title.set_fontsize(6)
+    fig.subplots_adjust(left=0, right=0.9, bottom=0.04, top=0.86, wspace=0.0, hspace=0.0)
     bar = fig.add_axes((0.915, 0.2, 0.012, 0.55))
     fig.colorbar(plt.cm.ScalarMappable(norm=matplotlib.colors.Normalize(0, 1), cmap=contact_colormap()), cax=bar, label="contact")
     handles = [
-        matplotlib.patches.Patch(color=c, label=n) for n, c in (("hand", HAND_COLOR), ("input hand", INPUT_COLOR), ("object", OBJECT_COLOR))
+        matplotlib.patches.Patch(color=c, label=n)
+        for n, c in (("refined / true hand", HAND_COLOR), ("input hand", INPUT_COLOR), ("object", OBJECT_COLOR))
     ]
     fig.legend(handles=handles, loc="lower center", ncol=3, frameon=False, bbox_to_anchor=(0.45, -0.04))
-    fig.suptitle(f"{experiment}: {dataset} {split}, profile {profile.name}", y=1.03)
+    fig.suptitle(f"{experiment}: {dataset} {split}, profile {profile.name}", y=1.03, fontsize=8)
     return save_figure(fig, out / "figures" / f"qualitative_{experiment}.png", _provenance(profile, 1, [store.read(s) for s in specs]))
 
 
@@ -309,9 +342,9 @@ def write_figures(out: Path, profile: SweepProfile, seeds: int) -> list[Path]:
     store = RunStore(out / "runs")
     paths = [plot_ablation(store, e, profile, seeds, out) for e in ABLATIONS]
     paths.append(plot_cost(out / "cost.csv", out))
-    for e in ("contactpose", *ABLATIONS, "ho3d", "ablation_ssl"):
+    for e in ("contactpose", *ABLATIONS, "ho3d", "dexycb", "ablation_ssl"):
         paths.append(plot_training(store, e, profile, seeds, out))
-    for e in ("ho3d", "ablation_ssl"):
+    for e in ("ho3d", "dexycb", "ablation_ssl"):
         paths.append(plot_pseudo_labels(store, e, profile, seeds, out))
     for e in ("contactpose", "ho3d"):
         paths.append(plot_qualitative(out, e, profile))
