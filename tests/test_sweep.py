@@ -92,7 +92,7 @@ def test_smoke_sweep_writes_records_and_tables(smoke_run: Path) -> None:
     assert "K=10" in csv and "contactpose_joint_mm_paper" in csv
     assert r"\toprule" in tex and "(\\textbf{6.691})" in tex and "(\\textbf{68.71})" in tex  # the paper's K=10, both datasets
     assert "not run" in tex  # blocks (b) and (c): their sweeps have not run in this store
-    assert "untrained K=10" in companion and "oracle (true contact)" in companion and "before refinement" in companion
+    assert "untrained $K=10$" in companion and "oracle (true contact)" in companion and "before refinement" in companion
     assert "untrained" not in tex and "oracle" not in tex.split("\\begin{tabular}")[1]
     oracle = store.read(next(s for s in specs if s.name == "ground-truth contact (oracle)"))
     assert oracle.config.backbone is None and oracle.config.train is None and oracle.extra.params == 0
