@@ -65,7 +65,8 @@ log = logging.getLogger(__name__)
 def save_figure(fig: plt.Figure, path: Path, provenance: str) -> Path:
     """Write `fig` as ``path`` (PNG, `DPI`) and beside it as PDF, with its provenance (command,
     profile, seeds, commits) in a footer and in each file's metadata; returns the PNG's path."""
-    fig.draw_without_rendering()  # a constrained layout places its axes and legends at draw time
+    if fig.get_layout_engine() is not None:  # a constrained layout places its axes and legends at draw time
+        fig.draw_without_rendering()
     lowest = fig.get_tightbbox(fig.canvas.get_renderer()).y0 / fig.get_figheight()  # below every legend and label
     gap = 1.5 * FOOTER_PT / 72 / fig.get_figheight()  # a line and a half of the footer's type below the lowest artist
     fig.text(0.0, min(lowest, 0.0) - gap, provenance, fontsize=FOOTER_PT, color="grey", ha="left", va="top")
