@@ -33,6 +33,7 @@ from bench.report.claims import (
     stated,
 )
 from bench.report.claims import tex as claims_tex
+from bench.report.names import metric_label
 from s2contact.train.stages import RunExtra
 from s2contact.train.trainer import EpochLog
 
@@ -309,7 +310,7 @@ def test_cost_claims_on_a_constructed_table() -> None:
     row = claims.evaluate_cost_claim(
         next(c for c in claims.COST_CLAIMS if c.key == "cost-memory-dgcnn:peak_train_mib:reference"), cost_table()
     )
-    assert row["effect"] == 9.0 / 4.0 and row["bound"] == "dgcnn (reference) / gcn_contact (reference) >= 2"
+    assert row["effect"] == 9.0 / 4.0 and row["bound"] == "DGCNN (reference) / GCN-Contact (reference) >= 2"
     assert "at batch 64" in row["why"]
     # not testable: no table, a backbone missing, a form missing, a column not measured (no timing)
     assert set(cost_status(None).values()) == {NOT_TESTABLE}
@@ -341,7 +342,7 @@ def test_flat_in_d_claim_on_a_constructed_sweep() -> None:
     flat = next(c for c in claims.COST_CLAIMS if c.key == "cost-mac-flat-d:reference")
     row = claims.evaluate_cost_claim(flat, None, mac_sweep(default=[1.0, 9.0], reference=[10.0, 11.0, 10.5]))  # reads only its form
     assert row["status"] == CONTRADICTED and row["effect"] == pytest.approx(1.1) and row["why"].startswith("over d = 1, 2, 3")
-    assert row["bound"] == "max/min mac_gb of gcn_contact (reference) over d <= 1.05"
+    assert row["bound"] == "max/min memory access (GB) of GCN-Contact (reference) over d <= 1.05"
     status = cost_status(table, mac_sweep(default=[10.0, 10.1]))
     assert status["cost-mac-flat-d"] == HOLDS and status["cost-mac-flat-d:reference"] == NOT_TESTABLE
     assert cost_status(table, mac_sweep(default=[10.0]))["cost-mac-flat-d"] == NOT_TESTABLE
@@ -389,7 +390,7 @@ def test_power_beside_every_verdict(tmp_path: Path) -> None:
     assert "## Power by table" in md and "| ablation_d | `contactpose_joint_unaligned_mm` | 60 | 2/2 |" in md
     tex = (tmp_path / "0" / "claims.tex").read_text()
     assert r"metric & test & verdict & effect [95 \% CI] & MDD \\" in tex  # rows of one wording told apart by metric
-    assert r"(line 341)" in tex and r"\parbox[t]{66pt}{\raggedright contactpose joint unaligned mm}" in tex
+    assert r"(line 341)" in tex and r"\parbox[t]{124pt}{\raggedright ContactPose joint error, unaligned (mm)}" in tex
     # Table 1's DGCNN ContactPose mesh error is a misprint (the Baseline's Perturbed 32.988): no target from it
     misprint = next(c for c in claims.CLAIMS if c.key == "t1-dgcnn:contactpose_mesh_unaligned_mm")
     assert np.isnan(claims.paper_effect(misprint))
@@ -477,6 +478,17 @@ def test_timing_claims_need_repeats_and_carry_a_t_interval() -> None:
     assert gpu["effect"] == 1.5 and gpu["status"] == CONTRADICTED and "GPU memory measured on" in gpu["why"]
 
 
+def test_metric_labels_name_the_set_the_error_and_its_unit() -> None:
+    """A run metric reads as its set, quantity and unit; before refinement, the cost columns and the
+    training curves by name; a key it does not know keeps its words."""
+    assert metric_label("perturbed_joint_unaligned_mm") == "Perturbed ContactPose joint error, unaligned (mm)"
+    assert metric_label("ho3d_before_mesh_mm") == "HO-3D mesh error, PA (mm), before refinement"
+    assert metric_label("dexycb_add_potted_meat_can") == "DexYCB ADD-0.1D, potted meat can (%)"
+    assert metric_label("dexycb_intersection_cm3") == "DexYCB intersection (cm³)"
+    assert metric_label("mac_gb") == "memory access (GB)" and metric_label("my_plugin_score") == "my plugin score"
+    assert claims.CURVE_NAMES[claims.CONVERGENCE] == "epochs to converge"
+
+
 def test_claims_latex_prints_minus_signs_and_no_negative_zero() -> None:
     row = {"table": "ablation_d", "claim": "S2Contact's d = 4 beats d = 2", "line": 341, "metric": "contactpose_joint_mm"}
     row |= {"bound": "|effect| < 5% of B", "status": HOLDS, "effect": -2.04, "low": -8.4, "high": 5.2, "mdd": 0.004, "why": ""}
@@ -485,5 +497,6 @@ def test_claims_latex_prints_minus_signs_and_no_negative_zero() -> None:
     assert r"{\raggedright $-$2 [$-$8, 5]}" in tex and r"{\raggedright 0 [$-$8, 5]}" in tex  # -0.4 rounds to 0, not "-0"
     assert r"\textbar{}effect\textbar{}" in tex and r"\textit{S$^2$Contact's d = 4" in tex
     assert r"\renewcommand{\thetable}{C1}" in tex
+    assert r"{\raggedright ContactPose joint error, PA (mm)}" in tex and "contactpose_joint" not in tex  # a name, not the key
     on_paper = claims_tex.latex(df.assign(paper="1 vs 2"), "On the paper", "claims_paper", measured=False)
     assert r"\renewcommand{\thetable}{P1}" in on_paper  # both reports fit one document without two "Table C1"

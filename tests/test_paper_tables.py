@@ -117,7 +117,7 @@ def test_table4_is_one_table_with_three_blocks(tmp_path: Path) -> None:
     assert line_of(lines, "$K^*=10$")[2] == r"not run (\textbf{8.359})" and line_of(lines, "$K^*=25$")[3] == "not run (8.286)"
     main, companion = latex(exp, fr[0][1], SMOKE, 1, store=store)
     assert main.count(r"\begin{table}") == 1 and r"\renewcommand{\thetable}{4}" in main and r"\label{table:ab_graph}" in main
-    assert r"\renewcommand{\thetable}{4 (companion)}" in companion
+    assert r"\renewcommand{\thetable}{S4}" in companion
     assert companion.split(r"\begin{tabular}")[1].count("oracle (true contact)") == 1  # the shared references once
     assert "untrained $K=10$ & " in companion and "untrained K=10" not in companion  # as the paper writes its K = 10 row
 
@@ -157,6 +157,7 @@ def test_escaping_hostile_text() -> None:
     assert escaped == r"a\&b\_c\%d\$e\#f\{g\}h\textasciitilde{}i\textasciicircum{}j\textbackslash{}k\textless{}l\textgreater{}m"
     # OT1 prints | as an em dash; a Unicode minus is no text-mode glyph of the default fonts
     assert latex_escape("|effect| < 5 %, −2") == r"\textbar{}effect\textbar{} \textless{} 5 \%, $-$2"
+    assert latex_escape("bench.cost --impl a---b") == r"bench.cost -{}-impl a-{}-{}-b"  # flags as typed, not en or em dashes
 
 
 def test_minimum_detectable_differences_print_two_significant_digits() -> None:

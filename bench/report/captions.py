@@ -10,7 +10,8 @@ from dataclasses import dataclass, field, fields
 from bench.core.configs import with_overrides
 from bench.core.experiments import ORACLE, SweepProfile
 from bench.report.layout import PaperLayout
-from bench.report.paper_table import DATASETS, SHORT_LABELS, SPREAD, TYPOS, Frames, row_labels
+from bench.report.names import DATASETS
+from bench.report.paper_table import SHORT_LABELS, SPREAD, TYPOS, Frames, row_labels
 from bench.report.tables import latex_escape
 from s2contact.train.filters import FilterConfig
 

@@ -151,7 +151,9 @@ LAYOUTS: dict[str, PaperLayout] = {
             "table5_ablation_ssl",
             "5",
             "table:ab_ssl",
-            r"Performances of different filtering constraints under semi-supervised learning on \emph{HO-3D}. \textbf{semi} refers "
+            # "super\-vised": TeX finds no hyphenation after the explicit hyphen, and the caption's first
+            # sentence, the float's list-of-tables entry, overruns its line without one
+            r"Performances of different filtering constraints under semi-super\-vised learning on \emph{HO-3D}. \textbf{semi} refers "
             "to semi-supervised learning.",
             "models",
             (*_HAND, Col("add_avg", ("Object error", rf"add-0.1d ({_UP})")), *_IMAGE_COLUMNS[-2:]),

@@ -1,7 +1,9 @@
-"""The paper's names of the registered backbones, for tables and figures (a plug-in backbone keeps its
-registry id)."""
+"""The paper's names of the registered backbones, datasets and metrics, for tables and figures (a
+plug-in backbone keeps its registry id, an unknown metric its key)."""
 
 from __future__ import annotations
+
+DATASETS = {"perturbed": "Perturbed ContactPose", "contactpose": "ContactPose", "ho3d": "HO-3D", "dexycb": "DexYCB"}
 
 BACKBONE_NAMES = {
     "pointnet": "PointNet",
@@ -17,6 +19,50 @@ def model_name(label: str) -> str:
     with the backbone's paper name."""
     backbone, sep, variant = label.partition(" ")
     return BACKBONE_NAMES.get(backbone, backbone) + sep + variant
+
+
+# a run metric's key after its set prefix (``<set>_[before_]<key>``, `s2contact.refine.evaluate`) -> its name
+SET_METRICS = {
+    "joint_unaligned_mm": "joint error, unaligned (mm)",
+    "mesh_unaligned_mm": "mesh error, unaligned (mm)",
+    "joint_mm": "joint error, PA (mm)",
+    "mesh_mm": "mesh error, PA (mm)",
+    "add_avg": "ADD-0.1D, mean over objects (%)",
+    "coverage": "contact coverage (%)",
+    "intersection_cm3": "intersection (cm³)",
+    "contact_f1": "contact F1",
+}
+# the cost table's columns (`bench.cost`)
+COST_METRICS = {
+    "params": "parameters",
+    "gmacs": "multiply-adds (G)",
+    "mac_gb": "memory access (GB)",
+    "forward_ms": "forward pass (ms)",
+    "train_ms": "training step (ms)",
+    "peak_forward_mib": "peak memory, forward (MiB)",
+    "peak_train_mib": "peak memory, training (MiB)",
+}
+
+
+def metric_label(metric: str) -> str:
+    """A run metric's name as a reader reads it: ``perturbed_joint_unaligned_mm`` -> "Perturbed
+    ContactPose joint error, unaligned (mm)", ``ho3d_add_mustard_bottle`` -> "HO-3D ADD-0.1D, mustard
+    bottle (%)", a ``_before_`` metric "... before refinement", a cost column its name; a key it does
+    not know, spaced."""
+    if metric in COST_METRICS:
+        return COST_METRICS[metric]
+    prefix, _, key = metric.partition("_")
+    if prefix not in DATASETS:
+        return metric.replace("_", " ")
+    before = key.startswith("before_")
+    key = key.removeprefix("before_")
+    if key in SET_METRICS:
+        what = SET_METRICS[key]
+    elif key.startswith("add_"):
+        what = f"ADD-0.1D, {key.removeprefix('add_').replace('_', ' ')} (%)"
+    else:
+        what = key.replace("_", " ")
+    return f"{DATASETS[prefix]} {what}" + (", before refinement" if before else "")
 
 
 # each registered backbone's colour in every figure, from Okabe and Ito's colour-blind-safe palette

@@ -22,11 +22,11 @@ import pandas as pd
 from bench.core.experiments import ORACLE, Column, Experiment
 from bench.report.latex_table import MIDRULE, Line, header_lines, table_float, tabular
 from bench.report.layout import INTERSECTION, Col, PaperLayout
+from bench.report.names import DATASETS
 from bench.report.precision import decimals, shown, standard_error
 from bench.report.published import PUBLISHED, better, lookup
 from bench.report.tables import latex_escape
 
-DATASETS = {"perturbed": "Perturbed ContactPose", "contactpose": "ContactPose", "ho3d": "HO-3D", "dexycb": "DexYCB"}
 # the paper's typo, kept as printed: DGCNN's ContactPose mesh error repeats the Baseline's Perturbed joint error
 TYPOS = {
     ("table1_contactpose", "DGCNN", "contactpose_mesh"): "printed so by the paper (the Baseline's Perturbed joint error; likely a typo)"
@@ -295,10 +295,11 @@ def main_latex(layout: PaperLayout, frames: Frames, caption: str, comment: str) 
 
 
 def companion_latex(layout: PaperLayout, frames: Frames, caption: str, comment: str) -> str:
-    """The companion float, numbered "N (companion)" after the paper's table N."""
+    """The companion float, numbered "SN" (supplementary) after the paper's table N: "N (companion)"
+    would overrun the number's box in a list of tables."""
     head, body = companion_lines(layout, frames)
     width = len(body[0]) if body and body[0] is not MIDRULE else len(head)
     columns = len(_companion_columns(frames))
     lines = tabular(_align(width - columns, columns), head, body)
     short = f"Every measured row and column of Table {layout.number} (s2contact-bench)."
-    return table_float(f"{layout.number} (companion)", caption, f"{layout.label}-companion", lines, comment, short)
+    return table_float(f"S{layout.number}", caption, f"{layout.label}-companion", lines, comment, short)

@@ -38,8 +38,7 @@ import numpy as np
 from bench.core.experiments import SWEEP_PROFILES, SweepProfile, Variant, get_experiment
 from bench.core.store import RunRecord, RunStore
 from bench.report.experiment import commits
-from bench.report.names import BACKBONE_NAMES, model_colors
-from bench.report.paper_table import DATASETS
+from bench.report.names import BACKBONE_NAMES, DATASETS, model_colors
 from bench.report.published import TABLES, published
 from s2contact.util.cli import parse_with_plugins, refuses
 from s2contact.util.io import read_csv_checked, write_bytes_atomic

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import re
 import sys
 from collections.abc import Sequence
 from pathlib import Path
@@ -33,8 +34,9 @@ _LATEX_ESCAPES = {
 
 
 def latex_escape(text: str) -> str:
-    """`text` as LaTeX that prints it (every special character, and < > that OT1 prints as ¡ ¿)."""
-    return "".join(_LATEX_ESCAPES.get(ch, ch) for ch in text)
+    """`text` as LaTeX that prints it (every special character, < > that OT1 prints as ¡ ¿, and the
+    ``--`` of a command's flag, which TeX would print as an en dash)."""
+    return re.sub(r"-(?=-)", "-{}", "".join(_LATEX_ESCAPES.get(ch, ch) for ch in text))
 
 
 def write_table(df: pd.DataFrame, out_dir: str | Path, stem: str, latex: str) -> tuple[Path, Path]:

@@ -53,7 +53,7 @@ from bench.report.claims.cost import (
     evaluate_cost_claims,
     read_cost_tables,
 )
-from bench.report.claims.curves import CONVERGED_SHARE, CONVERGENCE, CURVES, INSTABILITY, epochs_to_converge, semi_max_rise
+from bench.report.claims.curves import CONVERGED_SHARE, CONVERGENCE, CURVE_NAMES, CURVES, INSTABILITY, epochs_to_converge, semi_max_rise
 from bench.report.claims.measured import evaluate_claim
 from bench.report.claims.paper import CLAIMS, PAPER_MISPRINTS, PAPER_SOURCE, Claim, Side, misprint, paper_effect, paper_margin
 from bench.report.claims.power import MDD_TARGET_SHARE, NO_POWER, power_note
@@ -96,6 +96,7 @@ __all__ = [
     "epochs_to_converge",
     "semi_max_rise",
     "CURVES",
+    "CURVE_NAMES",
     "PAPER_SOURCE",
     "Side",
     "Claim",

@@ -14,6 +14,7 @@ import pandas as pd
 from bench.report.bootstrap import Interval, ratio_interval
 from bench.report.claims.power import NO_POWER, _not_testable
 from bench.report.claims.verdicts import CONTRADICTED, EQUIVALENCE_MARGIN, HOLDS, INCONCLUSIVE, NotTestable
+from bench.report.names import metric_label, model_name
 from s2contact.util.io import read_csv_checked
 
 FORMS: dict[str, tuple[str, str]] = {  # a cost table's forms: impl -> (its rows' `model` suffix, what its claims describe)
@@ -58,9 +59,11 @@ class CostClaim:
         return backbone + FORMS[self.form][0]
 
     def test(self) -> str:
+        """The test as a reader reads it, in the paper's names of the models and the column."""
+        numerator, denominator = (model_name(self.label(b)) for b in (self.numerator, self.denominator))
         if self.kind == "flat":
-            return f"max/min {self.column} of {self.label(self.numerator)} over d {self.op} {self.bound:g}"
-        return f"{self.label(self.numerator)} / {self.label(self.denominator)} {self.op} {self.bound:g}"
+            return f"max/min {metric_label(self.column)} of {numerator} over d {self.op} {self.bound:g}"
+        return f"{numerator} / {denominator} {self.op} {self.bound:g}"
 
 
 def _per_form(key: str, text: str, line: int, *test: str | float, kind: str = "ratio") -> tuple[CostClaim, ...]:

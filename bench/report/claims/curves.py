@@ -38,3 +38,4 @@ def semi_max_rise(record: RunRecord) -> float:
 
 
 CURVES: dict[str, Callable[[RunRecord], float]] = {CONVERGENCE: epochs_to_converge, INSTABILITY: semi_max_rise}
+CURVE_NAMES = {CONVERGENCE: "epochs to converge", INSTABILITY: "largest loss rise, semi-supervised stage"}  # as a table prints them
