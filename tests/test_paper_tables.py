@@ -210,17 +210,23 @@ MEASURE = r"""\newsavebox{\fitbox}
 """
 
 
-def _compile(tex_files: list[Path], folder: Path) -> subprocess.CompletedProcess:
-    doc = folder / "all.tex"
+def _compile(tex_files: list[Path], folder: Path, contents: bool = False) -> subprocess.CompletedProcess:
+    """pdflatex on a 10 pt article of `tex_files`; `contents`: with a list of tables first (two passes,
+    the second typesetting the list)."""
+    doc = folder / ("contents.tex" if contents else "all.tex")
     inputs = "\n".join(rf"\input{{{p.resolve()}}}\clearpage" for p in tex_files)
     doc.write_text(
         "\\documentclass[10pt]{article}\n\\usepackage[T1]{fontenc}\n\\usepackage{booktabs,graphicx}\n"
         + MEASURE
         + "\\begin{document}\n"
+        + ("\\listoftables\\clearpage\n" if contents else "")
         + inputs
         + "\n\\end{document}\n"
     )
-    return subprocess.run(["pdflatex", "-interaction=nonstopmode", "-halt-on-error", doc.name], cwd=folder, capture_output=True, text=True)
+    run = ["pdflatex", "-interaction=nonstopmode", "-halt-on-error", doc.name]
+    if contents:
+        subprocess.run(run, cwd=folder, capture_output=True, text=True)
+    return subprocess.run(run, cwd=folder, capture_output=True, text=True)
 
 
 def fits(log: str) -> list[tuple[str, float]]:
@@ -265,3 +271,6 @@ def test_every_table_compiles_and_fits_the_line_at_7pt(tmp_path: Path) -> None:
     assert len(sizes) == len(files) + sum(p.read_text().count(r"\resizebox") for p in committed)  # every float measured
     assert min(s for _, s in sizes) >= MIN_PT, [(n, round(s, 2)) for n, s in sizes if s < MIN_PT]
     assert "Overfull \\hbox" not in done.stdout
+    listed = _compile([*files, tmp_path / "hostile.tex"], tmp_path, contents=True)  # each float's entry fits its line
+    assert listed.returncode == 0 and "Overfull \\hbox" not in listed.stdout, listed.stdout[-3000:]
+    assert r"\numberline {S4}" in (tmp_path / "contents.lot").read_text()
