@@ -114,6 +114,26 @@ def test_show_writes_pictures(tmp_path: Path, cache: Path, ho3d) -> None:
     assert "--index 99 is outside" in refusal(show_main, [*frame, "--index", "99", "--out", str(tmp_path / "x.png")])
 
 
+def test_contact_colours_read_against_the_colour_bar() -> None:
+    """A face in contact keeps `contact_colors`' colour (the colour bar's), unshaded; a face of the
+    lowest bin is grey, shaded by the headlight (never lighter than the grey)."""
+    import matplotlib.pyplot as plt
+
+    from s2contact.data.show import LOWEST_BIN, contact_colormap, contact_colors, draw_contact
+
+    verts = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1], [1, 1, 1]], dtype=float)
+    faces = np.array([[0, 1, 2], [0, 1, 3], [1, 3, 4]])
+    contact = np.array([0.5, 0.6, 0.7, 0.0, 0.0])  # face 0 in contact, face 2 in the lowest bin, face 1 mixed
+    ax = plt.figure().add_subplot(projection="3d")
+    draw_contact(ax, verts, faces, contact)
+    drawn = ax.collections[0].get_facecolor()[:, :3]
+    np.testing.assert_allclose(drawn[0], contact_colors(contact)[faces[0]].mean(0), atol=1e-6)
+    np.testing.assert_allclose(contact_colormap()(0.6)[:3], contact_colors(np.array([0.6]))[0], atol=1e-6)  # the bar's colour
+    grey = contact_colors(np.array([LOWEST_BIN / 2]))[0]
+    assert (drawn[2] <= grey + 1e-6).all() and (drawn[2] < grey - 1e-3).any()  # shaded: the shape shows
+    plt.close("all")
+
+
 def test_grasp_command_on_a_user_mesh(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     mesh = tmp_path / "capsule.stl"
     trimesh.creation.capsule(height=0.12, radius=0.025).export(mesh)

@@ -267,7 +267,7 @@ def plot_qualitative(out: Path, experiment: str, profile: SweepProfile, frames: 
     from backbones.ops import knn
     from bench.core.runner import trained_model
     from s2contact.data.batch import hand_faces
-    from s2contact.data.show import contact_colormap, contact_colors, draw_mesh, frame_axes
+    from s2contact.data.show import contact_colormap, draw_contact, draw_mesh, frame_axes
     from s2contact.refine.pipeline import predict_and_refine
     from s2contact.util.seeding import seed_for
 
@@ -317,7 +317,7 @@ def plot_qualitative(out: Path, experiment: str, profile: SweepProfile, frames: 
                 ax.set_axis_off()
                 ax.set_title(title if row == 0 else "")
             elif kind == "contact":
-                draw_mesh(ax, a, s.obj_faces, contact_colors(b))
+                draw_contact(ax, a, s.obj_faces, b)
                 frame_axes(ax, obj, title if row == 0 else "")
             else:
                 draw_mesh(ax, obj, s.obj_faces, OBJECT_COLOR)

@@ -30,16 +30,22 @@ from s2contact.util.cli import parse_logged, refuse, refuses, writable_dir
 from s2contact.util.io import write_bytes_atomic
 
 _GREY = np.array([0.78, 0.78, 0.8])
+# printed at a page's text width, as bench.report.plots' figures, so that 7 pt type prints as 7 pt
+WIDTH_IN, DPI = 6.9, 200
+STYLE = {"font.size": 7, "axes.titlesize": 7, "figure.titlesize": 8, "legend.fontsize": 6, "xtick.labelsize": 6, "ytick.labelsize": 6}
 _LIGHT = np.array([0.3, -0.5, 0.8]) / np.linalg.norm([0.3, -0.5, 0.8])
 
 
 log = logging.getLogger(__name__)
 
 
+LOWEST_BIN = 0.1  # contact below this is ContactPose's lowest bin, drawn grey
+
+
 def contact_colors(contact: np.ndarray, base: np.ndarray = _GREY) -> np.ndarray:
-    """(V, 3) colours: grey in the lowest contact bin (< 0.1), then a heat scale up to 1."""
+    """(V, 3) colours: grey in the lowest contact bin (< `LOWEST_BIN`), then a heat scale up to 1."""
     heat = plt.get_cmap("inferno_r")(0.15 + 0.85 * np.clip(contact, 0, 1))[:, :3]
-    return np.where(contact[:, None] >= 0.1, heat, base)
+    return np.where(contact[:, None] >= LOWEST_BIN, heat, base)
 
 
 def contact_colormap() -> matplotlib.colors.ListedColormap:
@@ -47,14 +53,27 @@ def contact_colormap() -> matplotlib.colors.ListedColormap:
     return matplotlib.colors.ListedColormap(contact_colors(np.linspace(0, 1, 256)), name="contact")
 
 
-def draw_mesh(ax, verts: np.ndarray, faces: np.ndarray, colors: np.ndarray) -> None:
-    """Add a headlight-shaded mesh to 3-D axes; `colors` per vertex (V, 3) or one (3,)."""
+def draw_mesh(ax, verts: np.ndarray, faces: np.ndarray, colors: np.ndarray, exact: np.ndarray | None = None) -> None:
+    """Add a headlight-shaded mesh to 3-D axes; `colors` per vertex (V, 3) or one (3,); `exact` (V,)
+    bool: a face all of whose vertices are exact keeps its colour unshaded (a colour bar reads it)."""
     tri = verts[faces]
     n = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
     n /= np.linalg.norm(n, axis=1, keepdims=True) + 1e-12
     shade = 0.35 + 0.65 * np.abs(n @ _LIGHT)
+    if exact is not None:
+        shade = np.where(exact[faces].all(1), 1.0, shade)
     face = colors[faces].mean(1) if colors.shape[0] == len(verts) else np.broadcast_to(colors, (len(faces), 3))
     ax.add_collection3d(Poly3DCollection(tri, facecolors=np.clip(face * shade[:, None], 0, 1), linewidths=0))
+
+
+def draw_contact(ax, verts: np.ndarray, faces: np.ndarray, contact: np.ndarray | None) -> None:
+    """A mesh coloured by its contact (V,) as `contact_colors`: the grey of the lowest bin shaded, to
+    show the shape; the heat scale unshaded, so that it reads against `contact_colormap`'s colour bar.
+    No contact: all grey."""
+    if contact is None:
+        draw_mesh(ax, verts, faces, _GREY)
+    else:
+        draw_mesh(ax, verts, faces, contact_colors(contact), exact=contact >= LOWEST_BIN)
 
 
 def frame_axes(ax, points: np.ndarray, title: str) -> None:
@@ -67,7 +86,7 @@ def frame_axes(ax, points: np.ndarray, title: str) -> None:
     ax.set_box_aspect((1, 1, 1))
     ax.view_init(elev=25, azim=-60)
     ax.set_axis_off()
-    ax.set_title(title, fontsize=9)
+    ax.set_title(title)
 
 
 def _faces(sample: Sample) -> np.ndarray:
@@ -77,20 +96,24 @@ def _faces(sample: Sample) -> np.ndarray:
     return build_hand_model("synthetic", ncomps=None, flat_hand_mean=True).faces.numpy()
 
 
+@plt.rc_context(STYLE)
 def show_sample(sample: Sample, out: str | Path) -> Path:
     """Write a picture of `sample` to `out` (PNG)."""
     hand_verts = sample.hand_verts if sample.hand_verts is not None else sample.input_hand[0]
     hand_faces = _faces(sample)
     frames = sample.image is not None
-    fig = plt.figure(figsize=(12 if not frames else 16, 4 if not frames else 8))
+    fig = plt.figure(figsize=(WIDTH_IN, 4.0 if frames else 2.6))
     cols = 3 if not frames else 4
     both = np.concatenate([hand_verts, sample.obj_verts])
     ax = fig.add_subplot(1 + frames, cols, 1, projection="3d")
-    draw_mesh(ax, sample.obj_verts, sample.obj_faces, contact_colors(sample.obj_contact) if sample.obj_contact is not None else _GREY)
+    draw_contact(ax, sample.obj_verts, sample.obj_faces, sample.obj_contact)
     frame_axes(ax, sample.obj_verts, f"{sample.object_name}: object contact")
     ax = fig.add_subplot(1 + frames, cols, 2, projection="3d")
-    draw_mesh(ax, hand_verts, hand_faces, contact_colors(sample.hand_contact) if sample.hand_contact is not None else _GREY)
+    draw_contact(ax, hand_verts, hand_faces, sample.hand_contact)
     frame_axes(ax, hand_verts, "hand contact")
+    if sample.obj_contact is not None or sample.hand_contact is not None:
+        bar = plt.cm.ScalarMappable(norm=matplotlib.colors.Normalize(0, 1), cmap=contact_colormap())
+        fig.colorbar(bar, ax=ax, shrink=0.6, pad=0.0, label="contact")
     ax = fig.add_subplot(1 + frames, cols, 3, projection="3d")
     draw_mesh(ax, sample.obj_verts, sample.obj_faces, np.array([0.55, 0.65, 0.85]))
     draw_mesh(ax, hand_verts, hand_faces, np.array([0.9, 0.72, 0.6]))
@@ -103,15 +126,16 @@ def show_sample(sample: Sample, out: str | Path) -> Path:
 
 
 def _save(fig: plt.Figure, title: str, out: str | Path) -> Path:
-    fig.suptitle(title, fontsize=9)
+    fig.suptitle(title)
     fig.tight_layout()
     out = Path(out)
     buf = io.BytesIO()  # written whole or not at all: an interrupted picture never replaces the last one
-    fig.savefig(buf, format=out.suffix[1:].lower() or "png", dpi=90)
+    fig.savefig(buf, format=out.suffix[1:].lower() or "png", dpi=DPI)
     plt.close(fig)
     return write_bytes_atomic(out, buf.getvalue())
 
 
+@plt.rc_context(STYLE)
 def show_hand(out: str | Path) -> Path:
     """Picture of the synthetic hand: rest pose from the palm, back and side, and a closed grasp
     pose (`closing_pose` at curl 0.7), coloured by part."""
@@ -129,7 +153,7 @@ def show_hand(out: str | Path) -> Path:
     colors = palette[hand.parts.numpy()]
     faces = hand.faces.numpy()
     views = (("rest", 90, -90, "palm"), ("rest", -90, 90, "back"), ("rest", 0, 0, "side (thumb)"), ("closed", 20, -60, "closed"))
-    fig = plt.figure(figsize=(16, 4.5))
+    fig = plt.figure(figsize=(WIDTH_IN, 2.1))
     for k, (pose, elev, azim, title) in enumerate(views):
         with torch.no_grad():
             v = hand(zero, poses[pose], torch.zeros(1, 10), zero).vertices[0].numpy()
@@ -148,14 +172,14 @@ def _project(points: np.ndarray, K: np.ndarray) -> np.ndarray:
 def _image_panels(fig, sample: Sample, hand_faces: np.ndarray, cols: int) -> None:
     ax = fig.add_subplot(2, cols, cols + 1)
     ax.imshow(sample.image)
-    ax.set_title("image", fontsize=9)
+    ax.set_title("image")
     ax = fig.add_subplot(2, cols, cols + 2)
     ax.imshow(sample.mask, cmap="viridis", vmin=0, vmax=2, interpolation="nearest")
-    ax.set_title("mask (hand 1, object 2)", fontsize=9)
+    ax.set_title("mask (hand 1, object 2)")
     if sample.depth is not None:
         ax = fig.add_subplot(2, cols, cols + 3)
         ax.imshow(np.where(sample.depth > 0, sample.depth, np.nan), cmap="magma")
-        ax.set_title("depth (m)", fontsize=9)
+        ax.set_title("depth (m)")
     ax = fig.add_subplot(2, cols, cols + 4)
     ax.imshow(sample.image)
     K = sample.camera.K
@@ -171,8 +195,8 @@ def _image_panels(fig, sample: Sample, hand_faces: np.ndarray, cols: int) -> Non
         ax.scatter(j[:, 0], j[:, 1], s=6, c=color, label=label)
     ax.set_xlim(0, sample.camera.width)
     ax.set_ylim(sample.camera.height, 0)
-    ax.legend(fontsize=7, loc="lower right")
-    ax.set_title("hand: truth and initial estimate", fontsize=9)
+    ax.legend(loc="lower right")
+    ax.set_title("hand: truth and initial estimate")
 
 
 @refuses
