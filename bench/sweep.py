@@ -1,5 +1,5 @@
 """``python -m bench.sweep NAME [KEY=VALUE ...] [--data NAME=FOLDER] [--profile smoke|quick|converged|paper]
-[--seeds N] [--device auto|cpu|cuda] [--force] [--out results/] [--executor local|process|ray|slurm ...]
+[--seeds N] [--device auto|cpu|cuda] [--force] [--status] [--out results/] [--executor local|process|ray|slurm ...]
 [--import MODULE]``, or ``--list``; ``NAME = all`` runs every experiment, then the cost table
 (`bench.cost.table`), the figures (`bench.report.plots`) and the claims report (`bench.report.claims`). ``KEY=VALUE``
 overrides change every run's config (`bench.core.run_config`: ``train.epochs=2 model.k=15``) and with
@@ -9,8 +9,8 @@ real dataset in place of its synthetic stand-in (``S2CONTACT_MANO_DIR`` names MA
 Runs the experiment's grid with an executor (`bench.core.executors`), one run record per (variant,
 seed) in ``<out>/runs/`` written atomically by the worker that ran it; a rerun skips recorded runs
 and only rebuilds the table, ``--force`` reruns them. A sweep killed at any moment loses at most
-the run in flight. Then writes ``<out>/<table>.csv`` and ``.tex`` from the records alone and prints
-the table.
+the run in flight; ``--status`` says where a sweep stands (`bench.core.progress`). Then writes
+``<out>/<table>.csv`` and ``.tex`` from the records alone and prints the table.
 """
 
 from __future__ import annotations
@@ -27,6 +27,7 @@ import pandas as pd
 from bench.core.cli import shared_parser
 from bench.core.executors import EXECUTORS, ExecutorConfig, check_executor, run_specs
 from bench.core.experiments import EXPERIMENTS, SWEEP_PROFILES, Experiment, SweepProfile, get_experiment
+from bench.core.progress import run_states, status_lines
 from bench.core.run_config import add_run_arguments, check_real_data, run_overrides
 from bench.core.store import REFERENCE_DIR, RunStore
 from bench.report.experiment import TERMINAL_WIDTH, Overrides, compute_summary, text_table, write_experiment_table
@@ -43,6 +44,7 @@ EXAMPLES = """examples:
   python -m bench.sweep ablation_k train.epochs=8 model.k=15 --seeds 3
   python -m bench.sweep contactpose --data perturbed_contactpose=/data/cpo --data contactpose=/data/ContactPose
   python -m bench.sweep all --profile paper --executor process --workers 2 -q
+  python -m bench.sweep all --profile converged --seeds 3 --out results --status   # where that sweep stands
 """
 
 
@@ -59,6 +61,11 @@ def main(argv: list[str] | None = None) -> int:
     add_run_arguments(ap)
     ap.add_argument("--list", action="store_true", help="list the experiments, one line each")
     ap.add_argument("--wide", action="store_true", help="print every column of the table (default: the headline ones, 100 characters wide)")
+    ap.add_argument(
+        "--status",
+        action="store_true",
+        help="say which runs of NAME's grid are recorded (and where), running, trained to a checkpoint or not started, and stop",
+    )
     ap.add_argument("--force", action="store_true", help="rerun runs that are already recorded, evaluating their networks again")
     ap.add_argument(
         "--prune",
@@ -101,8 +108,11 @@ def main(argv: list[str] | None = None) -> int:
         cache_root()  # $S2CONTACT_CACHE names a folder
     except ValueError as err:
         ap.error(str(err))
-    log.info("allocator: %s; %s; device: %s; executor: %s", tune_allocator(), openmp_spin(), resolve_device(args.device), args.executor)
     profile = SWEEP_PROFILES[args.profile]
+    if args.status:
+        print("\n".join(status_lines([s for exp in experiments for s in run_states(exp, profile, args.seeds, args.out, overrides)])))
+        return 0
+    log.info("allocator: %s; %s; device: %s; executor: %s", tune_allocator(), openmp_spin(), resolve_device(args.device), args.executor)
     executor = (
         args.executor,
         ExecutorConfig(

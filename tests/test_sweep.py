@@ -392,3 +392,41 @@ def test_executors_give_the_records_of_local(executor: str, tmp_path: Path, monk
     (spec,) = get_experiment("executor_check").specs(SWEEP_PROFILES["smoke"], 1)
     a, b = (RunStore(tmp_path / d / "runs").read(spec).metrics for d in (executor, "local"))
     assert a.keys() == b.keys() and all(a[k] == pytest.approx(b[k], rel=1e-5, abs=1e-9) for k in a)
+
+
+def test_status_says_where_each_run_stands_and_runs_nothing(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """--status reads the store alone: a record (its commit and CPU), a training part-way (its
+    checkpoint's epoch), one trained but not evaluated, one a sweep holds now (its claim's lock)."""
+    import torch
+    from filelock import FileLock
+
+    from bench.core.progress import PENDING, RECORDED, RUNNING, STARTED, TRAINED, run_states
+    from bench.core.runner import model_dir
+    from s2contact.train.trainer import CHECKPOINT
+
+    exp, profile, epochs = get_experiment("ho3d"), SWEEP_PROFILES["smoke"], 3
+    overrides = {"train.epochs": epochs}
+    specs, store = {s.name: s for s in exp.specs(profile, 1, overrides)}, RunStore(tmp_path / "runs")
+
+    def checkpoint(name: str, done: int) -> None:
+        folder = model_dir(tmp_path, specs[name])
+        folder.mkdir(parents=True, exist_ok=True)
+        torch.save({"model": {"w": torch.zeros(1)}, "optimizer": {}, "epoch": done - 1, "config": {}, "history": []}, folder / CHECKPOINT)
+
+    checkpoint("ContactOpt", 1)
+    checkpoint("GCN-Contact w/o semi", epochs)  # S2Contact's pre-trained network too
+    oracle = next(n for n in specs if "oracle" in n)
+    store.write(specs[oracle], {"ho3d_joint_mm": 1.0}, {"total_s": 1.0})
+    path = store.path(specs["S2Contact"])
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with FileLock(path.with_name(f".{path.name}.lock")):  # a sweep's claim on S2Contact
+        states = {s.name: (s.state, s.detail) for s in run_states(exp, profile, 1, tmp_path, overrides)}
+        assert sweep.main(["ho3d", f"train.epochs={epochs}", "--profile", "smoke", "--out", str(tmp_path), "--status"]) == 0
+    assert states["ContactOpt"] == (STARTED, f"supervised 1/{epochs} epochs")
+    assert states["GCN-Contact w/o semi"] == (TRAINED, f"supervised {epochs}/{epochs} epochs")
+    assert states["S2Contact"] == (RUNNING, f"supervised {epochs}/{epochs} epochs, semi-supervised not started")
+    assert states[oracle][0] == RECORDED and " on " in states[oracle][1]
+    printed = capsys.readouterr().out.splitlines()
+    assert printed[0].startswith("ho3d: 1/4 recorded (1 at ") and printed[-1] == "in all: 1/4 recorded; 1 running, 1 trained, 1 started"
+    assert f"  started  ContactOpt seed 0: supervised 1/{epochs} epochs" in printed
+    assert not (tmp_path / "table2_ho3d.csv").exists() and PENDING not in {s for s, _ in states.values()}
