@@ -69,7 +69,7 @@ def row_kinds(exp: Experiment) -> dict[str, str]:
     return kinds | {f"{r} (published)": PUBLISHED_ONLY for r in exp.published_only}
 
 
-def _paper_rows(exp: Experiment) -> dict[str, str]:
+def paper_rows(exp: Experiment) -> dict[str, str]:
     """Frame row -> the paper row it shows."""
     rows = {v.name: v.published_row for v in exp.variants if v.published_row}
     rows |= {name: p for name, p in exp.reference_rows if p}
@@ -81,7 +81,7 @@ def sources(frames: Frames) -> dict[str, Source]:
     out: dict[str, Source] = {}
     for exp, df in frames:
         by_row, kinds = df.set_index("row"), row_kinds(exp)
-        for name, paper_row in _paper_rows(exp).items():
+        for name, paper_row in paper_rows(exp).items():
             if name in by_row.index and paper_row not in out:
                 out[paper_row] = Source(exp, by_row.loc[name], kinds[name])
     return out
@@ -251,11 +251,11 @@ def companion_lines(layout: PaperLayout, frames: Frames) -> tuple[list[str], lis
     blocks: list[tuple[str, list[tuple[str, pd.Series, str]]]] = []
     shared: list[tuple[str, pd.Series, str]] = []
     for exp, df in frames:
-        by_row, kinds, paper_rows = df.set_index("row"), row_kinds(exp), _paper_rows(exp)
+        by_row, kinds, printed = df.set_index("row"), row_kinds(exp), paper_rows(exp)
         networks = {v.name for v in exp.variants if v.backbone is not None}
         own = [n for n in by_row.index if n in networks]
-        name = {n: labels.get(paper_rows.get(n, ""), SHORT_LABELS.get(n, latex_escape(n))) for n in by_row.index}
-        tag = next((tags[paper_rows[n]] for n in own if paper_rows.get(n) in tags), "")
+        name = {n: labels.get(printed.get(n, ""), SHORT_LABELS.get(n, latex_escape(n))) for n in by_row.index}
+        tag = next((tags[printed[n]] for n in own if printed.get(n) in tags), "")
         blocks.append((tag, [(name[n], by_row.loc[n], kinds[n]) for n in own]))
         if not shared:
             shared = [(name[n], by_row.loc[n], kinds[n]) for n in by_row.index if n not in networks and kinds[n] != PUBLISHED_ONLY]
