@@ -43,6 +43,8 @@ def test_fill_replaces_the_blocks_only_and_twice_gives_the_same(tmp_path: Path) 
     assert names == ["ablation_d"] and filled.startswith("# Results\n\nTyped text.\n<!-- summary:ablation_d -->\n| row |")
     assert filled.endswith("<!-- /summary:ablation_d -->\nMore text.\n") and "old numbers" not in filled
     assert summary.fill(filled, tmp_path)[0] == filled
+    every = summary.fill(page.replace("summary:ablation_d -->", "summary:ablation_d all -->", 1), tmp_path)[0]
+    assert "ContactPose joint error, PA (mm)" in every and "ContactPose joint error, PA (mm)" not in filled
     with pytest.raises(ValueError, match="page.md: no <!-- summary:NAME -->"):
         summary.fill("no blocks", tmp_path, "page.md")
     with pytest.raises(ValueError, match="summary block\\(s\\) table9 name no experiment"):

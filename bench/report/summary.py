@@ -4,10 +4,10 @@
 Each experiment's CSV (`bench.report.experiment.write_experiment_table`) is read back, and its rows
 are printed with each headline column as mean ± std over seeds, rounded to the first significant
 digit of the standard error as the LaTeX tables round it (`bench.report.precision`), the paper's
-value beside. With ``--into FILE`` the text between ``<!-- summary:NAME -->`` and
-``<!-- /summary:NAME -->`` in FILE is replaced by NAME's table (the file written atomically,
-nothing else in it touched), so that a results page states the numbers of the files and none
-typed by hand.
+value beside (``--all``: the other alignment's columns too). With ``--into FILE`` the text between
+``<!-- summary:NAME -->`` (or ``<!-- summary:NAME all -->``) and ``<!-- /summary:NAME -->`` in FILE
+is replaced by NAME's table (the file written atomically, nothing else in it touched), so that a
+results page states the numbers of the files and none typed by hand.
 """
 
 from __future__ import annotations
@@ -31,12 +31,12 @@ from s2contact.util.io import read_csv_checked, write_text_atomic
 
 log = logging.getLogger(__name__)
 
-BLOCK = re.compile(r"(<!-- summary:(?P<name>[\w-]+) -->\n)(?P<body>.*?)(<!-- /summary:(?P=name) -->)", re.DOTALL)
+BLOCK = re.compile(r"(<!-- summary:(?P<name>[\w-]+)(?P<all> all)? -->\n)(?P<body>.*?)(<!-- /summary:(?P=name) -->)", re.DOTALL)
 
 
-def _columns(exp: Experiment) -> list[Column]:
-    """The headline columns, in the table's order: every column but the other alignment's and a spread."""
-    return [c for c in exp.columns if not c.beside and not c.metric.endswith(SPREAD)]
+def _columns(exp: Experiment, every: bool) -> list[Column]:
+    """The headline columns in the table's order (`every`: the other alignment's too), never a spread."""
+    return [c for c in exp.columns if (every or not c.beside) and not c.metric.endswith(SPREAD)]
 
 
 def _cell(r: pd.Series, c: Column, typo: bool) -> str:
@@ -53,10 +53,10 @@ def _cell(r: pd.Series, c: Column, typo: bool) -> str:
     return text + (f" (paper {paper:g}{'†' if typo else ''})" if math.isfinite(paper) else "")
 
 
-def markdown(exp: Experiment, df: pd.DataFrame, source: str) -> str:
-    """`exp`'s table `df` (its CSV) as a Markdown table, with a line naming `source`, the seeds and
-    the commits of its runs."""
-    cols = [c for c in _columns(exp) if c.metric in df.columns]
+def markdown(exp: Experiment, df: pd.DataFrame, source: str, every: bool = False) -> str:
+    """`exp`'s table `df` (its CSV) as a Markdown table (`every`: with the other alignment's columns),
+    with a line naming `source`, the seeds and the commits of its runs."""
+    cols = [c for c in _columns(exp, every) if c.metric in df.columns]
     printed = paper_rows(exp)
     typos = {
         (r, c.metric): TYPOS[key] for r in df["row"] for c in cols if (key := (exp.published_table, printed.get(r), c.published)) in TYPOS
@@ -74,11 +74,11 @@ def markdown(exp: Experiment, df: pd.DataFrame, source: str) -> str:
     return "\n".join(lines) + "\n"
 
 
-def table_of(name: str, out: Path) -> str:
-    """Experiment `name`'s Markdown table from its CSV under `out`."""
+def table_of(name: str, out: Path, every: bool = False) -> str:
+    """Experiment `name`'s Markdown table from its CSV under `out` (`every`: every alignment)."""
     exp = get_experiment(name)
     path = out / f"{exp.table}.csv"
-    return markdown(exp, read_csv_checked(path, ("row", "runs", "commits")), str(path))
+    return markdown(exp, read_csv_checked(path, ("row", "runs", "commits")), str(path), every)
 
 
 def fill(text: str, out: Path, path: str = "the file") -> tuple[str, list[str]]:
@@ -90,8 +90,9 @@ def fill(text: str, out: Path, path: str = "the file") -> tuple[str, list[str]]:
     unknown = [n for n in names if n not in EXPERIMENTS]
     if unknown:
         raise ValueError(f"{path}: summary block(s) {', '.join(unknown)} name no experiment; known: {', '.join(EXPERIMENTS)}")
-    tables = {n: table_of(n, out) for n in dict.fromkeys(names)}
-    return BLOCK.sub(lambda m: m.group(1) + tables[m["name"]] + m.group(4), text), list(tables)
+    blocks = list(BLOCK.finditer(text))
+    tables = {(m["name"], bool(m["all"])): table_of(m["name"], out, bool(m["all"])) for m in blocks}
+    return BLOCK.sub(lambda m: m.group(1) + tables[m["name"], bool(m["all"])] + m.group(5), text), list(dict.fromkeys(names))
 
 
 @refuses
@@ -102,6 +103,7 @@ def main(argv: list[str] | None = None) -> int:
         parents=[shared_parser("out")],
     )
     ap.add_argument("names", nargs="*", metavar="NAME", help="experiments to print (default: all); not with --into")
+    ap.add_argument("--all", action="store_true", help="print the other alignment's columns too (in a block: <!-- summary:NAME all -->)")
     ap.add_argument("--into", type=Path, help="fill this Markdown file's <!-- summary:NAME --> blocks instead of printing")
     args = parse_with_plugins(ap, argv)
     try:
@@ -114,7 +116,7 @@ def main(argv: list[str] | None = None) -> int:
             return 0
         for name in args.names or list(EXPERIMENTS):
             get_experiment(name)  # an unknown name fails before any output
-        print("\n".join(f"## {name}\n\n{table_of(name, args.out)}" for name in args.names or list(EXPERIMENTS)))
+        print("\n".join(f"## {name}\n\n{table_of(name, args.out, args.all)}" for name in args.names or list(EXPERIMENTS)))
     except (ValueError, KeyError, OSError) as err:
         refuse(ap, err, args.verbosity > 0)
     return 0
