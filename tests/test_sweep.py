@@ -398,7 +398,6 @@ def test_status_says_where_each_run_stands_and_runs_nothing(tmp_path: Path, caps
     """--status reads the store alone: a record (its commit and CPU), a training part-way (its
     checkpoint's epoch), one trained but not evaluated, one a sweep holds now (its claim's lock)."""
     import torch
-    from filelock import FileLock
 
     from bench.core.progress import PENDING, RECORDED, RUNNING, STARTED, TRAINED, run_states
     from bench.core.runner import model_dir
@@ -417,9 +416,7 @@ def test_status_says_where_each_run_stands_and_runs_nothing(tmp_path: Path, caps
     checkpoint("GCN-Contact w/o semi", epochs)  # S2Contact's pre-trained network too
     oracle = next(n for n in specs if "oracle" in n)
     store.write(specs[oracle], {"ho3d_joint_mm": 1.0}, {"total_s": 1.0})
-    path = store.path(specs["S2Contact"])
-    path.parent.mkdir(parents=True, exist_ok=True)
-    with FileLock(path.with_name(f".{path.name}.lock")):  # a sweep's claim on S2Contact
+    with store.claim(specs["S2Contact"]):  # a sweep's claim on S2Contact, as a worker holds it
         states = {s.name: (s.state, s.detail) for s in run_states(exp, profile, 1, tmp_path, overrides)}
         assert sweep.main(["ho3d", f"train.epochs={epochs}", "--profile", "smoke", "--out", str(tmp_path), "--status"]) == 0
     assert states["ContactOpt"] == (STARTED, f"supervised 1/{epochs} epochs")

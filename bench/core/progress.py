@@ -1,11 +1,11 @@
 """Where a sweep stands, read from its store without running anything (``bench.sweep NAME --status``):
 each run of the grid recorded (with the commit and CPU that evaluated it), running now (its claim is
 held by a sweep), trained (its evaluation still to run), trained as far as an epoch checkpoint, or
-not started. A sweep that spans sessions
-resumes from exactly this state."""
+not started. A sweep that spans sessions resumes from exactly this state."""
 
 from __future__ import annotations
 
+import functools
 from collections import Counter
 from dataclasses import dataclass
 from pathlib import Path
@@ -16,6 +16,7 @@ from bench.core.experiments import Experiment, SweepProfile
 from bench.core.runner import model_dir, semi_dir
 from bench.core.store import RunSpec, RunStore, short_commit
 from s2contact.train.trainer import CHECKPOINT, load_checkpoint
+from s2contact.util.io import lock_file
 from s2contact.util.safe_pickle import LoaderError
 
 RECORDED, RUNNING, TRAINED, STARTED, PENDING = "recorded", "running", "trained", "started", "pending"
@@ -34,16 +35,25 @@ class RunState:
     detail: str = ""
 
 
+@functools.lru_cache(maxsize=256)
+def _done_epochs(path: Path, mtime_ns: int) -> int | str:
+    """Epochs the checkpoint at `path` (as of `mtime_ns`) holds, or why it cannot be read: runs that
+    share a model folder read it once."""
+    try:
+        return int(load_checkpoint(path)["epoch"]) + 1
+    except LoaderError as err:
+        return str(err)
+
+
 def _epochs(folder: Path, epochs: int, stage: str) -> tuple[str, bool]:
     """How far the checkpoint in `folder` got (``supervised 4/8 epochs``; "" for none) and whether
     it is complete."""
     path = folder / CHECKPOINT
     if not path.is_file():
         return "", False
-    try:
-        done = int(load_checkpoint(path)["epoch"]) + 1
-    except LoaderError as err:
-        return f"{stage}: unreadable checkpoint ({err})", False
+    done = _done_epochs(path, path.stat().st_mtime_ns)
+    if isinstance(done, str):
+        return f"{stage}: unreadable checkpoint ({done})", False
     return f"{stage} {done}/{epochs} epochs", done >= epochs
 
 
@@ -62,11 +72,10 @@ def _training(out: Path, spec: RunSpec) -> tuple[str, bool]:
 
 def _claimed(store: RunStore, spec: RunSpec) -> bool:
     """Whether a sweep holds the run's claim now (`RunStore.claim`'s lock, tried without waiting)."""
-    path = store.path(spec)
-    lock_file = path.with_name(f".{path.name}.lock")
-    if not lock_file.exists():
+    path = lock_file(store.path(spec))
+    if not path.exists():
         return False
-    lock = FileLock(lock_file)
+    lock = FileLock(path)
     try:
         lock.acquire(timeout=0)
     except Timeout:

@@ -84,15 +84,15 @@ def table_of(name: str, out: Path, every: bool = False) -> str:
 def fill(text: str, out: Path, path: str = "the file") -> tuple[str, list[str]]:
     """`text` with every ``summary:NAME`` block replaced by NAME's table, and the names filled; a
     ValueError naming `path` when it has no block or names an unknown experiment."""
-    names = [m["name"] for m in BLOCK.finditer(text)]
-    if not names:
+    blocks = list(BLOCK.finditer(text))
+    if not blocks:
         raise ValueError(f"{path}: no <!-- summary:NAME --> ... <!-- /summary:NAME --> block to fill")
-    unknown = [n for n in names if n not in EXPERIMENTS]
+    unknown = [m["name"] for m in blocks if m["name"] not in EXPERIMENTS]
     if unknown:
         raise ValueError(f"{path}: summary block(s) {', '.join(unknown)} name no experiment; known: {', '.join(EXPERIMENTS)}")
-    blocks = list(BLOCK.finditer(text))
     tables = {(m["name"], bool(m["all"])): table_of(m["name"], out, bool(m["all"])) for m in blocks}
-    return BLOCK.sub(lambda m: m.group(1) + tables[m["name"], bool(m["all"])] + m.group(5), text), list(dict.fromkeys(names))
+    filled = BLOCK.sub(lambda m: m.group(1) + tables[m["name"], bool(m["all"])] + m.group(5), text)
+    return filled, list(dict.fromkeys(m["name"] for m in blocks))
 
 
 @refuses

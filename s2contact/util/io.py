@@ -137,6 +137,12 @@ def read_csv_checked(path: str | os.PathLike[str], columns: tuple[str, ...] = ()
     return df
 
 
+def lock_file(path: str | os.PathLike[str]) -> Path:
+    """The generation lock of `path`: its hidden sibling ``.<name>.lock``."""
+    path = Path(path)
+    return path.with_name(f".{path.name}.lock")
+
+
 @contextmanager
 def generation_lock(folder: str | os.PathLike[str]) -> Iterator[None]:
     """Hold `folder`'s generation lock, the hidden sibling file ``.<name>.lock`` (an ``flock``, so
@@ -146,7 +152,7 @@ def generation_lock(folder: str | os.PathLike[str]) -> Iterator[None]:
     of racing it."""
     folder = Path(folder)
     folder.parent.mkdir(parents=True, exist_ok=True)
-    lock = FileLock(folder.with_name(f".{folder.name}.lock"))
+    lock = FileLock(lock_file(folder))
     try:
         lock.acquire(timeout=0)
     except Timeout:
