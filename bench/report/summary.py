@@ -24,8 +24,8 @@ import pandas as pd
 from bench.core.cli import shared_parser
 from bench.core.experiments import EXPERIMENTS, Column, Experiment, get_experiment
 from bench.report.names import metric_label
-from bench.report.paper_table import SPREAD, TYPOS, paper_rows
-from bench.report.precision import decimals, shown, standard_error
+from bench.report.paper_table import SPREAD, TYPOS, measured, paper_rows
+from bench.report.precision import shown
 from s2contact.util.cli import parse_with_plugins, refuse, refuses
 from s2contact.util.io import read_csv_checked, write_text_atomic
 
@@ -40,15 +40,14 @@ def _columns(exp: Experiment, every: bool) -> list[Column]:
 
 
 def _cell(r: pd.Series, c: Column, typo: bool) -> str:
-    """``mean ± std`` over seeds (no ± for one seed or a deterministic row) and the paper's value
-    (`typo`: with a dagger, as the LaTeX table marks it)."""
-    mean = float(r.get(c.metric, math.nan))
-    if not math.isfinite(mean):
-        text = "--"
-    else:
+    """``mean ± std`` over seeds as the LaTeX tables round the mean (`paper_table.measured`; no ± for
+    one seed or a deterministic row) and the paper's value (`typo`: with a dagger, as the LaTeX table
+    marks it)."""
+    mean = measured(r, c, 2, missing="--")
+    text = mean.text
+    if math.isfinite(mean.value):
         std, seeds = float(r[f"{c.metric}_std"]), int(r[f"{c.metric}_seeds"])
-        d = decimals(standard_error(std, seeds), 2)
-        text = shown(mean, d) + (f" ± {shown(std, d)}" if seeds > 1 and std > 0 else "")
+        text += f" ± {shown(std, mean.digits)}" if seeds > 1 and std > 0 else ""
     paper = float(r.get(f"{c.metric}_paper", math.nan))
     return text + (f" (paper {paper:g}{'†' if typo else ''})" if math.isfinite(paper) else "")
 
