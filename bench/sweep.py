@@ -27,7 +27,7 @@ import pandas as pd
 from bench.core.cli import shared_parser
 from bench.core.executors import EXECUTORS, ExecutorConfig, check_executor, run_specs
 from bench.core.experiments import EXPERIMENTS, SWEEP_PROFILES, Experiment, SweepProfile, get_experiment
-from bench.core.progress import run_states, status_lines
+from bench.core.progress import run_states, status_lines, time_left
 from bench.core.run_config import add_run_arguments, check_real_data, run_overrides
 from bench.core.store import REFERENCE_DIR, RunStore
 from bench.report.experiment import TERMINAL_WIDTH, Overrides, compute_summary, text_table, write_experiment_table
@@ -111,6 +111,7 @@ def main(argv: list[str] | None = None) -> int:
     profile = SWEEP_PROFILES[args.profile]
     if args.status:
         print("\n".join(status_lines([s for exp in experiments for s in run_states(exp, profile, args.seeds, args.out, overrides)])))
+        print(time_left(experiments, profile, args.seeds, args.out, overrides))
         return 0
     log.info("allocator: %s; %s; device: %s; executor: %s", tune_allocator(), openmp_spin(), resolve_device(args.device), args.executor)
     executor = (

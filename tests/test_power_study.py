@@ -1,5 +1,5 @@
-"""bench.studies.power: the sweep's work counted as the sweep shares it, its hours from unit costs,
-the size each target needs, and the MDD carried to other sizes."""
+"""bench.studies.power: the size each target needs, the MDD carried to other sizes against the
+hours it costs, and the unit costs measured (the sweep's work is counted in tests/test_work.py)."""
 
 from __future__ import annotations
 
@@ -10,13 +10,12 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from bench.core.experiments import SWEEP_PROFILES, TRAIN_SET, get_experiment
-from bench.core.run_config import VAL_SPLIT
+from bench.core.experiments import EXPERIMENTS, SWEEP_PROFILES, get_experiment
 from bench.core.store import RunSpec, RunStore
+from bench.core.work import Work, sweep_work
 from bench.report.bootstrap import paired_bootstrap
 from bench.report.claims.paper import CLAIMS
 from bench.studies import power
-from s2contact.data import build_dataset
 from s2contact.train.stages import RunExtra
 
 pytestmark = pytest.mark.usefixtures("sweep_cache")  # worlds in the session's cache, never the user's
@@ -24,47 +23,14 @@ pytestmark = pytest.mark.usefixtures("sweep_cache")  # worlds in the session's c
 SMOKE = SWEEP_PROFILES["smoke"]
 
 
-def test_the_sweep_work_is_counted_once_per_shared_network() -> None:
-    """At one seed: Table 1's five trained backbones, 4a's three K at d = 1, 4b's d = 2 and 6 (d = 4
-    is Table 1's GCN-Contact), 4c's K* = 5 and 25 (K* = 10 is Table 1's combined); Table 2's
-    ContactOpt and w/o semi are Table 1's Baseline and GCN-Contact. Evaluations: Perturbed, Table
-    1's seven rows; DexYCB, Table 3's three; ContactPose 7 + 4 + 2 + 2 and HO-3D 4 + 4 + 2 + 3 + 5
-    (each table's new rows, the oracle once). Seeds multiply everything."""
-    one, two = power.sweep_work(SMOKE, 1), power.sweep_work(SMOKE, 2)
-    assert one.trainings == {"pointnet2": 1, "dgcnn": 1, "gcn_contact": 6, "pointnet": 1, "gcn_contact_combined": 3}
-    assert one.evaluations == {"perturbed": 7, "contactpose": 15, "ho3d": 18, "dexycb": 3}
-    assert one.semi_stages == 6  # w/ semi (= S2Contact = Table 3's), recalibrated, w/o L_Cham, L_SDF, L_cont, L_SSIM
-    assert one.semi_teachers == 1 and two.semi_teachers == 2  # every stage of a seed starts from its GCN-Contact w/o semi
-    assert {k: 2 * v for k, v in one.trainings.items()} == two.trainings and two.semi_stages == 12
-    assert {k: 2 * v for k, v in one.evaluations.items()} == two.evaluations
-    assert one.val_samples == len(build_dataset(TRAIN_SET[0], VAL_SPLIT, profile="smoke")) > 0  # the training set's validation split
-    assert one.unlabelled_frames == 4 and one.set_sizes["perturbed"] == len(
-        one.spec["perturbed"].config.dataset(*one.spec["perturbed"].config.eval_sets["perturbed"])
-    )
-
-
-def test_sweep_hours_add_the_units_times_the_work() -> None:
-    work = power.sweep_work(SMOKE, 1)
-    units = {f"train step {b}": 1.0 for b in work.trainings} | {"label frame": 2.0, "semi step": 3.0}
-    units |= {f"val sample {b}": 0.5 for b in work.trainings}
-    units |= {f"eval sample {s}": 4.0 for s in work.evaluations}
-    sizes = dict.fromkeys(work.evaluations, 10)
-    steps = SMOKE.train.epochs * SMOKE.train.max_steps_per_epoch
-    # the first labelling pass once for the seed's one teacher, the later ones per stage; every stage's steps
-    passes = 1 + 6 * (SMOKE.semi_train.epochs - 1)
-    semi = passes * work.unlabelled_frames * 2.0 + 6 * SMOKE.semi_train.epochs * SMOKE.semi_train.max_steps_per_epoch * 3.0
-    # every epoch of the 12 trainings and the 6 stages validates on the validation split
-    validation = (12 * SMOKE.train.epochs + 6 * SMOKE.semi_train.epochs) * work.val_samples * 0.5
-    expected = 12 * steps * 1.0 + validation + semi + sum(work.evaluations.values()) * 10 * 4.0
-    assert power.sweep_hours(work, SMOKE, units, sizes) == pytest.approx(expected / 3600)
-    more = power.sweep_hours(work, SMOKE, units, sizes | {"perturbed": 20})
-    assert more - power.sweep_hours(work, SMOKE, units, sizes) == pytest.approx(7 * 10 * 4.0 / 3600)
+def smoke_work(seeds: int) -> Work:
+    return sweep_work(EXPERIMENTS.values(), SMOKE, seeds)
 
 
 def test_the_headline_sizes_are_what_the_issue_targets_need() -> None:
     """Each set is sized by the largest need of its headline comparisons at the seed count; a set
     without one keeps its profile's size; a need the seeds alone cannot meet stays inf."""
-    work = power.sweep_work(SMOKE, 1)
+    work = smoke_work(1)
     need = pd.DataFrame(
         {
             "claim": ["x", "y", "z", "w"],
@@ -90,8 +56,8 @@ def test_the_tradeoff_carries_each_claims_spread_to_other_sizes() -> None:
     a, b = rng.normal(10, 2, (3, 40, 1)), rng.normal(11, 2, (3, 40, 1))
     iv = paired_bootstrap(a, b, lower_is_better=True)
     claim = next(c for c in CLAIMS if c.key == "t1-baseline:perturbed_joint_unaligned_mm")
-    work = power.sweep_work(SMOKE, 1)
-    units = {f"train step {k}": 0.0 for k in work.trainings} | {f"val sample {k}": 0.0 for k in work.trainings}
+    work = smoke_work(1)
+    units = {f"train step {k}": 0.0 for k in work.train_steps} | {f"val sample {k}": 0.0 for k in work.train_steps}
     units |= {"label frame": 0.0, "semi step": 0.0} | {f"eval sample {s}": 1.0 for s in work.evaluations}
     df = power.tradeoff([(claim, iv, "")], {1: work}, SMOKE, units, [40, 160])
     assert df["mdd"].tolist() == pytest.approx([iv.mdd_at(40, 1), iv.mdd_at(160, 1)])
@@ -139,8 +105,8 @@ def test_every_unit_of_the_sweeps_work_is_measured() -> None:
     seconds (no value asserted: timings are the benchmarks' business)."""
     import torch
 
-    work = power.sweep_work(SMOKE, 1)
+    work = smoke_work(1)
     units = power.measure_units(work, SMOKE, 1, 1, torch.device("cpu"))
-    want = {f"{u} {b}" for b in work.trainings for u in ("train step", "val sample")}
+    want = {f"{u} {b}" for b in work.train_steps for u in ("train step", "val sample")}
     want |= {"label frame", "semi step"} | {f"eval sample {s}" for s in work.evaluations}
     assert set(units) == want and all(v >= 0 for v in units.values()) and units["label frame"] > 0

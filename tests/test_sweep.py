@@ -401,6 +401,7 @@ def test_status_says_where_each_run_stands_and_runs_nothing(tmp_path: Path, caps
 
     from bench.core.progress import PENDING, RECORDED, RUNNING, STARTED, TRAINED, run_states
     from bench.core.runner import model_dir
+    from bench.core.work import sweep_hours, sweep_work
     from s2contact.train.trainer import CHECKPOINT
 
     exp, profile, epochs = get_experiment("ho3d"), SWEEP_PROFILES["smoke"], 3
@@ -424,6 +425,19 @@ def test_status_says_where_each_run_stands_and_runs_nothing(tmp_path: Path, caps
     assert states["S2Contact"] == (RUNNING, f"supervised {epochs}/{epochs} epochs, semi-supervised not started")
     assert states[oracle][0] == RECORDED and " on " in states[oracle][1]
     printed = capsys.readouterr().out.splitlines()
-    assert printed[0].startswith("ho3d: 1/4 recorded (1 at ") and printed[-1] == "in all: 1/4 recorded; 1 running, 1 trained, 1 started"
+    assert printed[0].startswith("ho3d: 1/4 recorded (1 at ") and printed[-2] == "in all: 1/4 recorded; 1 running, 1 trained, 1 started"
+    units = tmp_path / "power" / "smoke" / "units.csv"
+    assert printed[-1].startswith(f"time left: no estimate ({units} holds no unit costs; python -m bench.studies.power")
+    units.parent.mkdir(parents=True)
+    units.write_text("unit,seconds,cpu,device,commit\ntrain step gcn_contact,3600,AMD EPYC,cpu,abc\n")
+    assert sweep.main(["ho3d", f"train.epochs={epochs}", "--profile", "smoke", "--out", str(tmp_path), "--status"]) == 0
+    assert capsys.readouterr().out.splitlines()[-1] == f"time left: no estimate ({units} has no unit 'train step pointnet2')"
+    names = ["train step", "val sample"]
+    rows = [f"{u} {b},1" for u in names for b in ("pointnet2", "gcn_contact")] + ["label frame,1", "semi step,1", "eval sample ho3d,1"]
+    units.write_text("unit,seconds,cpu,device,commit\n" + "".join(f"{r},AMD EPYC,cpu,abc\n" for r in rows))
+    assert sweep.main(["ho3d", f"train.epochs={epochs}", "--profile", "smoke", "--out", str(tmp_path), "--status"]) == 0
+    hours = sweep_hours(sweep_work([exp], profile, 1, overrides, left_in=tmp_path), dict.fromkeys((r.split(",")[0] for r in rows), 1.0))
+    line = capsys.readouterr().out.splitlines()[-1]
+    assert line.startswith(f"time left: about {hours:.1f} h of work (training ") and f"of {units} (abc on AMD EPYC)" in line
     assert f"  started  ContactOpt seed 0: supervised 1/{epochs} epochs" in printed
     assert not (tmp_path / "table2_ho3d.csv").exists() and PENDING not in {s for s, _ in states.values()}

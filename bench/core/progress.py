@@ -1,11 +1,11 @@
 """Where a sweep stands, read from its store without running anything (``bench.sweep NAME --status``):
 each run of the grid recorded (with the commit and CPU that evaluated it), running now (its claim is
 held by a sweep), trained (its evaluation still to run), trained as far as an epoch checkpoint, or
-not started. A sweep that spans sessions resumes from exactly this state."""
+not started. A sweep that spans sessions resumes from exactly this state. `time_left` prices what is
+still to do (`bench.core.work`) at the unit costs ``bench.studies.power`` measured for the profile."""
 
 from __future__ import annotations
 
-import functools
 from collections import Counter
 from dataclasses import dataclass
 from pathlib import Path
@@ -15,9 +15,8 @@ from filelock import FileLock, Timeout
 from bench.core.experiments import Experiment, SweepProfile
 from bench.core.runner import model_dir, semi_dir
 from bench.core.store import RunSpec, RunStore, short_commit
-from s2contact.train.trainer import CHECKPOINT, load_checkpoint
+from bench.core.work import epochs_done, read_units, sweep_parts, sweep_work, units_file
 from s2contact.util.io import lock_file
-from s2contact.util.safe_pickle import LoaderError
 
 RECORDED, RUNNING, TRAINED, STARTED, PENDING = "recorded", "running", "trained", "started", "pending"
 
@@ -35,23 +34,12 @@ class RunState:
     detail: str = ""
 
 
-@functools.lru_cache(maxsize=256)
-def _done_epochs(path: Path, mtime_ns: int) -> int | str:
-    """Epochs the checkpoint at `path` (as of `mtime_ns`) holds, or why it cannot be read: runs that
-    share a model folder read it once."""
-    try:
-        return int(load_checkpoint(path)["epoch"]) + 1
-    except LoaderError as err:
-        return str(err)
-
-
 def _epochs(folder: Path, epochs: int, stage: str) -> tuple[str, bool]:
     """How far the checkpoint in `folder` got (``supervised 4/8 epochs``; "" for none) and whether
     it is complete."""
-    path = folder / CHECKPOINT
-    if not path.is_file():
+    done = epochs_done(folder)
+    if done is None:
         return "", False
-    done = _done_epochs(path, path.stat().st_mtime_ns)
     if isinstance(done, str):
         return f"{stage}: unreadable checkpoint ({done})", False
     return f"{stage} {done}/{epochs} epochs", done >= epochs
@@ -112,3 +100,25 @@ def status_lines(states: list[RunState]) -> list[str]:
     rest = ", ".join(f"{counts[k]} {k}" for k in (RUNNING, TRAINED, STARTED, PENDING) if counts[k])
     lines.append(f"in all: {counts[RECORDED]}/{len(states)} recorded" + (f"; {rest}" if rest else ""))
     return lines
+
+
+def time_left(experiments: list[Experiment], profile: SweepProfile, seeds: int, out: Path, overrides: dict | None = None) -> str:
+    """One line: the hours of work the store under `out` still needs, part by part, at the unit
+    costs measured for `profile` (or why there is no estimate)."""
+    path = units_file(out, profile)
+    if not path.is_file():
+        return f"time left: no estimate ({path} holds no unit costs; python -m bench.studies.power --profile {profile.name} measures them)"
+    try:
+        units, where = read_units(path)
+    except ValueError as err:
+        return f"time left: no estimate ({err})"
+    try:
+        parts = sweep_parts(sweep_work(experiments, profile, seeds, overrides, left_in=out), units)
+    except KeyError as err:
+        return f"time left: no estimate ({path} has no unit {err.args[0]!r})"
+    evals = sum(v for k, v in parts.items() if k.startswith("eval "))
+    split = ", ".join(f"{k} {parts[k]:.1f}" for k in ("training", "validation", "semi")) + f", evaluations {evals:.1f}"
+    return (
+        f"time left: about {sum(parts.values()):.1f} h of work ({split}) at the unit costs of {path} ({where}); "
+        "an evaluation kept by a run not yet recorded counts as left"
+    )

@@ -9,7 +9,7 @@ network class on the same samples, so a spread of the same order. Before a profi
 own (its training settings changed), ``--borrow-spread`` takes the spread from records trained
 otherwise, and the output names each difference.
 
-The cost is the sweep's work (`sweep_work`: the networks ``bench.sweep all`` trains and the
+The cost is the sweep's work (`bench.core.work.sweep_work`: the networks ``bench.sweep all`` trains and the
 evaluations it makes, counted as the sweep shares them) times unit costs measured here on this
 machine (`measure_units`): seconds per training step of each backbone, per labelled frame of the
 semi-supervised stage, per semi-supervised step, and per evaluated sample of each set (the oracle's
@@ -26,9 +26,8 @@ import logging
 import math
 import sys
 import time
-from collections import Counter
 from collections.abc import Callable, Mapping, Sequence
-from dataclasses import dataclass, replace
+from dataclasses import replace
 from pathlib import Path
 
 import matplotlib.pyplot as plt
@@ -40,8 +39,9 @@ from bench.core.cli import shared_parser
 from bench.core.experiments import EXPERIMENTS, SWEEP_PROFILES, SweepProfile
 from bench.core.machine import cpu_model
 from bench.core.recorded import EVALUATION_KEYS, TRAINING_KEYS, Recorded, records_of
-from bench.core.runner import model_dir, network_key, semi_dir, training_sets
-from bench.core.store import REFERENCE_DIR, RunSpec, RunStore, git_commit, short_commit
+from bench.core.runner import training_sets
+from bench.core.store import REFERENCE_DIR, RunStore, git_commit, short_commit
+from bench.core.work import Work, sweep_hours, sweep_parts, sweep_work, units_file
 from bench.report.bootstrap import Interval
 from bench.report.claims.measured import claim_interval
 from bench.report.claims.paper import CLAIMS, Claim, paper_effect, paper_margin
@@ -65,60 +65,6 @@ PROXIES = {"S2Contact": "GCN-Contact w/o semi", "semi-supervised": "w/o semi-sup
 # ContactOpt on HO-3D-like joints, and an ADD-0.1D comparison (Table 4c's K* = 10 against K = 5: both rows
 # supervised, so measured without a stand-in)
 HEADLINE = {"t1-baseline:perturbed_joint_unaligned_mm": 1.2, "t2-contactopt:ho3d_joint_mm": 0.35, "t4c-lower-bound:ho3d_add_avg": 4.0}
-
-
-@dataclass(frozen=True)
-class Work:
-    """What ``bench.sweep all`` does at a profile and seed count, shared as the sweep shares it:
-    supervised trainings per backbone, semi-supervised stages (each labels `unlabelled_frames` per
-    pass; the first pass is its pre-trained network's, shared by that network's stages), every
-    epoch of both validated on `val_samples` samples of the training set's validation split, and
-    evaluations per set, with each set's size and a run whose config builds it."""
-
-    seeds: int
-    trainings: Mapping[str, int]
-    semi_stages: int
-    semi_teachers: int  # the stages' distinct pre-trained networks: each labels its first pass once for all its stages
-    unlabelled_frames: int
-    val_samples: int
-    evaluations: Mapping[str, int]
-    set_sizes: Mapping[str, int]
-    spec: Mapping[str, RunSpec]  # set -> a run that evaluates on it
-    semi_spec: RunSpec | None
-
-
-def sweep_work(profile: SweepProfile, seeds: int) -> Work:
-    """Count the work of every experiment's grid, each trained network, semi-supervised stage and
-    evaluation once (the sweep's model folders and shared evaluations)."""
-    out = Path("work")  # the folders' names only: nothing is read or written
-    trained: dict[str, str] = {}
-    semi: set[Path] = set()
-    teachers: set[str] = set()
-    evals: set[tuple[str, str, str]] = set()
-    spec: dict[str, RunSpec] = {}
-    semi_spec = None
-    val_samples = 0
-    for exp in EXPERIMENTS.values():
-        for s in exp.specs(profile, seeds):
-            cfg = s.config
-            if cfg.train is not None and cfg.backbone is not None:
-                trained[model_dir(out, s).name] = cfg.backbone
-                val_samples = val_samples or len(training_sets(s)[1])
-            if cfg.semi is not None:
-                semi.add(semi_dir(out, s))
-                teachers.add(model_dir(out, s).name)
-                semi_spec = semi_spec or s
-            network = repr(sorted(network_key(out, s)[0].items())) + str(s.seed)
-            for set_name in cfg.eval_sets:
-                evals.add((network, set_name, repr(cfg.eval_config(set_name))))
-                spec.setdefault(set_name, s)
-    sizes = {name: len(s.config.dataset(*s.config.eval_sets[name])) for name, s in spec.items()}
-    frames = 0
-    if semi_spec is not None and semi_spec.config.unlabelled_set is not None:
-        frames = len(semi_spec.config.dataset(*semi_spec.config.unlabelled_set))
-    counts = dict(Counter(e[1] for e in evals))
-    trainings = dict(Counter(trained.values()))
-    return Work(seeds, trainings, len(semi), len(teachers), frames, val_samples, counts, sizes, spec, semi_spec)
 
 
 def _timed(fn: Callable[[], object]) -> float:
@@ -146,7 +92,7 @@ def measure_units(work: Work, profile: SweepProfile, samples: int, steps: int, d
         one = replace(cfg, epochs=1, max_steps_per_epoch=n, warmup_steps=0)
         return _timed(lambda: Trainer(model, one, device).fit(train, objective(one)))
 
-    for backbone in work.trainings:
+    for backbone in work.train_steps:
         model = build_contact_model(backbone)
         fit(model, profile.train, 1, lambda c: SupervisedObjective.for_training_set(train, c))  # warm-up
         units[f"train step {backbone}"] = fit(model, profile.train, steps, lambda c: SupervisedObjective.for_training_set(train, c)) / steps
@@ -184,32 +130,6 @@ def measure_units(work: Work, profile: SweepProfile, samples: int, steps: int, d
         units[f"eval sample {set_name}"] = _timed(lambda d=ds, e=cfg: evaluate(None, d, e, device, 0)) / len(ds)
         log.info("%s: %.2f s per evaluated sample", set_name, units[f"eval sample {set_name}"])
     return units
-
-
-def sweep_parts(work: Work, profile: SweepProfile, units: Mapping[str, float], sizes: Mapping[str, float]) -> dict[str, float]:
-    """Hours of each part of ``bench.sweep all`` on this machine with each set evaluated on `sizes`
-    samples: ``training``, ``validation`` (every epoch of both stages validated on the validation
-    split), ``semi`` (a labelling pass of every unlabelled frame per epoch, the first one per
-    pre-trained network, then the epoch's steps) and ``eval <set>``."""
-    steps = profile.train.epochs * profile.train.max_steps_per_epoch
-    parts = {"training": sum(n * steps * units[f"train step {b}"] for b, n in work.trainings.items())}
-    semi = profile.semi_train
-    validated = {b: n * profile.train.epochs for b, n in work.trainings.items()}  # (backbone -> validations)
-    if work.semi_spec is not None and work.semi_spec.config.backbone is not None:
-        backbone = work.semi_spec.config.backbone
-        validated[backbone] = validated.get(backbone, 0) + work.semi_stages * semi.epochs
-    parts["validation"] = sum(n * work.val_samples * units[f"val sample {b}"] for b, n in validated.items())
-    # the first pass is labelled once per pre-trained network (`s2contact.train.kept_passes`), later ones per stage
-    passes = work.semi_teachers + work.semi_stages * (semi.epochs - 1)
-    labelling = passes * work.unlabelled_frames * units.get("label frame", 0.0)
-    parts["semi"] = labelling + work.semi_stages * semi.epochs * semi.max_steps_per_epoch * units.get("semi step", 0.0)
-    parts |= {f"eval {name}": count * sizes[name] * units[f"eval sample {name}"] for name, count in work.evaluations.items()}
-    return {k: v / 3600 for k, v in parts.items()}
-
-
-def sweep_hours(work: Work, profile: SweepProfile, units: Mapping[str, float], sizes: Mapping[str, float]) -> float:
-    """Hours of ``bench.sweep all`` on this machine with each set evaluated on `sizes` samples."""
-    return sum(sweep_parts(work, profile, units, sizes).values())
 
 
 def target_of(claim: Claim) -> float:
@@ -288,7 +208,7 @@ def tradeoff(
                         "samples_as_run": iv.samples,
                         "seeds_as_run": f"{iv.seeds[0]}/{iv.seeds[1]}",
                         "set_eval_hours": work.evaluations[name] * n * units[f"eval sample {name}"] / 3600,
-                        "sweep_hours": sweep_hours(work, profile, units, {**work.set_sizes, name: n}),
+                        "sweep_hours": sweep_hours(work, units, {name: n}),
                     }
                 )
     return pd.DataFrame(rows)
@@ -378,12 +298,12 @@ def main(argv: list[str] | None = None) -> int:
     if not found:
         hint = "" if args.borrow_spread else " (--borrow-spread reads records trained otherwise)"
         ap.error(f"{args.store / 'runs'}: no record at profile {args.profile} measures a claim with a target{hint}")
-    works = {s: sweep_work(profile, s) for s in seed_counts}
+    works = {s: sweep_work(EXPERIMENTS.values(), profile, s) for s in seed_counts}
     units = measure_units(works[seed_counts[0]], profile, args.measure, args.steps, device)
     root = args.out / "power" / profile.name
     commit, cpu = short_commit(git_commit()), cpu_model()
     unit_df = pd.DataFrame({"unit": list(units), "seconds": list(units.values())}).assign(cpu=cpu, device=device.type, commit=commit)
-    write_text_atomic(root / "units.csv", unit_df.to_csv(index=False))
+    write_text_atomic(units_file(args.out, profile), unit_df.to_csv(index=False))
     df = tradeoff(found, works, profile, units, sizes).assign(cpu=cpu, commit=commit)
     write_text_atomic(root / "tradeoff.csv", df.to_csv(index=False))
     need = needs(found, seed_counts).assign(commit=commit)
@@ -391,7 +311,7 @@ def main(argv: list[str] | None = None) -> int:
     rows = []
     for seeds, work in works.items():
         for sizing, sized in (("profile", dict(work.set_sizes)), ("issue targets", headline_sizes(need, work))):
-            parts = sweep_parts(work, profile, units, sized) if all(math.isfinite(v) for v in sized.values()) else {}
+            parts = sweep_parts(work, units, sized) if all(math.isfinite(v) for v in sized.values()) else {}
             row = {"seeds": seeds, "sizing": sizing} | {f"samples {k}": v for k, v in sized.items()}
             rows.append(row | {f"hours {k}": v for k, v in parts.items()} | {"hours": sum(parts.values()) if parts else math.inf})
     chosen = pd.DataFrame(rows).assign(budget_hours=args.budget_hours, cpu=cpu, commit=commit)

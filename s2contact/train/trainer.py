@@ -208,12 +208,16 @@ class TrainResult:
     resumed_from: int = 0  # epochs loaded from a checkpoint
 
 
+def steps_per_epoch(samples: int, cfg: TrainConfig) -> int:
+    """Training steps of one epoch over `samples` samples: every batch, capped at `cfg.max_steps_per_epoch`."""
+    steps = math.ceil(samples / cfg.batch_size)
+    return steps if cfg.max_steps_per_epoch is None else min(steps, cfg.max_steps_per_epoch)
+
+
 def _batches(dataset: SampleDataset, cfg: TrainConfig, seed: int, epoch: int, train: bool, device: torch.device) -> Iterator[ContactBatch]:
     g = torch.Generator().manual_seed(seed_for("order", seed, epoch) if train else seed_for("val", seed))
     order = torch.randperm(len(dataset), generator=g) if train else torch.arange(len(dataset))
-    steps = math.ceil(len(dataset) / cfg.batch_size)
-    if train and cfg.max_steps_per_epoch is not None:
-        steps = min(steps, cfg.max_steps_per_epoch)
+    steps = steps_per_epoch(len(dataset), cfg) if train else math.ceil(len(dataset) / cfg.batch_size)
     for k in range(steps):
         idx = order[k * cfg.batch_size : (k + 1) * cfg.batch_size].tolist()
         if not idx:
@@ -329,8 +333,7 @@ class Trainer:
         return float(value)
 
     def _steps(self, dataset: SampleDataset) -> int:
-        steps = math.ceil(len(dataset) / self.cfg.batch_size)
-        return min(steps, self.cfg.max_steps_per_epoch) if self.cfg.max_steps_per_epoch else steps
+        return steps_per_epoch(len(dataset), self.cfg)
 
     @torch.no_grad()
     def validate(self, dataset: SampleDataset, objective: SupervisedObjective) -> dict[str, float]:
