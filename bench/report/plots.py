@@ -54,7 +54,6 @@ SEED_STYLES = ("-", "--", ":", "-.")  # seed s draws with SEED_STYLES[s % 4]; th
 PANELS_PER_ROW = 4
 FULL_WIDTH, COLUMN_WIDTH = 6.9, 3.3  # inches: a two-column paper's text and column widths, so 8 pt prints as 8 pt
 FOOTER_PT = 6
-HAND_COLOR, INPUT_COLOR, OBJECT_COLOR = np.array([0.95, 0.6, 0.35]), np.array([0.5, 0.85, 0.5]), np.array([0.55, 0.65, 0.85])
 matplotlib.rcParams.update(PRINT_STYLE)
 
 
@@ -267,7 +266,7 @@ def plot_qualitative(out: Path, experiment: str, profile: SweepProfile, frames: 
     from backbones.ops import knn
     from bench.core.runner import trained_model
     from s2contact.data.batch import hand_faces
-    from s2contact.data.show import contact_colormap, draw_contact, draw_mesh, frame_axes
+    from s2contact.data.show import HAND_COLOR, INPUT_COLOR, OBJECT_COLOR, contact_colormap, draw_contact, draw_mesh, frame_axes
     from s2contact.refine.pipeline import predict_and_refine
     from s2contact.util.seeding import seed_for
 

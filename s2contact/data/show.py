@@ -30,6 +30,8 @@ from s2contact.util.cli import parse_logged, refuse, refuses, writable_dir
 from s2contact.util.io import write_bytes_atomic
 
 _GREY = np.array([0.78, 0.78, 0.8])
+# the hand, a perturbed or estimated input hand and the object, in every picture (bench.report.plots too)
+HAND_COLOR, INPUT_COLOR, OBJECT_COLOR = np.array([0.95, 0.6, 0.35]), np.array([0.5, 0.85, 0.5]), np.array([0.55, 0.65, 0.85])
 # printed at a page's text width, as bench.report.plots' figures, so that 7 pt type prints as 7 pt
 WIDTH_IN, DPI = 6.9, 200
 STYLE = {"font.size": 7, "axes.titlesize": 7, "figure.titlesize": 8, "legend.fontsize": 6, "xtick.labelsize": 6, "ytick.labelsize": 6}
@@ -115,10 +117,10 @@ def show_sample(sample: Sample, out: str | Path) -> Path:
         bar = plt.cm.ScalarMappable(norm=matplotlib.colors.Normalize(0, 1), cmap=contact_colormap())
         fig.colorbar(bar, ax=ax, shrink=0.6, pad=0.0, label="contact")
     ax = fig.add_subplot(1 + frames, cols, 3, projection="3d")
-    draw_mesh(ax, sample.obj_verts, sample.obj_faces, np.array([0.55, 0.65, 0.85]))
-    draw_mesh(ax, hand_verts, hand_faces, np.array([0.9, 0.72, 0.6]))
+    draw_mesh(ax, sample.obj_verts, sample.obj_faces, OBJECT_COLOR)
+    draw_mesh(ax, hand_verts, hand_faces, HAND_COLOR)
     if sample.init_hand_verts is not None and not frames:
-        draw_mesh(ax, sample.init_hand_verts, hand_faces, np.array([0.5, 0.85, 0.5]))
+        draw_mesh(ax, sample.init_hand_verts, hand_faces, INPUT_COLOR)
     frame_axes(ax, both, "hand and object" + (" (green: perturbed input)" if sample.init_hand_verts is not None and not frames else ""))
     if frames:
         _image_panels(fig, sample, hand_faces, cols)
