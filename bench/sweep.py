@@ -29,7 +29,7 @@ from bench.core.executors import EXECUTORS, ExecutorConfig, check_executor, run_
 from bench.core.experiments import EXPERIMENTS, SWEEP_PROFILES, Experiment, SweepProfile, get_experiment
 from bench.core.progress import run_states, status_lines, time_left
 from bench.core.run_config import add_run_arguments, check_real_data, run_overrides
-from bench.core.store import REFERENCE_DIR, RunStore
+from bench.core.store import REFERENCE_DIR, RunSpec, RunStore
 from bench.report.experiment import TERMINAL_WIDTH, Overrides, compute_summary, text_table, write_experiment_table
 from s2contact.data.generate import cache_root
 from s2contact.util.cli import HelpFormatter, bounded_int, non_negative_int, parse_with_plugins, positive_int, refuses, writable_dir
@@ -128,11 +128,11 @@ def main(argv: list[str] | None = None) -> int:
             verbosity=args.verbosity,
         ),
     )
-    for exp in experiments:
-        if args.prune:
+    if args.prune:
+        for exp in experiments:
             for run_id in prune(RunStore(args.out / "runs"), exp, profile, args.seeds):
                 log.info("pruned %s (its config is no longer in the grid)", run_id)
-        run_experiment(exp, profile, args.seeds, args.out, args.device, args.force, executor, overrides, args.wide)
+    run_experiments(experiments, profile, args.seeds, args.out, args.device, args.force, executor, overrides, args.wide)
     if args.name == "all":  # the user's --import modules are loaded in this process already
         from bench.cost import table as cost
         from bench.report import claims, plots  # only for `all`: matplotlib and the counters load slowly
@@ -163,8 +163,8 @@ def prune(store: RunStore, exp: Experiment, profile: SweepProfile, seeds: int) -
     return stale
 
 
-def run_experiment(
-    exp: Experiment,
+def run_experiments(
+    experiments: list[Experiment],
     profile: SweepProfile,
     seeds: int,
     out: Path,
@@ -174,26 +174,44 @@ def run_experiment(
     overrides: Overrides = None,
     wide: bool = False,
 ) -> None:
-    """Run `exp`'s missing runs (all with `force`) with `executor`, then write and print its table
-    (its headline columns within 100 characters; `wide`: every column)."""
+    """Run the experiments' missing runs (all with `force`) with `executor`, all in one pool (no
+    worker waits for another experiment's last run), and write and print each experiment's table
+    as soon as its runs are in (its headline columns within 100 characters; `wide`: every column)."""
     store = RunStore(out / "runs")
-    specs = exp.specs(profile, seeds, overrides)
+    grids = {exp.name: exp.specs(profile, seeds, overrides) for exp in experiments}
+    left: dict[str, set[str]] = {}
     pending = []
-    for i, spec in enumerate(specs, 1):
-        if not force and store.has(spec):  # forced: the old record stays until its run replaces it
-            log.info("[%d/%d] %s seed %d: recorded, skipped", i, len(specs), spec.name, spec.seed)
-        else:
-            pending.append(spec)
-    run_specs(executor[0], pending, out, device, replace(executor[1], reevaluate=force))
-    df, csv, tex = write_experiment_table(exp, profile, seeds, store, out, overrides)
-    reference_csv = REFERENCE_DIR / csv.name
-    beside = reference_csv.is_file() and reference_csv.resolve() != csv.resolve()
-    print(text_table(exp, df, pd.read_csv(reference_csv) if beside else None, width=None if wide else TERMINAL_WIDTH))
-    print(f"full table: {csv} and {tex}")
-    if beside:
-        log.info("(reference): the maintainers' %s at the profile and seeds it was made with", reference_csv)
-    log.info("wrote %s and %s", csv, tex)
-    log.info("compute in its records: %s", compute_summary([store.read(s) for s in specs if store.has(s)]))
+    for exp in experiments:
+        specs = grids[exp.name]
+        left[exp.name] = set()
+        for i, spec in enumerate(specs, 1):
+            if not force and store.has(spec):  # forced: the old record stays until its run replaces it
+                log.info("[%d/%d] %s / %s seed %d: recorded, skipped", i, len(specs), exp.name, spec.name, spec.seed)
+            else:
+                left[exp.name].add(spec.run_id)
+                pending.append(spec)
+    by_name = {exp.name: exp for exp in experiments}
+
+    def table(name: str) -> None:
+        exp = by_name[name]
+        df, csv, tex = write_experiment_table(exp, profile, seeds, store, out, overrides)
+        reference_csv = REFERENCE_DIR / csv.name
+        beside = reference_csv.is_file() and reference_csv.resolve() != csv.resolve()
+        print(text_table(exp, df, pd.read_csv(reference_csv) if beside else None, width=None if wide else TERMINAL_WIDTH))
+        print(f"full table: {csv} and {tex}")
+        if beside:
+            log.info("(reference): the maintainers' %s at the profile and seeds it was made with", reference_csv)
+        log.info("wrote %s and %s", csv, tex)
+        log.info("compute in its records: %s", compute_summary([store.read(s) for s in grids[name] if store.has(s)]))
+
+    def recorded(spec: RunSpec) -> None:
+        left[spec.experiment].discard(spec.run_id)
+        if not left[spec.experiment]:
+            table(spec.experiment)
+
+    for name in (n for n, ids in left.items() if not ids):  # nothing to run: the table from its records
+        table(name)
+    run_specs(executor[0], pending, out, device, replace(executor[1], reevaluate=force), recorded=recorded)
 
 
 if __name__ == "__main__":

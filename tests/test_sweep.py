@@ -342,7 +342,7 @@ def test_semi_supervised_sweep_end_to_end(tmp_path: Path) -> None:
 
 def test_sweep_all_runs_every_experiment_then_cost_plots_and_claims(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     ran, cost_runs = [], []
-    monkeypatch.setattr(sweep, "run_experiment", lambda exp, *args: ran.append(exp.name))
+    monkeypatch.setattr(sweep, "run_experiments", lambda exps, *args: ran.extend(e.name for e in exps))
     from bench.cost import table as cost
 
     monkeypatch.setattr(cost, "run_cost", lambda run: cost_runs.append(run) or [])
@@ -441,3 +441,60 @@ def test_status_says_where_each_run_stands_and_runs_nothing(tmp_path: Path, caps
     assert line.startswith(f"time left: about {hours:.1f} h of work (training ") and f"of {units} (abc on AMD EPYC)" in line
     assert f"  started  ContactOpt seed 0: supervised 1/{epochs} epochs" in printed
     assert not (tmp_path / "table2_ho3d.csv").exists() and PENDING not in {s for s, _ in states.values()}
+
+
+def test_experiments_run_in_one_pool_and_each_table_comes_when_its_runs_are_in(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """Table 4b's and 4c's missing runs go to the executor in one call, in the grids' order; 4b's
+    table is written as its last run is recorded, before any run of 4c, and an experiment with
+    nothing to run has its table at once."""
+    profile = SWEEP_PROFILES["smoke"]
+    d, combined = get_experiment("ablation_d"), get_experiment("ablation_combined")
+    store = RunStore(tmp_path / "runs")
+    first = d.specs(profile, 1)[0]
+    store.write(first, {"contactpose_joint_unaligned_mm": 5.0}, {"total_s": 1.0})
+    calls, seen = [], []
+
+    def fake_run_specs(name, specs, out, device, cfg, report=None, recorded=None) -> None:
+        calls.append([s.run_id for s in specs])
+        for s in specs:
+            store.write(s, {"contactpose_joint_unaligned_mm": 5.0}, {"total_s": 1.0})
+            recorded(s)
+            seen.append((s.experiment, (out / "table4b_ablation_d.csv").exists(), (out / "table4c_ablation_combined.csv").exists()))
+
+    monkeypatch.setattr(sweep, "run_specs", fake_run_specs)
+    sweep.run_experiments([d, combined], profile, 1, tmp_path, "cpu", False)
+    assert calls == [[s.run_id for s in d.specs(profile, 1)[1:] + combined.specs(profile, 1)]]
+    n = len(d.specs(profile, 1)) - 1
+    assert [t4b for _, t4b, _ in seen] == [False] * (n - 1) + [True] * (len(seen) - n + 1)
+    assert [t4c for _, _, t4c in seen] == [False] * (len(seen) - 1) + [True]
+    (tmp_path / "table4b_ablation_d.csv").unlink()
+    sweep.run_experiments([d], profile, 1, tmp_path, "cpu", False)  # every run recorded: the table alone
+    assert calls[1] == [] and (tmp_path / "table4b_ablation_d.csv").is_file()
+
+
+def _fails_on_seed_1(spec, out, *args) -> str:
+    if spec.seed == 1:
+        raise RuntimeError("seed 1 broke")
+    RunStore(Path(out) / "runs").write(spec, {"ho3d_joint_mm": 1.0}, {"total_s": 1.0})
+    return spec.run_id
+
+
+def test_a_failed_run_in_a_pool_starts_nothing_more_and_keeps_what_finished(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """One worker, runs in order: seed 0 records, seed 1 fails, seeds 2 and 3 never start; the error is raised."""
+    from bench.core import executors
+
+    monkeypatch.setattr(executors, "run_and_record", _fails_on_seed_1)
+    specs = get_experiment("ho3d").specs(SWEEP_PROFILES["smoke"], 4)
+    oracle = [s for s in specs if s.config.backbone is None]
+    told: list[str] = []
+    with pytest.raises(RuntimeError, match="seed 1 broke"):
+        executors.run_specs(
+            "process", oracle, tmp_path, "cpu", executors.ExecutorConfig(workers=1), told.append, lambda s: told.append(s.run_id)
+        )
+    store = RunStore(tmp_path / "runs")
+    assert [store.has(s) for s in oracle] == [True, False, False, False]
+    assert told[1:] == [
+        "ground-truth contact (oracle) seed 0: recorded",
+        oracle[0].run_id,
+        "ground-truth contact (oracle) seed 1 failed: the runs in flight finish, no other starts",
+    ]

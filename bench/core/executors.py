@@ -6,7 +6,8 @@ between executors and resume (recorded runs are skipped), and a killed sweep los
 in flight. Runs are deterministic in their seed, so every executor gives the same metrics.
 
 - ``local``: one after another in this process (the default).
-- ``process``: a pool of `workers` processes on this machine, the cores split between them.
+- ``process``: a pool of `workers` processes on this machine, the cores split between them; a run
+  that fails starts nothing more, and the runs in flight finish and record before the error is raised.
 - ``ray``: one Ray task per run, on the cluster at `address` or on a local Ray instance started for
   the sweep (``pip install 's2contact-bench[ray]'``).
 - ``slurm``: one SLURM job per run through submitit (``pip install 's2contact-bench[slurm]'``); the
@@ -21,7 +22,7 @@ import logging
 import os
 import time
 from collections.abc import Callable
-from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -34,6 +35,8 @@ from s2contact.util.device import resolve_device
 from s2contact.util.logs import setup_logging
 
 log = logging.getLogger(__name__)
+
+Recorded = Callable[[RunSpec], None]  # told of each run once its record is written
 
 
 def run_and_record(
@@ -87,23 +90,36 @@ class ExecutorConfig:
     reevaluate: bool = False  # run recorded runs again and compute their evaluations again (the sweep's --force)
 
 
-def _local(specs: list[RunSpec], out: Path, device: str, cfg: ExecutorConfig, report: Callable[[str], None]) -> None:
+def _local(specs: list[RunSpec], out: Path, device: str, cfg: ExecutorConfig, report: Callable[[str], None], recorded: Recorded) -> None:
     for i, spec in enumerate(specs, 1):
         report(f"[{i}/{len(specs)}] {spec.name} seed {spec.seed}: running")
         run_and_record(spec, str(out), device, plugins=cfg.plugins, reevaluate=cfg.reevaluate)
+        recorded(spec)
 
 
-def _process(specs: list[RunSpec], out: Path, device: str, cfg: ExecutorConfig, report: Callable[[str], None]) -> None:
+def _process(specs: list[RunSpec], out: Path, device: str, cfg: ExecutorConfig, report: Callable[[str], None], recorded: Recorded) -> None:
     threads = max(1, (os.cpu_count() or 1) // cfg.workers)
     report(f"{len(specs)} runs on {cfg.workers} worker processes, {threads} thread(s) each")
-    with ProcessPoolExecutor(cfg.workers) as pool:
-        futures = [pool.submit(run_and_record, s, str(out), device, threads, cfg.plugins, cfg.verbosity, cfg.reevaluate) for s in specs]
-        for spec, f in zip(specs, futures):
-            f.result()
-            report(f"{spec.name} seed {spec.seed}: recorded")
+    queue, flight, failed = list(specs), {}, None
+    with ProcessPoolExecutor(cfg.workers) as pool:  # a run is handed over when a worker is free: one that failed stops the handing
+        while flight or (queue and failed is None):
+            while queue and failed is None and len(flight) < cfg.workers:
+                spec = queue.pop(0)
+                flight[pool.submit(run_and_record, spec, str(out), device, threads, cfg.plugins, cfg.verbosity, cfg.reevaluate)] = spec
+            done, _ = wait(flight, return_when=FIRST_COMPLETED)
+            for f in done:
+                spec = flight.pop(f)
+                if (err := f.exception()) is not None:
+                    report(f"{spec.name} seed {spec.seed} failed: the runs in flight finish, no other starts")
+                    failed = failed or err
+                    continue
+                report(f"{spec.name} seed {spec.seed}: recorded")
+                recorded(spec)
+    if failed is not None:
+        raise failed
 
 
-def _ray(specs: list[RunSpec], out: Path, device: str, cfg: ExecutorConfig, report: Callable[[str], None]) -> None:
+def _ray(specs: list[RunSpec], out: Path, device: str, cfg: ExecutorConfig, report: Callable[[str], None], recorded: Recorded) -> None:
     import ray
 
     started = not ray.is_initialized()
@@ -116,12 +132,13 @@ def _ray(specs: list[RunSpec], out: Path, device: str, cfg: ExecutorConfig, repo
         for spec, ref in zip(specs, refs):
             ray.get(ref)
             report(f"{spec.name} seed {spec.seed}: recorded")
+            recorded(spec)
     finally:
         if started:
             ray.shutdown()
 
 
-def _slurm(specs: list[RunSpec], out: Path, device: str, cfg: ExecutorConfig, report: Callable[[str], None]) -> None:
+def _slurm(specs: list[RunSpec], out: Path, device: str, cfg: ExecutorConfig, report: Callable[[str], None], recorded: Recorded) -> None:
     import submitit
 
     executor = submitit.AutoExecutor(folder=out / "slurm" / "%j", cluster=cfg.cluster)
@@ -140,6 +157,7 @@ def _slurm(specs: list[RunSpec], out: Path, device: str, cfg: ExecutorConfig, re
     for spec, job in zip(specs, jobs):
         job.result()
         report(f"{spec.name} seed {spec.seed}: recorded (job {job.job_id})")
+        recorded(spec)
 
 
 EXECUTORS: Registry[Callable[..., None]] = Registry("executor", {"local": _local, "process": _process, "ray": _ray, "slurm": _slurm})
@@ -164,8 +182,10 @@ def run_specs(
     device: str,
     cfg: ExecutorConfig = ExecutorConfig(),
     report: Callable[[str], None] = log.info,
+    recorded: Recorded = lambda spec: None,
 ) -> None:
-    """Run `specs` with executor `name`, each record written to ``out/runs`` by its worker."""
+    """Run `specs` with executor `name` (in their order as workers come free), each record written
+    to ``out/runs`` by its worker; `recorded(spec)` after each (a sweep writes a table once its runs are in)."""
     check_executor(name)
     if specs:
-        EXECUTORS[name](specs, out, device, cfg, report)
+        EXECUTORS[name](specs, out, device, cfg, report, recorded)
