@@ -81,10 +81,50 @@ def test_an_evaluation_is_of_the_networks_weights(tmp_path: Path) -> None:
         computed.append(str(value))
         return SetEvaluation({"joint_mm": value}, {"id": ["a"], "joint_mm": [value]}, 1.0)
 
-    first, first_id = store.evaluate_once(EvaluationOf("contactpose", ds, "fp", cfg, "w1"), lambda: compute(10.0))
-    again, again_id = store.evaluate_once(EvaluationOf("contactpose", ds, "fp", cfg, "w1"), lambda: compute(99.0))
-    other, other_id = store.evaluate_once(EvaluationOf("contactpose", ds, "fp", cfg, "w2"), lambda: compute(11.0))
+    first, first_id = store.evaluate_once(EvaluationOf("contactpose", ds, "fp", cfg, "w1"), lambda _: compute(10.0))
+    again, again_id = store.evaluate_once(EvaluationOf("contactpose", ds, "fp", cfg, "w1"), lambda _: compute(99.0))
+    other, other_id = store.evaluate_once(EvaluationOf("contactpose", ds, "fp", cfg, "w2"), lambda _: compute(11.0))
     assert computed == ["10.0", "11.0"] and again_id == first_id != other_id
     assert again.metrics == first.metrics == {"joint_mm": 10.0} and other.metrics == {"joint_mm": 11.0}
     assert json.loads((tmp_path / "evals" / f"{other_id}.json").read_text())["key"]["weights"] == "w2"
     assert "weights" not in store.key(EvaluationOf("contactpose", ds, "fp", cfg, None))
+
+
+def test_an_evaluation_part_way_is_kept_beside_its_record_until_it_is_written(tmp_path: Path) -> None:
+    """compute() is given ``<record>.partial`` for its batches; a compute that dies leaves it for
+    the next try, which gets the same file; the record written, it is gone; --force starts afresh."""
+    import torch
+
+    from bench.core.evaluations import EvaluationStore
+    from s2contact.data import build_dataset
+    from s2contact.refine.evaluate import EvalConfig
+    from s2contact.train.stages import EvaluationOf, SetEvaluation
+
+    ds = build_dataset("synth_contactpose", "test", profile="smoke")
+    of = EvaluationOf("contactpose", ds, "fp", EvalConfig(), "w1")
+    store = EvaluationStore(tmp_path, {"model": "m"}, "m", 0, torch.device("cpu"))
+    given: list[Path] = []
+
+    def dies(progress: Path) -> SetEvaluation:
+        given.append(progress)
+        progress.write_text("two batches")
+        raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        store.evaluate_once(of, dies)
+    record = store.path(of)
+    assert given == [record.with_suffix(".partial")] and given[0].read_text() == "two batches" and not record.exists()
+
+    def finishes(progress: Path) -> SetEvaluation:
+        given.append(progress)
+        assert progress.read_text() == "two batches"  # what the killed try kept
+        return SetEvaluation({"joint_mm": 1.0}, {"id": ["a"], "joint_mm": [1.0]}, 2.0)
+
+    store.evaluate_once(of, finishes)
+    assert given[1] == given[0] and record.is_file() and not given[0].exists()
+    given[0].write_text("stale")
+    forced = EvaluationStore(tmp_path, {"model": "m"}, "m", 0, torch.device("cpu"), reevaluate=True)
+    found: list[bool] = []
+    two = SetEvaluation({"joint_mm": 2.0}, {"id": ["a"], "joint_mm": [2.0]}, 1.0)
+    forced.evaluate_once(of, lambda progress: found.append(progress.exists()) or two)
+    assert found == [False] and json.loads(record.read_text())["metrics"] == {"joint_mm": 2.0}  # --force: the old progress went first

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import math
 from pathlib import Path
 
@@ -174,6 +175,40 @@ def test_evaluation_keeps_every_sample(data) -> None:
     for k, v in ev.per_sample.items():
         assert v.shape == (len(test),) and not np.isnan(v).any()
         assert ev.metrics[k] == np.mean(v)  # the mean is exactly the mean of the values kept
+
+
+def test_an_interrupted_evaluation_resumes_to_the_uninterrupted_result(data, tmp_path, monkeypatch, caplog) -> None:
+    """Killed in its third batch, an evaluation with a progress file keeps two batches there; the
+    next call goes on from the third with the same draws and gives exactly the uninterrupted
+    values. A progress file of another evaluation (another seed) is set aside, with a warning."""
+    from s2contact.refine import evaluate as ev_module
+
+    test = FirstSamples(data[0], 5)  # three batches of 2, 2 and 1
+    cfg = EvalConfig(batch_size=2, refine=RefineConfig(iterations=2, restarts=2), obj_points=64)
+    model, cpu = build_contact_model("pointnet"), torch.device("cpu")
+    whole = evaluate(model, test, cfg, cpu, seed=3)
+    real, calls = ev_module.predict_and_refine, []
+
+    def dies_in_the_third_batch(*args, **kwargs):
+        calls.append(1)
+        if len(calls) == 3:
+            raise KeyboardInterrupt
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(ev_module, "predict_and_refine", dies_in_the_third_batch)
+    progress = tmp_path / "eval.partial"
+    with pytest.raises(KeyboardInterrupt):
+        evaluate(model, test, cfg, cpu, seed=3, resume=progress)
+    assert json.loads(progress.read_text())["next"] == 4
+    monkeypatch.setattr(ev_module, "predict_and_refine", real)
+    resumed = evaluate(model, test, cfg, cpu, seed=3, resume=progress)
+    assert resumed.ids == whole.ids and resumed.metrics == whole.metrics and resumed.seconds > 0
+    for k, v in whole.per_sample.items():
+        np.testing.assert_array_equal(resumed.per_sample[k], v)
+    with caplog.at_level("WARNING"):
+        other = evaluate(model, test, cfg, cpu, seed=4, resume=progress)  # the file now holds seed 3's last batch
+    assert "evaluating from the start (the kept progress cannot be used: it is of another evaluation)" in caplog.text
+    assert other.metrics == evaluate(model, test, cfg, cpu, seed=4).metrics
 
 
 def test_the_oracle_refines_towards_the_true_contact(data) -> None:

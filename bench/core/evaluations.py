@@ -12,6 +12,8 @@ settings and the device type. A record holds the metrics, the per-sample values,
 evaluation took, and the code and machine it ran on (`versions`, `commit`). Writes are atomic and
 happen under the record's lock, so two workers that need one evaluation compute it once; a corrupt
 record raises naming its file. `reevaluate` (the sweep's ``--force``) computes and replaces.
+An evaluation interrupted part-way (a killed sweep) keeps its batches in ``<record>.partial`` and
+the next sweep goes on from its next batch with the same result (`s2contact.refine.evaluate`).
 """
 
 from __future__ import annotations
@@ -32,6 +34,7 @@ from s2contact.train.stages import EvaluationOf, SetEvaluation
 from s2contact.util.io import generation_lock, write_text_atomic
 
 FORMAT = "s2contact-eval/1"
+PARTIAL = ".partial"  # an evaluation part-way, beside its record-to-be (git-ignored)
 
 
 class EvaluationStore:
@@ -57,14 +60,19 @@ class EvaluationStore:
         digest = hashlib.sha1(json.dumps(self.key(of), sort_keys=True).encode()).hexdigest()[:12]
         return self.root / f"{slug(of.dataset.name)}-{slug(of.dataset.split)}" / f"{slug(self.label)}-{digest}.json"
 
-    def evaluate_once(self, of: EvaluationOf, compute: Callable[[], SetEvaluation]) -> tuple[SetEvaluation, str]:
-        """The kept evaluation, or `compute()` written first; and its id (the path under ``evals/``)."""
+    def evaluate_once(self, of: EvaluationOf, compute: Callable[[Path | None], SetEvaluation]) -> tuple[SetEvaluation, str]:
+        """The kept evaluation, or `compute(progress)` written first; and its id (the path under
+        ``evals/``). `progress` (``<record>.partial``, beside the record) keeps an interrupted
+        evaluation's batches, so that the next sweep goes on from there; it goes once the record is written."""
         path = self.path(of)
         eval_id = str(path.relative_to(self.root).with_suffix(""))
+        partial = path.with_suffix(PARTIAL)
         with generation_lock(path):  # another worker needing the same evaluation waits, then reads it
             if path.is_file() and not self.reevaluate:
                 return _read(path), eval_id
-            evaluation = compute()
+            if self.reevaluate:
+                partial.unlink(missing_ok=True)  # --force: from the start
+            evaluation = compute(partial)
             record = {
                 "format": FORMAT,
                 "key": self.key(of),
@@ -76,6 +84,7 @@ class EvaluationStore:
                 "finished": datetime.now(UTC).isoformat(timespec="seconds"),
             }
             write_text_atomic(path, json.dumps(record, indent=1, allow_nan=False, ensure_ascii=False) + "\n")
+            partial.unlink(missing_ok=True)
             return _read(path), eval_id
 
 

@@ -105,8 +105,9 @@ class SharedEvaluations(Protocol):
     """Where evaluations are kept so that a network evaluated on a set with given settings is
     evaluated once, whichever runs show it (`bench.core.evaluations.EvaluationStore`)."""
 
-    def evaluate_once(self, of: EvaluationOf, compute: Callable[[], SetEvaluation]) -> tuple[SetEvaluation, str]:
-        """The kept evaluation `of`, or `compute()` kept; and its id."""
+    def evaluate_once(self, of: EvaluationOf, compute: Callable[[Path | None], SetEvaluation]) -> tuple[SetEvaluation, str]:
+        """The kept evaluation `of`, or `compute(progress)` kept (`progress`: where an interrupted
+        evaluation keeps its batches so far, `s2contact.refine.evaluate`); and its id."""
 
 
 @dataclass(frozen=True)
@@ -194,13 +195,13 @@ def run_stages(
         data[f"{ds.name}/{ds.split}"] = fp = fingerprint(ds)
         t0 = time.perf_counter()
 
-        def compute(ds: SampleDataset = ds, eval_cfg: EvalConfig = eval_cfg, t0: float = t0) -> SetEvaluation:
-            result = evaluate(model, ds, eval_cfg, device, seed)
+        def compute(progress: Path | None, ds: SampleDataset = ds, eval_cfg: EvalConfig = eval_cfg) -> SetEvaluation:
+            result = evaluate(model, ds, eval_cfg, device, seed, resume=progress)
             values = {"id": result.ids} | {k: _compact(v) for k, v in result.per_sample.items()}
-            return SetEvaluation(result.metrics, values, time.perf_counter() - t0)
+            return SetEvaluation(result.metrics, values, result.seconds)
 
         if shared is None:
-            evaluation = compute()
+            evaluation = compute(None)
         else:
             evaluation, kept[set_name] = shared.evaluate_once(EvaluationOf(set_name, ds, fp, eval_cfg, weights), compute)
         metrics |= {f"{set_name}_{k}": v for k, v in evaluation.metrics.items()}
