@@ -200,8 +200,10 @@ def test_an_interrupted_evaluation_resumes_to_the_uninterrupted_result(data, tmp
     with pytest.raises(KeyboardInterrupt):
         evaluate(model, test, cfg, cpu, seed=3, resume=progress)
     assert json.loads(progress.read_text())["next"] == 4
-    monkeypatch.setattr(ev_module, "predict_and_refine", real)
+    calls.clear()
+    monkeypatch.setattr(ev_module, "predict_and_refine", lambda *a, **k: calls.append(1) or real(*a, **k))
     resumed = evaluate(model, test, cfg, cpu, seed=3, resume=progress)
+    assert len(calls) == 1  # the third batch alone: the first two came from the file
     assert resumed.ids == whole.ids and resumed.metrics == whole.metrics and resumed.seconds > 0
     for k, v in whole.per_sample.items():
         np.testing.assert_array_equal(resumed.per_sample[k], v)

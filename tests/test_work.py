@@ -103,3 +103,18 @@ def test_unit_costs_read_back_with_where_they_were_measured(tmp_path: Path) -> N
     path.write_text("unit,seconds\ntrain step dgcnn,fast\n")
     with pytest.raises(ValueError, match="units.csv: unreadable unit costs"):
         read_units(path)
+
+
+def test_a_status_generates_nothing(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """With no world generated yet (an empty cache), the time left says which folder is missing
+    instead of generating it, and the cache stays empty."""
+    from bench.core.progress import time_left
+
+    cache = tmp_path / "cache"
+    monkeypatch.setenv("S2CONTACT_CACHE", str(cache))
+    units = tmp_path / "power" / "smoke" / "units.csv"
+    units.parent.mkdir(parents=True)
+    units.write_text("unit,seconds,cpu,device,commit\ntrain step gcn_contact,1,AMD EPYC,cpu,abc\n")
+    line = time_left([get_experiment("ho3d")], SMOKE, 1, tmp_path)
+    assert line.startswith(f"time left: no estimate ({cache}") and line.endswith("is not generated yet; the sweep generates it)")
+    assert not cache.exists() or not any(p.is_dir() and not p.name.startswith(".") for p in cache.iterdir())

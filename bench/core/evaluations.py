@@ -69,6 +69,7 @@ class EvaluationStore:
         partial = path.with_suffix(PARTIAL)
         with generation_lock(path):  # another worker needing the same evaluation waits, then reads it
             if path.is_file() and not self.reevaluate:
+                partial.unlink(missing_ok=True)  # one a kill left between the record and its removal
                 return _read(path), eval_id
             if self.reevaluate:
                 partial.unlink(missing_ok=True)  # --force: from the start

@@ -101,18 +101,26 @@ def _process(specs: list[RunSpec], out: Path, device: str, cfg: ExecutorConfig, 
     threads = max(1, (os.cpu_count() or 1) // cfg.workers)
     report(f"{len(specs)} runs on {cfg.workers} worker processes, {threads} thread(s) each")
     queue, flight, failed = list(specs), {}, None
-    with ProcessPoolExecutor(cfg.workers) as pool:  # a run is handed over when a worker is free: one that failed stops the handing
-        while flight or (queue and failed is None):
-            while queue and failed is None and len(flight) < cfg.workers:
-                spec = queue.pop(0)
-                flight[pool.submit(run_and_record, spec, str(out), device, threads, cfg.plugins, cfg.verbosity, cfg.reevaluate)] = spec
+
+    def hand_out() -> None:  # a run is handed over when a worker is free; one that failed stops the handing
+        while queue and failed is None and len(flight) < cfg.workers:
+            spec = queue.pop(0)
+            flight[pool.submit(run_and_record, spec, str(out), device, threads, cfg.plugins, cfg.verbosity, cfg.reevaluate)] = spec
+
+    with ProcessPoolExecutor(cfg.workers) as pool:
+        hand_out()
+        while flight:
             done, _ = wait(flight, return_when=FIRST_COMPLETED)
+            finished = []
             for f in done:
                 spec = flight.pop(f)
-                if (err := f.exception()) is not None:
-                    report(f"{spec.name} seed {spec.seed} failed: the runs in flight finish, no other starts")
-                    failed = failed or err
+                if (err := f.exception()) is None:
+                    finished.append(spec)
                     continue
+                report(f"{spec.name} seed {spec.seed} failed: the runs in flight finish, no other starts")
+                failed = failed or err
+            hand_out()  # before the callbacks (a table written), so that no worker waits on them
+            for spec in finished:
                 report(f"{spec.name} seed {spec.seed}: recorded")
                 recorded(spec)
     if failed is not None:

@@ -16,7 +16,7 @@ from bench.core.experiments import Experiment, SweepProfile
 from bench.core.runner import model_dir, semi_dir
 from bench.core.store import RunSpec, RunStore, short_commit
 from bench.core.work import epochs_done, read_units, sweep_parts, sweep_work, units_file
-from s2contact.util.io import lock_file
+from s2contact.util.io import NotGenerated, cached_only, lock_file
 
 RECORDED, RUNNING, TRAINED, STARTED, PENDING = "recorded", "running", "trained", "started", "pending"
 
@@ -113,7 +113,12 @@ def time_left(experiments: list[Experiment], profile: SweepProfile, seeds: int, 
     except ValueError as err:
         return f"time left: no estimate ({err})"
     try:
-        parts = sweep_parts(sweep_work(experiments, profile, seeds, overrides, left_in=out), units)
+        with cached_only():  # the sets' sizes from the worlds already generated: a status runs nothing
+            work = sweep_work(experiments, profile, seeds, overrides, left_in=out)
+    except NotGenerated as err:
+        return f"time left: no estimate ({err}; the sweep generates it)"
+    try:
+        parts = sweep_parts(work, units)
     except KeyError as err:
         return f"time left: no estimate ({path} has no unit {err.args[0]!r})"
     evals = sum(v for k, v in parts.items() if k.startswith("eval "))

@@ -14,13 +14,15 @@ from __future__ import annotations
 
 import csv
 import functools
+from collections import Counter, defaultdict
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from bench.core.experiments import Experiment, SweepProfile
-from bench.core.runner import model_dir, network_key, semi_dir, training_sets
+from bench.core.experiments import EXPERIMENTS, Experiment, SweepProfile
+from bench.core.run_config import VAL_SPLIT, set_key
+from bench.core.runner import model_dir, network_key, semi_dir
 from bench.core.store import RunSpec, RunStore, short_commit
 from s2contact.train.trainer import CHECKPOINT, load_checkpoint, steps_per_epoch
 from s2contact.util.safe_pickle import LoaderError
@@ -79,15 +81,30 @@ def sweep_work(
     left_in: Path | None = None,
 ) -> Work:
     """Count the work of `experiments`' grids, each model folder, semi-supervised stage and
-    evaluation once; with `left_in` (a sweep's ``--out``), only what its store still needs.
-    An evaluation kept by a run that is not yet recorded counts as still to do."""
+    evaluation once; with `left_in` (a sweep's ``--out``), only what its store still needs (an
+    evaluation kept by the record of any experiment's run is done; one kept by a run that is not
+    yet recorded counts as still to do)."""
     out = left_in or Path("work")  # without a store, the folders' names only: nothing is read
-    store = RunStore(out / "runs") if left_in is not None else None
     specs = [s for exp in experiments for s in exp.specs(profile, seeds, overrides)]
-    recorded = {s.run_id for s in specs if store is not None and store.has(s)}
-    done_evals = {k for s in specs if s.run_id in recorded for k in _eval_keys(out, s)}
-    train_steps: dict[str, float] = {}
-    validated: dict[str, float] = {}
+    recorded: set[str] = set()
+    done_evals: set[tuple[str, str, str]] = set()
+    if left_in is not None:
+        store = RunStore(out / "runs")
+        every = [s for exp in EXPERIMENTS.values() for s in exp.specs(profile, seeds, overrides)]
+        recorded = {s.run_id for s in every if store.has(s)}
+        done_evals = {k for s in every if s.run_id in recorded for k in _eval_keys(out, s)}
+    lengths: dict[tuple, int] = {}
+
+    def size(s: RunSpec, pair: tuple[str, str]) -> int:
+        """The length of one of the run's sets, each distinct set built once."""
+        c = s.config
+        key = (pair, c.set_sizes.get(set_key(*pair)), c.data_profile, c.data_roots.get(pair[0]), c.world)
+        if key not in lengths:
+            lengths[key] = len(c.dataset(*pair))
+        return lengths[key]
+
+    train_steps: dict[str, float] = defaultdict(float)
+    validated: dict[str, float] = defaultdict(float)
     models: set[str] = set()
     stages: set[Path] = set()
     first_passes: set[Path] = set()  # pre-trained networks whose first labelling pass is still to make
@@ -106,31 +123,29 @@ def sweep_work(
         evals |= {k for k in _eval_keys(out, s) if k not in done_evals}
         if cfg.train is None or cfg.backbone is None:
             continue
-        train, val = training_sets(s)
         folder = model_dir(out, s)
+        train, val = size(s, cfg.train_set), size(s, (cfg.train_set[0], VAL_SPLIT))
         if folder.name not in models:
             models.add(folder.name)
             left = cfg.train.epochs - _done(folder, cfg.train.epochs, left_in)
-            train_steps[cfg.backbone] = train_steps.get(cfg.backbone, 0.0) + left * steps_per_epoch(len(train), cfg.train)
-            validated[cfg.backbone] = validated.get(cfg.backbone, 0.0) + left * len(val)
+            train_steps[cfg.backbone] += left * steps_per_epoch(train, cfg.train)
+            validated[cfg.backbone] += left * val
         if cfg.semi is None or cfg.semi_train is None or cfg.unlabelled_set is None or (stage := semi_dir(out, s)) in stages:
             continue
         stages.add(stage)
         epochs = cfg.semi_train.epochs
         done = _done(stage, epochs, left_in)
-        semi_steps += (epochs - done) * steps_per_epoch(len(train), cfg.semi_train)
-        validated[cfg.backbone] = validated.get(cfg.backbone, 0.0) + (epochs - done) * len(val)
-        frames = len(cfg.dataset(*cfg.unlabelled_set))
+        semi_steps += (epochs - done) * steps_per_epoch(train, cfg.semi_train)
+        validated[cfg.backbone] += (epochs - done) * val
+        frames = size(s, cfg.unlabelled_set)
         labelled += (epochs - max(done, 1)) * frames  # every epoch relabels; the first pass is the pre-trained network's
         kept = left_in is not None and (done > 0 or any((folder / "passes").glob("*.npz")))
         if not kept and folder not in first_passes:
             first_passes.add(folder)
             labelled += frames
-    sizes = {name: len(s.config.dataset(*s.config.eval_sets[name])) for name, s in spec.items()}
-    counts: dict[str, int] = {}
-    for _, name, _ in evals:
-        counts[name] = counts.get(name, 0) + 1
-    return Work(seeds, train_steps, validated, semi_steps, labelled, counts, sizes, spec, semi_spec)
+    sizes = {name: size(s, s.config.eval_sets[name]) for name, s in spec.items()}
+    counts = dict(Counter(name for _, name, _ in evals))
+    return Work(seeds, dict(train_steps), dict(validated), semi_steps, labelled, counts, sizes, spec, semi_spec)
 
 
 def sweep_parts(work: Work, units: Mapping[str, float], sizes: Mapping[str, float] | None = None) -> dict[str, float]:

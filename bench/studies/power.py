@@ -300,7 +300,7 @@ def main(argv: list[str] | None = None) -> int:
         ap.error(f"{args.store / 'runs'}: no record at profile {args.profile} measures a claim with a target{hint}")
     works = {s: sweep_work(EXPERIMENTS.values(), profile, s) for s in seed_counts}
     units = measure_units(works[seed_counts[0]], profile, args.measure, args.steps, device)
-    root = args.out / "power" / profile.name
+    root = units_file(args.out, profile).parent
     commit, cpu = short_commit(git_commit()), cpu_model()
     unit_df = pd.DataFrame({"unit": list(units), "seconds": list(units.values())}).assign(cpu=cpu, device=device.type, commit=commit)
     write_text_atomic(units_file(args.out, profile), unit_df.to_csv(index=False))

@@ -31,7 +31,7 @@ from s2contact.geometry.objects import load_object
 from s2contact.geometry.sdf import signed_distance
 from s2contact.hand.synthetic import PCA_FILE, SyntheticHand
 from s2contact.util.cli import folder_path, writable_dir
-from s2contact.util.io import generation_lock, remove_stale_temporaries, write_bytes_atomic
+from s2contact.util.io import generation_lock, may_generate, remove_stale_temporaries, write_bytes_atomic
 from s2contact.util.logs import progress
 from s2contact.util.runtime import torch_threads
 from s2contact.util.seeding import seed_for
@@ -161,6 +161,7 @@ def generate_grasp_folder(
     _check_target(folder)
     if (folder / "index.json").is_file() and not force:
         return _reuse(folder, payload)
+    may_generate(folder)
     with generation_lock(folder):
         _check_target(folder)
         if (folder / "index.json").is_file() and not force:

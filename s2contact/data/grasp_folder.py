@@ -34,7 +34,7 @@ from s2contact.data.registry import SampleDataset, register_dataset
 from s2contact.data.sample import HandParams, Sample
 from s2contact.geometry.objects import ObjectMesh, read_trimesh
 from s2contact.hand import build_hand_model
-from s2contact.util.io import generation_lock, read_json_index, read_npy, remove_stale_temporaries, write_dir_atomic
+from s2contact.util.io import generation_lock, may_generate, read_json_index, read_npy, remove_stale_temporaries, write_dir_atomic
 from s2contact.util.safe_pickle import LoaderError
 
 FORMAT = "s2contact-grasps/1"
@@ -228,6 +228,7 @@ class GraspFolder:
         torchrun ranks that both miss it wait for each other), then memory-mapped."""
         folder = self.perturbed_folder(split, cfg, seed)
         if not (folder / "joints.npy").is_file():
+            may_generate(folder)
             with generation_lock(folder):
                 if not (folder / "joints.npy").is_file():
                     remove_stale_temporaries(folder)

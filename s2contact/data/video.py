@@ -43,7 +43,7 @@ from s2contact.data.transforms import reframe_hand, rt_matrix
 from s2contact.data.world import DEFAULT_WORLD, WorldVariant, get_world
 from s2contact.geometry.objects import ObjectMesh, list_objects, make_object
 from s2contact.geometry.render import RenderConfig, join_meshes, render
-from s2contact.util.io import generation_lock, write_dir_atomic
+from s2contact.util.io import generation_lock, may_generate, write_dir_atomic
 from s2contact.util.logs import progress
 from s2contact.util.runtime import torch_threads
 from s2contact.util.seeding import seed_for
@@ -243,6 +243,7 @@ def generate_video(
     missing = lambda: [i for i in range(count) if not (folder / f"{i:05d}").is_dir()]  # noqa: E731
     if not missing():
         return folder
+    may_generate(folder)
     with generation_lock(folder):  # one process renders; the others wait and load
         folder.mkdir(parents=True, exist_ok=True)
         tasks = [(world, prof, split, i, seed, cfg, variant.thermal, str(folder)) for i in missing()]

@@ -272,7 +272,7 @@ class Trainer:
             val_objective = objective
         result = TrainResult()
         start = self._resume(result, objective)
-        per_epoch = self._steps(train)
+        per_epoch = steps_per_epoch(len(train), self.cfg)
         total = per_epoch * self.cfg.epochs
         for epoch in range(start, self.cfg.epochs):
             t0 = time.perf_counter()
@@ -285,7 +285,7 @@ class Trainer:
                 _batches(train, self.cfg, self.seed, epoch, True, self.device),
                 desc=f"epoch {epoch + 1}/{self.cfg.epochs}",
                 leave=False,
-                total=self._steps(train),
+                total=per_epoch,
             )
             for batch in bar:
                 for group in self.optimizer.param_groups:
@@ -331,9 +331,6 @@ class Trainer:
             torch.distributed.all_reduce(value)
             value /= self.world
         return float(value)
-
-    def _steps(self, dataset: SampleDataset) -> int:
-        return steps_per_epoch(len(dataset), self.cfg)
 
     @torch.no_grad()
     def validate(self, dataset: SampleDataset, objective: SupervisedObjective) -> dict[str, float]:

@@ -1,5 +1,6 @@
 """Atomic file output and generation locks: a reader never sees a half-written table, record or
-shard, and two processes never generate the same folder at once."""
+shard, and two processes never generate the same folder at once; inside `cached_only`, nothing is
+generated at all (a status read)."""
 
 from __future__ import annotations
 
@@ -10,6 +11,7 @@ import shutil
 import tempfile
 from collections.abc import Iterator
 from contextlib import contextmanager
+from contextvars import ContextVar
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -23,6 +25,28 @@ TMP_INFIX = ".tmp-"  # temporary folders are ``.<name>.tmp-<random>`` beside the
 
 
 log = logging.getLogger(__name__)
+_CACHED_ONLY: ContextVar[bool] = ContextVar("cached_only", default=False)
+
+
+class NotGenerated(LookupError):
+    """A folder the code inside `cached_only` needs is not generated yet."""
+
+
+@contextmanager
+def cached_only() -> Iterator[None]:
+    """Run the block without generating anything: a generated folder it needs and that is not
+    there raises `NotGenerated` naming it (e.g. ``bench.sweep --status``, which must run nothing)."""
+    token = _CACHED_ONLY.set(True)
+    try:
+        yield
+    finally:
+        _CACHED_ONLY.reset(token)
+
+
+def may_generate(folder: str | os.PathLike[str]) -> None:
+    """Called by every generator before it generates `folder`: `NotGenerated` inside `cached_only`."""
+    if _CACHED_ONLY.get():
+        raise NotGenerated(f"{folder} is not generated yet")
 
 
 def write_text_atomic(path: str | os.PathLike[str], text: str) -> Path:
