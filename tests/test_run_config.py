@@ -25,9 +25,11 @@ def test_every_run_config_round_trips_through_json(profile: str) -> None:
 
 def test_committed_records_are_all_read_by_the_current_experiments() -> None:
     """Every record under results/runs is read by its experiment's default grid at the profile it was
-    made at (quick, converged-quick with up to 3 seeds, or the regeneration's converged with 3): by its own run id, or, written before the
-    world variants and the `fine` preset changed the ids, as the record of its row and seed
-    (`matching_records`); none is left unread."""
+    made at (quick, converged-quick with up to 3 seeds, or the regeneration's converged with 3): by its
+    own run id, or, written before the world variants and the `fine` preset changed the ids, as the
+    record of its row and seed (`matching_records`). The one exception is a record the regeneration
+    has superseded: its row and seed have a record under today's `converged` run id, and it stays
+    until the regenerated tables replace the committed tables it is behind."""
     from bench.core.recorded import matching_records
 
     store = RunStore(Path(__file__).resolve().parents[1] / "results" / "runs")
@@ -39,8 +41,11 @@ def test_committed_records_are_all_read_by_the_current_experiments() -> None:
         for rows in matching_records(store, e, profile, seeds).rows.values()
         for r in rows
     }
-    recorded = {r.run_id for e in EXPERIMENTS for r in store.records(e)}
-    assert recorded and recorded <= read, sorted(recorded - read)[:5]
+    regenerated = {
+        (e, s.name, s.seed) for e in EXPERIMENTS for s in get_experiment(e).specs(SWEEP_PROFILES["converged"], 3) if store.has(s)
+    }
+    unread = {r.run_id for e in EXPERIMENTS for r in store.records(e) if r.run_id not in read and (e, r.name, r.seed) not in regenerated}
+    assert read and not unread, sorted(unread)[:5]
 
 
 def test_overrides_change_the_config_and_the_run_id() -> None:
