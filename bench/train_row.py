@@ -15,6 +15,7 @@ from collections.abc import Mapping
 from typing import Any
 
 import torch
+from filelock import FileLock, Timeout
 
 from backbones import build_contact_model
 from bench.core.cli import shared_parser
@@ -25,6 +26,7 @@ from bench.core.store import RunSpec
 from s2contact.train.trainer import SupervisedObjective, Trainer
 from s2contact.util.cli import HelpFormatter, parse_with_plugins, refuses, seed_int
 from s2contact.util.device import resolve_device
+from s2contact.util.io import lock_file
 
 log = logging.getLogger(__name__)
 
@@ -40,6 +42,21 @@ def row_spec(experiment: str, row: str, profile: SweepProfile, seed: int, overri
     return RunSpec(exp.name, row, configs[row], seed)
 
 
+def claim_folder(lock: FileLock, lead: bool, distributed: bool, device: torch.device) -> bool:
+    """Whether the leading rank took `lock`, the model folder's generation lock that a sweep trains
+    under, without waiting: held through the training, it keeps this command and a sweep (or a second
+    torchrun) from writing one checkpoint in turn. Every rank learns the answer, so all stop together."""
+    taken = torch.ones(1, device=device)
+    if lead:
+        try:
+            lock.acquire(timeout=0)
+        except Timeout:
+            taken.zero_()
+    if distributed:
+        torch.distributed.broadcast(taken, 0)
+    return bool(taken.item())
+
+
 @refuses
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(
@@ -53,7 +70,7 @@ def main(argv: list[str] | None = None) -> int:
     add_run_arguments(ap)
     ap.add_argument("--row", required=True, help="the experiment's row to train (e.g. 'd=4')")
     ap.add_argument("--seed", type=seed_int, default=0)
-    args = parse_with_plugins(ap, argv, intermixed=True)
+    args = parse_with_plugins(ap, argv, intermixed=True, writes="--out")
     try:
         overrides = run_overrides(args)
         spec = row_spec(args.experiment, args.row, SWEEP_PROFILES[args.profile], args.seed, overrides)
@@ -71,20 +88,27 @@ def main(argv: list[str] | None = None) -> int:
             device = torch.device("cuda", local)
             torch.cuda.set_device(device)
         torch.distributed.init_process_group("nccl" if device.type == "cuda" else "gloo")
+    lead = not distributed or torch.distributed.get_rank() == 0
+    folder = model_dir(args.out, spec)
+    folder.parent.mkdir(parents=True, exist_ok=True)
+    lock = FileLock(lock_file(folder))
     try:
+        if not claim_folder(lock, lead, distributed, device):
+            log.error(f"{folder} is being trained by another process (a sweep's worker or another train_row); rerun when it is done")
+            return 1
         cfg = run.train
         train, val = training_sets(spec)
         torch.manual_seed(spec.seed)
         model = build_contact_model(run.backbone, **run.model)
         objective = SupervisedObjective.for_training_set(train, cfg)
-        folder = model_dir(args.out, spec)
         result = Trainer(model, cfg, device, spec.seed, folder).fit(train, objective, val)
-        if not distributed or torch.distributed.get_rank() == 0:
+        if lead:
             last = result.history[-1] if result.history else None
             log.info(
                 f"{spec.name}: {len(result.history)} epochs in {folder}" + (f", last train loss {last.train['loss']:.4f}" if last else "")
             )
     finally:
+        lock.release()
         if distributed:
             torch.distributed.destroy_process_group()
     return 0

@@ -4,7 +4,8 @@ For each rerun it says how far the metrics drift, what differs between the two m
 any claim's verdict would change.
 
 Each chosen run of the store (``--store``, default ``results``) is executed again from scratch on
-this machine into a scratch folder (``--out``), with the same config and seed; with ``--trained``
+this machine into a scratch folder (``--out``: a new or empty folder, or an earlier verify's,
+which is emptied first so that nothing of an older code's reruns is reused), with the same config and seed; with ``--trained``
 the store's trained networks are copied there first, so the rerun only evaluates them (is an
 evaluation reproducible, in minutes instead of hours). Per run it reports
 the largest relative drift over the metrics both records have (and which metric), the environment
@@ -17,7 +18,8 @@ claim whose verdict changes is listed. Writes ``<out>/verify.csv``.
 A metric's drift is relative, ``|recorded − rerun| / |recorded|`` (a metric finite in one record and
 not in the other drifts infinitely). The last line is the verdict: ``verify: OK`` with exit status 0
 when every shared metric of every rerun is within ``--tolerance`` (default 1e-6), else ``verify:
-FAIL`` naming each drifting run and metric, with exit status 1. The default asks for the record
+FAIL`` naming each drifting run and metric (and each recorded metric the rerun no longer produces),
+with exit status 1. The default asks for the record
 reproduced up to rounding, as a rerun on the machine that made it is (the same metrics bit for bit
 between processes, and a smoke training the same checkpoint); a rerun on another machine retrains
 and evaluates with other rounding (the quick profile's joint errors moved by up to 0.4 mm), so
@@ -88,8 +90,32 @@ def largest_drift(recorded: dict[str, float], rerun: dict[str, float]) -> tuple[
 
 
 def beyond(recorded: dict[str, float], rerun: dict[str, float], tolerance: float) -> list[str]:
-    """``metric (drift)`` for each shared metric that drifts more than `tolerance`."""
-    return [f"{k} ({d:.3g})" for k, d in drifts(recorded, rerun).items() if d > tolerance]
+    """``metric (drift)`` for each shared metric that drifts more than `tolerance`, then ``metric
+    (missing from the rerun)`` for each recorded metric the rerun no longer produces. A metric only
+    the rerun has is new code, not drift (`main` lists those apart)."""
+    drifting = [f"{k} ({d:.3g})" for k, d in drifts(recorded, rerun).items() if d > tolerance]
+    return drifting + [f"{k} (missing from the rerun)" for k in sorted(set(recorded) - set(rerun))]
+
+
+SCRATCH_MARK = ".bench-verify"
+
+
+def scratch_folder(out: Path | None) -> Path:
+    """The folder the reruns go to, emptied: a new temporary one, or `out` when it is new, empty or
+    an earlier verify's (it holds `SCRATCH_MARK`). An earlier verify's networks and evaluations are
+    removed, so that every rerun is this code's; a folder verify did not make is refused (ValueError),
+    as it may be the user's own store."""
+    if out is None:
+        out = Path(tempfile.mkdtemp(prefix="s2contact-verify-"))
+    elif out.is_dir() and any(out.iterdir()):
+        if not (out / SCRATCH_MARK).is_file():
+            raise ValueError(f"--out {out} holds files that bench.verify did not write; give a new or empty folder for its reruns")
+        for child in out.iterdir():
+            if child.name != SCRATCH_MARK:
+                shutil.rmtree(child) if child.is_dir() and not child.is_symlink() else child.unlink()
+    out.mkdir(parents=True, exist_ok=True)
+    (out / SCRATCH_MARK).write_text("bench.verify's scratch folder: the next verify with this --out empties it\n")
+    return out
 
 
 def verdict(rows: list[dict[str, Any]], tolerance: float) -> tuple[bool, str]:
@@ -182,12 +208,14 @@ def main(argv: list[str] | None = None) -> int:
     recorded = [s for e in experiments for s in e.specs(SWEEP_PROFILES[args.profile], args.seeds) if store.has(s)]
     if not recorded:
         ap.error(f"no recorded runs of {', '.join(e.name for e in experiments)} at profile {args.profile} in {store.root}")
-    out = args.out or Path(tempfile.mkdtemp(prefix="s2contact-verify-"))
+    try:
+        out = scratch_folder(args.out)
+    except ValueError as err:
+        ap.error(str(err))
     rows, reruns = [], []
     chosen = choose(recorded, args.sample)
     for i, spec in enumerate(chosen, 1):
         log.info("[%d/%d] rerunning %s", i, len(chosen), spec.run_id)
-        RunStore(out / "runs").remove(spec)
         if args.trained:
             try:
                 copy_trained(args.store, out, spec)
@@ -203,6 +231,7 @@ def main(argv: list[str] | None = None) -> int:
                 "largest_drift": drift,
                 "metric": metric,
                 "beyond_tolerance": "; ".join(beyond(old.metrics, new.metrics, args.tolerance)) or "none",
+                "only_in_rerun": "; ".join(sorted(set(new.metrics) - set(old.metrics))) or "none",
                 "environment_differs": "; ".join(differences(old.versions, new.versions)) or "none",
                 "data_differs": "; ".join(differences(old.extra.data or {}, new.extra.data or {})) or "none",
                 "recorded_commit": old.commit,

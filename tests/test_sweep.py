@@ -222,6 +222,23 @@ def test_train_row_trains_the_sweeps_model_of_its_seed() -> None:
         row_spec("ablation_d", "d=9", profile, 0)
 
 
+def test_train_row_refuses_a_model_folder_another_process_trains(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """With the folder's generation lock held (as a sweep's worker holds it while training that row),
+    train_row says so and stops before loading any data, rather than writing the same checkpoint in turn."""
+    from filelock import FileLock
+
+    from bench import train_row
+    from bench.core.runner import model_dir
+    from s2contact.util.io import lock_file
+
+    folder = model_dir(tmp_path, train_row.row_spec("ablation_d", "d=4", SWEEP_PROFILES["smoke"], 0))
+    folder.parent.mkdir(parents=True)
+    with FileLock(lock_file(folder)):
+        code = train_row.main(["ablation_d", "--row", "d=4", "--profile", "smoke", "--out", str(tmp_path), "--device", "cpu"])
+    assert code == 1 and f"{folder} is being trained by another process" in capsys.readouterr().err
+    assert not folder.exists()
+
+
 def test_prune_with_overrides_is_refused(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     """An overridden grid would count every default record as stale; the sweep refuses before any work."""
     with pytest.raises(SystemExit) as err:

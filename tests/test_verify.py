@@ -61,6 +61,8 @@ def test_tolerance_verdict() -> None:
     recorded, rerun = {"a": 10.0, "b": 2.0, "c": math.inf}, {"a": 11.0, "b": 2.0000001, "c": 3.0}
     assert verify.beyond(recorded, rerun, 0.05) == ["a (0.1)", "c (inf)"]
     assert verify.beyond(recorded, rerun, 0.2) == ["c (inf)"] and verify.beyond({"a": 1.0}, {"a": 1.0}, 0.0) == []
+    # a recorded metric the rerun lost fails the check; one only the rerun has is new code, not drift
+    assert verify.beyond({"a": 1.0, "gone": 2.0}, {"a": 1.0, "new": 3.0}, 0.0) == ["gone (missing from the rerun)"]
     rows = [
         {"run": "r1", "largest_drift": 0.0, "beyond_tolerance": "none"},
         {"run": "r2", "largest_drift": 0.1, "beyond_tolerance": "a (0.1); c (inf)"},
@@ -138,10 +140,28 @@ def test_verify_reruns_and_reports_what_differs(
         .out.splitlines()[-1]
         .startswith(f"verify: FAIL, 1 of 1 run(s) drift beyond the tolerance 0.05: {spec.run_id}: contactpose_joint_mm (")
     )
+    foreign = tmp_path / "mine"  # not a verify scratch folder: refused before any rerun, left as it was
+    (foreign / "notes.txt").parent.mkdir()
+    (foreign / "notes.txt").write_text("mine")
+    err = refusal(verify.main, ["verify_check", "--profile", "smoke", "--store", str(store_root), "--out", str(foreign)])
+    assert f"--out {foreign} holds files that bench.verify did not write" in err and [p.name for p in foreign.iterdir()] == ["notes.txt"]
     shutil.rmtree(model_dir(store_root, spec))
     with pytest.raises(SystemExit):
         verify.main(["verify_check", "--profile", "smoke", "--store", str(store_root), "--out", str(tmp_path / "v3"), "--trained"])
     assert f"{model_dir(store_root, spec) / 'checkpoint.pt'}: the store has no trained network of {spec.run_id}" in capsys.readouterr().err
+
+
+def test_verify_scratch_is_emptied_and_a_foreign_folder_refused(tmp_path: Path) -> None:
+    """An earlier verify's scratch folder is emptied (its networks and evaluations are never reused);
+    a folder with files verify did not write, such as the user's own store, is refused by name."""
+    scratch = verify.scratch_folder(tmp_path / "v")
+    (scratch / "models" / "m").mkdir(parents=True)
+    (scratch / "verify.csv").write_text("old")
+    assert verify.scratch_folder(scratch) == scratch and sorted(p.name for p in scratch.iterdir()) == [verify.SCRATCH_MARK]
+    (tmp_path / "mine" / "runs").mkdir(parents=True)
+    with pytest.raises(ValueError, match=f"--out {tmp_path / 'mine'} holds files that bench.verify did not write"):
+        verify.scratch_folder(tmp_path / "mine")
+    assert (tmp_path / "mine" / "runs").is_dir()
 
 
 def test_verify_refuses_an_empty_store(tmp_path: Path) -> None:
