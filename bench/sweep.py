@@ -1,7 +1,8 @@
 """``python -m bench.sweep NAME [KEY=VALUE ...] [--data NAME=FOLDER] [--profile smoke|quick|converged|paper]
 [--seeds N] [--device auto|cpu|cuda] [--force] [--status] [--out results/] [--executor local|process|ray|slurm ...]
 [--import MODULE]``, or ``--list``; ``NAME = all`` runs every experiment, then the cost table
-(`bench.cost.table`), the figures (`bench.report.plots`) and the claims report (`bench.report.claims`). ``KEY=VALUE``
+(`bench.cost.table`, measured where ``<out>/cost.csv`` is missing or with ``--force``), the figures
+(`bench.report.plots`) and the claims report (`bench.report.claims`). ``KEY=VALUE``
 overrides change every run's config (`bench.core.run_config`: ``train.epochs=2 model.k=15``) and with
 it the run ids, so overridden runs never mix with default ones; ``--data ho3d=/data/HO3D_v2`` reads a
 real dataset in place of its synthetic stand-in (``S2CONTACT_MANO_DIR`` names MANO's folder).
@@ -22,8 +23,6 @@ import sys
 from dataclasses import replace
 from pathlib import Path
 
-import pandas as pd
-
 from bench.core.cli import shared_parser
 from bench.core.executors import EXECUTORS, ExecutorConfig, check_executor, run_specs
 from bench.core.experiments import EXPERIMENTS, SWEEP_PROFILES, Experiment, SweepProfile, get_experiment
@@ -34,7 +33,9 @@ from bench.report.experiment import TERMINAL_WIDTH, Overrides, compute_summary, 
 from s2contact.data.generate import cache_root
 from s2contact.util.cli import HelpFormatter, bounded_int, non_negative_int, parse_with_plugins, positive_int, refuses, writable_dir
 from s2contact.util.device import resolve_device
+from s2contact.util.io import read_csv_checked
 from s2contact.util.runtime import openmp_spin, tune_allocator
+from s2contact.util.safe_pickle import LoaderError
 
 log = logging.getLogger(__name__)
 
@@ -134,14 +135,26 @@ def main(argv: list[str] | None = None) -> int:
                 log.info("pruned %s (its config is no longer in the grid)", run_id)
     run_experiments(experiments, profile, args.seeds, args.out, args.device, args.force, executor, overrides, args.wide)
     if args.name == "all":  # the user's --import modules are loaded in this process already
-        from bench.cost import table as cost
         from bench.report import claims, plots  # only for `all`: matplotlib and the counters load slowly
 
-        cost.run_cost(cost.CostRun(out=args.out, device=args.device))
+        measure_cost(args.out, args.device, args.force)
         for path in plots.write_figures(args.out, profile, args.seeds):
             log.info("wrote %s", path)
         claims.write_claims(args.out, profile, args.seeds)
     return 0
+
+
+def measure_cost(out: Path, device: str, force: bool) -> bool:
+    """Measure the cost table into `out` (`bench.cost.table`) unless `out` has one and not `force`:
+    a resumed `sweep all` keeps the timings of the machine that measured them rather than replacing
+    them unasked. Whether it measured."""
+    from bench.cost import table as cost
+
+    if (out / "cost.csv").is_file() and not force:
+        log.info("kept %s; python -m bench.cost --out %s (or --force) measures it again", out / "cost.csv", out)
+        return False
+    cost.run_cost(cost.CostRun(out=out, device=device))
+    return True
 
 
 def prune(store: RunStore, exp: Experiment, profile: SweepProfile, seeds: int) -> list[str]:
@@ -196,10 +209,15 @@ def run_experiments(
         exp = by_name[name]
         df, csv, tex = write_experiment_table(exp, profile, seeds, store, out, overrides)
         reference_csv = REFERENCE_DIR / csv.name
-        beside = reference_csv.is_file() and reference_csv.resolve() != csv.resolve()
-        print(text_table(exp, df, pd.read_csv(reference_csv) if beside else None, width=None if wide else TERMINAL_WIDTH))
+        reference = None
+        if reference_csv.is_file() and reference_csv.resolve() != csv.resolve():
+            try:
+                reference = read_csv_checked(reference_csv)
+            except LoaderError as err:  # the table just written stands; only the column beside it is lost
+                log.warning("printed without the reference column: %s", err)
+        print(text_table(exp, df, reference, width=None if wide else TERMINAL_WIDTH))
         print(f"full table: {csv} and {tex}")
-        if beside:
+        if reference is not None:
             log.info("(reference): the maintainers' %s at the profile and seeds it was made with", reference_csv)
         log.info("wrote %s and %s", csv, tex)
         log.info("compute in its records: %s", compute_summary([store.read(s) for s in grids[name] if store.has(s)]))

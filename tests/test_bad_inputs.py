@@ -44,6 +44,7 @@ from bench.studies.filter_stats import main as filter_stats_main
 from bench.studies.margins import main as margins_main
 from s2contact.data.generate import CACHE_ENV, cache_root
 from s2contact.data.grasp.__main__ import main as grasp_main
+from s2contact.data.grasp.fit_pca import main as fit_pca_main
 from s2contact.data.grasp_folder import GraspFolder, GraspRecords, write_grasp_folder
 from s2contact.data.real.perturbed_contactpose import FILES, PerturbedContactPoseDataset
 from s2contact.data.show import main as show_main
@@ -597,6 +598,7 @@ CASES: list[tuple[str, Callable[[Path], object], type[Exception], str]] = [
     ("cost-csv-empty", lambda t: read_cost_tables(a_csv(t, "").parent), LoaderError, r"cost\.csv: not a readable CSV table"),
     ("cost-csv-header-only", lambda t: read_cost_tables(a_csv(t, "model,gmacs\n").parent), LoaderError, r"cost\.csv: has no rows"),
     ("pyg-out-unwritable", lambda t: cli(pyg_main, "--out", locked(t)), UsageError, r"--out .*: cannot write in"),
+    ("fit-pca-out-folder", lambda t: cli(fit_pca_main, "--out", str(t)), UsageError, r"--out .* is a folder; give the \.npz file to write"),
     # bench.sweep and bench.train_row: refused while parsing, before any run
     (
         "sweep-out-file",

@@ -17,7 +17,7 @@ from bench.cost import table as cost
 from bench.cost.counting import MemoryAccessCounter, Workload, ceiling_share, count_flops, count_memory_access, peak_memory
 from bench.report import claims as paper_claims
 from s2contact.util.device import resolve_device
-from s2contact.util.io import write_bytes_atomic, write_text_atomic
+from s2contact.util.io import write_bytes_atomic, write_dir_atomic, write_text_atomic
 
 SMALL = Workload(batch=2, hand_points=50, object_points=100)
 
@@ -225,6 +225,29 @@ def test_write_text_atomic_leaves_no_partial_file(tmp_path: Path) -> None:
     assert target.read_text() == "old"
     assert [p.name for p in tmp_path.iterdir()] == ["t.csv"]
     assert target.stat().st_mode & 0o044 == 0o044  # readable by group and others, unlike mkstemp's 0600
+
+
+def test_write_dir_atomic_replaces_a_folder_whole(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """The new folder replaces the old one whole and leaves no sibling; when the last rename fails,
+    the old folder is back under its name, complete, and the new one's temporary is gone."""
+    import os
+
+    root = tmp_path / "world"
+    for contents in ("old", "new"):
+        with write_dir_atomic(root) as tmp:
+            (tmp / f"{contents}.txt").write_text(contents)
+    assert [p.name for p in tmp_path.iterdir()] == ["world"] and [p.name for p in root.iterdir()] == ["new.txt"]
+    replace = os.replace
+
+    def new_one_fails(src: str | os.PathLike[str], dst: str | os.PathLike[str]) -> None:
+        if Path(dst) == root and not Path(src).name.startswith(".world.tmp-old-") and Path(src).name.startswith(".world.tmp-"):
+            raise OSError("disk")
+        replace(src, dst)
+
+    monkeypatch.setattr(os, "replace", new_one_fails)
+    with pytest.raises(OSError, match="disk"), write_dir_atomic(root) as tmp:
+        (tmp / "newer.txt").write_text("newer")
+    assert [p.name for p in tmp_path.iterdir()] == ["world"] and [p.name for p in root.iterdir()] == ["new.txt"]
 
 
 def test_resolve_device() -> None:

@@ -247,6 +247,36 @@ def test_prune_with_overrides_is_refused(tmp_path: Path, capsys: pytest.CaptureF
     assert not (tmp_path / "out").exists()
 
 
+def test_a_broken_reference_table_loses_only_its_column(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, caplog: pytest.LogCaptureFixture
+) -> None:
+    """Every run recorded, the sweep writes the table from the records; a reference CSV it cannot
+    read (a merge conflict left in it) is named in one warning and the table prints without it."""
+    exp, profile = get_experiment("ablation_d"), SWEEP_PROFILES["smoke"]
+    store = RunStore(tmp_path / "out" / "runs")
+    for spec in exp.specs(profile, 1):
+        store.write(spec, {"contactpose_joint_unaligned_mm": 5.0}, {"total_s": 1.0})
+    reference = tmp_path / "reference"
+    reference.mkdir()
+    (reference / "table4b_ablation_d.csv").write_text('row,x\n<<<<<<< HEAD\n"d=2,1\n')
+    monkeypatch.setattr(sweep, "REFERENCE_DIR", reference)
+    sweep.run_experiments([exp], profile, 1, tmp_path / "out", "cpu", False)
+    assert f"printed without the reference column: {reference / 'table4b_ablation_d.csv'}: not a readable CSV table" in caplog.text
+    assert (tmp_path / "out" / "table4b_ablation_d.csv").is_file() and "(reference)" not in caplog.text
+
+
+def test_sweep_all_keeps_a_measured_cost_table_unless_forced(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """A resumed `sweep all` does not replace the cost table another machine measured; --force does."""
+    from bench.cost import table as cost
+
+    measured: list[Path] = []
+    monkeypatch.setattr(cost, "run_cost", lambda run: measured.append(run.out))
+    assert sweep.measure_cost(tmp_path, "cpu", False) and measured == [tmp_path]
+    (tmp_path / "cost.csv").write_text("model\nx\n")
+    assert not sweep.measure_cost(tmp_path, "cpu", False) and measured == [tmp_path]
+    assert sweep.measure_cost(tmp_path, "cpu", True) and measured == [tmp_path, tmp_path]
+
+
 def test_table_mean_and_std_over_seeds(tmp_path: Path) -> None:
     """Constructed records: the table is their mean ± sample std, best measured value in bold."""
     exp, profile = get_experiment("ablation_d"), SWEEP_PROFILES["smoke"]

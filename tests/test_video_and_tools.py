@@ -167,6 +167,20 @@ def test_video_generation_waits_for_another_process(tmp_path: Path, ho3d) -> Non
     np.testing.assert_array_equal(first.image, ho3d["train"][0].image)
 
 
+def test_video_generation_removes_what_a_killed_render_worker_left(tmp_path: Path, ho3d) -> None:
+    """A sequence whose writer was killed left only its temporary folder: the next generation
+    removes that folder under the lock and renders the sequence again, the same as before."""
+    import shutil
+
+    folder = shutil.copytree(ho3d["train"].folder, tmp_path / ho3d["train"].folder.name)
+    shutil.rmtree(folder / "00001")
+    (folder / ".00001.tmp-killed").mkdir()
+    (folder / ".00001.tmp-killed" / "image.npy").write_bytes(b"half")
+    again = build_dataset("synth_ho3d", "train", profile="smoke", root=tmp_path, workers=1)
+    assert not (folder / ".00001.tmp-killed").exists() and (folder / "00001").is_dir()
+    np.testing.assert_array_equal(again[len(again) - 1].image, ho3d["train"][len(again) - 1].image)
+
+
 def test_grasp_command_is_reproducible_and_never_replaces_what_is_not_its_own(tmp_path: Path) -> None:
     """The same mesh content and --seed give the same grasps from any path; an --out holding other
     files, or grasps of another config, is refused with nothing touched; --force regenerates; a

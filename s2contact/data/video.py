@@ -43,7 +43,7 @@ from s2contact.data.transforms import reframe_hand, rt_matrix
 from s2contact.data.world import DEFAULT_WORLD, WorldVariant, get_world
 from s2contact.geometry.objects import ObjectMesh, list_objects, make_object
 from s2contact.geometry.render import RenderConfig, join_meshes, render
-from s2contact.util.io import generation_lock, may_generate, write_dir_atomic
+from s2contact.util.io import generation_lock, may_generate, remove_stale_temporaries, write_dir_atomic
 from s2contact.util.logs import progress
 from s2contact.util.runtime import torch_threads
 from s2contact.util.seeding import seed_for
@@ -246,6 +246,8 @@ def generate_video(
     may_generate(folder)
     with generation_lock(folder):  # one process renders; the others wait and load
         folder.mkdir(parents=True, exist_ok=True)
+        for i in missing():  # what a render worker killed mid-sequence left (its arrays, not a sequence)
+            remove_stale_temporaries(folder / f"{i:05d}")
         tasks = [(world, prof, split, i, seed, cfg, variant.thermal, str(folder)) for i in missing()]
         workers = min(workers or os.cpu_count() or 1, max(len(tasks), 1))
         with progress(total=count, initial=count - len(tasks), desc=f"rendering synth_{world.name} {split}", unit="seq") as bar:

@@ -77,18 +77,26 @@ def write_bytes_atomic(path: str | os.PathLike[str], data: bytes) -> Path:
 @contextmanager
 def write_dir_atomic(root: str | os.PathLike[str]) -> Iterator[Path]:
     """A temporary sibling folder to fill; it replaces `root` when the block ends, and is deleted
-    if the block raises, so `root` is always complete or absent."""
+    if the block raises, so `root` is always complete or absent. An old `root` is renamed aside
+    (a temporary of its own, which `remove_stale_temporaries` removes if a kill leaves it) before
+    the new one takes its name, and deleted after, so no kill leaves it half deleted."""
     root = Path(root)
     root.parent.mkdir(parents=True, exist_ok=True)
     tmp = Path(tempfile.mkdtemp(dir=root.parent, prefix=f".{root.name}{TMP_INFIX}"))
+    old = None
     try:
         yield tmp
         if root.exists():
-            shutil.rmtree(root)
+            old = Path(tempfile.mkdtemp(dir=root.parent, prefix=f".{root.name}{TMP_INFIX}old-"))
+            os.replace(root, old)
         os.replace(tmp, root)
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
+        if old is not None and not root.exists():
+            os.replace(old, root)  # the new one never took its name: the old stays
         raise
+    if old is not None:
+        shutil.rmtree(old, ignore_errors=True)
 
 
 def remove_stale_temporaries(root: str | os.PathLike[str]) -> list[Path]:

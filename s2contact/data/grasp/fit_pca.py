@@ -65,6 +65,8 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--workers", type=positive_int, default=None)
     ap.add_argument("--out", type=Path, default=PCA_FILE, help="the .npz to write (default: the packaged PCA the synthetic hand reads)")
     args = parse_logged(ap, argv)
+    if args.out.is_dir():
+        ap.error(f"--out {args.out} is a folder; give the .npz file to write")
     try:
         writable_dir(args.out.parent)
     except ValueError as err:
