@@ -21,6 +21,7 @@ import json
 import logging
 import sys
 from dataclasses import replace
+from datetime import UTC, datetime
 from pathlib import Path
 
 from bench.core.cli import shared_parser
@@ -229,7 +230,8 @@ def run_experiments(
 
     for name in (n for n, ids in left.items() if not ids):  # nothing to run: the table from its records
         table(name)
-    run_specs(executor[0], pending, out, device, replace(executor[1], reevaluate=force), recorded=recorded)
+    start = datetime.now(UTC).isoformat() if force else None  # --force: evaluations older than this are made again, once
+    run_specs(executor[0], pending, out, device, replace(executor[1], reevaluate=start), recorded=recorded)
 
 
 if __name__ == "__main__":

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 from dataclasses import replace
+from datetime import UTC, datetime
 from pathlib import Path
 
 import pytest
@@ -123,8 +124,13 @@ def test_an_evaluation_part_way_is_kept_beside_its_record_until_it_is_written(tm
     store.evaluate_once(of, finishes)
     assert given[1] == given[0] and record.is_file() and not given[0].exists()
     given[0].write_text("stale")
-    forced = EvaluationStore(tmp_path, {"model": "m"}, "m", 0, torch.device("cpu"), reevaluate=True)
+    start = datetime.now(UTC).isoformat()  # a forced sweep starts after the record was made
+    forced = EvaluationStore(tmp_path, {"model": "m"}, "m", 0, torch.device("cpu"), reevaluate=start)
     found: list[bool] = []
     two = SetEvaluation({"joint_mm": 2.0}, {"id": ["a"], "joint_mm": [2.0]}, 1.0)
     forced.evaluate_once(of, lambda progress: found.append(progress.exists()) or two)
     assert found == [False] and json.loads(record.read_text())["metrics"] == {"joint_mm": 2.0}  # --force: the old progress went first
+    # the forced sweep's next run of this network shares what it made, though the record now exists
+    record.write_text(record.read_text().replace(json.loads(record.read_text())["finished"], "2999-01-01T00:00:00+00:00"))
+    shared, _ = EvaluationStore(tmp_path, {"model": "m"}, "m", 0, torch.device("cpu"), reevaluate=start).evaluate_once(of, dies)
+    assert shared.metrics == {"joint_mm": 2.0}

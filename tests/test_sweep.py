@@ -124,7 +124,7 @@ def test_force_reruns_and_an_interrupted_force_loses_no_record(smoke_run: Path, 
     before = {s.run_id: store.path(s).read_bytes() for s in specs}
     real, calls = executors.execute, []
 
-    def stops_at_second(spec, out, device, reevaluate=False):
+    def stops_at_second(spec, out, device, reevaluate=None):
         calls.append(reevaluate)
         if len(calls) == 2:
             raise KeyboardInterrupt  # Ctrl-C during the second forced run
@@ -133,7 +133,7 @@ def test_force_reruns_and_an_interrupted_force_loses_no_record(smoke_run: Path, 
     monkeypatch.setattr(executors, "execute", stops_at_second)
     with pytest.raises(KeyboardInterrupt):
         sweep.main(["ablation_k", "--profile", "smoke", "--out", str(out), "--force"])
-    assert calls == [True, True]  # recorded runs ran again, their evaluations computed again
+    assert calls[0] is not None and calls == [calls[0]] * 2  # recorded runs ran again, evaluations older than the sweep's start made again
     assert all(store.has(s) for s in specs)  # the records not yet rerun are kept, not deleted up front
     assert [s.name for s in specs if store.path(s).read_bytes() != before[s.run_id]] == [specs[0].name]
 
@@ -152,7 +152,7 @@ def test_a_killed_sweep_loses_only_the_run_in_flight(tmp_path: Path, monkeypatch
 
     real = executors.execute
 
-    def dies_on_second(spec, out, device, reevaluate=False):
+    def dies_on_second(spec, out, device, reevaluate=None):
         calls["n"] += 1
         if calls["n"] == 2:
             raise KeyboardInterrupt

@@ -11,7 +11,8 @@ evaluations are then made again rather than mixed), the set's content fingerprin
 settings and the device type. A record holds the metrics, the per-sample values, the seconds the
 evaluation took, and the code and machine it ran on (`versions`, `commit`). Writes are atomic and
 happen under the record's lock, so two workers that need one evaluation compute it once; a corrupt
-record raises naming its file. `reevaluate` (the sweep's ``--force``) computes and replaces.
+record raises naming its file. `reevaluate` (the sweep's ``--force``: the time it started) computes
+and replaces every record finished before then, and shares those it makes itself.
 An evaluation interrupted part-way (a killed sweep) keeps its batches in ``<record>.partial`` and
 the next sweep goes on from its next batch with the same result (`s2contact.refine.evaluate`).
 """
@@ -39,9 +40,10 @@ PARTIAL = ".partial"  # an evaluation part-way, beside its record-to-be (git-ign
 
 class EvaluationStore:
     """The shared evaluations of one network (`network`: what identifies it, JSON data; `label` a
-    readable name for its files) at `seed` on `device`, under ``<out>/evals``."""
+    readable name for its files) at `seed` on `device`, under ``<out>/evals``. `reevaluate`, an ISO
+    time (a forced sweep's start): a record finished before it is made again."""
 
-    def __init__(self, out: Path, network: Mapping[str, Any], label: str, seed: int, device: torch.device, reevaluate: bool = False):
+    def __init__(self, out: Path, network: Mapping[str, Any], label: str, seed: int, device: torch.device, reevaluate: str | None = None):
         self.root = Path(out) / "evals"
         self.network, self.label, self.seed, self.device, self.reevaluate = dict(network), label, seed, device, reevaluate
 
@@ -68,10 +70,10 @@ class EvaluationStore:
         eval_id = str(path.relative_to(self.root).with_suffix(""))
         partial = path.with_suffix(PARTIAL)
         with generation_lock(path):  # another worker needing the same evaluation waits, then reads it
-            if path.is_file() and not self.reevaluate:
+            if path.is_file() and not self.stale(path):
                 partial.unlink(missing_ok=True)  # one a kill left between the record and its removal
                 return _read(path), eval_id
-            if self.reevaluate:
+            if self.reevaluate is not None:
                 partial.unlink(missing_ok=True)  # --force: from the start
             evaluation = compute(partial)
             record = {
@@ -87,6 +89,18 @@ class EvaluationStore:
             write_text_atomic(path, json.dumps(record, indent=1, allow_nan=False, ensure_ascii=False) + "\n")
             partial.unlink(missing_ok=True)
             return _read(path), eval_id
+
+    def stale(self, path: Path) -> bool:
+        """Whether the record at `path` is made again: under ``--force``, when it finished before the
+        forced sweep started (the record's seconds against the start: at worst a sub-second
+        evaluation of this sweep is made twice, never an older one kept)."""
+        if self.reevaluate is None:
+            return False
+        try:
+            finished = datetime.fromisoformat(json.loads(path.read_text(encoding="utf-8"))["finished"])
+        except (OSError, UnicodeDecodeError, ValueError, KeyError, TypeError) as err:
+            raise RecordError(f"corrupt evaluation record {path}: {err}; delete it to evaluate again") from None
+        return finished <= datetime.fromisoformat(self.reevaluate)
 
 
 def _read(path: Path) -> SetEvaluation:

@@ -46,10 +46,11 @@ def run_and_record(
     threads: int | None = None,
     plugins: tuple[tuple[str, ...], tuple[str, ...]] = ((), ()),
     verbosity: int | None = None,
-    reevaluate: bool = False,
+    reevaluate: str | None = None,
 ) -> str:
     """Execute `spec` and write its record under ``out/runs``; returns its run id (any process).
-    `reevaluate` (``--force``): run it even when recorded, replacing its record and evaluations.
+    `reevaluate` (``--force``: the sweep's start, ISO time): run it even when recorded, replacing its
+    record and the evaluations older than the sweep.
     `plugins` are the user's modules and the folders they came from (``--import``): a worker in
     another process imports them first, so their backbones and experiments are registered there.
     A worker of another process logs at the sweep's `verbosity` (None: leave logging as it is)."""
@@ -62,7 +63,7 @@ def run_and_record(
     if threads:
         torch.set_num_threads(threads)
     store = RunStore(Path(out) / "runs")
-    with store.claim(spec, force=reevaluate) as todo:  # another sweep on this store may be running it
+    with store.claim(spec, force=reevaluate is not None) as todo:  # another sweep on this store may be running it
         if todo:
             t0 = time.perf_counter()
             metrics, timings, extra = execute(spec, Path(out), resolve_device(device), reevaluate)
@@ -87,7 +88,7 @@ class ExecutorConfig:
     gpus_per_run: int = 0
     plugins: tuple[tuple[str, ...], tuple[str, ...]] = ((), ())  # (--import modules, their folders) for workers
     verbosity: int = 0  # -q / -v of the sweep, for workers in other processes
-    reevaluate: bool = False  # run recorded runs again and compute their evaluations again (the sweep's --force)
+    reevaluate: str | None = None  # --force: its start (ISO); recorded runs run again, evaluations older than it are made again
 
 
 def _local(specs: list[RunSpec], out: Path, device: str, cfg: ExecutorConfig, report: Callable[[str], None], recorded: Recorded) -> None:

@@ -110,12 +110,12 @@ def network_key(out: Path, spec: RunSpec) -> tuple[dict[str, Any], str]:
 
 
 def execute(
-    spec: RunSpec, out: Path, device: torch.device, reevaluate: bool = False
+    spec: RunSpec, out: Path, device: torch.device, reevaluate: str | None = None
 ) -> tuple[dict[str, float], dict[str, float], RunExtra]:
     """Metrics, timings and extra record (training history, per-sample values) of one run: its
     datasets and model folders resolved here, its stages run by `s2contact.train.stages`, its
-    evaluations shared with every run of the same network (`bench.core.evaluations`; `reevaluate`
-    computes them again)."""
+    evaluations shared with every run of the same network (`bench.core.evaluations`; `reevaluate`, a
+    forced sweep's start, computes those older than it again)."""
     cfg = spec.config
     torch.manual_seed(spec.seed)
     model = None if cfg.backbone is None else build_contact_model(cfg.backbone, **cfg.model)  # None: the oracle
