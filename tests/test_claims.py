@@ -263,7 +263,7 @@ def cost_status(cost: pd.DataFrame | None, by_d: pd.DataFrame | None = None) -> 
 
 def test_cost_claims_are_one_list_with_paper_lines() -> None:
     """One definition per claim (unique keys, one 2.4x parameters claim), each GCN-Contact / DGCNN
-    claim on both forms, and each line number on a line of the paper that says it."""
+    claim on both forms."""
     keys = [c.key for c in claims.COST_CLAIMS]
     assert len(keys) == len(set(keys))
     assert [c.key for c in claims.COST_CLAIMS if c.column == "params" and c.op == ">="] == ["cost-params-2.4x"]
@@ -271,19 +271,23 @@ def test_cost_claims_are_one_list_with_paper_lines() -> None:
         if "dgcnn" in (c.numerator, c.denominator) or c.kind == "flat":
             other = c.key.removesuffix(":reference")
             assert {other, other + ":reference"} <= set(keys)
+
+
+def test_each_cost_claim_line_is_a_line_of_the_paper_that_says_it() -> None:
     here = Path(__file__).resolve().parents  # the checkout, or the folder holding it and shared/
     source = next((p / claims.PAPER_SOURCE for p in here[1:3] if (p / claims.PAPER_SOURCE).is_file()), None)
-    if source is not None:
-        lines = source.read_text().splitlines()
-        words = {
-            49: "less than half",
-            84: "two times more efficient",
-            99: "computationally efficient",
-            157: "constant memory access",
-            418: "X less the GPU memory cost",
-        }
-        for c in claims.COST_CLAIMS:
-            assert words[c.line] in lines[c.line - 1], c.key
+    if source is None:
+        pytest.skip(f"the paper's LaTeX source ({claims.PAPER_SOURCE}) is not beside this checkout")
+    lines = source.read_text().splitlines()
+    words = {
+        49: "less than half",
+        84: "two times more efficient",
+        99: "computationally efficient",
+        157: "constant memory access",
+        418: "X less the GPU memory cost",
+    }
+    for c in claims.COST_CLAIMS:
+        assert words[c.line] in lines[c.line - 1], c.key
 
 
 def test_cost_claims_on_a_constructed_table() -> None:

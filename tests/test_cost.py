@@ -16,6 +16,7 @@ from bench.core.store import git_commit, short_commit
 from bench.cost import table as cost
 from bench.cost.counting import MemoryAccessCounter, Workload, ceiling_share, count_flops, count_memory_access, peak_memory
 from bench.report import claims as paper_claims
+from bench.report.claims.cost import MAC_FLAT_TOLERANCE
 from s2contact.util.device import resolve_device
 from s2contact.util.io import write_bytes_atomic, write_dir_atomic, write_text_atomic
 
@@ -137,7 +138,8 @@ def test_cli_writes_tables(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -
     for line, v in zip(lines, verdicts.itertuples(), strict=True):
         assert line.startswith(f"  [{v.status}] {v.key} (line {v.line}): {v.claim}: ")
     status = dict(zip(verdicts["key"], verdicts["status"], strict=True))
-    assert status["cost-params-2.4x"] == "holds" and status["cost-mac-flat-d"] in {"holds", "contradicted"}
+    flat = by_d["mac_gb"].max() / by_d["mac_gb"].min() <= 1 + MAC_FLAT_TOLERANCE  # the counts are deterministic: so is this
+    assert status["cost-params-2.4x"] == "holds" and status["cost-mac-flat-d"] == ("holds" if flat else "contradicted")
     assert status["cost-efficient"] == "not testable"  # no latency at --repeats 0
     assert status["cost-memory-dgcnn:peak_train_mib:reference"] == "not testable"  # no reference rows
 
@@ -307,7 +309,9 @@ def test_timed_row_names_its_machine_and_ceiling(tmp_path: Path) -> None:
     row = df.loc["pointnet"]
     assert row["cpu_isa"] == torch.backends.cpu.get_cpu_capability() and row["threads"] == torch.get_num_threads()
     assert row["cpu_model"] == machine.cpu_model() and row["cpu_ghz_source"] == machine.cpu_ghz()[1]
-    assert row["gemm_gflops_ceiling"] > 0 and 0 < row["gemm_fraction"] <= 1 and row["repeats"] == 2
+    assert math.isfinite(row["gemm_gflops_ceiling"]) and row["gemm_gflops_ceiling"] > 0 and row["repeats"] == 2
+    # a share of the ceiling, or none where a loaded machine's forward beat the ceiling (and the note says so)
+    assert 0 < row["gemm_fraction"] <= 1 or (math.isnan(row["gemm_fraction"]) and "beat the GEMM ceiling" in row["ceiling_note"])
     timings = pd.read_csv(tmp_path / paper_claims.TIMINGS)
     assert list(zip(timings["model"], timings["repeat"])) == [("pointnet", 0), ("pointnet", 1), ("gcn_contact", 0), ("gcn_contact", 1)]
     for model, runs in timings.groupby("model"):

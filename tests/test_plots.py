@@ -13,6 +13,7 @@ from bench.core.store import RunStore
 from bench.report.plots import (
     DPI,
     FILTER_COLORS,
+    FULL_WIDTH,
     SEED_STYLES,
     backbone_label,
     grid,
@@ -61,6 +62,7 @@ def test_figures_from_constructed_records(tmp_path: Path) -> None:
         assert data[:8] == PNG and len(data) > 10_000, p
         assert p.with_suffix(".pdf").read_bytes()[:5] == b"%PDF-", p  # the vector copy beside it
         assert round(Image.open(p).info["dpi"][0]) == DPI
+        assert Image.open(p).size[0] <= FULL_WIDTH * DPI * 1.02, p  # print-sized: within the text width (tight bbox: 2 % slack)
     assert plot_ablation(store, "ablation_k", profile, 2, tmp_path) is None  # no records of that grid
     assert {p.name for p in write_figures(tmp_path, profile, 2)} >= {"ablation_d.png", "training_ablation_d.png"}
 
@@ -79,7 +81,7 @@ def test_one_colour_per_model_a_style_per_seed_and_at_most_four_panels_a_row() -
 
 
 def test_one_colour_per_filter_and_readable_cost_labels(tmp_path: Path) -> None:
-    assert set(FILTER_COLORS) == set(FILTERS)  # every filter has its colour, the same in every panel
+    assert set(FILTER_COLORS) == set(FILTERS) and len(set(FILTER_COLORS.values())) == len(FILTERS)  # its own colour, in every panel
     cost = tmp_path / "cost.csv"
     cost.write_text(
         "model,backbone,config,batch,points,params,gmacs,mac_gb,peak_train_mib,device\n"

@@ -4,6 +4,7 @@ hours it costs, and the unit costs measured (the sweep's work is counted in test
 from __future__ import annotations
 
 import json
+import math
 from pathlib import Path
 
 import numpy as np
@@ -109,4 +110,4 @@ def test_every_unit_of_the_sweeps_work_is_measured() -> None:
     units = power.measure_units(work, SMOKE, 1, 1, torch.device("cpu"))
     want = {f"{u} {b}" for b in work.train_steps for u in ("train step", "val sample")}
     want |= {"label frame", "semi step"} | {f"eval sample {s}" for s in work.evaluations}
-    assert set(units) == want and all(v >= 0 for v in units.values()) and units["label frame"] > 0
+    assert set(units) == want and all(v > 0 and math.isfinite(v) for v in units.values())

@@ -312,7 +312,10 @@ def test_filter_stats_with_a_teacher_report_label_quality_and_calibrate(data: di
     assert refined["rejected_contact_f1"].notna().any() or refined["kept_contact_f1"].notna().all()
     for name in ("chamfer", "penetration", "ssim"):
         row = refined.loc[name]
-        assert row["calibrated"] >= row["threshold"] or row["kept_pct"] >= 50.0  # raised only where it kept under half
+        raised = row["calibrated"] != row["threshold"]
+        assert raised == (row["kept_pct"] < 50.0) and (
+            not raised or row["calibrated"] > row["threshold"]
+        )  # raised exactly where it kept under half
         assert row["calibrated"] == row["threshold"] or row["p10"] <= row["calibrated"] <= row["p90"]
     assert np.isnan(refined.loc["ssim full frame", "calibrated"])
     # together: calibration only raises thresholds, so the calibrated filters keep at least as many

@@ -17,7 +17,7 @@ import torch
 
 from bench.core.experiments import SWEEP_PROFILES, get_experiment
 from bench.core.run_config import RunConfig
-from bench.core.store import FORMAT, RecordError, RunRecord, RunSpec, RunStore, git_commit, slug
+from bench.core.store import FORMAT, RecordError, RunRecord, RunSpec, RunStore, git_commit, running_commit, slug
 from bench.report import published as pub
 from s2contact.train.stages import RunExtra
 from s2contact.train.trainer import EpochLog
@@ -156,7 +156,9 @@ def test_versions_commit_finished(tmp_path: Path) -> None:
     assert v["python"].count(".") == 2 and isinstance(v["cpu_count"], int)
     assert isinstance(v["s2contact-bench"], str) and v["s2contact-bench"]
     assert v["device"] is None or isinstance(v["device"], str)
-    assert rec.commit == "unknown" or re.fullmatch(r"[0-9a-f]{40}(\+dirty)?", rec.commit)
+    assert rec.commit == running_commit()  # this process's code, asked once
+    if (Path(__file__).resolve().parents[1] / ".git").exists():  # a checkout (a worktree's .git is a file): a real commit
+        assert re.fullmatch(r"[0-9a-f]{40}(\+dirty)?", rec.commit), rec.commit
     assert rec.finished.endswith("+00:00")
     assert git_commit(tmp_path) == "unknown"  # not a git checkout
 

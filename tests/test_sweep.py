@@ -48,6 +48,7 @@ def test_training_curves_for_tensorboard(smoke_run: Path) -> None:
         events.Reload()
         tags = set(events.Tags()["scalars"])
         assert {f"eval/{k}" for k in r.metrics} <= tags
+        assert bool(r.extra.history) == (r.config.train is not None)  # every trained run has its history
         if r.extra.history:
             losses = [e.value for e in events.Scalars("supervised/train/loss")]
             assert losses == pytest.approx([h.train["loss"] for h in r.extra.history])
@@ -454,6 +455,7 @@ def test_status_says_where_each_run_stands_and_runs_nothing(tmp_path: Path, caps
     exp, profile, epochs = get_experiment("ho3d"), SWEEP_PROFILES["smoke"], 3
     overrides = {"train.epochs": epochs}
     specs, store = {s.name: s for s in exp.specs(profile, 1, overrides)}, RunStore(tmp_path / "runs")
+    sweep_work([exp], profile, 1, overrides)  # the worlds the estimate reads, generated as a first sweep would (any test order)
 
     def checkpoint(name: str, done: int) -> None:
         folder = model_dir(tmp_path, specs[name])

@@ -112,7 +112,7 @@ def test_verify_reruns_and_reports_what_differs(
     assert row["environment_differs"].startswith("cpu_isa: ANOTHER -> ")
     assert row["data_differs"].startswith("synth_contactpose/test: 0000000000000000 -> ")
     printed = capsys.readouterr().out
-    assert "claims whose verdict would change:" in printed
+    assert "claims whose verdict would change: none" in printed.splitlines()  # one smoke row: no claim can move
     assert printed.splitlines()[-1] == (
         f"verify: FAIL, 1 of 1 run(s) drift beyond the tolerance 1e-06: {spec.run_id}: contactpose_joint_mm (0.2)"
     )
@@ -149,6 +149,22 @@ def test_verify_reruns_and_reports_what_differs(
     with pytest.raises(SystemExit):
         verify.main(["verify_check", "--profile", "smoke", "--store", str(store_root), "--out", str(tmp_path / "v3"), "--trained"])
     assert f"{model_dir(store_root, spec) / 'checkpoint.pt'}: the store has no trained network of {spec.run_id}" in capsys.readouterr().err
+
+
+def test_verdict_changes_names_each_claim_a_rerun_moves(tmp_path: Path) -> None:
+    """Constructed Table 4b records where d = 4 beats d = 2 by 1 mm; reruns in which d = 2 and d = 6
+    come out 1 mm better than d = 4 turn both of Table 4b's claims, and only those, from holds to contradicted."""
+    from test_claims import write_ablation_d
+
+    write_ablation_d(tmp_path / "store", {2: 6.0, 4: 5.0, 6: 5.02}, noise=0.2)
+    write_ablation_d(tmp_path / "scratch", {2: 4.0, 4: 5.0, 6: 4.0}, noise=0.2)
+    reruns = [r for r in RunStore(tmp_path / "scratch" / "runs").records("ablation_d") if r.name != "d=4"]
+    changes = verify.verdict_changes(tmp_path / "store", tmp_path / "scratch", reruns, "smoke", 2)
+    assert changes == [
+        "t4b-d2:contactpose_joint_unaligned_mm: holds -> contradicted",
+        "t4b-d6:contactpose_joint_unaligned_mm: holds -> contradicted",
+    ]
+    assert verify.verdict_changes(tmp_path / "store", tmp_path / "scratch", [], "smoke", 2) == []
 
 
 def test_verify_scratch_is_emptied_and_a_foreign_folder_refused(tmp_path: Path) -> None:
