@@ -114,6 +114,10 @@ def test_magnitude_bounds() -> None:
     assert claims.verdict(5.5, 7.0, more) == HOLDS and claims.verdict(3.0, 4.9, more) == CONTRADICTED
     assert claims.verdict(4.0, 6.0, more) == INCONCLUSIVE
     assert claims.verdict(0.5, 1.5, less) == HOLDS and claims.verdict(2.5, 3.0, less) == CONTRADICTED
+    # a point on a strict bound fails it (an exact count equal to "more than 5"), and passes the non-strict one
+    assert claims.verdict(5.0, 5.0, more) == CONTRADICTED == claims.verdict(2.0, 2.0, less)
+    assert claims.verdict(5.0, 5.0, Bound(">=", 5.0)) == HOLDS == claims.verdict(2.0, 2.0, Bound("<=", 2.0))
+    assert claims.verdict(0.5, 0.5, SIMILAR, 10.0) == CONTRADICTED  # on the margin: not within it
     # a stated magnitude: the interval must exclude 0 and reach the smallest value that rounds to it
     one, eight = stated("1"), stated("8.56")
     assert one.threshold(np.nan) == 0.5 and eight.threshold(np.nan) == pytest.approx(8.555)

@@ -42,7 +42,6 @@ evaluation), `report` and `tex` (the markdown and LaTeX reports, `write_claims`)
 from bench.report.claims.cli import main
 from bench.report.claims.cost import (
     COST_CLAIMS,
-    COST_OPS,
     FORMS,
     MAC_BY_D,
     MAC_FLAT_TOLERANCE,
@@ -111,7 +110,6 @@ __all__ = [
     "NO_POWER",
     "evaluate_claim",
     "FORMS",
-    "COST_OPS",
     "MAC_BY_D",
     "MAC_FLAT_TOLERANCE",
     "TIMINGS",

@@ -4,8 +4,6 @@ speed) and their evaluation on ``cost.csv``, ``cost_mac_by_d.csv`` and the repea
 
 from __future__ import annotations
 
-import operator
-from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -13,7 +11,7 @@ import pandas as pd
 
 from bench.report.bootstrap import Interval, ratio_interval
 from bench.report.claims.power import NO_POWER, _not_testable
-from bench.report.claims.verdicts import CONTRADICTED, EQUIVALENCE_MARGIN, HOLDS, INCONCLUSIVE, NotTestable
+from bench.report.claims.verdicts import COMPARISONS, EQUIVALENCE_MARGIN, VERDICT_RULES, NotTestable
 from bench.report.names import metric_label, model_name
 from s2contact.util.io import read_csv_checked
 
@@ -21,7 +19,6 @@ FORMS: dict[str, tuple[str, str]] = {  # a cost table's forms: impl -> (its rows
     "default": ("", "as this harness runs"),
     "reference": (" (reference)", "as the authors' code ran"),
 }
-COST_OPS: dict[str, Callable[[float, float], bool]] = {"<": operator.lt, "<=": operator.le, ">=": operator.ge, ">": operator.gt}
 MAC_BY_D = "cost_mac_by_d.csv"  # what a "flat" cost claim reads: backbone, form, d, <column> (bench.cost writes it)
 MAC_FLAT_TOLERANCE = EQUIVALENCE_MARGIN  # "constant in d": largest / smallest memory access over the d sweep within 5 %
 TIMINGS = "cost_timings.csv"  # what a timing claim's interval reads: model, repeat, forward_ms, train_ms (bench.cost writes it)
@@ -30,7 +27,7 @@ MEASURED_MEMORY = {"peak_forward_mib": "cuda_peak_forward_mib", "peak_train_mib"
 
 @dataclass(frozen=True)
 class CostClaim:
-    """A cost claim, tested against `bound` by `op` (`COST_OPS`): counts are exact (their interval is
+    """A cost claim, tested against `bound` by `op` (one of `COMPARISONS`, by its `VERDICT_RULES`): counts are exact (their interval is
     the point); times carry a t interval over repeats timed interleaved in one process (`TIMINGS`).
 
     Kind ``"ratio"``: backbone `numerator`'s `column` in ``cost.csv`` over backbone `denominator`'s.
@@ -51,7 +48,7 @@ class CostClaim:
     kind: str = "ratio"
 
     def __post_init__(self) -> None:
-        if self.op not in COST_OPS or self.form not in FORMS or self.kind not in ("ratio", "flat"):
+        if self.op not in COMPARISONS or self.form not in FORMS or self.kind not in ("ratio", "flat"):
             raise ValueError(f"cost claim {self.key!r}: op {self.op!r}, form {self.form!r} or kind {self.kind!r} unknown")
 
     def label(self, backbone: str) -> str:
@@ -194,12 +191,6 @@ COST_CLAIMS: tuple[CostClaim, ...] = (
 )
 
 
-def _cost_verdict(op: str, low: float, high: float, bound: float) -> str:
-    """An interval's verdict against a cost bound: holds where all of it passes, contradicted where none does."""
-    near, far = (high, low) if op in ("<", "<=") else (low, high)
-    return HOLDS if COST_OPS[op](near, bound) else CONTRADICTED if not COST_OPS[op](far, bound) else INCONCLUSIVE
-
-
 def _where(at: pd.DataFrame, label: str) -> str:
     """What a cost row ran on: its device, and the CPU's model on a CPU."""
     device = str(at.at[label, "device"]) if "device" in at and pd.notna(at.at[label, "device"]) else "an unrecorded device"
@@ -272,7 +263,7 @@ def evaluate_cost_claim(
             iv, why = _ratio(claim, at, timings)
         except NotTestable as err:
             return _not_testable(row, str(err))
-    status = _cost_verdict(claim.op, iv.low, iv.high, claim.bound)
+    status = VERDICT_RULES[claim.op](iv.low, iv.high, claim.bound)
     return (
         row
         | {"status": status, "effect": iv.estimate, "low": iv.low, "high": iv.high, "seeds": "", "samples": iv.samples, "why": why}

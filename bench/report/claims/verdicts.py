@@ -15,13 +15,17 @@ VERDICTS = (HOLDS, CONTRADICTED, INCONCLUSIVE, NOT_TESTABLE)
 EQUIVALENCE_MARGIN = 0.05  # the declared margin of "gains nothing", "does not improve", "similar", "constant": 5 % of the reference
 
 
-# op -> verdict of an interval [low, high] (a point: low = high) against the bound m in the metric's units
+# op -> verdict of an interval [low, high] (a point: low = high) against the bound m in the metric's units:
+# holds where every value of it passes the test, contradicted where none does ("by": where none reaches m)
 VERDICT_RULES: dict[str, Callable[[float, float, float], str]] = {
-    ">": lambda lo, hi, m: HOLDS if lo > m else CONTRADICTED if hi < m else INCONCLUSIVE,
-    "<": lambda lo, hi, m: HOLDS if hi < m else CONTRADICTED if lo > m else INCONCLUSIVE,
-    "~": lambda lo, hi, m: HOLDS if -m < lo and hi < m else CONTRADICTED if lo > m or hi < -m else INCONCLUSIVE,
+    ">": lambda lo, hi, m: HOLDS if lo > m else CONTRADICTED if hi <= m else INCONCLUSIVE,
+    ">=": lambda lo, hi, m: HOLDS if lo >= m else CONTRADICTED if hi < m else INCONCLUSIVE,
+    "<": lambda lo, hi, m: HOLDS if hi < m else CONTRADICTED if lo >= m else INCONCLUSIVE,
+    "<=": lambda lo, hi, m: HOLDS if hi <= m else CONTRADICTED if lo > m else INCONCLUSIVE,
+    "~": lambda lo, hi, m: HOLDS if -m < lo and hi < m else CONTRADICTED if lo >= m or hi <= -m else INCONCLUSIVE,
     "by": lambda lo, hi, m: CONTRADICTED if hi < m else HOLDS if lo > 0 else INCONCLUSIVE,
 }
+COMPARISONS = (">", ">=", "<", "<=")  # the rules a cost claim's ratio is tested by
 
 
 @dataclass(frozen=True)
