@@ -39,6 +39,7 @@ from typing import Any
 import pandas as pd
 
 from bench.core.cli import shared_parser
+from bench.core.configs import dotted
 from bench.core.executors import run_and_record
 from bench.core.experiments import EXPERIMENTS, SWEEP_PROFILES, get_experiment
 from bench.core.runner import model_dir
@@ -53,20 +54,9 @@ log = logging.getLogger(__name__)
 DEFAULT_TOLERANCE = 1e-6
 
 
-def flatten(d: dict[str, Any], prefix: str = "") -> dict[str, Any]:
-    """``{"packages": {"torch": "2"}}`` -> ``{"packages.torch": "2"}``."""
-    out: dict[str, Any] = {}
-    for k, v in d.items():
-        if isinstance(v, dict):
-            out |= flatten(v, f"{prefix}{k}.")
-        else:
-            out[f"{prefix}{k}"] = v
-    return out
-
-
 def differences(a: dict[str, Any], b: dict[str, Any]) -> list[str]:
     """``key: a -> b`` for every flattened key whose value differs (absent shows as "not recorded")."""
-    fa, fb = flatten(a), flatten(b)
+    fa, fb = dotted(a, keep_empty=False), dotted(b, keep_empty=False)
     return [f"{k}: {fa.get(k, 'not recorded')} -> {fb.get(k, 'not recorded')}" for k in sorted(set(fa) | set(fb)) if fa.get(k) != fb.get(k)]
 
 

@@ -42,6 +42,8 @@ def test_what_does_not_fit_is_refused_saying_what_was_expected(value: object, hi
 def test_a_nested_override_is_its_dotted_keys() -> None:
     nested = {"batch_size": 8, "refine": {"iterations": 5, "restarts": 2}}
     assert dotted(nested) == {"batch_size": 8, "refine.iterations": 5, "refine.restarts": 2}
+    assert dotted({"model": {}, "a": {"b": {}}}) == {"model": {}, "a.b": {}}  # an override that empties a mapping
+    assert dotted({"model": {}, "a": {"b": {}, "c": 1}}, keep_empty=False) == {"a.c": 1}  # a config compared key by key
     base = EvalConfig()
     by_dict = with_overrides(base, nested)
     by_keys = set_path(set_path(set_path(base, "batch_size", 8), "refine.iterations", 5), "refine.restarts", 2)

@@ -70,12 +70,14 @@ def from_dict(cls: type[T], data: dict[str, Any]) -> T:
     return cls(**values)
 
 
-def dotted(overrides: Mapping[str, Any], prefix: str = "") -> dict[str, Any]:
-    """``{"refine": {"iterations": 5}, "lr": 0.1}`` -> ``{"refine.iterations": 5, "lr": 0.1}``."""
+def dotted(nested: Mapping[str, Any], prefix: str = "", keep_empty: bool = True) -> dict[str, Any]:
+    """``{"refine": {"iterations": 5}, "lr": 0.1}`` -> ``{"refine.iterations": 5, "lr": 0.1}``. An empty
+    mapping stays a value (`keep_empty`: an override that sets ``model={}``) or goes (a record's config
+    compared key by key, where ``model: {}`` holds no setting)."""
     out: dict[str, Any] = {}
-    for key, value in overrides.items():
-        if isinstance(value, Mapping) and value:
-            out |= dotted(value, f"{prefix}{key}.")
+    for key, value in nested.items():
+        if isinstance(value, Mapping) and (value or not keep_empty):
+            out |= dotted(value, f"{prefix}{key}.", keep_empty)
         else:
             out[f"{prefix}{key}"] = value
     return out

@@ -11,6 +11,7 @@ from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from datetime import datetime
 
+from bench.core.configs import dotted
 from bench.core.experiments import SweepProfile, get_experiment
 from bench.core.store import RunRecord, RunStore
 
@@ -31,13 +32,6 @@ EVALUATION_KEYS = ("eval.", "image_eval.")  # settings a profile may change afte
 # the training settings: records that differ in them are other networks, read only to borrow a spread
 # (`bench.studies.power --borrow-spread`, before a profile has records of its own)
 TRAINING_KEYS = ("train.", "semi_train.")
-
-
-def _flat(config: Mapping, prefix: str = "") -> dict[str, object]:
-    out: dict[str, object] = {}
-    for k, v in config.items():
-        out |= _flat(v, f"{prefix}{k}.") if isinstance(v, Mapping) else {f"{prefix}{k}": v}
-    return out
 
 
 def _differences(held: Mapping[str, object], want: Mapping[str, object], free: tuple[str, ...]) -> dict[str, tuple[str, str]] | None:
@@ -66,18 +60,19 @@ def matching_records(
         if store.has(spec):
             rows.setdefault(spec.name, []).append(store.read(spec))
             continue
-        want = _flat(spec.config_json)
+        want = dotted(spec.config_json, keep_empty=False)
         near = [
             (d, r)
             for r in pool
-            if (r.name, r.seed) == (spec.name, spec.seed) and (d := _differences(_flat(r.config_json), want, free)) is not None
+            if (r.name, r.seed) == (spec.name, spec.seed)
+            and (d := _differences(dotted(r.config_json, keep_empty=False), want, free)) is not None
         ]
         if not near:
             continue
         diff, found = min(near, key=lambda dr: (len(dr[0]), -datetime.fromisoformat(dr[1].finished).timestamp()))
         rows.setdefault(spec.name, []).append(found)
         legacy += 1
-        missing |= set(want) - set(_flat(found.config_json))
+        missing |= set(want) - set(dotted(found.config_json, keep_empty=False))
         for k, pair in diff.items():
             changed.setdefault(k, set()).add(pair)
     return Recorded(rows, legacy, frozenset(missing), {k: frozenset(v) for k, v in changed.items()})
