@@ -14,7 +14,7 @@ import trimesh
 from _mano_fixture import write_mano_fixture
 
 from s2contact.hand import MANO, MANO_ENV, MANO_TO_OPENPOSE, load_mano_file
-from s2contact.hand.mano import FINGERTIPS
+from s2contact.hand.mano import FINGERTIP_CONVENTIONS
 
 
 @pytest.fixture(scope="module")
@@ -44,7 +44,7 @@ def test_rest_pose_and_joints(mano_file) -> None:
     v = torch.as_tensor(ref["v_template"], dtype=torch.float32)
     torch.testing.assert_close(out.vertices, v.expand(2, -1, -1))
     joints16 = torch.as_tensor(ref["J_regressor"] @ ref["v_template"], dtype=torch.float32)
-    mano21 = torch.cat([joints16, v[list(FINGERTIPS)]])
+    mano21 = torch.cat([joints16, v[list(FINGERTIP_CONVENTIONS["manopth"])]])
     torch.testing.assert_close(out.joints[0], mano21[list(MANO_TO_OPENPOSE)])
     # OpenPose order spelled out: wrist; thumb 13-15 + tip 745; index 1-3 + tip 317; little last
     torch.testing.assert_close(out.joints[0, [0, 1, 2, 3]], joints16[[0, 13, 14, 15]])

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from dataclasses import replace
+from dataclasses import fields, replace
 from pathlib import Path
 
 import numpy as np
@@ -13,7 +13,7 @@ import trimesh
 from backbones import build_contact_model
 from s2contact.data import build_dataset
 from s2contact.data.batch import hand_faces, make_batch
-from s2contact.data.sample import SAMPLE_FIELDS, HandParams
+from s2contact.data.sample import HandParams, Sample
 from s2contact.geometry.contact import class_weights
 from s2contact.refine.diffcontact import IMAGE_REFINE
 from s2contact.train.filters import FilterConfig, PoseCandidate, calibrated, chamfer_distance, judge, object_penetration, ssim_loss
@@ -189,7 +189,7 @@ def test_pseudo_labels_export_and_load_back_identically(data: dict, tmp_path: Pa
     assert len(back) == len(labels.labels)
     for i, p in enumerate(labels.labels):
         want, got = p.to_sample(), back[i]
-        for name in SAMPLE_FIELDS:
+        for name in (f.name for f in fields(Sample)):
             a, b = getattr(want, name), getattr(got, name)
             if isinstance(a, np.ndarray):
                 np.testing.assert_array_equal(a, b, err_msg=name)

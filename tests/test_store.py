@@ -382,8 +382,7 @@ def test_published_tables_shape(table: str) -> None:
     assert len(entries) == df.size - MISSING.get(table, 0)
 
 
-def test_source_and_unknown_table() -> None:
-    assert pub.SOURCE == "Tse et al., S2Contact, ECCV 2022"
+def test_unknown_table() -> None:
     with pytest.raises(KeyError, match="table4_ablation"):
         pub.published("table9")
 

@@ -21,9 +21,10 @@ def pool(threads: int) -> ThreadPoolExecutor:
 os.register_at_fork(after_in_child=pool.cache_clear)  # a forked worker has none of the parent's threads
 
 
-def over_rows(kernel: Callable[..., None], rows: int, *args: object) -> None:
-    """``kernel(*args, lo, hi)`` for row ranges covering [0, rows), one per torch thread, in parallel."""
-    threads = max(1, min(torch.get_num_threads(), rows))
+def over_rows(kernel: Callable[..., None], rows: int, *args: object, threads: int | None = None) -> None:
+    """``kernel(*args, lo, hi)`` for row ranges covering [0, rows), one per thread (`threads`, default
+    torch's thread count), in parallel."""
+    threads = max(1, min(threads or torch.get_num_threads(), rows))
     bounds = np.linspace(0, rows, threads + 1).astype(np.int64)
     if threads == 1:
         kernel(*args, 0, rows)

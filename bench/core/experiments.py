@@ -305,6 +305,8 @@ EXPERIMENTS: Registry[Experiment] = Registry("experiment", hint="(python -m benc
 
 
 def register(exp: Experiment) -> Experiment:
+    """Add `exp` to `EXPERIMENTS` under its name (a plugin's own table: ``--import MODULE``), so that
+    the sweep, the status and the reports find it; a name taken already raises. Returns `exp`."""
     return EXPERIMENTS.register(exp.name, exp)
 
 
@@ -440,6 +442,7 @@ register(
 
 
 def get_experiment(name: str) -> Experiment:
+    """The registered experiment `name`; KeyError naming the registered ones for an unknown name."""
     return EXPERIMENTS[name]
 
 

@@ -46,8 +46,6 @@ from dataclasses import dataclass
 
 import pandas as pd
 
-SOURCE = "Tse et al., S2Contact, ECCV 2022"
-
 
 @dataclass(frozen=True)
 class Published:

@@ -192,6 +192,7 @@ class GraspFolder:
             raise ValueError(f"{self.root}: no split {split!r}; it has {', '.join(self.index['splits'])}") from None
 
     def hand_params(self, g: int) -> HandParams:
+        """Grasp `g`'s true hand, from its row of ``hand_params`` (orientation, pose, shape, translation)."""
         h = self.index["hand"]
         go, pose, betas, transl = (a[0] for a in split_params(np.asarray(self.arrays["hand_params"][g : g + 1]), h["ncomps"] or 45))
         return HandParams(go, pose, betas, transl, **h)

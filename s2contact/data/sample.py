@@ -9,7 +9,7 @@ does not have is None (HO-3D's training split has no contact labels, ContactPose
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass, field, fields, replace
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 import torch
@@ -180,6 +180,3 @@ class _Checker:
         if unit and value.size and (value.min() < 0 or value.max() > 1):
             raise ValueError(f"{self.where}: field {name!r} must lie in [0, 1], got [{value.min():.3g}, {value.max():.3g}]")
         object.__setattr__(obj, name, value)
-
-
-SAMPLE_FIELDS = tuple(f.name for f in fields(Sample))

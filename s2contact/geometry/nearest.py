@@ -26,7 +26,7 @@ import numba
 import numpy as np
 import torch
 
-from backbones.ops.threads import pool
+from backbones.ops.threads import over_rows as threads_over_rows
 
 _ROW_THREADS: int | None = None  # inside `serial_torch`: the thread count the compiled kernels keep
 
@@ -49,15 +49,9 @@ def serial_torch() -> Iterator[None]:
 
 
 def over_rows(kernel: Callable[..., None], rows: int, *args: object) -> None:
-    """``kernel(*args, lo, hi)`` for row ranges covering [0, rows), one per thread, in parallel:
-    `backbones.ops.threads.over_rows` over torch's thread count, or inside `serial_torch` the count
+    """`backbones.ops.threads.over_rows` over torch's thread count, or inside `serial_torch` the count
     it kept."""
-    threads = max(1, min(_ROW_THREADS or torch.get_num_threads(), rows))
-    bounds = np.linspace(0, rows, threads + 1).astype(np.int64)
-    if threads == 1:
-        kernel(*args, 0, rows)
-        return
-    list(pool(threads).map(lambda t: kernel(*args, bounds[t], bounds[t + 1]), range(threads)))
+    threads_over_rows(kernel, rows, *args, threads=_ROW_THREADS)
 
 
 @numba.njit(cache=True)

@@ -30,7 +30,6 @@ FINGERTIP_CONVENTIONS: dict[str, tuple[int, ...]] = {
     "manopth": (745, 317, 444, 556, 673),
     "contactpose": (745, 333, 444, 555, 672),
 }
-FINGERTIPS = FINGERTIP_CONVENTIONS["manopth"]
 _SHAPES = {
     "v_template": (HAND_VERTICES, 3),
     "f": (HAND_FACES, 3),

@@ -24,6 +24,8 @@ LR_SCHEDULES: Registry[Schedule] = Registry("learning-rate schedule")
 
 
 def register_schedule(name: str) -> Callable[[Schedule], Schedule]:
+    """Decorator: register a learning-rate `Schedule` as `name`, the value ``train.lr_schedule=NAME`` selects."""
+
     def decorate(fn: Schedule) -> Schedule:
         return LR_SCHEDULES.register(name, fn)
 

@@ -129,6 +129,7 @@ def as_array(value: Any, source: str | Path, name: str, shape: tuple[int | None,
 
 
 def array_field(record: Any, key: str, source: str | Path, shape: tuple[int | None, ...]) -> np.ndarray:
+    """`record`'s field `key` as a finite float64 array of `shape` (`as_array`); errors name `source` and `key`."""
     return as_array(get_field(record, key, source), source, key, shape)
 
 
