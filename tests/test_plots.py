@@ -64,6 +64,8 @@ def test_figures_from_constructed_records(tmp_path: Path) -> None:
         assert round(Image.open(p).info["dpi"][0]) == DPI
         assert Image.open(p).size[0] <= FULL_WIDTH * DPI * 1.02, p  # print-sized: within the text width (tight bbox: 2 % slack)
     assert plot_ablation(store, "ablation_k", profile, 2, tmp_path) is None  # no records of that grid
+    with pytest.raises(ValueError, match="contactpose is not an ablation"):
+        plot_ablation(store, "contactpose", profile, 2, tmp_path)
     assert {p.name for p in write_figures(tmp_path, profile, 2)} >= {"ablation_d.png", "training_ablation_d.png"}
 
 

@@ -215,6 +215,7 @@ class Experiment:
     reference_rows: tuple[tuple[str, str | None], ...] = ()  # (row, paper row): from the runs' before-refinement metrics
     published_only: tuple[str, ...] = ()  # paper rows shown with their published numbers only (not reproduced here)
     transpose: bool = False  # the paper prints datasets as rows and models as column groups (Table 1)
+    swept: tuple[str, str] | None = None  # an ablation: (the model parameter its rows vary, its figure's axis label)
 
     def specs(self, profile: SweepProfile, seeds: int, overrides: Mapping[str, Any] | None = None) -> list[RunSpec]:
         """The runs of this experiment at `profile` with `overrides` (`bench.core.run_config`), for seeds
@@ -286,7 +287,7 @@ _CONTACT_F1 = Column("contactpose_contact_f1", "contact F1", None, better="max")
 _ABLATION_COLUMNS = (*_hand_columns("contactpose", "contactpose", "ContactPose", unaligned=True), _CONTACT_F1, *_HO3D_COLUMNS)
 
 
-def _ablation(name: str, letter: str, what: str, variants: tuple[Variant, ...]) -> Experiment:
+def _ablation(name: str, letter: str, what: str, swept: tuple[str, str], variants: tuple[Variant, ...]) -> Experiment:
     return Experiment(
         name,
         f"Table 4{letter}: GCN-Contact {what}",
@@ -298,6 +299,7 @@ def _ablation(name: str, letter: str, what: str, variants: tuple[Variant, ...]) 
         _ABLATION_COLUMNS,
         ("contactpose", "ho3d"),
         reference_rows=(("before refinement", None),),
+        swept=swept,
     )
 
 
@@ -343,6 +345,7 @@ register(
         "ablation_k",
         "a",
         "number of neighbours K, no dilation",
+        ("k", "$K$ (neighbours)"),
         (
             *(Variant(f"K={k}", "gcn_contact", {"k": k, "d": 1}, published_row=f"K={k}") for k in (5, 10, 15)),
             Variant("untrained K=10", "gcn_contact", {"k": 10, "d": 1}, trained=False),
@@ -354,6 +357,7 @@ register(
         "ablation_d",
         "b",
         "dilation d with K = 10",
+        ("d", "$d$ (dilation)"),
         tuple(Variant(f"d={d}", "gcn_contact", {"k": 10, "d": d}, published_row=f"d={d}") for d in (2, 4, 6)),
     )
 )
@@ -362,6 +366,7 @@ register(
         "ablation_combined",
         "c",
         "one combined K-NN (K*), d = 4",
+        ("k", "$K^*$ (combined neighbours)"),
         tuple(Variant(f"K*={k}", "gcn_contact_combined", {"k": k, "d": 4}, published_row=f"K*={k}") for k in (5, 10, 25)),
     )
 )

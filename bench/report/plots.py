@@ -35,7 +35,7 @@ import matplotlib.pyplot as plt
 import matplotlib.ticker
 import numpy as np
 
-from bench.core.experiments import SWEEP_PROFILES, SweepProfile, Variant, get_experiment
+from bench.core.experiments import EXPERIMENTS, SWEEP_PROFILES, SweepProfile, Variant, get_experiment
 from bench.core.store import RunRecord, RunStore
 from bench.report.experiment import commits
 from bench.report.names import BACKBONE_NAMES, DATASETS, model_colors
@@ -43,8 +43,6 @@ from bench.report.published import TABLES, published
 from s2contact.util.cli import parse_with_plugins, refuses
 from s2contact.util.io import read_csv_checked, write_bytes_atomic
 
-ABLATIONS = {"ablation_k": "k", "ablation_d": "d", "ablation_combined": "k"}
-ABLATION_LABELS = {"ablation_k": "$K$ (neighbours)", "ablation_d": "$d$ (dilation)", "ablation_combined": "$K^*$ (combined neighbours)"}
 DPI = 300
 PRINT_STYLE = {"font.size": 8, "axes.titlesize": 9, "axes.labelsize": 8, "legend.fontsize": 7, "xtick.labelsize": 7, "ytick.labelsize": 7}
 # one colour per pseudo-label filter in every panel and figure (accepted labels are black)
@@ -93,7 +91,10 @@ def _records(store: RunStore, experiment: str, profile: SweepProfile, seeds: int
 def plot_ablation(store: RunStore, experiment: str, profile: SweepProfile, seeds: int, out: Path) -> Path | None:
     """Hand joint / mesh error against the ablated parameter, one panel per evaluation set, in the
     table's convention (the headline column: ContactPose unaligned, HO-3D Procrustes-aligned)."""
-    exp, param = get_experiment(experiment), ABLATIONS[experiment]
+    exp = get_experiment(experiment)
+    if exp.swept is None:
+        raise ValueError(f"{experiment} is not an ablation: it sweeps no model parameter")
+    param, axis = exp.swept
     pairs = [(v, r) for v, r in _records(store, experiment, profile, seeds) if v.trained]
     if not pairs:
         return None
@@ -122,7 +123,7 @@ def plot_ablation(store: RunStore, experiment: str, profile: SweepProfile, seeds
                 mx = sorted(marks)
                 ax.plot(mx, [marks[x] for x in mx], marker=marker, ls="--", mfc="none", color=line[0].get_color(), label=f"{kind} (paper)")
         aligned = "unaligned" if "unaligned" in metric else "Procrustes-aligned"
-        ax.set(xlabel=ABLATION_LABELS[experiment], ylabel=f"hand error (mm, {aligned})", title=f"{DATASETS.get(name, name)}-like test set")
+        ax.set(xlabel=axis, ylabel=f"hand error (mm, {aligned})", title=f"{DATASETS.get(name, name)}-like test set")
         ax.set_xticks(xs)
         ax.grid(alpha=0.3)
         handles, labels = ax.get_legend_handles_labels()
@@ -339,12 +340,13 @@ def plot_qualitative(out: Path, experiment: str, profile: SweepProfile, frames: 
 def write_figures(out: Path, profile: SweepProfile, seeds: int) -> list[Path]:
     """Every figure the records (and cost table) under `out` allow; those without data are skipped."""
     store = RunStore(out / "runs")
-    paths = [plot_ablation(store, e, profile, seeds, out) for e in ABLATIONS]
+    paths = [plot_ablation(store, e.name, profile, seeds, out) for e in EXPERIMENTS.values() if e.swept is not None]
     paths.append(plot_cost(out / "cost.csv", out))
-    for e in ("contactpose", *ABLATIONS, "ho3d", "dexycb", "ablation_ssl"):
-        paths.append(plot_training(store, e, profile, seeds, out))
-    for e in ("ho3d", "dexycb", "ablation_ssl"):
-        paths.append(plot_pseudo_labels(store, e, profile, seeds, out))
+    for e in EXPERIMENTS.values():
+        paths.append(plot_training(store, e.name, profile, seeds, out))
+    for e in EXPERIMENTS.values():
+        if any(v.semi is not None for v in e.variants):
+            paths.append(plot_pseudo_labels(store, e.name, profile, seeds, out))
     for e in ("contactpose", "ho3d"):
         paths.append(plot_qualitative(out, e, profile))
     return [p for p in paths if p is not None]
