@@ -43,10 +43,10 @@ from bench.core.configs import dotted
 from bench.core.executors import run_and_record
 from bench.core.experiments import EXPERIMENTS, SWEEP_PROFILES, get_experiment
 from bench.core.runner import model_dir
-from bench.core.store import REFERENCE_DIR, RunSpec, RunStore
+from bench.core.store import RunSpec, RunStore
 from bench.report.claims import check_claims
 from s2contact.train.trainer import CHECKPOINT
-from s2contact.util.cli import non_negative_float, non_negative_int, output_dir, parse_with_plugins, refuses
+from s2contact.util.cli import non_negative_float, non_negative_int, parse_with_plugins, refuses
 from s2contact.util.io import write_text_atomic
 
 log = logging.getLogger(__name__)
@@ -164,18 +164,14 @@ def main(argv: list[str] | None = None) -> int:
                 "profile",
                 "seeds",
                 "device",
+                "store",
                 out={"help": "scratch folder for the reruns (default: a new temporary folder)", "default": None},
+                store={"help": "the store whose runs/ holds the records to rerun (default: results, the reference)"},
             )
         ],
     )
     ap.add_argument("experiments", nargs="*", help=f"experiments to verify (default: all): {', '.join(EXPERIMENTS)}")
     ap.add_argument("--sample", type=non_negative_int, default=0, help="rerun this many recorded runs, spread over the grid (0: all)")
-    ap.add_argument(
-        "--store",
-        type=output_dir,
-        default=REFERENCE_DIR,
-        help="the folder whose runs/ holds the records (default: the reference, results/)",
-    )
     ap.add_argument(
         "--trained", action="store_true", help="re-evaluate the store's trained networks (copied from its models/), not train them again"
     )

@@ -1,5 +1,5 @@
-"""The command-line vocabulary every bench command shares: ``--out``, ``--profile``, ``--world``,
-``--seeds`` and ``--device`` are defined once here, as a parent parser (``-q`` / ``-v`` and ``--import`` come from
+"""The command-line vocabulary every bench command shares: ``--out``, ``--store``, ``--profile``,
+``--world``, ``--seeds`` and ``--device`` are defined once here, as a parent parser (``-q`` / ``-v`` and ``--import`` come from
 `s2contact.util.cli.parse_with_plugins`). A command takes the flags it needs and changes only what
 differs for it, for example the default profile of a study of the committed tables."""
 
@@ -9,9 +9,9 @@ import argparse
 from typing import Any
 
 from bench.core.experiments import SWEEP_PROFILES
-from bench.core.store import USER_DIR
+from bench.core.store import REFERENCE_DIR, USER_DIR
 from s2contact.data.world import DEFAULT_WORLD, WORLDS
-from s2contact.util.cli import bounded_int, device_name, output_dir, refuse, writable_dir
+from s2contact.util.cli import bounded_int, device_name, existing_dir, output_dir, refuse, writable_dir
 
 MAX_SEEDS = 1000  # seeds per row: each is a full training
 
@@ -24,6 +24,14 @@ def _shared() -> dict[str, tuple[str, dict[str, Any]]]:
                 "type": output_dir,
                 "default": USER_DIR,
                 "help": "where the records are and the outputs go (outputs: your own store; results: the reference)",
+            },
+        ),
+        "store": (
+            "--store",
+            {
+                "type": existing_dir,
+                "default": REFERENCE_DIR,
+                "help": "the store a study reads: its runs/ (records) and models/ (trained networks) (default: results, the reference)",
             },
         ),
         "profile": (

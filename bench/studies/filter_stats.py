@@ -33,7 +33,7 @@ from bench.core.cli import shared_parser
 from bench.core.experiments import SWEEP_PROFILES, SweepProfile, get_experiment
 from bench.core.run_config import set_key
 from bench.core.runner import model_dir, recorded_network, trained_model
-from bench.core.store import REFERENCE_DIR, git_commit, short_commit
+from bench.core.store import git_commit, short_commit
 from s2contact.data import SampleDataset, SpreadSamples, build_dataset
 from s2contact.data.batch import BatchConfig, hand_faces
 from s2contact.data.registry import get_dataset_spec
@@ -44,7 +44,7 @@ from s2contact.train.filters import FILTERS, FilterConfig, PoseCandidate, calibr
 from s2contact.train.pseudo import make_pseudo_labels
 from s2contact.train.semi import SemiConfig
 from s2contact.train.trainer import CHECKPOINT
-from s2contact.util.cli import existing_dir, parse_logged, positive_int, refuses
+from s2contact.util.cli import parse_logged, positive_int, refuses
 from s2contact.util.io import write_text_atomic
 from s2contact.util.logs import progress
 
@@ -196,7 +196,7 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(
         prog="python -m bench.studies.filter_stats",
         description=__doc__.splitlines()[0],
-        parents=[shared_parser("out", profile={"help": "sweep profile: data size and refinement"})],
+        parents=[shared_parser("out", "store", profile={"help": "sweep profile: data size and refinement"})],
     )
     ap.add_argument("--dataset", default="synth_ho3d")
     ap.add_argument("--split", default="train")
@@ -213,7 +213,6 @@ def main(argv: list[str] | None = None) -> int:
         "after python -m bench.train_row), without a run record",
     )
     ap.add_argument("--frames", type=positive_int, help="that many frames spread over the split (default: all)")
-    ap.add_argument("--store", type=existing_dir, default=REFERENCE_DIR, help="the folder holding runs/ and models/ (default: results)")
     ap.add_argument("--keep", type=float, default=0.5, help="calibrated thresholds keep at least this share of the refined candidates")
     args = parse_logged(ap, argv, writes="--out")
     if not 0.0 < args.keep <= 1.0:

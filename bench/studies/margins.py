@@ -27,9 +27,9 @@ import pandas as pd
 from bench.core.cli import shared_parser
 from bench.core.experiments import EXPERIMENTS, ORACLE, SWEEP_PROFILES, get_experiment
 from bench.core.recorded import matching_records
-from bench.core.store import REFERENCE_DIR, RunRecord, RunStore
+from bench.core.store import RunRecord, RunStore
 from bench.report.tables import write_study
-from s2contact.util.cli import HelpFormatter, existing_dir, parse_with_plugins, refuses
+from s2contact.util.cli import HelpFormatter, parse_with_plugins, refuses
 
 log = logging.getLogger(__name__)
 
@@ -85,12 +85,11 @@ def main(argv: list[str] | None = None) -> int:
         prog="python -m bench.studies.margins",
         description=__doc__.splitlines()[0],
         formatter_class=HelpFormatter,
-        parents=[shared_parser("out", profile={"default": "converged"}, seeds={"default": 3})],
+        parents=[shared_parser("out", "store", profile={"default": "converged"}, seeds={"default": 3})],
     )
     ap.add_argument("experiment", choices=sorted(EXPERIMENTS))
     ap.add_argument("--reference", default="untrained GCN-Contact", help="the untrained row every trained row is measured against")
     ap.add_argument("--metrics", default=",".join(DEFAULT_METRICS), help="comma-separated run metrics (lower is better)")
-    ap.add_argument("--store", type=existing_dir, default=REFERENCE_DIR, help="the folder holding runs/ (default: results)")
     args = parse_with_plugins(ap, argv, writes="--out")
     get_experiment(args.experiment)
     rows = matching_records(RunStore(args.store / "runs"), args.experiment, SWEEP_PROFILES[args.profile], args.seeds).rows

@@ -40,7 +40,7 @@ from bench.core.experiments import EXPERIMENTS, SWEEP_PROFILES, SweepProfile
 from bench.core.machine import cpu_model
 from bench.core.recorded import EVALUATION_KEYS, TRAINING_KEYS, Recorded, records_of
 from bench.core.runner import training_sets
-from bench.core.store import REFERENCE_DIR, RunStore, git_commit, short_commit
+from bench.core.store import RunStore, git_commit, short_commit
 from bench.core.work import Work, sweep_hours, sweep_parts, sweep_work, units_file
 from bench.report.bootstrap import Interval
 from bench.report.claims.measured import claim_interval
@@ -53,7 +53,7 @@ from s2contact.refine.evaluate import evaluate
 from s2contact.train.pseudo import make_pseudo_labels
 from s2contact.train.semi import EMATeacher, SemiSupervisedObjective
 from s2contact.train.trainer import Objective, SupervisedObjective, TrainConfig, Trainer
-from s2contact.util.cli import HelpFormatter, existing_dir, parse_with_plugins, positive_int, refuses
+from s2contact.util.cli import HelpFormatter, parse_with_plugins, positive_int, refuses
 from s2contact.util.device import resolve_device
 from s2contact.util.io import write_text_atomic
 
@@ -272,9 +272,8 @@ def main(argv: list[str] | None = None) -> int:
         prog="python -m bench.studies.power",
         description=__doc__.splitlines()[0],
         formatter_class=HelpFormatter,
-        parents=[shared_parser("out", "profile", "seeds", "device", profile={"default": "converged"}, seeds={"default": 3})],
+        parents=[shared_parser("out", "store", "profile", "seeds", "device", profile={"default": "converged"}, seeds={"default": 3})],
     )
-    ap.add_argument("--store", type=existing_dir, default=REFERENCE_DIR, help="the folder holding the records' runs/ (default: results)")
     ap.add_argument("--samples", default="25,50,100,200,400,800,1600", help="test-set sizes, comma-separated")
     ap.add_argument("--seed-counts", default="3,5", help="seed counts, comma-separated")
     ap.add_argument("--measure", type=positive_int, default=32, help="samples (and frames) timed per set: one evaluation batch")

@@ -35,14 +35,13 @@ from backbones import CONTACT_BINS
 from bench.core.cli import shared_parser
 from bench.core.run_config import RunConfig
 from bench.core.runner import recorded_network
-from bench.core.store import REFERENCE_DIR
 from bench.report.tables import write_study
 from s2contact.data import FirstSamples, SampleDataset
 from s2contact.data.batch import make_batch
 from s2contact.geometry.contact import class_to_contact, class_weights
 from s2contact.geometry.metrics import contact_prf
 from s2contact.train.trainer import training_histogram
-from s2contact.util.cli import HelpFormatter, existing_dir, parse_with_plugins, positive_int, refuses
+from s2contact.util.cli import HelpFormatter, parse_with_plugins, positive_int, refuses
 from s2contact.util.seeding import seed_for, seeded_global_rng
 
 log = logging.getLogger(__name__)
@@ -125,10 +124,9 @@ def main(argv: list[str] | None = None) -> int:
         prog="python -m bench.studies.readout",
         description=__doc__.splitlines()[0],
         formatter_class=HelpFormatter,
-        parents=[shared_parser("out")],
+        parents=[shared_parser("out", "store")],
     )
     ap.add_argument("run", help="a run id of the store, e.g. contactpose/GCN-Contact-s0-b3c8cbc8eb")
-    ap.add_argument("--store", type=existing_dir, default=REFERENCE_DIR, help="the folder holding runs/ and models/ (default: results)")
     ap.add_argument("--set", default="perturbed", help="one of the run's evaluation sets")
     ap.add_argument("--samples", type=positive_int, default=None, help="the first N samples of the set (default: all)")
     ap.add_argument("--fit-samples", type=positive_int, default=64, help="training samples the threshold is fitted on")
