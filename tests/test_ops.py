@@ -267,6 +267,12 @@ def test_knn_errors(query: tuple, ref: tuple, k: int, method: str, match: str) -
         knn(torch.rand(*query), torch.rand(*ref), k, method)
 
 
+def test_every_knn_method_but_auto_is_a_path() -> None:
+    from backbones.ops.knn import KNN_METHODS, KNN_PATHS
+
+    assert KNN_METHODS == ("auto", *KNN_PATHS)
+
+
 # -------------------------------------------------------------------------------------- dilation
 
 

@@ -34,7 +34,7 @@ from .gather import gather_points
 from .threads import over_rows, pool
 
 KNNMethod = Literal["auto", "brute", "tiled", "dense", "kdtree"]
-KNN_METHODS: tuple[str, ...] = ("auto", "brute", "tiled", "dense", "kdtree")
+KNN_METHODS: tuple[str, ...] = ("auto", "brute", "tiled", "dense", "kdtree")  # "auto" and the paths of `KNN_PATHS`
 DEFAULT_TILE_BYTES = 16 * 2**20  # fastest of 1-256 MiB for B=16, N=2826 on 2 cores (10-25 % over 64 MiB)
 KDTREE_MAX_DIM = 3
 
@@ -204,21 +204,30 @@ def knn_graph(x: torch.Tensor, k: int, method: KNNMethod = "auto", tile_bytes: i
     return _knn(x, x, k, method, tile_bytes, exact=False)[1]
 
 
+def _kdtree_path(query: torch.Tensor, ref: torch.Tensor, k: int, tile_bytes: int, exact: bool) -> tuple[torch.Tensor | None, torch.Tensor]:
+    if query.device.type != "cpu" or not is_concrete(query):
+        raise ValueError("knn method 'kdtree' needs concrete CPU tensors; use 'tiled'")
+    return _kdtree(query, ref, k)
+
+
+def _dense_path(query: torch.Tensor, ref: torch.Tensor, k: int, tile_bytes: int, exact: bool) -> tuple[torch.Tensor | None, torch.Tensor]:
+    whole = query.shape[0] * query.shape[1] * ref.shape[1] * query.element_size()  # one tile, the whole matrix, and topk
+    return _tiled(query, ref, k, whole, exact, _topk_smallest)
+
+
+# path -> (query, ref, k, tile_bytes, exact) -> (squared distances or None where not `exact`, indices)
+KNN_PATHS: dict[str, Callable[[torch.Tensor, torch.Tensor, int, int, bool], tuple[torch.Tensor | None, torch.Tensor]]] = {
+    "brute": lambda query, ref, k, tile_bytes, exact: _brute(query, ref, k),
+    "tiled": lambda query, ref, k, tile_bytes, exact: _tiled(query, ref, k, tile_bytes, exact, smallest_k),
+    "dense": _dense_path,  # as the public code computes
+    "kdtree": _kdtree_path,
+}
+
+
 @torch.no_grad()
 def _knn(
     query: torch.Tensor, ref: torch.Tensor, k: int, method: KNNMethod, tile_bytes: int, exact: bool
 ) -> tuple[torch.Tensor, torch.Tensor]:
     _check(query, ref, k, method)
-    path = resolve_knn_method(query, method)
-    if path == "kdtree":
-        if query.device.type != "cpu" or not is_concrete(query):
-            raise ValueError("knn method 'kdtree' needs concrete CPU tensors; use 'tiled'")
-        return _kdtree(query, ref, k)
-    if path == "brute":
-        return _brute(query, ref, k)
-    if path == "dense":  # one tile, the whole matrix, and topk: as the public code computes
-        whole = query.shape[0] * query.shape[1] * ref.shape[1] * query.element_size()
-        dist, idx = _tiled(query, ref, k, whole, exact, _topk_smallest)
-    else:
-        dist, idx = _tiled(query, ref, k, tile_bytes, exact, smallest_k)
+    dist, idx = KNN_PATHS[resolve_knn_method(query, method)](query, ref, k, tile_bytes, exact)
     return (query.new_empty(0) if dist is None else dist), idx
