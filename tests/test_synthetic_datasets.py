@@ -23,7 +23,8 @@ from s2contact.data import (
     list_datasets,
     perturb_hand,
 )
-from s2contact.data.grasp_folder import GraspFolder, split_params
+from s2contact.data.grasp_folder import GraspFolder
+from s2contact.data.sample import split_params
 from s2contact.data.synthetic import CONTACTPOSE_PROFILES
 from s2contact.geometry.objects import make_object
 from s2contact.hand import build_hand_model
@@ -363,3 +364,21 @@ def test_a_second_process_waits_for_the_perturbed_inputs_and_loads_them(world, t
     here = build_dataset("synth_perturbed_contactpose", "test", profile="smoke", root=world["cache"], world="v1")[0]
     _assert_same_samples([first], [here])
     np.testing.assert_array_equal(first.init_hand_verts, here.init_hand_verts)
+
+
+def test_hand_params_round_trip_a_stored_row() -> None:
+    """`HandParams.to_row` is the row the folders store and `from_row` its inverse, for PCA and full poses."""
+    from s2contact.data.sample import HandParams
+
+    rng = np.random.default_rng(0)
+    for ncomps in (15, None):
+        p = HandParams(
+            rng.normal(size=3), rng.normal(size=ncomps or 45), rng.normal(size=10), rng.normal(size=3), "mano", ncomps, True, "contactpose"
+        )
+        row = p.to_row()
+        assert row.dtype == np.float32 and row.shape == (3 + (ncomps or 45) + 10 + 3,)
+        q = HandParams.from_row(row, "mano", ncomps, True, "contactpose")
+        assert (q.model, q.ncomps, q.flat_hand_mean, q.fingertips) == ("mano", ncomps, True, "contactpose")
+        np.testing.assert_array_equal(q.to_row(), row)
+    with pytest.raises(ValueError, match=r"HandParams.transl must have shape \(3,\)"):
+        HandParams.from_row(row[:-1], ncomps=None)

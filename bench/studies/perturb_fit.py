@@ -26,8 +26,9 @@ from scipy.special import erf
 
 from bench.core.cli import shared_parser
 from bench.report.tables import write_study
-from s2contact.data.grasp_folder import GraspFolder, split_params
+from s2contact.data.grasp_folder import GraspFolder
 from s2contact.data.perturb import PerturbConfig
+from s2contact.data.sample import split_params
 from s2contact.data.synthetic import CONTACTPOSE_PROFILES, generate_contactpose
 from s2contact.data.world import get_world
 from s2contact.geometry.metrics import joint_error_mm

@@ -31,7 +31,7 @@ import torch
 
 from s2contact.data.perturb import PerturbConfig, perturb_hand
 from s2contact.data.registry import SampleDataset, register_dataset
-from s2contact.data.sample import HandParams, Sample
+from s2contact.data.sample import HandParams, Sample, split_params
 from s2contact.geometry.objects import ObjectMesh, read_trimesh
 from s2contact.hand import build_hand_model
 from s2contact.util.io import generation_lock, may_generate, read_json_index, read_npy, remove_stale_temporaries, write_dir_atomic
@@ -51,12 +51,6 @@ class GraspRecords:
     hand_joints: np.ndarray
     hand_contact: np.ndarray
     obj_contact: list[np.ndarray]  # G arrays (V_object,)
-
-
-def split_params(params: np.ndarray, ncomps: int) -> tuple[np.ndarray, ...]:
-    """(N, 31)-style rows -> (global_orient, pose, betas, transl)."""
-    c = np.cumsum([3, ncomps, 10, 3])
-    return params[:, : c[0]], params[:, c[0] : c[1]], params[:, c[1] : c[2]], params[:, c[2] : c[3]]
 
 
 def write_grasp_folder(
@@ -193,9 +187,7 @@ class GraspFolder:
 
     def hand_params(self, g: int) -> HandParams:
         """Grasp `g`'s true hand, from its row of ``hand_params`` (orientation, pose, shape, translation)."""
-        h = self.index["hand"]
-        go, pose, betas, transl = (a[0] for a in split_params(np.asarray(self.arrays["hand_params"][g : g + 1]), h["ncomps"] or 45))
-        return HandParams(go, pose, betas, transl, **h)
+        return HandParams.from_row(self.arrays["hand_params"][g], **self.index["hand"])
 
     def sample(self, g: int, **extra: object) -> Sample:
         meta = self.index["grasps"][g]
@@ -292,13 +284,11 @@ class PerturbedGraspDataset(SampleDataset):
 
     def __getitem__(self, index: int) -> Sample:
         g = int(self.data["grasp"][index])
-        h = self.folder.index["hand"]
-        go, pose, betas, transl = (a[0] for a in split_params(np.asarray(self.data["params"][index : index + 1]), h["ncomps"] or 45))
         sample = self.folder.sample(
             g,
             init_hand_verts=np.asarray(self.data["verts"][index]),
             init_hand_joints=np.asarray(self.data["joints"][index]),
-            init_hand_params=HandParams(go, pose, betas, transl, **h),
+            init_hand_params=HandParams.from_row(self.data["params"][index], **self.folder.index["hand"]),
         )
         return sample.replace(meta={**sample.meta, "id": f"grasp{g}-p{index}"})
 

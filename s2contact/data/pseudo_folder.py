@@ -28,7 +28,6 @@ from pathlib import Path
 
 import numpy as np
 
-from s2contact.data.grasp_folder import split_params
 from s2contact.data.registry import SampleDataset, register_dataset
 from s2contact.data.sample import HandParams, Sample
 from s2contact.util.io import read_json_index, read_npy, write_dir_atomic
@@ -54,10 +53,6 @@ def pseudo_meta(source_id: str, scores: dict[str, float]) -> dict[str, str | int
     return {"id": f"pseudo/{source_id}", "source": source_id, **{f"score_{k}": float(v) for k, v in scores.items()}}
 
 
-def _flat(p: HandParams) -> np.ndarray:
-    return np.concatenate([p.global_orient, p.pose, p.betas, p.transl]).astype(np.float32)
-
-
 def write_pseudo_folder(root: str | Path, samples: list[Sample], header: dict[str, object]) -> Path:
     """Write pseudo-labelled `samples` (`PseudoLabel.to_sample()`s) at `root`, atomically; `header`
     (source, epoch, filters, stats) goes into index.json."""
@@ -70,8 +65,8 @@ def write_pseudo_folder(root: str | Path, samples: list[Sample], header: dict[st
                 np.save(tmp / file, s.obj_faces)
                 objects[s.object_name] = {"faces": file, "diameter": s.obj_diameter}
         columns = {
-            "hand_params": lambda s: _flat(s.hand_params),
-            "init_hand_params": lambda s: _flat(s.init_hand_params),
+            "hand_params": lambda s: s.hand_params.to_row(),
+            "init_hand_params": lambda s: s.init_hand_params.to_row(),
             **{k: (lambda s, k=k: getattr(s, k)) for k in _PER_LABEL if not k.endswith("_params")},
         }
         for name, get in columns.items():
@@ -141,9 +136,7 @@ class PseudoLabelFolder(SampleDataset):
         return len(self.index["labels"])
 
     def _params(self, name: str, i: int) -> HandParams:
-        h = self.index["hand"]
-        go, pose, betas, transl = (a[0] for a in split_params(np.asarray(self.arrays[name][i : i + 1]), h["ncomps"] or 45))
-        return HandParams(go, pose, betas, transl, **h)
+        return HandParams.from_row(self.arrays[name][i], **self.index["hand"])
 
     def __getitem__(self, i: int) -> Sample:
         if not 0 <= i < len(self):

@@ -19,6 +19,12 @@ from s2contact.hand.base import HAND_JOINTS, HAND_VERTICES
 HAND_PARAM_FIELDS = ("global_orient", "pose", "betas", "transl")  # a hand model's inputs, in call order
 
 
+def split_params(params: np.ndarray, ncomps: int) -> tuple[np.ndarray, ...]:
+    """(N, 3 + ncomps + 10 + 3) rows -> (global_orient, pose, betas, transl), each (N, ·)."""
+    c = np.cumsum([3, ncomps, 10, 3])
+    return params[:, : c[0]], params[:, c[0] : c[1]], params[:, c[1] : c[2]], params[:, c[2] : c[3]]
+
+
 @dataclass(frozen=True)
 class HandParams:
     """Parameters of a hand model, enough to rebuild the mesh with `s2contact.hand`.
@@ -37,6 +43,18 @@ class HandParams:
     ncomps: int | None = 15
     flat_hand_mean: bool = False
     fingertips: str | None = None
+
+    def to_row(self) -> np.ndarray:
+        """The row a folder stores, float32 (3 + pose width + 10 + 3,): orientation, pose, shape, translation."""
+        return np.concatenate([self.global_orient, self.pose, self.betas, self.transl]).astype(np.float32)
+
+    @classmethod
+    def from_row(
+        cls, row: np.ndarray, model: str = "synthetic", ncomps: int | None = 15, flat_hand_mean: bool = False, fingertips: str | None = None
+    ) -> HandParams:
+        """The hand of one stored row (`to_row`'s inverse), the model settings as the folder's header gives them."""
+        go, pose, betas, transl = (a[0] for a in split_params(np.asarray(row)[None], ncomps or 45))
+        return cls(go, pose, betas, transl, model, ncomps, flat_hand_mean, fingertips)
 
     def __post_init__(self) -> None:
         width = self.ncomps or 45

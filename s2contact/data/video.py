@@ -35,7 +35,6 @@ from scipy.spatial.transform import Rotation
 from s2contact.data.estimator import EstimatorNoise, draw_estimate
 from s2contact.data.generate import cache_root, config_key, label_grasps, pca_hand
 from s2contact.data.grasp import INTENTS, GraspConfig
-from s2contact.data.grasp_folder import split_params
 from s2contact.data.labels import ThermalConfig
 from s2contact.data.registry import SampleDataset, register_dataset
 from s2contact.data.sample import HAND, OBJECT, Camera, HandParams, Sample
@@ -171,8 +170,7 @@ def render_sequence(
     centre = np.array([0.0, 0.0, rng.uniform(*rig.distance)]) + rig.motion * np.sin(2 * np.pi * t * 0.5 + phase[1]) * [1, 1, 0.5]
     obj_pose = np.stack([rt_matrix(view @ Rotation.from_rotvec(spin[f]).as_matrix() @ start, centre[f]) for f in range(F)])
     # the grasp in each frame, and the estimator's errors
-    go, pose, betas, transl = (a[0] for a in split_params(arrays["hand_params"], HAND_NCOMPS))
-    grasp = HandParams(go, pose, betas, transl, "synthetic", HAND_NCOMPS, False)
+    grasp = HandParams.from_row(arrays["hand_params"][0], "synthetic", HAND_NCOMPS, False)
     wrist = arrays["hand_joints"][0, 0]
     hand_params = [reframe_hand(grasp, obj_pose[f], wrist) for f in range(F)]
     with torch.no_grad():
@@ -190,7 +188,7 @@ def render_sequence(
     background = _background(rng, rig.background, profile.height, profile.width)
     rgb = torch.where(shot.mask[..., None] > 0, shot.rgb, torch.as_tensor(background, dtype=torch.float32)).numpy()
     image = np.clip(rgb + rng.normal(0, 0.01, rgb.shape), 0, 1)
-    flat = lambda ps: np.stack([np.concatenate([p.global_orient, p.pose, p.betas, p.transl]) for p in ps]).astype(np.float32)  # noqa: E731
+    flat = lambda ps: np.stack([p.to_row() for p in ps])  # noqa: E731
     return {
         "image": (image * 255).round().astype(np.uint8),
         "mask": shot.mask.numpy(),
@@ -309,7 +307,7 @@ class VideoDataset(SampleDataset):
         pose = np.asarray(a["obj_pose"][f], dtype=np.float64)
 
         def params(key: str) -> HandParams:
-            return HandParams(*(x[0] for x in split_params(np.asarray(a[key][f : f + 1]), HAND_NCOMPS)), "synthetic", HAND_NCOMPS, False)
+            return HandParams.from_row(a[key][f], "synthetic", HAND_NCOMPS, False)
 
         labelled = self.split in self.world.labelled
         prof_w, prof_h = a["image"].shape[2], a["image"].shape[1]
