@@ -14,7 +14,7 @@ from bench.report.tables import latex_escape
 
 NUMBER = "S4"  # the supplementary material's Table 4 reports these costs
 Column = tuple[str, tuple[str, str], str, bool]  # cost.csv column, (group, header), format, bold the least
-
+# the cost table's columns in its two blocks (counts, then times), shown by this LaTeX and by `bench.cost.table`'s terminal table
 BLOCKS: tuple[tuple[Column, ...], ...] = (
     (
         ("params", ("", "params"), ",d", True),

@@ -40,7 +40,7 @@ from bench.cost.counting import (
     interleaved_latency,
     peak_memory,
 )
-from bench.cost.latex import cost_latex
+from bench.cost.latex import BLOCKS, cost_latex
 from bench.report.claims import FORMS, MAC_BY_D, NOT_TESTABLE, TIMINGS, evaluate_cost_claims
 from bench.report.names import model_name
 from bench.report.tables import write_table
@@ -226,29 +226,12 @@ def print_claims(verdicts: pd.DataFrame) -> None:
         print(f"  [{r.status}] {r.key} (line {r.line}): {r.claim}: {shown}")
 
 
-COLUMNS = [
-    ("model", "model", None),
-    ("params", "params", ",d"),
-    ("gmacs", "GMACs", ".1f"),
-    ("mac_gb", "MAC (GB)", ".1f"),
-    ("peak_forward_mib", "peak fwd (MiB)", ".0f"),
-    ("peak_train_mib", "peak train (MiB)", ".0f"),
-    ("forward_ms", "fwd (ms)", ".0f"),
-    ("train_ms", "fwd+bwd (ms)", ".0f"),
-    ("gflops", "GFLOP/s", ".1f"),
-    ("gemm_fraction", "of GEMM", ".1%"),
-    ("gemm_gflops_ceiling", "GEMM GFLOP/s", ".1f"),
-    ("params_x", "params ×", ".2f"),
-    ("peak_train_mib_x", "memory ×", ".2f"),
-    ("train_ms_x", "time ×", ".2f"),
-]
-
-
 def display_table(df: pd.DataFrame) -> tuple[pd.DataFrame, dict[str, str]]:
-    """The display columns present in `df`, renamed, with their number formats."""
-    present = [(c, h, f) for c, h, f in COLUMNS if c in df]
-    view = df[[c for c, _, _ in present]].rename(columns={c: h for c, h, _ in present})
-    return view, {h: f for _, h, f in present if f}
+    """The model and the LaTeX table's columns (`BLOCKS`) present in `df`, under their group and
+    header in one line ("peak (MiB) train"), with their number formats."""
+    present = [(key, " ".join(t for t in path if t), fmt) for block in BLOCKS for key, path, fmt, _ in block if key in df]
+    view = df[["model", *(c for c, _, _ in present)]].rename(columns={c: h for c, h, _ in present})
+    return view, dict((h, f) for _, h, f in present)
 
 
 def print_table(df: pd.DataFrame) -> None:
