@@ -570,7 +570,7 @@ CASES: list[tuple[str, Callable[[Path], object], type[Exception], str]] = [
     ),
     ("cost-batch-text", lambda t: cli(cost.main, "--batch", "lots"), UsageError, r"--batch: must be a whole number, got 'lots'"),
     ("cost-repeats-negative", lambda t: cli(cost.main, "--repeats", "-1"), UsageError, r"--repeats: must be a whole number >= 0"),
-    ("cost-no-backbone", lambda t: cli(cost.main, "--backbones", ","), UsageError, r"--backbones names no backbone \(','\)"),
+    ("cost-no-backbone", lambda t: cli(cost.main, "--backbones", ","), UsageError, r"--backbones: ',' names no backbone; registered"),
     (
         "cost-unknown-backbone",
         lambda t: cli(cost.main, "--backbones", "pointnet,resnet"),
@@ -586,7 +586,12 @@ CASES: list[tuple[str, Callable[[Path], object], type[Exception], str]] = [
         r"world inputs have 778 hand points and 25 features; got hand_points=100",
     ),
     ("cost-out-unwritable", lambda t: cli(cost.main, "--out", locked(t)), UsageError, r"--out .*: cannot write in"),
-    ("pyg-unknown-backbone", lambda t: cli(pyg_main, "--backbones", "foo", "--out", str(t)), UsageError, r"unknown backbone 'foo'"),
+    (
+        "pyg-unknown-backbone",
+        lambda t: cli(pyg_main, "--backbones", "foo", "--out", str(t)),
+        UsageError,
+        r"--backbones: unknown backbone\(s\) foo; registered",
+    ),
     ("pyg-no-impl", lambda t: cli(pyg_main, "--backbones", "pointnet", "--out", str(t)), UsageError, r"pointnet has no EdgeConv"),
     # a stale or broken cost.csv, as bench.report.plots, bench.report.claims and sweep all read it
     (
@@ -1180,7 +1185,7 @@ CASES: list[tuple[str, Callable[[Path], object], type[Exception], str]] = [
         "speedup-unknown-backbone",
         lambda t: cli(speedup_main, "--before", "HEAD", "--backbones", "resnet", "--out", str(t)),
         UsageError,
-        r"--backbones 'resnet'",
+        r"--backbones: unknown backbone\(s\) resnet; registered",
     ),
     (
         "filter-stats-dataset",

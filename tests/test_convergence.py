@@ -83,5 +83,7 @@ def test_a_smoke_study_writes_its_table_and_figure_and_reads_back_finished_runs(
 
 
 def test_bad_arguments_are_refused(tmp_path: Path) -> None:
-    assert "unknown backbone 'nope'; registered: pointnet" in refusal(convergence.main, ["--backbones", "nope", "--out", str(tmp_path)])
+    assert "--backbones: unknown backbone(s) nope; registered: pointnet" in refusal(
+        convergence.main, ["--backbones", "nope", "--out", str(tmp_path)]
+    )
     assert "model.k: the study takes train.* overrides only" in refusal(convergence.main, ["model.k=5", "--out", str(tmp_path)])

@@ -1,7 +1,8 @@
 """The command-line vocabulary every bench command shares: ``--out``, ``--store``, ``--profile``,
-``--world``, ``--seeds`` and ``--device`` are defined once here, as a parent parser (``-q`` / ``-v`` and ``--import`` come from
-`s2contact.util.cli.parse_with_plugins`). A command takes the flags it needs and changes only what
-differs for it, for example the default profile of a study of the committed tables."""
+``--world``, ``--seeds``, ``--device`` and ``--backbones`` are defined once here, as a parent parser
+(``-q`` / ``-v`` and ``--import`` come from `s2contact.util.cli.parse_with_plugins`). A command
+takes the flags it needs and changes only what differs for it, for example the default profile of
+a study of the committed tables."""
 
 from __future__ import annotations
 
@@ -49,10 +50,28 @@ def _shared() -> dict[str, tuple[str, dict[str, Any]]]:
         ),
         "seeds": ("--seeds", {"type": bounded_int(1, MAX_SEEDS), "default": 1, "help": "seeds 0 .. N-1 per row"}),
         "device": ("--device", {"type": device_name, "default": "auto", "help": "auto | cpu | cuda | cuda:N"}),
+        # read with `backbone_names` after parsing, when --import has registered a plugin's backbones
+        "backbones": ("--backbones", {"default": None, "help": "comma-separated registered backbones (default: all)"}),
     }
 
 
 SHARED_FLAGS = tuple(_shared())
+
+
+def backbone_names(text: str | None) -> list[str]:
+    """The registered backbones a ``--backbones`` value names, comma-separated (None: all of them);
+    ValueError naming the unknown ones, or a value that names none."""
+    from backbones import list_backbones
+
+    registered = list_backbones()
+    if text is None:
+        return list(registered)
+    names = [n.strip() for n in text.split(",") if n.strip()]
+    unknown = [n for n in names if n not in registered]
+    if unknown or not names:
+        what = f"unknown backbone(s) {', '.join(unknown)}" if unknown else f"{text!r} names no backbone"
+        raise ValueError(f"--backbones: {what}; registered: {', '.join(registered)}")
+    return names
 
 
 def report_store(ap: argparse.ArgumentParser, args: argparse.Namespace) -> None:

@@ -27,7 +27,7 @@ from torch import nn
 
 from backbones import ContactModel, build_contact_model, get_backbone_spec
 from backbones.layers import MLP, EdgeConv, LinearBlock
-from bench.core.cli import shared_parser
+from bench.core.cli import backbone_names, shared_parser
 from bench.core.machine import cpu_isa, cpu_model
 from bench.cost.counting import Workload
 from bench.cost.speedup import forward, max_relative_gap, seconds, train_step
@@ -146,20 +146,20 @@ def compare(name: str, work: Workload, repeats: int) -> list[dict[str, Any]]:
 
 @refuses
 def main(argv: Sequence[str] | None = None) -> int:
-    p = argparse.ArgumentParser(prog="python -m bench.cost.pyg", description=__doc__.splitlines()[0], parents=[shared_parser("out")])
-    p.add_argument("--backbones", default="dgcnn,gcn_contact", help="comma-separated names of backbones with an impl field")
+    p = argparse.ArgumentParser(
+        prog="python -m bench.cost.pyg",
+        description=__doc__.splitlines()[0],
+        parents=[shared_parser("out", backbones={"default": "dgcnn,gcn_contact", "help": "comma-separated backbones with an impl field"})],
+    )
     Workload.add_arguments(p, batch=8)
     p.add_argument("--repeats", type=positive_int, default=3, help="interleaved timed runs per form")
     args = parse_with_plugins(p, argv)
-    names = [n.strip() for n in args.backbones.split(",") if n.strip()]
-    if not names:
-        p.error(f"--backbones {args.backbones!r} names no backbone")
+    try:
+        names = backbone_names(args.backbones)
+    except ValueError as err:
+        p.error(str(err))
     for name in names:
-        try:
-            spec = get_backbone_spec(name)
-        except KeyError as err:
-            p.error(str(err.args[0]))
-        if "impl" not in spec.config_keys():
+        if "impl" not in get_backbone_spec(name).config_keys():
             p.error(f"{name} has no EdgeConv reference form; PyG forms exist for backbones with an impl field")
     try:
         writable_dir(args.out)

@@ -30,8 +30,8 @@ from typing import Any
 import pandas as pd
 import torch
 
-from backbones import ContactModel, build_contact_model, list_backbones
-from bench.core.cli import shared_parser
+from backbones import ContactModel, build_contact_model
+from bench.core.cli import backbone_names, shared_parser
 from bench.core.machine import cpu_isa, cpu_model
 from bench.cost.counting import Workload, contact_loss
 from s2contact.util.cli import parse_with_plugins, positive_int, refuse, refuses, writable_dir
@@ -141,18 +141,16 @@ def compare(name: str, before: ModuleType, work: Workload, repeats: int) -> dict
 
 @refuses
 def main(argv: Sequence[str] | None = None) -> int:
-    p = argparse.ArgumentParser(prog="python -m bench.cost.speedup", description=__doc__.splitlines()[0], parents=[shared_parser("out")])
+    p = argparse.ArgumentParser(
+        prog="python -m bench.cost.speedup", description=__doc__.splitlines()[0], parents=[shared_parser("out", "backbones")]
+    )
     p.add_argument("--before", required=True, help="git revision whose backbones/ is the baseline")
-    p.add_argument("--backbones", default=",".join(list_backbones()), help="comma-separated registered names")
     Workload.add_arguments(p, batch=8)
     p.add_argument("--repeats", type=positive_int, default=3, help="interleaved timed runs per side")
     args = parse_with_plugins(p, argv)
     try:  # before any work: the revision, the names and the output folder
         check_revision(args.before)
-        names = [n.strip() for n in args.backbones.split(",") if n.strip()]
-        unknown = [n for n in names if n not in list_backbones()]
-        if unknown or not names:
-            raise ValueError(f"--backbones {args.backbones!r}: unknown or no backbone(s); registered: {', '.join(list_backbones())}")
+        names = backbone_names(args.backbones)
         writable_dir(args.out)
     except ValueError as err:
         refuse(p, err, args.verbosity > 0)
@@ -164,7 +162,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     )
     with tempfile.TemporaryDirectory() as tmp:
         before = import_backbones_at(args.before, Path(tmp))
-        rows = [compare(n.strip(), before, work, args.repeats) for n in args.backbones.split(",") if n.strip()]
+        rows = [compare(n, before, work, args.repeats) for n in names]
     df = pd.DataFrame(rows).assign(before=args.before)
     print(df.drop(columns="before").to_string(index=False, float_format=lambda v: f"{v:.3g}"))
     log.info("wrote %s", write_text_atomic(Path(args.out) / f"speedup_b{work.batch}.csv", df.to_csv(index=False)))

@@ -28,7 +28,7 @@ import torch
 
 from backbones import build_contact_model, get_backbone_spec, list_backbones
 from backbones.layers import IMPLS
-from bench.core.cli import shared_parser
+from bench.core.cli import backbone_names, shared_parser
 from bench.core.machine import cpu_model, cpu_peak
 from bench.core.store import USER_DIR, git_commit, short_commit
 from bench.cost.counting import (
@@ -243,8 +243,9 @@ def print_table(df: pd.DataFrame) -> None:
 
 
 def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
-    p = argparse.ArgumentParser(prog="python -m bench.cost", description=__doc__.splitlines()[0], parents=[shared_parser("out", "device")])
-    p.add_argument("--backbones", default=",".join(list_backbones()), help="comma-separated registered names")
+    p = argparse.ArgumentParser(
+        prog="python -m bench.cost", description=__doc__.splitlines()[0], parents=[shared_parser("out", "device", "backbones")]
+    )
     Workload.add_arguments(p, batch=64)
     p.add_argument("--repeats", type=non_negative_int, default=3, help="timed runs per latency (0: skip latency)")
     p.add_argument("--sweep", choices=sorted(SWEEP_VALUES), help="GCN-Contact across K or d instead")
@@ -254,12 +255,10 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
         help="comma-separated forms: default (this harness) and/or reference (as the public code computes; DGCNN and GCN-Contact)",
     )
     args = parse_with_plugins(p, argv)
-    args.backbone_names = [n.strip() for n in args.backbones.split(",") if n.strip()]
-    if not args.backbone_names:
-        p.error(f"--backbones names no backbone ({args.backbones!r}); registered: {', '.join(list_backbones())}")
-    unknown = sorted(set(args.backbone_names) - set(list_backbones()))
-    if unknown:
-        p.error(f"unknown backbone(s) {', '.join(unknown)}; registered: {', '.join(list_backbones())}")
+    try:
+        args.backbone_names = backbone_names(args.backbones)
+    except ValueError as err:
+        p.error(str(err))
     args.impls = [n.strip() for n in args.impl.split(",") if n.strip()]
     bad = sorted(set(args.impls) - set(IMPLS)) or ([] if args.impls else [repr(args.impl)])
     if bad:

@@ -34,8 +34,8 @@ import numpy as np
 import pandas as pd
 import torch
 
-from backbones import build_contact_model, list_backbones
-from bench.core.cli import shared_parser
+from backbones import build_contact_model
+from bench.core.cli import backbone_names, shared_parser
 from bench.core.configs import set_path
 from bench.core.experiments import EVAL_SETS, SWEEP_PROFILES, TRAIN_SET, SweepProfile
 from bench.core.machine import cpu_model
@@ -206,7 +206,6 @@ def plot(df: pd.DataFrame, path: Path, provenance: str) -> Path:
 def add_training_arguments(ap: argparse.ArgumentParser, overrides_help: str, steps_help: str, tolerance_help: str) -> None:
     """The training study flags: ``train.*`` overrides, backbones, steps, probes and the plateau tolerance."""
     ap.add_argument("overrides", nargs="*", metavar="train.KEY=VALUE", help=overrides_help)
-    ap.add_argument("--backbones", default=",".join(list_backbones()), help="comma-separated registered backbones (default: all)")
     ap.add_argument("--steps", type=positive_int, default=1200, help=steps_help)
     ap.add_argument("--every", type=positive_int, default=100, help="steps between probes")
     ap.add_argument("--probe-samples", type=positive_int, default=16, help="Perturbed test samples refined at each probe")
@@ -226,11 +225,7 @@ def training_setup(args: argparse.Namespace, keep_schedule: bool = False) -> tup
     profile = SWEEP_PROFILES[args.profile]
     overrides = {k.removeprefix("train."): v for k, v in words.items()}
     cfg = study_config(profile, args.steps, args.every, overrides, keep_schedule=keep_schedule)
-    backbones = [b.strip() for b in args.backbones.split(",") if b.strip()]
-    unknown = [b for b in backbones if b not in list_backbones()]
-    if unknown:
-        raise ValueError(f"unknown backbone {unknown[0]!r}; registered: {', '.join(list_backbones())}")
-    return profile, cfg, backbones
+    return profile, cfg, backbone_names(args.backbones)
 
 
 @refuses
@@ -239,7 +234,7 @@ def main(argv: list[str] | None = None) -> int:
         prog="python -m bench.studies.convergence",
         description=__doc__.splitlines()[0],
         formatter_class=HelpFormatter,
-        parents=[shared_parser("out", "profile", "world", "seeds", "device")],
+        parents=[shared_parser("out", "profile", "world", "seeds", "device", "backbones")],
     )
     add_training_arguments(
         ap,

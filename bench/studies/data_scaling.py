@@ -178,7 +178,7 @@ def main(argv: list[str] | None = None) -> int:
         prog="python -m bench.studies.data_scaling",
         description=__doc__.splitlines()[0],
         formatter_class=HelpFormatter,
-        parents=[shared_parser("out", "profile", "world", "seeds", "device", profile={"default": "converged"})],
+        parents=[shared_parser("out", "profile", "world", "seeds", "device", "backbones", profile={"default": "converged"})],
     )
     add_training_arguments(
         ap,
