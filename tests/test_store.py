@@ -371,7 +371,7 @@ MISSING = {
 }  # "-" cells: 6 per-object ADD, Liu et al. coverage and intersection (mean, std); the before row's 3
 
 
-@pytest.mark.parametrize("table", list(pub.TABLES))
+@pytest.mark.parametrize("table", list(pub.PUBLISHED_TABLES))
 def test_published_tables_shape(table: str) -> None:
     df = pub.published(table)
     assert list(df.index) == EXPECTED_ROWS[table] and df.index.name == "row"
@@ -423,7 +423,7 @@ def test_published_matches_the_latex() -> None:
         body = tex[start : tex.index(r"\end{tabular", start)]
         body = body[body.index(r"\midrule") :]
         cells = [c.replace(r"$\pm$", "±") for c in re.findall(r"\\footnotesize\s*(-|[\d.]+(?:\$\\pm\$[\d.]+)?)", body)]
-        grid = pub._GRID[table]
+        grid = pub.PUBLISHED_TABLES[table].grid
         if table == "table1_contactpose":  # printed transposed: dataset rows, model column groups
             mine = [grid[m][i + j] for i in (0, 2) for m in grid for j in (0, 1)]
         else:

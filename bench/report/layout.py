@@ -12,6 +12,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from bench.report.published import PUBLISHED_TABLES
+
 INTERSECTION = "intersection"  # one cell: mean and spread over frames, as the paper prints 15.3±21.1
 
 
@@ -49,8 +51,7 @@ class PaperLayout:
     whose minimum detectable difference the caption states. `simulated`: paper rows whose measured
     values come from a simulated stand-in, and what simulates them."""
 
-    table: str
-    number: str
+    table: str  # a `bench.report.published.PUBLISHED_TABLES` name, which gives its number
     label: str
     caption: str
     stub: str  # the header of the label column
@@ -59,6 +60,11 @@ class PaperLayout:
     contrast: tuple[str, str] = ()
     stacked: bool = False
     simulated: tuple[tuple[str, str], ...] = ()
+
+    @property
+    def number(self) -> str:
+        """The paper's number of the table (``"4"``)."""
+        return str(PUBLISHED_TABLES[self.table].number)
 
     @property
     def tagged(self) -> bool:
@@ -89,7 +95,6 @@ LAYOUTS: dict[str, PaperLayout] = {
     for layout in (
         PaperLayout(
             "table1_contactpose",
-            "1",
             "table:contactpose",
             r"Hand error rates (mm) on \emph{Perturbed ContactPose} and \emph{ContactPose} datasets.",
             "",
@@ -104,7 +109,6 @@ LAYOUTS: dict[str, PaperLayout] = {
         ),
         PaperLayout(
             "table2_ho3d",
-            "2",
             "table:semisupervised",
             r"Error rates on \emph{HO-3D}. Note that Liu et al.\ is the current state-of-the-art semi-supervised method. "
             r"\textbf{ave}, \textbf{inter} and \textbf{cover} refers to average, intersection volume and contact coverage, respectively.",
@@ -120,7 +124,6 @@ LAYOUTS: dict[str, PaperLayout] = {
         ),
         PaperLayout(
             "table3_dexycb",
-            "3",
             "table:crossdataset",
             r"Error rates of the cross-dataset generalisation performance on \emph{DexYCB}.",
             "models",
@@ -131,7 +134,6 @@ LAYOUTS: dict[str, PaperLayout] = {
         ),
         PaperLayout(
             "table4_ablation",
-            "4",
             "table:ab_graph",
             r"Performances of different GCN-Contact design choices on \emph{ContactPose} and \emph{HO-3D}. \textbf{semi} refers to "
             r"semi-supervised learning. We experiment on (a) number of $K$ neighbours without dilation, (b) size of dilation factor "
@@ -149,7 +151,6 @@ LAYOUTS: dict[str, PaperLayout] = {
         ),
         PaperLayout(
             "table5_ablation_ssl",
-            "5",
             "table:ab_ssl",
             # "super\-vised": TeX finds no hyphenation after the explicit hyphen, and the caption's first
             # sentence, the float's list-of-tables entry, overruns its line without one

@@ -39,7 +39,7 @@ from bench.core.experiments import EXPERIMENTS, SWEEP_PROFILES, SweepProfile, Va
 from bench.core.store import RunRecord, RunStore
 from bench.report.experiment import commits
 from bench.report.names import BACKBONE_NAMES, DATASETS, model_colors
-from bench.report.published import TABLES, published
+from bench.report.published import PUBLISHED_TABLES, published
 from s2contact.util.cli import parse_with_plugins, refuses
 from s2contact.util.io import read_csv_checked, write_bytes_atomic
 
@@ -129,9 +129,8 @@ def plot_ablation(store: RunStore, experiment: str, profile: SweepProfile, seeds
         handles, labels = ax.get_legend_handles_labels()
         order = sorted(range(len(labels)), key=lambda i: "(paper)" in labels[i])  # measured first, then the paper's
         ax.legend([handles[i] for i in order], [labels[i] for i in order], fontsize=6)
-    fig.suptitle(
-        f"Table {TABLES[exp.published_table]}: profile {profile.name}, mean and std over {seeds} seed(s), the paper dashed", fontsize=8
-    )
+    number = PUBLISHED_TABLES[exp.published_table].number
+    fig.suptitle(f"Table {number}: profile {profile.name}, mean and std over {seeds} seed(s), the paper dashed", fontsize=8)
     fig.tight_layout()
     return save_figure(fig, out / "figures" / f"{experiment}.png", _provenance(profile, seeds, [r for _, r in pairs]))
 

@@ -9,7 +9,7 @@ from bench.report.claims.curves import CURVE_NAMES
 from bench.report.latex_table import MIDRULE, table_float, tabular
 from bench.report.names import metric_label
 from bench.report.precision import decimals
-from bench.report.published import TABLES
+from bench.report.published import PUBLISHED_TABLES
 from bench.report.tables import latex_escape
 
 CLAIMS_PER_FLOAT = 5  # claim headings per float, so that each fits a page
@@ -45,7 +45,9 @@ def _heading(text: str, line: int, span: int) -> str:
 
 def _group(table: str) -> str:
     """The paper table an experiment's claims belong to (``Table 4``), or the cost section."""
-    return "cost (Sec. 1 and supplementary Table 4)" if table == "cost" else f"Table {TABLES[get_experiment(table).published_table]}"
+    if table == "cost":
+        return "cost (Sec. 1 and supplementary Table 4)"
+    return f"Table {PUBLISHED_TABLES[get_experiment(table).published_table].number}"
 
 
 def _digits(r: pd.Series) -> int:
