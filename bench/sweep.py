@@ -20,6 +20,7 @@ import argparse
 import json
 import logging
 import sys
+import uuid
 from dataclasses import replace
 from datetime import UTC, datetime
 from pathlib import Path
@@ -68,7 +69,11 @@ def main(argv: list[str] | None = None) -> int:
         action="store_true",
         help="say which runs of NAME's grid are recorded (and where), running, trained to a checkpoint or not started, and stop",
     )
-    ap.add_argument("--force", action="store_true", help="rerun runs that are already recorded, evaluating their networks again")
+    ap.add_argument(
+        "--force",
+        action="store_true",
+        help="rerun runs that are already recorded, evaluating their networks again (with all: measure the cost table again too)",
+    )
     ap.add_argument(
         "--prune",
         action="store_true",
@@ -152,8 +157,12 @@ def measure_cost(out: Path, device: str, force: bool) -> bool:
     from bench.cost import table as cost
 
     if (out / "cost.csv").is_file() and not force:
-        log.info("kept %s; python -m bench.cost --out %s (or --force) measures it again", out / "cost.csv", out)
-        return False
+        try:
+            read_csv_checked(out / "cost.csv", columns=("model",))
+            log.info("kept %s; python -m bench.cost --out %s (or --force) measures it again", out / "cost.csv", out)
+            return False
+        except LoaderError as err:
+            log.warning("measuring the cost table again: %s", err)
     cost.run_cost(cost.CostRun(out=out, device=device))
     return True
 
@@ -213,9 +222,12 @@ def run_experiments(
         reference = None
         if reference_csv.is_file() and reference_csv.resolve() != csv.resolve():
             try:
-                reference = read_csv_checked(reference_csv)
+                reference = read_csv_checked(reference_csv, columns=("row",))
+                if not reference["row"].is_unique:  # a merge conflict left in it parses, its rows twice
+                    raise LoaderError(f"{reference_csv}: a row appears twice; write it again with the command that made it")
             except LoaderError as err:  # the table just written stands; only the column beside it is lost
                 log.warning("printed without the reference column: %s", err)
+                reference = None
         print(text_table(exp, df, reference, width=None if wide else TERMINAL_WIDTH))
         print(f"full table: {csv} and {tex}")
         if reference is not None:
@@ -230,8 +242,8 @@ def run_experiments(
 
     for name in (n for n, ids in left.items() if not ids):  # nothing to run: the table from its records
         table(name)
-    start = datetime.now(UTC).isoformat() if force else None  # --force: evaluations older than this are made again, once
-    run_specs(executor[0], pending, out, device, replace(executor[1], reevaluate=start), recorded=recorded)
+    token = f"{datetime.now(UTC).isoformat()} {uuid.uuid4().hex}" if force else None  # --force: this sweep's evaluations carry it
+    run_specs(executor[0], pending, out, device, replace(executor[1], reevaluate=token), recorded=recorded)
 
 
 if __name__ == "__main__":

@@ -12,6 +12,7 @@ import argparse
 import logging
 import os
 from collections.abc import Mapping
+from pathlib import Path
 from typing import Any
 
 import torch
@@ -42,15 +43,21 @@ def row_spec(experiment: str, row: str, profile: SweepProfile, seed: int, overri
     return RunSpec(exp.name, row, configs[row], seed)
 
 
-def claim_folder(lock: FileLock, lead: bool, distributed: bool, device: torch.device) -> bool:
-    """Whether the leading rank took `lock`, the model folder's generation lock that a sweep trains
+def claim_folder(folder: Path, lock: FileLock, lead: bool, distributed: bool, device: torch.device) -> bool:
+    """Whether the leading rank took `lock`, the model `folder`'s generation lock that a sweep trains
     under, without waiting: held through the training, it keeps this command and a sweep (or a second
-    torchrun) from writing one checkpoint in turn. Every rank learns the answer, so all stop together."""
+    torchrun) from writing one checkpoint in turn. The leading rank says why not; every rank learns
+    the answer before any other collective, so all stop together rather than wait on rank 0."""
     taken = torch.ones(1, device=device)
     if lead:
         try:
+            folder.parent.mkdir(parents=True, exist_ok=True)
             lock.acquire(timeout=0)
         except Timeout:
+            log.error(f"{folder} is being trained by another process (a sweep's worker or another train_row); rerun when it is done")
+            taken.zero_()
+        except OSError as err:
+            log.error(f"{folder}: cannot take its lock {lock.lock_file} ({err.strerror or err})")
             taken.zero_()
     if distributed:
         torch.distributed.broadcast(taken, 0)
@@ -90,11 +97,9 @@ def main(argv: list[str] | None = None) -> int:
         torch.distributed.init_process_group("nccl" if device.type == "cuda" else "gloo")
     lead = not distributed or torch.distributed.get_rank() == 0
     folder = model_dir(args.out, spec)
-    folder.parent.mkdir(parents=True, exist_ok=True)
     lock = FileLock(lock_file(folder))
     try:
-        if not claim_folder(lock, lead, distributed, device):
-            log.error(f"{folder} is being trained by another process (a sweep's worker or another train_row); rerun when it is done")
+        if not claim_folder(folder, lock, lead, distributed, device):
             return 1
         cfg = run.train
         train, val = training_sets(spec)

@@ -88,18 +88,21 @@ def beyond(recorded: dict[str, float], rerun: dict[str, float], tolerance: float
 
 
 SCRATCH_MARK = ".bench-verify"
+SCRATCH = (SCRATCH_MARK, "runs", "models", "evals", "tensorboard", "with_reruns", "verify.csv")  # all a verify writes there
 
 
 def scratch_folder(out: Path | None) -> Path:
     """The folder the reruns go to, emptied: a new temporary one, or `out` when it is new, empty or
-    an earlier verify's (it holds `SCRATCH_MARK`). An earlier verify's networks and evaluations are
-    removed, so that every rerun is this code's; a folder verify did not make is refused (ValueError),
-    as it may be the user's own store."""
+    an earlier verify's (it holds `SCRATCH_MARK` and nothing but `SCRATCH`). An earlier verify's
+    networks and evaluations are removed, so that every rerun is this code's; any other folder is
+    refused (ValueError), as it may be the user's own store."""
     if out is None:
         out = Path(tempfile.mkdtemp(prefix="s2contact-verify-"))
     elif out.is_dir() and any(out.iterdir()):
-        if not (out / SCRATCH_MARK).is_file():
-            raise ValueError(f"--out {out} holds files that bench.verify did not write; give a new or empty folder for its reruns")
+        foreign = sorted(p.name for p in out.iterdir() if p.name not in SCRATCH)
+        if not (out / SCRATCH_MARK).is_file() or foreign:
+            what = f" ({', '.join(foreign[:3])})" if foreign else ""
+            raise ValueError(f"--out {out} holds files that bench.verify did not write{what}; give a new or empty folder for its reruns")
         for child in out.iterdir():
             if child.name != SCRATCH_MARK:
                 shutil.rmtree(child) if child.is_dir() and not child.is_symlink() else child.unlink()

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import shutil
 from pathlib import Path
 
 import pandas as pd
@@ -231,7 +232,8 @@ def test_write_text_atomic_leaves_no_partial_file(tmp_path: Path) -> None:
 
 def test_write_dir_atomic_replaces_a_folder_whole(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     """The new folder replaces the old one whole and leaves no sibling; when the last rename fails,
-    the old folder is back under its name, complete, and the new one's temporary is gone."""
+    the old folder is back under its name, complete, and the new one's temporary is gone; a link
+    where the folder was is replaced, and what it pointed to kept."""
     import os
 
     root = tmp_path / "world"
@@ -250,6 +252,18 @@ def test_write_dir_atomic_replaces_a_folder_whole(tmp_path: Path, monkeypatch: p
     with pytest.raises(OSError, match="disk"), write_dir_atomic(root) as tmp:
         (tmp / "newer.txt").write_text("newer")
     assert [p.name for p in tmp_path.iterdir()] == ["world"] and [p.name for p in root.iterdir()] == ["new.txt"]
+
+    # a link where the folder was: the new folder takes its name and the link goes, not what it points to
+    monkeypatch.setattr(os, "replace", replace)
+    target = tmp_path / "elsewhere"
+    target.mkdir()
+    (target / "keep.txt").write_text("keep")
+    shutil.rmtree(root)
+    root.symlink_to(target)
+    with write_dir_atomic(root) as tmp:
+        (tmp / "fresh.txt").write_text("fresh")
+    assert not root.is_symlink() and [p.name for p in root.iterdir()] == ["fresh.txt"] and (target / "keep.txt").is_file()
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["elsewhere", "world"]
 
 
 def test_resolve_device() -> None:

@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import json
 from dataclasses import replace
-from datetime import UTC, datetime
 from pathlib import Path
 
 import pytest
@@ -13,7 +12,7 @@ import pytest
 from bench import sweep
 from bench.core.experiments import EXPERIMENTS, SWEEP_PROFILES, get_experiment
 from bench.core.runner import trained_model
-from bench.core.store import RunStore
+from bench.core.store import RecordError, RunStore
 from s2contact.train.pseudo import weights_digest
 
 pytestmark = pytest.mark.usefixtures("sweep_cache")  # worlds in the session's cache, never the user's
@@ -124,13 +123,21 @@ def test_an_evaluation_part_way_is_kept_beside_its_record_until_it_is_written(tm
     store.evaluate_once(of, finishes)
     assert given[1] == given[0] and record.is_file() and not given[0].exists()
     given[0].write_text("stale")
-    start = datetime.now(UTC).isoformat()  # a forced sweep starts after the record was made
-    forced = EvaluationStore(tmp_path, {"model": "m"}, "m", 0, torch.device("cpu"), reevaluate=start)
+    forced = EvaluationStore(tmp_path, {"model": "m"}, "m", 0, torch.device("cpu"), reevaluate="sweep-1")
     found: list[bool] = []
     two = SetEvaluation({"joint_mm": 2.0}, {"id": ["a"], "joint_mm": [2.0]}, 1.0)
     forced.evaluate_once(of, lambda progress: found.append(progress.exists()) or two)
     assert found == [False] and json.loads(record.read_text())["metrics"] == {"joint_mm": 2.0}  # --force: the old progress went first
-    # the forced sweep's next run of this network shares what it made, though the record now exists
-    record.write_text(record.read_text().replace(json.loads(record.read_text())["finished"], "2999-01-01T00:00:00+00:00"))
-    shared, _ = EvaluationStore(tmp_path, {"model": "m"}, "m", 0, torch.device("cpu"), reevaluate=start).evaluate_once(of, dies)
+    assert json.loads(record.read_text())["forced"] == "sweep-1"
+    # the forced sweep's next run of this network shares what it made; another forced sweep makes it again
+    forced_by = lambda token: EvaluationStore(tmp_path, {"model": "m"}, "m", 0, torch.device("cpu"), reevaluate=token)  # noqa: E731
+    shared, _ = forced_by("sweep-1").evaluate_once(of, dies)
     assert shared.metrics == {"joint_mm": 2.0}
+    three = SetEvaluation({"joint_mm": 3.0}, {"id": ["a"], "joint_mm": [3.0]}, 1.0)
+    again, _ = forced_by("sweep-2").evaluate_once(of, lambda p: three)
+    assert again.metrics == {"joint_mm": 3.0}
+    record.write_text("{ truncated")  # a corrupt record: refused by name without --force, repaired by it
+    with pytest.raises(RecordError, match="corrupt evaluation record"):
+        store.evaluate_once(of, dies)
+    repaired, _ = forced_by("sweep-3").evaluate_once(of, lambda p: two)
+    assert repaired.metrics == {"joint_mm": 2.0}

@@ -441,7 +441,7 @@ def test_two_sweeps_on_one_store_run_each_run_once(tmp_path: Path, monkeypatch: 
 
     calls: list[str] = []
 
-    def execute(s: RunSpec, out: Path, device: object, reevaluate: bool = False) -> tuple[dict, dict, RunExtra]:
+    def execute(s: RunSpec, out: Path, device: object, reevaluate: str | None = None) -> tuple[dict, dict, RunExtra]:
         calls.append(s.run_id)
         time.sleep(0.3)
         return {"contactpose_joint_mm": 1.0}, {}, RunExtra()

@@ -259,10 +259,11 @@ def test_a_broken_reference_table_loses_only_its_column(
         store.write(spec, {"contactpose_joint_unaligned_mm": 5.0}, {"total_s": 1.0})
     reference = tmp_path / "reference"
     reference.mkdir()
-    (reference / "table4b_ablation_d.csv").write_text('row,x\n<<<<<<< HEAD\n"d=2,1\n')
+    # a merge conflict that still parses: the marker lines are rows, the changed row is there twice
+    (reference / "table4b_ablation_d.csv").write_text("row,x\n<<<<<<< HEAD\nd=2,1\n=======\nd=2,2\n>>>>>>> other\n")
     monkeypatch.setattr(sweep, "REFERENCE_DIR", reference)
     sweep.run_experiments([exp], profile, 1, tmp_path / "out", "cpu", False)
-    assert f"printed without the reference column: {reference / 'table4b_ablation_d.csv'}: not a readable CSV table" in caplog.text
+    assert f"printed without the reference column: {reference / 'table4b_ablation_d.csv'}: a row appears twice" in caplog.text
     assert (tmp_path / "out" / "table4b_ablation_d.csv").is_file() and "(reference)" not in caplog.text
 
 
@@ -276,6 +277,8 @@ def test_sweep_all_keeps_a_measured_cost_table_unless_forced(tmp_path: Path, mon
     (tmp_path / "cost.csv").write_text("model\nx\n")
     assert not sweep.measure_cost(tmp_path, "cpu", False) and measured == [tmp_path]
     assert sweep.measure_cost(tmp_path, "cpu", True) and measured == [tmp_path, tmp_path]
+    (tmp_path / "cost.csv").write_text("")  # unreadable: measured again rather than kept for plots and claims to refuse
+    assert sweep.measure_cost(tmp_path, "cpu", False) and len(measured) == 3
 
 
 def test_table_mean_and_std_over_seeds(tmp_path: Path) -> None:

@@ -178,6 +178,10 @@ def test_verify_scratch_is_emptied_and_a_foreign_folder_refused(tmp_path: Path) 
     with pytest.raises(ValueError, match=f"--out {tmp_path / 'mine'} holds files that bench.verify did not write"):
         verify.scratch_folder(tmp_path / "mine")
     assert (tmp_path / "mine" / "runs").is_dir()
+    (scratch / "thesis.tex").write_text("mine")  # the user's file put in an old scratch folder: refused, kept
+    with pytest.raises(ValueError, match=r"did not write \(thesis.tex\)"):
+        verify.scratch_folder(scratch)
+    assert (scratch / "thesis.tex").read_text() == "mine"
 
 
 def test_verify_refuses_an_empty_store(tmp_path: Path) -> None:

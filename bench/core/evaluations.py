@@ -11,8 +11,9 @@ evaluations are then made again rather than mixed), the set's content fingerprin
 settings and the device type. A record holds the metrics, the per-sample values, the seconds the
 evaluation took, and the code and machine it ran on (`versions`, `commit`). Writes are atomic and
 happen under the record's lock, so two workers that need one evaluation compute it once; a corrupt
-record raises naming its file. `reevaluate` (the sweep's ``--force``: the time it started) computes
-and replaces every record finished before then, and shares those it makes itself.
+record raises naming its file. `reevaluate` (the sweep's ``--force``: a token of that sweep) computes
+and replaces every record that sweep did not make (a corrupt one too), and shares those it makes
+itself: each of them holds the token (``forced``).
 An evaluation interrupted part-way (a killed sweep) keeps its batches in ``<record>.partial`` and
 the next sweep goes on from its next batch with the same result (`s2contact.refine.evaluate`).
 """
@@ -40,8 +41,8 @@ PARTIAL = ".partial"  # an evaluation part-way, beside its record-to-be (git-ign
 
 class EvaluationStore:
     """The shared evaluations of one network (`network`: what identifies it, JSON data; `label` a
-    readable name for its files) at `seed` on `device`, under ``<out>/evals``. `reevaluate`, an ISO
-    time (a forced sweep's start): a record finished before it is made again."""
+    readable name for its files) at `seed` on `device`, under ``<out>/evals``. `reevaluate`, a forced
+    sweep's token: a record not made by that sweep is made again."""
 
     def __init__(self, out: Path, network: Mapping[str, Any], label: str, seed: int, device: torch.device, reevaluate: str | None = None):
         self.root = Path(out) / "evals"
@@ -85,22 +86,22 @@ class EvaluationStore:
                 "versions": versions(),
                 "commit": running_commit(),
                 "finished": datetime.now(UTC).isoformat(timespec="seconds"),
-            }
+            } | ({} if self.reevaluate is None else {"forced": self.reevaluate})
             write_text_atomic(path, json.dumps(record, indent=1, allow_nan=False, ensure_ascii=False) + "\n")
             partial.unlink(missing_ok=True)
             return _read(path), eval_id
 
     def stale(self, path: Path) -> bool:
-        """Whether the record at `path` is made again: under ``--force``, when it finished before the
-        forced sweep started (the record's seconds against the start: at worst a sub-second
-        evaluation of this sweep is made twice, never an older one kept)."""
+        """Whether the record at `path` is made again: under ``--force``, unless the forced sweep made
+        it (its ``forced`` token; no clocks compared, so workers on other hosts agree). A record that
+        cannot be read is stale there, so ``--force`` repairs it."""
         if self.reevaluate is None:
             return False
         try:
-            finished = datetime.fromisoformat(json.loads(path.read_text(encoding="utf-8"))["finished"])
-        except (OSError, UnicodeDecodeError, ValueError, KeyError, TypeError) as err:
-            raise RecordError(f"corrupt evaluation record {path}: {err}; delete it to evaluate again") from None
-        return finished <= datetime.fromisoformat(self.reevaluate)
+            record = json.loads(path.read_text(encoding="utf-8"))
+        except (OSError, UnicodeDecodeError, ValueError):
+            return True
+        return not isinstance(record, dict) or record.get("forced") != self.reevaluate
 
 
 def _read(path: Path) -> SetEvaluation:

@@ -49,8 +49,8 @@ def run_and_record(
     reevaluate: str | None = None,
 ) -> str:
     """Execute `spec` and write its record under ``out/runs``; returns its run id (any process).
-    `reevaluate` (``--force``: the sweep's start, ISO time): run it even when recorded, replacing its
-    record and the evaluations older than the sweep.
+    `reevaluate` (``--force``: the sweep's token): run it even when recorded, replacing its record
+    and the evaluations that sweep has not made yet.
     `plugins` are the user's modules and the folders they came from (``--import``): a worker in
     another process imports them first, so their backbones and experiments are registered there.
     A worker of another process logs at the sweep's `verbosity` (None: leave logging as it is)."""
@@ -88,7 +88,7 @@ class ExecutorConfig:
     gpus_per_run: int = 0
     plugins: tuple[tuple[str, ...], tuple[str, ...]] = ((), ())  # (--import modules, their folders) for workers
     verbosity: int = 0  # -q / -v of the sweep, for workers in other processes
-    reevaluate: str | None = None  # --force: its start (ISO); recorded runs run again, evaluations older than it are made again
+    reevaluate: str | None = None  # --force: the sweep's token; recorded runs run again, evaluations it did not make are made again
 
 
 def _local(specs: list[RunSpec], out: Path, device: str, cfg: ExecutorConfig, report: Callable[[str], None], recorded: Recorded) -> None:

@@ -115,7 +115,7 @@ def execute(
     """Metrics, timings and extra record (training history, per-sample values) of one run: its
     datasets and model folders resolved here, its stages run by `s2contact.train.stages`, its
     evaluations shared with every run of the same network (`bench.core.evaluations`; `reevaluate`, a
-    forced sweep's start, computes those older than it again)."""
+    forced sweep's token, computes those that sweep did not make again)."""
     cfg = spec.config
     torch.manual_seed(spec.seed)
     model = None if cfg.backbone is None else build_contact_model(cfg.backbone, **cfg.model)  # None: the oracle

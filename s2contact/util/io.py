@@ -9,6 +9,7 @@ import logging
 import os
 import shutil
 import tempfile
+import uuid
 from collections.abc import Iterator
 from contextlib import contextmanager
 from contextvars import ContextVar
@@ -86,17 +87,17 @@ def write_dir_atomic(root: str | os.PathLike[str]) -> Iterator[Path]:
     old = None
     try:
         yield tmp
-        if root.exists():
-            old = Path(tempfile.mkdtemp(dir=root.parent, prefix=f".{root.name}{TMP_INFIX}old-"))
+        if root.exists() or root.is_symlink():
+            old = root.with_name(f".{root.name}{TMP_INFIX}old-{uuid.uuid4().hex[:8]}")  # a name nothing holds
             os.replace(root, old)
         os.replace(tmp, root)
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
-        if old is not None and not root.exists():
+        if old is not None and not (root.exists() or root.is_symlink()):
             os.replace(old, root)  # the new one never took its name: the old stays
         raise
     if old is not None:
-        shutil.rmtree(old, ignore_errors=True)
+        _remove(old)
 
 
 def remove_stale_temporaries(root: str | os.PathLike[str]) -> list[Path]:
@@ -106,11 +107,16 @@ def remove_stale_temporaries(root: str | os.PathLike[str]) -> list[Path]:
     root = Path(root)
     stale = sorted(root.parent.glob(f".{root.name}{TMP_INFIX}*")) if root.parent.is_dir() else []
     for path in stale:
-        if path.is_dir():
-            shutil.rmtree(path, ignore_errors=True)
-        else:
-            path.unlink(missing_ok=True)
+        _remove(path)
     return stale
+
+
+def _remove(path: Path) -> None:
+    """Delete `path`: a folder with what it holds, or a file or link (never what a link points to)."""
+    if path.is_dir() and not path.is_symlink():
+        shutil.rmtree(path, ignore_errors=True)
+    else:
+        path.unlink(missing_ok=True)
 
 
 def read_json_index(path: str | os.PathLike[str], missing: str) -> dict:
