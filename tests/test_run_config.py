@@ -9,7 +9,7 @@ import pytest
 
 from bench import sweep
 from bench.core.experiments import EXPERIMENTS, SWEEP_PROFILES, get_experiment
-from bench.core.run_config import RunConfig, parse_overrides, valid_keys
+from bench.core.run_config import OVERRIDES, RunConfig, override_family, parse_overrides, valid_keys
 from bench.core.store import RunStore
 
 pytestmark = pytest.mark.usefixtures("sweep_cache")
@@ -186,3 +186,18 @@ def test_a_sized_unlabelled_set_keeps_its_hidden_contact() -> None:
         SpreadSamples(build_dataset("synth_perturbed_contactpose", "test", profile="smoke"), 2).hidden_contact(0)
     with pytest.raises(ValueError, match="at least 1 sample"):
         SpreadSamples(video, 0)
+
+
+def test_every_override_key_has_one_family() -> None:
+    """Each valid key is applied by the family of its longest prefix: stage fields by their stage,
+    ``refine.*`` by the refinement family (not a stage), the data keys by their own."""
+    for key in valid_keys() + ["model.k"]:
+        assert override_family(key) in OVERRIDES, key
+    assert override_family("train.epochs") == "train."
+    assert override_family("refine.iterations") == "refine."
+    assert override_family("eval.refine.iterations") == "eval."
+    assert override_family("semi_train.epochs") == "semi_train."
+    assert override_family("data.set.synth_ho3d/train.profile") == "data.set."
+    assert override_family("data.world") == "data.world"
+    assert override_family("data.worlds") is None
+    assert override_family("trian.lr") is None

@@ -363,49 +363,89 @@ def _field_paths(cls: type, prefix: str = "") -> list[str]:
     return out
 
 
+Override = typing.Callable[[RunConfig, str, str, Any], RunConfig]
+"""Applies one override: (config, the key, the key after its family's prefix, the value) -> config."""
+
+
+def override_family(key: str) -> str | None:
+    """The `OVERRIDES` entry that applies `key`: the longest whole key or dotted prefix it matches."""
+    matches = [p for p in OVERRIDES if key == p or (p.endswith(".") and key.startswith(p))]
+    return max(matches, key=len, default=None)
+
+
 def _apply(cfg: RunConfig, key: str, value: Any) -> RunConfig:
-    section, _, rest = key.partition(".")
-    if section == "model":
-        if cfg.backbone is None:  # the oracle has no network
-            return cfg
-        spec = get_backbone_spec(cfg.backbone)
-        if rest not in spec.config_keys():  # another row's backbone has it (`check_model_keys`)
-            return cfg
-        hint = typing.get_type_hints(spec.config_cls)[rest]
-        value = _coerce(value, hint, key)
-        check_values(spec.config_cls, {rest: value}, f"override {key}")
-        return dataclasses.replace(cfg, model={**cfg.model, rest: value})
-    if key.startswith(DATA_ROOT):
-        return _with_root(cfg, key.removeprefix(DATA_ROOT), value)
-    if key.startswith(DATA_SET):
-        pair, _, name = key.removeprefix(DATA_SET).rpartition(".")
-        if pair not in {set_key(*p) for p in cfg.datasets()}:  # a set this row does not read
-            return cfg
-        try:
-            size = replace(cfg.set_sizes.get(pair, SetSize()), **{name: value})
-        except ValueError as err:
-            raise ValueError(f"override {key}={value!r}: {str(err).removeprefix('set size: ')}") from None
-        return dataclasses.replace(cfg, set_sizes={**cfg.set_sizes, pair: size})
-    if key == "data.profile":
-        if value not in DATA_PROFILES:
-            raise ValueError(f"override {key}={value!r}: the data profiles are {', '.join(DATA_PROFILES)}")
-        return dataclasses.replace(cfg, data_profile=value)
-    if key == "data.world":
-        if value not in WORLDS:
-            raise ValueError(f"override {key}={value!r}: the world variants are {', '.join(WORLDS)}")
-        return dataclasses.replace(cfg, world=value)
-    if section == "refine":
-        changes = {}
-        for stage in ("eval", "image_eval", "semi"):
-            current = getattr(cfg, stage)
-            if current is not None:
-                changes[stage] = set_path(current, f"refine.{rest}", value, key)
-        return dataclasses.replace(cfg, **changes)
-    check_key(key)
-    current = getattr(cfg, section)
-    if current is None:  # the row has no such stage (untrained reference, supervised row)
+    """`cfg` with one override, applied by its `override_family`."""
+    prefix = override_family(key)
+    if prefix is None:
+        check_key(key)  # raises naming the valid keys
+        raise AssertionError(f"override {key!r} passed check_key but no family applies it")
+    return OVERRIDES[prefix](cfg, key, key.removeprefix(prefix), value)
+
+
+def _apply_model(cfg: RunConfig, key: str, rest: str, value: Any) -> RunConfig:
+    """``model.<key>``: a config key of the row's backbone, coerced and checked."""
+    if cfg.backbone is None:  # the oracle has no network
         return cfg
-    return dataclasses.replace(cfg, **{section: set_path(current, rest, value, key)})
+    spec = get_backbone_spec(cfg.backbone)
+    if rest not in spec.config_keys():  # another row's backbone has it (`check_model_keys`)
+        return cfg
+    value = _coerce(value, typing.get_type_hints(spec.config_cls)[rest], key)
+    check_values(spec.config_cls, {rest: value}, f"override {key}")
+    return dataclasses.replace(cfg, model={**cfg.model, rest: value})
+
+
+def _apply_set_size(cfg: RunConfig, key: str, rest: str, value: Any) -> RunConfig:
+    """``data.set.<dataset>/<split>.<field>``: one set's `SetSize`, on rows that read that set."""
+    pair, _, name = rest.rpartition(".")
+    if pair not in {set_key(*p) for p in cfg.datasets()}:  # a set this row does not read
+        return cfg
+    try:
+        size = replace(cfg.set_sizes.get(pair, SetSize()), **{name: value})
+    except ValueError as err:
+        raise ValueError(f"override {key}={value!r}: {str(err).removeprefix('set size: ')}") from None
+    return dataclasses.replace(cfg, set_sizes={**cfg.set_sizes, pair: size})
+
+
+def _choice(name: str, allowed: Sequence[str], what: str) -> Override:
+    """An override of the field `name` to one of `allowed` (`what` names them in the error)."""
+
+    def apply(cfg: RunConfig, key: str, rest: str, value: Any) -> RunConfig:
+        if value not in allowed:
+            raise ValueError(f"override {key}={value!r}: the {what} are {', '.join(allowed)}")
+        return dataclasses.replace(cfg, **{name: value})
+
+    return apply
+
+
+def _apply_refine(cfg: RunConfig, key: str, rest: str, value: Any) -> RunConfig:
+    """``refine.<field>``: every refinement of the run (the evaluations and the pseudo-labelling)."""
+    stages = [s for s in ("eval", "image_eval", "semi") if getattr(cfg, s) is not None]
+    return dataclasses.replace(cfg, **{s: set_path(getattr(cfg, s), f"refine.{rest}", value, key) for s in stages})
+
+
+def _stage(section: str) -> Override:
+    """``<section>.<field>``: a field of one stage's config; rows without the stage keep theirs."""
+
+    def apply(cfg: RunConfig, key: str, rest: str, value: Any) -> RunConfig:
+        check_key(key)
+        current = getattr(cfg, section)
+        if current is None:  # the row has no such stage (untrained reference, supervised row)
+            return cfg
+        return dataclasses.replace(cfg, **{section: set_path(current, rest, value, key)})
+
+    return apply
+
+
+OVERRIDES: dict[str, Override] = {
+    "model.": _apply_model,
+    DATA_ROOT: lambda cfg, key, rest, value: _with_root(cfg, rest, value),
+    DATA_SET: _apply_set_size,
+    "data.profile": _choice("data_profile", DATA_PROFILES, "data profiles"),
+    "data.world": _choice("world", WORLDS, "world variants"),
+    "refine.": _apply_refine,
+    **{f"{section}.": _stage(section) for section in STAGES},
+}
+"""The override families by key prefix (ending in a dot) or whole key; the longest match applies."""
 
 
 def _with_root(cfg: RunConfig, real: str, root: Any) -> RunConfig:
@@ -435,6 +475,7 @@ def _coerce(value: Any, hint: Any, key: str) -> Any:
 
 __all__ = [
     "DATA_ROOT",
+    "OVERRIDES",
     "STAGES",
     "VAL_SPLIT",
     "RunConfig",
@@ -443,6 +484,7 @@ __all__ = [
     "run_overrides",
     "check_key",
     "check_model_keys",
+    "override_family",
     "parse_overrides",
     "real_datasets",
     "valid_keys",
