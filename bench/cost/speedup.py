@@ -68,6 +68,22 @@ def import_backbones_at(rev: str, into: Path) -> ModuleType:
         sys.path.remove(str(into))
 
 
+def in_revision(names: Sequence[str], before: ModuleType, rev: str, asked: bool) -> list[str]:
+    """The `names` that revision `rev`'s registry (`before`) has too. A backbone it lacks (a
+    ``--import`` plug-in, one added since) is an error when ``--backbones`` named it (`asked`), else
+    left out with a warning; ValueError too when none is left."""
+    have = set(before.list_backbones())
+    missing = [n for n in names if n not in have]
+    if missing and asked:
+        raise ValueError(f"--backbones: {', '.join(missing)} not registered at --before {rev} (it has {', '.join(sorted(have))})")
+    kept = [n for n in names if n in have]
+    if not kept:
+        raise ValueError(f"--before {rev}: none of {', '.join(names)} is registered there")
+    if missing:
+        log.warning("left out %s: not registered at %s", ", ".join(missing), rev)
+    return kept
+
+
 def seconds(fn: Callable[..., object], *args: object) -> tuple[float, float]:
     """Wall and process CPU seconds of one call ``fn(*args)``."""
     wall, cpu = time.perf_counter(), time.process_time()
@@ -148,20 +164,21 @@ def main(argv: Sequence[str] | None = None) -> int:
     Workload.add_arguments(p, batch=8)
     p.add_argument("--repeats", type=positive_int, default=3, help="interleaved timed runs per side")
     args = parse_with_plugins(p, argv)
-    try:  # before any work: the revision, the names and the output folder
-        check_revision(args.before)
-        names = backbone_names(args.backbones)
-        writable_dir(args.out)
-    except ValueError as err:
-        refuse(p, err, args.verbosity > 0)
-    allocator = tune_allocator()
-    work = Workload.from_args(p, args)
-    print(
-        f"# {cpu_model()} ({cpu_isa()}, {torch.get_num_threads()} threads), allocator {allocator}, {openmp_spin()}, "
-        f"batch {work.batch}, N = {work.points} ({work.source} inputs)"
-    )
     with tempfile.TemporaryDirectory() as tmp:
-        before = import_backbones_at(args.before, Path(tmp))
+        try:  # before any work: the revision, the names on both sides and the output folder
+            check_revision(args.before)
+            names = backbone_names(args.backbones)
+            writable_dir(args.out)
+            before = import_backbones_at(args.before, Path(tmp))
+            names = in_revision(names, before, args.before, asked=args.backbones is not None)
+        except ValueError as err:
+            refuse(p, err, args.verbosity > 0)
+        allocator = tune_allocator()
+        work = Workload.from_args(p, args)
+        print(
+            f"# {cpu_model()} ({cpu_isa()}, {torch.get_num_threads()} threads), allocator {allocator}, {openmp_spin()}, "
+            f"batch {work.batch}, N = {work.points} ({work.source} inputs)"
+        )
         rows = [compare(n, before, work, args.repeats) for n in names]
     df = pd.DataFrame(rows).assign(before=args.before)
     print(df.drop(columns="before").to_string(index=False, float_format=lambda v: f"{v:.3g}"))
