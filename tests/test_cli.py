@@ -11,7 +11,7 @@ from pathlib import Path
 
 import pytest
 
-from bench.core.cli import SHARED_FLAGS, shared_parser
+from bench.core.cli import shared_parser
 
 ROOT = Path(__file__).resolve().parents[1]
 SCRIPTS = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]["scripts"]
@@ -27,7 +27,7 @@ def test_a_shared_flag_is_one_definition_a_command_may_change() -> None:
 
 @pytest.mark.parametrize("argv", [["--seeds", "0"], ["--profile", "huge"], ["--device", "tpu"]])
 def test_the_shared_flags_check_their_values(argv: list[str], capsys: pytest.CaptureFixture[str]) -> None:
-    ap = argparse.ArgumentParser(parents=[shared_parser(*SHARED_FLAGS)])
+    ap = argparse.ArgumentParser(parents=[shared_parser("seeds", "profile", "device")])
     with pytest.raises(SystemExit) as exit_:
         ap.parse_args(argv)
     assert exit_.value.code == 2

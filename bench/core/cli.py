@@ -55,9 +55,6 @@ def _shared() -> dict[str, tuple[str, dict[str, Any]]]:
     }
 
 
-SHARED_FLAGS = tuple(_shared())
-
-
 def backbone_names(text: str | None) -> list[str]:
     """The registered backbones a ``--backbones`` value names, comma-separated (None: all of them);
     ValueError naming the unknown ones, or a value that names none."""
