@@ -5,6 +5,7 @@
 """
 
 from . import _openmp  # noqa: F401, I001  (first: sets OpenMP's idle spin before anything loads torch)
+from . import _kernels  # noqa: F401  (and torch's kernel level: the same numbers on every x86-64 CPU)
 
 # registration order is listing order: the baselines first, then the graph networks
 from . import pointnet, pointnet2, dgcnn, gcn_contact  # noqa: F401

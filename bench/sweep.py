@@ -36,7 +36,7 @@ from s2contact.data.generate import cache_root
 from s2contact.util.cli import HelpFormatter, bounded_int, non_negative_int, parse_with_plugins, positive_int, refuses, writable_dir
 from s2contact.util.device import resolve_device
 from s2contact.util.io import read_csv_checked
-from s2contact.util.runtime import openmp_spin, tune_allocator
+from s2contact.util.runtime import cpu_kernels, openmp_spin, tune_allocator
 from s2contact.util.safe_pickle import LoaderError
 
 log = logging.getLogger(__name__)
@@ -120,7 +120,10 @@ def main(argv: list[str] | None = None) -> int:
         print("\n".join(status_lines([s for exp in experiments for s in run_states(exp, profile, args.seeds, args.out, overrides)])))
         print(time_left(experiments, profile, args.seeds, args.out, overrides))
         return 0
-    log.info("allocator: %s; %s; device: %s; executor: %s", tune_allocator(), openmp_spin(), resolve_device(args.device), args.executor)
+    log.info(
+        "allocator: %s; %s; torch kernels %s; device: %s; executor: %s",
+        *(tune_allocator(), openmp_spin(), cpu_kernels(), resolve_device(args.device), args.executor),
+    )
     executor = (
         args.executor,
         ExecutorConfig(

@@ -14,7 +14,7 @@ from pathlib import Path
 
 import pytest
 
-from s2contact.util.runtime import openmp_spin, tune_allocator
+from s2contact.util.runtime import cpu_kernels, openmp_spin, tune_allocator
 
 BENCHMARK_JSON = Path(__file__).resolve().parent.parent / "results" / "benchmarks" / "benchmarks.json"
 
@@ -25,6 +25,7 @@ ALLOCATOR = pytest.StashKey[str]()
 def pytest_benchmark_update_machine_info(config: pytest.Config, machine_info: dict) -> None:
     machine_info["allocator"] = config.stash.get(ALLOCATOR, "glibc default")
     machine_info["openmp"] = openmp_spin()
+    machine_info["torch_kernels"] = cpu_kernels()
 
 
 def pytest_addoption(parser: pytest.Parser) -> None:

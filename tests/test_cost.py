@@ -20,6 +20,7 @@ from bench.report import claims as paper_claims
 from bench.report.claims.cost import MAC_FLAT_TOLERANCE
 from s2contact.util.device import resolve_device
 from s2contact.util.io import write_bytes_atomic, write_dir_atomic, write_text_atomic
+from s2contact.util.runtime import cpu_kernels
 
 SMALL = Workload(batch=2, hand_points=50, object_points=100)
 
@@ -281,7 +282,7 @@ def test_theoretical_peak_is_units_lanes_two_clock_threads() -> None:
     assert math.isnan(machine.CPUPeak("AVX512", 16, 2, None, "unknown", 2).gflops)
     assert math.isnan(machine.CPUPeak("DEFAULT", None, None, 2.5, "test", 2).gflops)
     here = machine.cpu_peak(3)
-    assert here.isa == torch.backends.cpu.get_cpu_capability() and here.threads == 3
+    assert here.isa == machine.cpu_isa() and here.threads == 3  # the CPU's ISA, not torch's held level
 
 
 def test_clock_comes_from_cpufreq_then_cpuinfo_else_unknown(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
@@ -321,7 +322,8 @@ def test_timed_row_names_its_machine_and_ceiling(tmp_path: Path) -> None:
     assert cost.main([*argv, "--repeats", "2", "--out", str(tmp_path)]) == 0
     df = pd.read_csv(tmp_path / "cost.csv").set_index("model")
     row = df.loc["pointnet"]
-    assert row["cpu_isa"] == torch.backends.cpu.get_cpu_capability() and row["threads"] == torch.get_num_threads()
+    assert row["cpu_isa"] == machine.cpu_isa() and row["threads"] == torch.get_num_threads()
+    assert row["torch_kernels"] == cpu_kernels()  # the level the libraries were held at
     assert row["cpu_model"] == machine.cpu_model() and row["cpu_ghz_source"] == machine.cpu_ghz()[1]
     assert math.isfinite(row["gemm_gflops_ceiling"]) and row["gemm_gflops_ceiling"] > 0 and row["repeats"] == 2
     # a share of the ceiling, or none where a loaded machine's forward beat the ceiling (and the note says so)

@@ -9,6 +9,9 @@ import sys
 from pathlib import Path
 
 import pytest
+import torch
+
+from backbones import _kernels
 
 TCMALLOC = Path("/usr/lib/x86_64-linux-gnu/libtcmalloc_minimal.so.4")
 PROBE = "from s2contact.util.runtime import tune_allocator as t; a = t(); assert t() == a; print(a)"
@@ -123,3 +126,59 @@ def test_openmp_spin_is_set_before_torch_loads(first: str, env: dict[str, str], 
         [sys.executable, "-c", SPIN_PROBE.format(first=first)], env={**base, **env}, capture_output=True, text=True, check=True
     )
     assert out.stdout.splitlines() == [state, spin]
+
+
+KERNELS_PROBE = (
+    "import os, {first}, torch; from backbones import _kernels as k; print(k.STATE); print(torch.backends.cpu.get_cpu_capability()); "
+    "print(os.environ.get('MKL_ENABLE_INSTRUCTIONS'), os.environ.get('DNNL_MAX_CPU_ISA'))"
+)
+KERNEL_VARS = ("ATEN_CPU_CAPABILITY", "MKL_ENABLE_INSTRUCTIONS", "DNNL_MAX_CPU_ISA", "S2CONTACT_CPU_KERNELS")
+
+
+def _kernels_probe(first: str, env: dict[str, str]) -> list[str]:
+    base = {k: v for k, v in os.environ.items() if k not in KERNEL_VARS}
+    out = subprocess.run(
+        [sys.executable, "-c", KERNELS_PROBE.format(first=first)], env={**base, **env}, capture_output=True, text=True, check=True
+    )
+    return out.stdout.splitlines()
+
+
+@pytest.mark.skipif("avx2" not in _kernels.cpu_flags(), reason="the kernels' level is pinned on x86-64 CPUs with AVX2 only")
+def test_the_kernels_are_pinned_to_avx2_before_torch_loads() -> None:
+    """Importing a package of the harness first holds torch's, MKL's and oneDNN's kernels at AVX2
+    whatever wider ISA the CPU has; a level the user set is kept, and the opt-out and a torch
+    imported earlier (too late) leave every library's choice alone; the state says which."""
+    native = _kernels_probe("os", {})[1]  # torch alone: the CPU's widest level
+    assert _kernels_probe("s2contact", {}) == ["AVX2", "AVX2", "AVX2 AVX2"]
+    assert _kernels_probe("bench", {}) == ["AVX2", "AVX2", "AVX2 AVX2"]
+    assert _kernels_probe("s2contact", {"ATEN_CPU_CAPABILITY": "default"}) == [
+        "AVX2, ATEN_CPU_CAPABILITY=default (from the environment)",
+        "DEFAULT",
+        "AVX2 AVX2",
+    ]
+    opted_out = _kernels_probe("s2contact", {"S2CONTACT_CPU_KERNELS": "native"})
+    assert opted_out == ["native (S2CONTACT_CPU_KERNELS=native)", native, "None None"]
+    assert _kernels_probe("torch", {}) == [
+        "native (torch was imported before backbones, too late to set the kernels' level)",
+        native,
+        "None None",
+    ]
+
+
+def test_the_cpu_isa_is_the_hardware_s_and_the_kernel_level_torch_s(monkeypatch: pytest.MonkeyPatch, tmp_path: Path) -> None:
+    """`cpu_isa` reads the CPU's flags (AVX-512 as torch's AVX512 kernels need it), `torch_kernels`
+    torch's level, and a machine line names the kernel level where it is lower."""
+    from bench.core import machine
+
+    cpuinfo = tmp_path / "cpuinfo"
+    monkeypatch.setattr(_kernels, "CPUINFO", cpuinfo)
+    monkeypatch.setattr(_kernels.platform, "machine", lambda: "x86_64")
+    for flags, isa in [("fpu avx avx2 fma", "AVX2"), ("avx2 avx512f avx512bw avx512vl avx512dq", "AVX512"), ("sse4_2 avx", "DEFAULT")]:
+        cpuinfo.write_text(f"processor\t: 0\nflags\t\t: {flags}\n")
+        assert machine.cpu_isa() == isa
+    cpuinfo.write_text("avx512f only outside a flags line\n")
+    assert machine.cpu_isa() == torch.backends.cpu.get_cpu_capability()  # no flags: torch's own level
+    fields = {"cpu_model": "EPYC", "cpu_isa": "AVX512", "torch_kernels": "AVX2", "threads": 2}
+    assert machine.describe_machine(fields) == "EPYC (AVX512, torch kernels AVX2, 2 threads, cpu)"
+    assert machine.describe_machine({**fields, "torch_kernels": "AVX512"}) == "EPYC (AVX512, 2 threads, cpu)"
+    assert machine.describe_machine({k: v for k, v in fields.items() if k != "torch_kernels"}) == "EPYC (AVX512, 2 threads, cpu)"

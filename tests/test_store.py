@@ -147,10 +147,10 @@ def test_versions_commit_finished(tmp_path: Path) -> None:
     v = rec.versions
     assert set(v) == {
         *("python", "torch", "numpy", "s2contact-bench", "platform", "cpu_count", "device"),
-        *("cpu_model", "cpu_isa", "threads", "packages"),
+        *("cpu_model", "cpu_isa", "torch_kernels", "threads", "packages"),
     }
     assert v["torch"] == torch.__version__ and v["numpy"] == np.__version__
-    assert v["threads"] == torch.get_num_threads() and v["cpu_isa"] == torch.backends.cpu.get_cpu_capability()
+    assert v["threads"] == torch.get_num_threads() and v["torch_kernels"] == torch.backends.cpu.get_cpu_capability()
     assert v["packages"]["torch"] == torch.__version__ and v["packages"]["scipy"] and v["packages"]["trimesh"]
     assert {"point-cloud-utils", "scikit-image", "embreex", "s2contact-bench"} <= set(v["packages"])
     assert v["python"].count(".") == 2 and isinstance(v["cpu_count"], int)

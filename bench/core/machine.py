@@ -20,6 +20,8 @@ from typing import Any
 
 import torch
 
+from backbones._kernels import cpu_flags
+
 DISTRIBUTION = "s2contact-bench"
 CPUINFO = Path("/proc/cpuinfo")
 
@@ -33,8 +35,22 @@ def cpu_model() -> str:
     return platform.processor() or platform.machine() or "unknown"
 
 
+AVX512 = frozenset({"avx512f", "avx512bw", "avx512vl", "avx512dq"})  # what torch's AVX512 kernels need
+
+
 def cpu_isa() -> str:
-    """The widest vector ISA torch dispatches to on this CPU (``AVX512``, ``AVX2``, ``DEFAULT``...)."""
+    """The CPU's widest vector ISA as torch names it (``AVX512``, ``AVX2``, ``DEFAULT``), from its
+    flags; torch's own level where the flags cannot be read. The level torch's kernels run at may
+    be lower (`torch_kernels`)."""
+    flags = cpu_flags()
+    if not flags:
+        return torch_kernels()
+    return "AVX512" if AVX512 <= flags else "AVX2" if "avx2" in flags else "DEFAULT"
+
+
+def torch_kernels() -> str:
+    """The vector ISA torch's own CPU kernels run at in this process: ``AVX2`` on every AVX2 CPU
+    unless the user chose otherwise (`backbones._kernels`, which holds MKL and oneDNN there too)."""
     return torch.backends.cpu.get_cpu_capability()
 
 
@@ -107,13 +123,14 @@ def package_versions() -> dict[str, str]:
 
 
 def machine() -> dict[str, Any]:
-    """The fields of this machine and process that change results: CPU, ISA, threads, device,
-    Python, platform and package versions."""
+    """The fields of this machine and process that change results: CPU, its ISA and torch's kernel
+    level, threads, device, Python, platform and package versions."""
     return {
         "python": platform.python_version(),
         "platform": platform.platform(),
         "cpu_model": cpu_model(),
         "cpu_isa": cpu_isa(),
+        "torch_kernels": torch_kernels(),
         "cpu_count": os.cpu_count(),
         "threads": torch.get_num_threads(),
         "device": torch.cuda.get_device_name() if torch.cuda.is_available() else None,
@@ -121,8 +138,21 @@ def machine() -> dict[str, Any]:
     }
 
 
+def process_line(allocator: str) -> str:
+    """``AMD EPYC (AVX512, torch kernels AVX2, 2 threads, cpu), allocator A, GOMP_SPINCOUNT=10000``:
+    what a timing ran on and the process settings that move it, for a command's header line."""
+    from s2contact.util.runtime import openmp_spin
+
+    fields = {"cpu_model": cpu_model(), "cpu_isa": cpu_isa(), "torch_kernels": torch_kernels(), "threads": torch.get_num_threads()}
+    return f"{describe_machine(fields)}, allocator {allocator}, {openmp_spin()}"
+
+
 def describe_machine(fields: Mapping[str, Any]) -> str:
-    """``Intel(R) Xeon(R) Processor (AVX512, 2 threads, cpu)``: the CPU, vector ISA, threads and
-    device of `machine()`'s fields, as a run record keeps them (``versions``)."""
+    """``AMD EPYC (AVX512, torch kernels AVX2, 2 threads, cpu)``: the CPU, its vector ISA (and
+    torch's kernel level where lower), threads and device of `machine()`'s fields, as a run record
+    keeps them (``versions``)."""
     device = fields.get("device") or "cpu"
-    return f"{fields.get('cpu_model', 'unknown CPU')} ({fields.get('cpu_isa', '?')}, {fields.get('threads', '?')} threads, {device})"
+    isa = fields.get("cpu_isa", "?")
+    kernels = fields.get("torch_kernels", isa)  # records made before it was kept: the CPU's own level
+    isa += f", torch kernels {kernels}" if kernels != isa else ""
+    return f"{fields.get('cpu_model', 'unknown CPU')} ({isa}, {fields.get('threads', '?')} threads, {device})"

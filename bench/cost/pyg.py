@@ -28,12 +28,12 @@ from torch import nn
 from backbones import ContactModel, build_contact_model, get_backbone_spec
 from backbones.layers import MLP, EdgeConv, LinearBlock
 from bench.core.cli import backbone_names, shared_parser
-from bench.core.machine import cpu_isa, cpu_model
+from bench.core.machine import process_line
 from bench.cost.counting import Workload
 from bench.cost.speedup import forward, max_relative_gap, seconds, train_step
 from s2contact.util.cli import parse_with_plugins, positive_int, refuses, writable_dir
 from s2contact.util.io import write_text_atomic
-from s2contact.util.runtime import openmp_spin, tune_allocator
+from s2contact.util.runtime import tune_allocator
 
 FORMS = ("pyg", "reference", "default")
 KNN_NOTE = "K-NN: backbones.ops.knn_graph converted to an edge index (torch_cluster not used)"
@@ -172,7 +172,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     allocator = tune_allocator()
     work = Workload.from_args(p, args)
     print(
-        f"# {cpu_model()} ({cpu_isa()}, {torch.get_num_threads()} threads), allocator {allocator}, {openmp_spin()}, batch {work.batch}, "
+        f"# {process_line(allocator)}, batch {work.batch}, "
         f"N = {work.points} ({work.source} inputs), torch_geometric {torch_geometric.__version__}; {KNN_NOTE}"
     )
     df = pd.DataFrame([row for n in names for row in compare(n, work, args.repeats)])

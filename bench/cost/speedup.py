@@ -32,11 +32,11 @@ import torch
 
 from backbones import ContactModel, build_contact_model
 from bench.core.cli import backbone_names, shared_parser
-from bench.core.machine import cpu_isa, cpu_model
+from bench.core.machine import process_line
 from bench.cost.counting import Workload, contact_loss
 from s2contact.util.cli import parse_with_plugins, positive_int, refuse, refuses, writable_dir
 from s2contact.util.io import write_text_atomic
-from s2contact.util.runtime import openmp_spin, tune_allocator
+from s2contact.util.runtime import tune_allocator
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -175,10 +175,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             refuse(p, err, args.verbosity > 0)
         allocator = tune_allocator()
         work = Workload.from_args(p, args)
-        print(
-            f"# {cpu_model()} ({cpu_isa()}, {torch.get_num_threads()} threads), allocator {allocator}, {openmp_spin()}, "
-            f"batch {work.batch}, N = {work.points} ({work.source} inputs)"
-        )
+        print(f"# {process_line(allocator)}, batch {work.batch}, N = {work.points} ({work.source} inputs)")
         rows = [compare(n, before, work, args.repeats) for n in names]
     df = pd.DataFrame(rows).assign(before=args.before)
     print(df.drop(columns="before").to_string(index=False, float_format=lambda v: f"{v:.3g}"))

@@ -48,7 +48,7 @@ from s2contact.util.cli import non_negative_int, parse_with_plugins, refuses, wr
 from s2contact.util.device import resolve_device
 from s2contact.util.io import write_text_atomic
 from s2contact.util.logs import progress
-from s2contact.util.runtime import openmp_spin, tune_allocator
+from s2contact.util.runtime import cpu_kernels, openmp_spin, tune_allocator
 
 BASELINE = "pointnet2"
 SWEEP_VALUES: dict[str, tuple[int, ...]] = {"k": (5, 10, 15, 20, 25), "d": (1, 2, 4, 6, 8)}
@@ -127,6 +127,7 @@ def time_cases(cases: list[CostCase], rows: list[dict[str, Any]], work: Workload
         row |= machine | {
             "allocator": tune_allocator(),
             "openmp": openmp_spin(),
+            "torch_kernels": cpu_kernels(),
             "repeats": repeats,
             "gemm_gflops_ceiling": ceiling,
             "forward_ms": lat.median_forward_s * 1e3,
@@ -324,7 +325,7 @@ def run_cost(run: CostRun, command: str | None = None) -> list[Path]:
     work = run.work
     header = (
         f"# batch {work.batch}, N = {work.hand_points} + {work.object_points} ({work.source} inputs), "
-        f"device {device}, allocator {allocator}, {openmp_spin()}"
+        f"device {device}, allocator {allocator}, {openmp_spin()}, torch kernels {cpu_kernels()}"
     )
     if run.repeats > 0:
         m = machine_columns(device)

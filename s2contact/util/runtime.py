@@ -20,7 +20,7 @@ from pathlib import Path
 
 import torch
 
-from backbones import _openmp
+from backbones import _kernels, _openmp
 
 ENV_OPT_OUT = "S2CONTACT_MALLOC"  # set to "default" to leave the allocator alone
 _M_TRIM_THRESHOLD, _M_TOP_PAD, _M_MMAP_MAX = -1, -2, -4
@@ -72,6 +72,13 @@ def openmp_spin() -> str:
     (`backbones._openmp`; it must precede torch's loading, so unlike the allocator it is applied on
     import). Commands print it beside the allocator."""
     return _openmp.STATE
+
+
+def cpu_kernels() -> str:
+    """The level torch's, MKL's and oneDNN's CPU kernels were held at when `backbones` was first
+    imported (`backbones._kernels`: AVX2 on every AVX2 CPU, so that machines round alike). Commands
+    print it beside the allocator."""
+    return _kernels.STATE
 
 
 @contextmanager
