@@ -1,4 +1,4 @@
-"""The CPU kernels torch runs, at the AVX2 level on every x86-64 CPU with AVX2, set before torch loads.
+"""The CPU kernels torch runs, held at the AVX2 level on every x86-64 Linux CPU with AVX2.
 
 torch's own elementwise and reduction kernels, its matrix products (MKL) and its convolutions and
 linear layers (oneDNN) each come in versions per vector ISA and run the widest the CPU has, so the
@@ -8,22 +8,26 @@ AVX2 EPYC of the committed records (other content fingerprints), and the first t
 loss in its fourth digit. With the three libraries held at AVX2 (``ATEN_CPU_CAPABILITY=avx2``,
 ``MKL_ENABLE_INSTRUCTIONS=AVX2``, ``DNNL_MAX_CPU_ISA=AVX2``) the AVX-512 machine generated the worlds
 and trained bit for bit as the AVX2 one (docs/reproducibility.md, "The same numbers on AVX2 and
-AVX-512 machines"). This package's compiled kernels (numba, no fast-math) round alike without it.
+AVX-512 machines"). This package's compiled kernels (numba) need no such hold: their one fast-math
+loop takes a minimum, which rounds alike at every width.
 
-A variable the user set is left as it is. Nothing is set when ``S2CONTACT_CPU_KERNELS=native``, when
-the CPU is not x86-64 with AVX2, or when torch was imported first (too late: the libraries read
-the variables as they load). `STATE` says which.
+The variables are set on import, before torch loads when this package is imported first; each
+library reads its own at its first use, so setting them after ``import torch`` still holds unless a
+torch op already ran. A variable the user set is kept. Nothing is set when
+``S2CONTACT_CPU_KERNELS=native`` or where the CPU is not x86-64 with AVX2 (forcing AVX2 kernels on a
+CPU without it would fault). `state` says what is in effect.
 """
 
 from __future__ import annotations
 
 import os
 import platform
-import sys
+import warnings
 from pathlib import Path
 
 LEVELS = {"ATEN_CPU_CAPABILITY": "avx2", "MKL_ENABLE_INSTRUCTIONS": "AVX2", "DNNL_MAX_CPU_ISA": "AVX2"}
-ENV_OPT_OUT = "S2CONTACT_CPU_KERNELS"  # set to "native" to let each library pick the CPU's widest kernels
+ENV_OPT_OUT = "S2CONTACT_CPU_KERNELS"  # "native" lets each library pick the CPU's widest kernels; "avx2" (default) holds them
+CHOICES = ("avx2", "native")
 CPUINFO = Path("/proc/cpuinfo")
 
 
@@ -38,17 +42,41 @@ def cpu_flags() -> frozenset[str]:
     return frozenset(line.partition(":")[2].split())
 
 
+def _choice() -> str:
+    value = os.environ.get(ENV_OPT_OUT, "avx2")
+    if value.lower() not in CHOICES:
+        warnings.warn(f"{ENV_OPT_OUT}={value!r} is neither of {', '.join(CHOICES)}: holding the kernels at AVX2", stacklevel=2)
+        return "avx2"
+    return value.lower()
+
+
 def _apply() -> str:
-    if os.environ.get(ENV_OPT_OUT) == "native":
-        return f"native ({ENV_OPT_OUT}=native)"
+    """Set the unset `LEVELS` unless opted out or unsupported; why not, where not ("" where set)."""
+    if _choice() == "native":
+        return f"{ENV_OPT_OUT}=native"
     if "avx2" not in cpu_flags():
-        return "native (no x86-64 AVX2)"
-    if "torch" in sys.modules:
-        return "native (torch was imported before backbones, too late to set the kernels' level)"
-    own = {var: os.environ[var] for var in LEVELS if var in os.environ}
+        return "no x86-64 AVX2"
     for var, level in LEVELS.items():
         os.environ.setdefault(var, level)
-    return "AVX2" + "".join(f", {var}={value} (from the environment)" for var, value in own.items())
+    return ""
 
 
-STATE = _apply()
+def limits() -> dict[str, str | None]:
+    """The three libraries' limits in this process's environment (None: unset, the library's widest)."""
+    return {var: os.environ.get(var) for var in LEVELS}
+
+
+def state() -> str:
+    """What is in effect: ``AVX2`` where torch runs at AVX2 and MKL and oneDNN are held there, else
+    each library's level, e.g. ``torch AVX512, MKL native, oneDNN native (S2CONTACT_CPU_KERNELS=native)``."""
+    import torch  # the level torch took at its first op (this module runs before torch loads)
+
+    torch_level = torch.backends.cpu.get_cpu_capability()
+    mkl, dnnl = (limits()[var] for var in ("MKL_ENABLE_INSTRUCTIONS", "DNNL_MAX_CPU_ISA"))
+    if torch_level == "AVX2" and mkl == dnnl == "AVX2":
+        return "AVX2"
+    levels = f"torch {torch_level}, MKL {mkl or 'native'}, oneDNN {dnnl or 'native'}"
+    return f"{levels} ({WHY_NOT})" if WHY_NOT else levels
+
+
+WHY_NOT = _apply()

@@ -121,8 +121,12 @@ def main(argv: list[str] | None = None) -> int:
         print(time_left(experiments, profile, args.seeds, args.out, overrides))
         return 0
     log.info(
-        "allocator: %s; %s; torch kernels %s; device: %s; executor: %s",
-        *(tune_allocator(), openmp_spin(), cpu_kernels(), resolve_device(args.device), args.executor),
+        "allocator: %s; %s; kernels %s; device: %s; executor: %s",
+        tune_allocator(),
+        openmp_spin(),
+        cpu_kernels(),
+        resolve_device(args.device),
+        args.executor,
     )
     executor = (
         args.executor,

@@ -42,6 +42,7 @@ from bench.core.cli import shared_parser
 from bench.core.configs import dotted
 from bench.core.executors import run_and_record
 from bench.core.experiments import EXPERIMENTS, SWEEP_PROFILES, get_experiment
+from bench.core.machine import current_fields
 from bench.core.runner import model_dir
 from bench.core.store import RunSpec, RunStore
 from bench.report.claims import check_claims
@@ -221,7 +222,7 @@ def main(argv: list[str] | None = None) -> int:
                 "metric": metric,
                 "beyond_tolerance": "; ".join(beyond(old.metrics, new.metrics, args.tolerance)) or "none",
                 "only_in_rerun": "; ".join(sorted(set(new.metrics) - set(old.metrics))) or "none",
-                "environment_differs": "; ".join(differences(old.versions, new.versions)) or "none",
+                "environment_differs": "; ".join(differences(current_fields(old.versions), new.versions)) or "none",
                 "data_differs": "; ".join(differences(old.extra.data or {}, new.extra.data or {})) or "none",
                 "recorded_commit": old.commit,
                 "rerun_commit": new.commit,

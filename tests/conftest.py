@@ -25,7 +25,7 @@ ALLOCATOR = pytest.StashKey[str]()
 def pytest_benchmark_update_machine_info(config: pytest.Config, machine_info: dict) -> None:
     machine_info["allocator"] = config.stash.get(ALLOCATOR, "glibc default")
     machine_info["openmp"] = openmp_spin()
-    machine_info["torch_kernels"] = cpu_kernels()
+    machine_info["cpu_kernels"] = cpu_kernels()
 
 
 def pytest_addoption(parser: pytest.Parser) -> None:

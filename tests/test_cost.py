@@ -282,13 +282,27 @@ def test_theoretical_peak_is_units_lanes_two_clock_threads() -> None:
     assert math.isnan(machine.CPUPeak("AVX512", 16, 2, None, "unknown", 2).gflops)
     assert math.isnan(machine.CPUPeak("DEFAULT", None, None, 2.5, "test", 2).gflops)
     here = machine.cpu_peak(3)
-    assert here.isa == machine.cpu_isa() and here.threads == 3  # the CPU's ISA, not torch's held level
+    assert here.isa == machine.kernel_isa() and here.threads == 3
+
+
+def test_the_peak_is_at_the_level_the_kernels_are_held_at(monkeypatch: pytest.MonkeyPatch) -> None:
+    """An AVX-512 CPU with its kernels held at AVX2 has AVX2's peak (8 lanes); the lower level wins."""
+    for cpu, kernels, want in [
+        ("AVX512", "AVX2", "AVX2"),
+        ("AVX512", "AVX512", "AVX512"),
+        ("AVX2", "AVX2", "AVX2"),
+        ("AVX2", "DEFAULT", "DEFAULT"),
+    ]:
+        monkeypatch.setattr(machine, "cpu_isa", lambda cpu=cpu: cpu)
+        monkeypatch.setattr(machine, "torch_kernels", lambda kernels=kernels: kernels)
+        assert machine.kernel_isa() == want
+        assert machine.cpu_peak(2).lanes == machine.ISA_FMA.get(want, (None, None))[0]
 
 
 def test_clock_comes_from_cpufreq_then_cpuinfo_else_unknown(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     freq, info = tmp_path / "cpuinfo_max_freq", tmp_path / "cpuinfo"
     monkeypatch.setattr(machine, "MAX_FREQ", freq)
-    monkeypatch.setattr(machine, "CPUINFO", info)
+    monkeypatch.setattr(machine._kernels, "CPUINFO", info)
     assert machine.cpu_ghz() == (None, "unknown")
     info.write_text("model name\t: Test CPU\ncpu MHz\t\t: 2600.000\n")
     assert machine.cpu_ghz() == (2.6, "/proc/cpuinfo cpu MHz") and machine.cpu_model() == "Test CPU"
@@ -323,7 +337,7 @@ def test_timed_row_names_its_machine_and_ceiling(tmp_path: Path) -> None:
     df = pd.read_csv(tmp_path / "cost.csv").set_index("model")
     row = df.loc["pointnet"]
     assert row["cpu_isa"] == machine.cpu_isa() and row["threads"] == torch.get_num_threads()
-    assert row["torch_kernels"] == cpu_kernels()  # the level the libraries were held at
+    assert row["cpu_kernels"] == cpu_kernels()  # the level the libraries run at
     assert row["cpu_model"] == machine.cpu_model() and row["cpu_ghz_source"] == machine.cpu_ghz()[1]
     assert math.isfinite(row["gemm_gflops_ceiling"]) and row["gemm_gflops_ceiling"] > 0 and row["repeats"] == 2
     # a share of the ceiling, or none where a loaded machine's forward beat the ceiling (and the note says so)

@@ -129,40 +129,41 @@ def test_openmp_spin_is_set_before_torch_loads(first: str, env: dict[str, str], 
 
 
 KERNELS_PROBE = (
-    "import os, {first}, torch; from backbones import _kernels as k; print(k.STATE); print(torch.backends.cpu.get_cpu_capability()); "
-    "print(os.environ.get('MKL_ENABLE_INSTRUCTIONS'), os.environ.get('DNNL_MAX_CPU_ISA'))"
+    "import os; {first}; import torch; from backbones import _kernels as k; print(k.state()); "
+    "print(torch.backends.cpu.get_cpu_capability()); print(os.environ.get('MKL_ENABLE_INSTRUCTIONS'), os.environ.get('DNNL_MAX_CPU_ISA'))"
 )
 KERNEL_VARS = ("ATEN_CPU_CAPABILITY", "MKL_ENABLE_INSTRUCTIONS", "DNNL_MAX_CPU_ISA", "S2CONTACT_CPU_KERNELS")
 
 
-def _kernels_probe(first: str, env: dict[str, str]) -> list[str]:
+def _kernels_probe(first: str, env: dict[str, str]) -> tuple[list[str], str]:
     base = {k: v for k, v in os.environ.items() if k not in KERNEL_VARS}
     out = subprocess.run(
         [sys.executable, "-c", KERNELS_PROBE.format(first=first)], env={**base, **env}, capture_output=True, text=True, check=True
     )
-    return out.stdout.splitlines()
+    return out.stdout.splitlines(), out.stderr
 
 
-@pytest.mark.skipif("avx2" not in _kernels.cpu_flags(), reason="the kernels' level is pinned on x86-64 CPUs with AVX2 only")
-def test_the_kernels_are_pinned_to_avx2_before_torch_loads() -> None:
-    """Importing a package of the harness first holds torch's, MKL's and oneDNN's kernels at AVX2
-    whatever wider ISA the CPU has; a level the user set is kept, and the opt-out and a torch
-    imported earlier (too late) leave every library's choice alone; the state says which."""
-    native = _kernels_probe("os", {})[1]  # torch alone: the CPU's widest level
-    assert _kernels_probe("s2contact", {}) == ["AVX2", "AVX2", "AVX2 AVX2"]
-    assert _kernels_probe("bench", {}) == ["AVX2", "AVX2", "AVX2 AVX2"]
-    assert _kernels_probe("s2contact", {"ATEN_CPU_CAPABILITY": "default"}) == [
-        "AVX2, ATEN_CPU_CAPABILITY=default (from the environment)",
+@pytest.mark.skipif("avx2" not in _kernels.cpu_flags(), reason="the kernels' level is held on x86-64 CPUs with AVX2 only")
+def test_the_kernels_are_held_at_avx2_and_the_state_says_what_is_in_effect() -> None:
+    """Importing a package of the harness holds torch's, MKL's and oneDNN's kernels at AVX2 whatever
+    wider ISA the CPU has, before torch loads or after (each library reads its variable at first
+    use); a level the user set is kept and shown, the opt-out leaves every library's choice, and an
+    unknown opt-out value is named in a warning."""
+    held = (["AVX2", "AVX2", "AVX2 AVX2"], "")
+    native = _kernels_probe("pass", {})[0][1]  # torch alone: the CPU's widest level
+    assert _kernels_probe("import s2contact", {}) == held
+    assert _kernels_probe("import bench", {}) == held
+    assert _kernels_probe("import torch", {}) == held  # torch loaded first, no op run yet: still in time
+    assert _kernels_probe("import s2contact", {"ATEN_CPU_CAPABILITY": "default"})[0] == [
+        "torch DEFAULT, MKL AVX2, oneDNN AVX2",
         "DEFAULT",
         "AVX2 AVX2",
     ]
-    opted_out = _kernels_probe("s2contact", {"S2CONTACT_CPU_KERNELS": "native"})
-    assert opted_out == ["native (S2CONTACT_CPU_KERNELS=native)", native, "None None"]
-    assert _kernels_probe("torch", {}) == [
-        "native (torch was imported before backbones, too late to set the kernels' level)",
-        native,
-        "None None",
-    ]
+    opted_out = [f"torch {native}, MKL native, oneDNN native (S2CONTACT_CPU_KERNELS=native)", native, "None None"]
+    assert _kernels_probe("import s2contact", {"S2CONTACT_CPU_KERNELS": "native"})[0] == opted_out
+    assert _kernels_probe("import s2contact", {"S2CONTACT_CPU_KERNELS": "Native"})[0] == opted_out
+    out, err = _kernels_probe("import s2contact", {"S2CONTACT_CPU_KERNELS": "fast"})
+    assert out == held[0] and "S2CONTACT_CPU_KERNELS='fast' is neither of avx2, native: holding the kernels at AVX2" in err
 
 
 def test_the_cpu_isa_is_the_hardware_s_and_the_kernel_level_torch_s(monkeypatch: pytest.MonkeyPatch, tmp_path: Path) -> None:
@@ -182,3 +183,6 @@ def test_the_cpu_isa_is_the_hardware_s_and_the_kernel_level_torch_s(monkeypatch:
     assert machine.describe_machine(fields) == "EPYC (AVX512, torch kernels AVX2, 2 threads, cpu)"
     assert machine.describe_machine({**fields, "torch_kernels": "AVX512"}) == "EPYC (AVX512, 2 threads, cpu)"
     assert machine.describe_machine({k: v for k, v in fields.items() if k != "torch_kernels"}) == "EPYC (AVX512, 2 threads, cpu)"
+    old = {"cpu_model": "EPYC", "cpu_isa": "AVX2", "threads": 2}  # before torch_kernels was kept: torch's level
+    assert machine.current_fields(old) == {"cpu_model": "EPYC", "torch_kernels": "AVX2", "threads": 2}
+    assert machine.current_fields(fields) == fields

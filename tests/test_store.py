@@ -147,8 +147,9 @@ def test_versions_commit_finished(tmp_path: Path) -> None:
     v = rec.versions
     assert set(v) == {
         *("python", "torch", "numpy", "s2contact-bench", "platform", "cpu_count", "device"),
-        *("cpu_model", "cpu_isa", "torch_kernels", "threads", "packages"),
+        *("cpu_model", "cpu_isa", "torch_kernels", "kernel_limits", "threads", "packages"),
     }
+    assert set(v["kernel_limits"]) == {"ATEN_CPU_CAPABILITY", "MKL_ENABLE_INSTRUCTIONS", "DNNL_MAX_CPU_ISA"}
     assert v["torch"] == torch.__version__ and v["numpy"] == np.__version__
     assert v["threads"] == torch.get_num_threads() and v["torch_kernels"] == torch.backends.cpu.get_cpu_capability()
     assert v["packages"]["torch"] == torch.__version__ and v["packages"]["scipy"] and v["packages"]["trimesh"]

@@ -20,15 +20,16 @@ from typing import Any
 
 import torch
 
+from backbones import _kernels
 from backbones._kernels import cpu_flags
+from s2contact.util.runtime import openmp_spin
 
 DISTRIBUTION = "s2contact-bench"
-CPUINFO = Path("/proc/cpuinfo")
 
 
 def cpu_model() -> str:
     """The CPU's model name (``/proc/cpuinfo`` on Linux, else what `platform` knows)."""
-    lines = CPUINFO.read_text().splitlines() if CPUINFO.is_file() else []
+    lines = _kernels.CPUINFO.read_text().splitlines() if _kernels.CPUINFO.is_file() else []
     for line in lines:
         if line.startswith("model name"):
             return line.split(":", 1)[1].strip()
@@ -67,7 +68,7 @@ def cpu_ghz() -> tuple[float | None, str]:
     the host's nominal clock: turbo may exceed it), else (None, "unknown")."""
     if MAX_FREQ.is_file():
         return int(MAX_FREQ.read_text()) / 1e6, "cpufreq cpuinfo_max_freq"
-    for line in CPUINFO.read_text().splitlines() if CPUINFO.is_file() else []:
+    for line in _kernels.CPUINFO.read_text().splitlines() if _kernels.CPUINFO.is_file() else []:
         if line.startswith("cpu MHz"):
             return float(line.split(":", 1)[1]) / 1e3, "/proc/cpuinfo cpu MHz"
     return None, "unknown"
@@ -92,9 +93,20 @@ class CPUPeak:
         return self.fma_units * self.lanes * 2 * self.ghz * self.threads
 
 
+ISA_ORDER = ("DEFAULT", "AVX2", "AVX512")  # torch's levels, narrowest first
+
+
+def kernel_isa() -> str:
+    """The widest ISA the matrix kernels may use here: the CPU's, or torch's held level where lower
+    (`backbones._kernels` holds MKL and oneDNN with it)."""
+    rank = {isa: i for i, isa in enumerate(ISA_ORDER)}
+    return min(cpu_isa(), torch_kernels(), key=lambda isa: rank.get(isa, 0))
+
+
 def cpu_peak(threads: int) -> CPUPeak:
-    """This CPU's theoretical fp32 peak on `threads` cores, from its ISA (`ISA_FMA`) and `cpu_ghz`."""
-    isa = cpu_isa()
+    """The theoretical fp32 peak on `threads` cores at the ISA the kernels may use (`kernel_isa`:
+    an AVX-512 CPU with its kernels held at AVX2 has AVX2's peak), from `ISA_FMA` and `cpu_ghz`."""
+    isa = kernel_isa()
     lanes, units = ISA_FMA.get(isa, (None, None))
     ghz, source = cpu_ghz()
     return CPUPeak(isa, lanes, units, ghz, source, threads)
@@ -131,6 +143,7 @@ def machine() -> dict[str, Any]:
         "cpu_model": cpu_model(),
         "cpu_isa": cpu_isa(),
         "torch_kernels": torch_kernels(),
+        "kernel_limits": _kernels.limits(),
         "cpu_count": os.cpu_count(),
         "threads": torch.get_num_threads(),
         "device": torch.cuda.get_device_name() if torch.cuda.is_available() else None,
@@ -138,11 +151,17 @@ def machine() -> dict[str, Any]:
     }
 
 
+def current_fields(versions: Mapping[str, Any]) -> dict[str, Any]:
+    """A record's `machine()` fields as this version names them: a record made before
+    ``torch_kernels`` was kept has torch's level in ``cpu_isa`` (the CPU's own was not kept)."""
+    if "torch_kernels" in versions or "cpu_isa" not in versions:
+        return dict(versions)
+    return {**{k: v for k, v in versions.items() if k != "cpu_isa"}, "torch_kernels": versions["cpu_isa"]}
+
+
 def process_line(allocator: str) -> str:
     """``AMD EPYC (AVX512, torch kernels AVX2, 2 threads, cpu), allocator A, GOMP_SPINCOUNT=10000``:
     what a timing ran on and the process settings that move it, for a command's header line."""
-    from s2contact.util.runtime import openmp_spin
-
     fields = {"cpu_model": cpu_model(), "cpu_isa": cpu_isa(), "torch_kernels": torch_kernels(), "threads": torch.get_num_threads()}
     return f"{describe_machine(fields)}, allocator {allocator}, {openmp_spin()}"
 
@@ -153,6 +172,6 @@ def describe_machine(fields: Mapping[str, Any]) -> str:
     keeps them (``versions``)."""
     device = fields.get("device") or "cpu"
     isa = fields.get("cpu_isa", "?")
-    kernels = fields.get("torch_kernels", isa)  # records made before it was kept: the CPU's own level
+    kernels = fields.get("torch_kernels", isa)  # records made before it was kept: their cpu_isa is torch's level
     isa += f", torch kernels {kernels}" if kernels != isa else ""
     return f"{fields.get('cpu_model', 'unknown CPU')} ({isa}, {fields.get('threads', '?')} threads, {device})"

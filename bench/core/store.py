@@ -22,7 +22,8 @@ Record format ``s2contact-run/1``::
 
     {"format", "experiment", "name", "run_id", "seed", "config", "metrics", "timings", "extra",
      "versions": {"python", "torch", "numpy", "s2contact-bench", "platform", "cpu_count", "device",
-                  "cpu_model", "cpu_isa", "torch_kernels", "threads", "packages": {name: version}},
+                  "cpu_model", "cpu_isa", "torch_kernels", "kernel_limits": {var: level | None},
+                  "threads", "packages": {name: version}},
      "commit": "<40 hex>[+dirty]" | "unknown", "finished": "<ISO 8601 UTC>"}
 
 ``versions["device"]`` is the CUDA device name when CUDA is available, else None; ``commit`` is

@@ -29,7 +29,7 @@ import torch
 from backbones import build_contact_model, get_backbone_spec, list_backbones
 from backbones.layers import IMPLS
 from bench.core.cli import backbone_names, shared_parser
-from bench.core.machine import cpu_model, cpu_peak
+from bench.core.machine import cpu_isa, cpu_model, cpu_peak
 from bench.core.store import USER_DIR, git_commit, short_commit
 from bench.cost.counting import (
     Workload,
@@ -68,12 +68,13 @@ class CostCase:
 
 
 def machine_columns(device: torch.device) -> dict[str, Any]:
-    """What the latency and its ceiling ran on: CPU, vector ISA, threads, theoretical fp32 peak."""
+    """What the latency and its ceiling ran on: CPU, its vector ISA, threads, theoretical fp32 peak
+    (at the ISA the kernels may use, `kernel_isa`)."""
     peak = cpu_peak(torch.get_num_threads())
     cols: dict[str, Any] = {
         "device": str(device),
         "cpu_model": cpu_model(),
-        "cpu_isa": peak.isa,
+        "cpu_isa": cpu_isa(),
         "threads": peak.threads,
         "cpu_ghz": peak.ghz,
         "cpu_ghz_source": peak.ghz_source,
@@ -127,7 +128,7 @@ def time_cases(cases: list[CostCase], rows: list[dict[str, Any]], work: Workload
         row |= machine | {
             "allocator": tune_allocator(),
             "openmp": openmp_spin(),
-            "torch_kernels": cpu_kernels(),
+            "cpu_kernels": cpu_kernels(),
             "repeats": repeats,
             "gemm_gflops_ceiling": ceiling,
             "forward_ms": lat.median_forward_s * 1e3,
@@ -325,7 +326,7 @@ def run_cost(run: CostRun, command: str | None = None) -> list[Path]:
     work = run.work
     header = (
         f"# batch {work.batch}, N = {work.hand_points} + {work.object_points} ({work.source} inputs), "
-        f"device {device}, allocator {allocator}, {openmp_spin()}, torch kernels {cpu_kernels()}"
+        f"device {device}, allocator {allocator}, {openmp_spin()}, kernels {cpu_kernels()}"
     )
     if run.repeats > 0:
         m = machine_columns(device)

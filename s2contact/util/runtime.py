@@ -75,10 +75,10 @@ def openmp_spin() -> str:
 
 
 def cpu_kernels() -> str:
-    """The level torch's, MKL's and oneDNN's CPU kernels were held at when `backbones` was first
-    imported (`backbones._kernels`: AVX2 on every AVX2 CPU, so that machines round alike). Commands
-    print it beside the allocator."""
-    return _kernels.STATE
+    """The level torch's, MKL's and oneDNN's CPU kernels run at in this process (`backbones._kernels`:
+    ``AVX2`` on every AVX2 CPU unless the user chose otherwise, so that machines round alike).
+    Commands print it beside the allocator."""
+    return _kernels.state()
 
 
 @contextmanager
