@@ -14,7 +14,8 @@ DGCNN 1.29x / 1.23x, GCN-Contact 1.20x / 1.14x, PointNet++ 1.17x / 1.06x, PointN
 
 Nothing is changed when the user set ``GOMP_SPINCOUNT`` or ``OMP_WAIT_POLICY``, when
 ``S2CONTACT_OMP_SPIN=default`` is set, or when torch was imported first (too late: the setting
-would not be read). `STATE` says which.
+would not be read). `STATE` says which; this module's own value inherited from a harness
+process (a sweep's workers) reads as set, not as the user's.
 """
 
 from __future__ import annotations
@@ -29,6 +30,8 @@ ENV_OPT_OUT = "S2CONTACT_OMP_SPIN"  # set to "default" to leave OpenMP's own spi
 def _apply() -> str:
     if os.environ.get(ENV_OPT_OUT) == "default":
         return f"OpenMP default ({ENV_OPT_OUT}=default)"
+    if os.environ.get("GOMP_SPINCOUNT") == str(SPIN_COUNT) and "OMP_WAIT_POLICY" not in os.environ:
+        return f"GOMP_SPINCOUNT={SPIN_COUNT}"  # this setting, inherited from a harness process (a sweep's workers)
     for var in ("GOMP_SPINCOUNT", "OMP_WAIT_POLICY"):
         if var in os.environ:
             return f"{var}={os.environ[var]} (from the environment)"

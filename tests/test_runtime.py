@@ -113,6 +113,7 @@ OPENMP_VARS = ("GOMP_SPINCOUNT", "OMP_WAIT_POLICY", "S2CONTACT_OMP_SPIN")
         ("bench", {}, "GOMP_SPINCOUNT=10000", "10000"),
         ("torch", {}, "OpenMP default (torch was imported before backbones, too late to set GOMP_SPINCOUNT)", "None"),
         ("s2contact", {"GOMP_SPINCOUNT": "77"}, "GOMP_SPINCOUNT=77 (from the environment)", "77"),
+        ("s2contact", {"GOMP_SPINCOUNT": "10000"}, "GOMP_SPINCOUNT=10000", "10000"),  # a harness parent's, inherited
         ("s2contact", {"OMP_WAIT_POLICY": "PASSIVE"}, "OMP_WAIT_POLICY=PASSIVE (from the environment)", "None"),
         ("s2contact", {"S2CONTACT_OMP_SPIN": "default"}, "OpenMP default (S2CONTACT_OMP_SPIN=default)", "None"),
     ],
