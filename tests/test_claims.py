@@ -4,6 +4,7 @@ the verdicts (holds, contradicted, inconclusive, not testable), the paper's own 
 from __future__ import annotations
 
 import json
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -508,3 +509,19 @@ def test_claims_latex_prints_minus_signs_and_no_negative_zero() -> None:
     assert r"{\raggedright ContactPose joint error, PA (mm)}" in tex and "contactpose_joint" not in tex  # a name, not the key
     on_paper = claims_tex.latex(df.assign(paper="1 vs 2"), "On the paper", "claims_paper", measured=False)
     assert r"\renewcommand{\thetable}{P1}" in on_paper  # both reports fit one document without two "Table C1"
+
+
+def test_bootstrap_resamples_each_objects_frames_among_themselves() -> None:
+    """ADD "avg" over two objects of two frames each: a plain bootstrap leaves an object out of about
+    one replicate in eight (an empty column, an undefined replicate); within strata none is, and each
+    replicate's effect is the mean of per-object effects drawn from that object's frames alone."""
+    nan = np.nan
+    b = np.array([[[1.0, nan], [3.0, nan], [nan, 10.0], [nan, 20.0]]])
+    a = b - np.array([[[0.5, nan], [1.5, nan], [nan, 2.0], [nan, 4.0]]])
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # "Mean of empty slice" would be an empty column
+        iv = paired_bootstrap(a, b, lower_is_better=True, replicates=400)
+    assert iv.estimate == pytest.approx(((0.5 + 1.5) / 2 + (2.0 + 4.0) / 2) / 2)
+    # every replicate's effect is (one of 0.5, 1, 1.5) / 2 + (one of 2, 3, 4) / 2: from 1.25 to 2.75
+    assert 1.25 <= iv.low < iv.estimate < iv.high <= 2.75 and iv.sd > 0
+    assert iv.samples == 4

@@ -2,6 +2,12 @@
 both rows, since every model is evaluated on the same samples) and each row's seeds, recompute both
 means, and take the 2.5 and 97.5 percentiles of the difference.
 
+The samples are resampled within strata: the samples that have values in the same columns (for
+ADD-0.1D, one object's frames) are drawn among themselves, as many as there are. The test sets hold a
+fixed number of frames per object, so this is the design's own bootstrap, and no replicate leaves a
+column empty (whose mean, and so the replicate, would be undefined). A one-column metric has one
+stratum, the plain bootstrap.
+
 A side is an array (S seeds, N samples, C columns) with NaN where a value does not apply; its mean
 is the mean over columns of each column's mean over seeds and samples (one column for a plain
 metric; one per object for ADD-0.1D "avg", the mean of the per-object means, as the tables print it).
@@ -112,15 +118,17 @@ def paired_bootstrap(
     seed: int = 0,
 ) -> Interval:
     """The effect of A (S_a, N, C) over B (S_b, N, C) with a `LEVEL` percentile interval from
-    `replicates` paired resamples of the N samples and independent resamples of each side's seeds
-    (a side with one seed contributes sample uncertainty only). Deterministic in `seed`."""
+    `replicates` paired resamples of the N samples (within strata: module docstring) and independent
+    resamples of each side's seeds (a side with one seed contributes sample uncertainty only).
+    Deterministic in `seed`."""
     if a.ndim != 3 or b.ndim != 3 or a.shape[1:] != b.shape[1:]:
         raise ValueError(f"paired_bootstrap needs (seeds, samples, columns) arrays over the same samples, got {a.shape} and {b.shape}")
     n = a.shape[1]
+    strata = _strata(a, b)
     rng = np.random.default_rng(seed)
     effects = np.empty(replicates)
     for r in range(replicates):
-        idx = rng.integers(0, n, n)
+        idx = np.concatenate([s[rng.integers(0, s.size, s.size)] for s in strata])
         sa, sb = rng.integers(0, a.shape[0], a.shape[0]), rng.integers(0, b.shape[0], b.shape[0])
         effects[r] = improvement(side_mean(a[sa][:, idx]), side_mean(b[sb][:, idx]), lower_is_better, relative)
     tail = (1 - LEVEL) / 2 * 100
@@ -134,6 +142,14 @@ def paired_bootstrap(
         float(np.nanstd(effects)),
         _seed_variance(a, b, relative),
     )
+
+
+def _strata(a: np.ndarray, b: np.ndarray) -> list[np.ndarray]:
+    """The sample indices grouped by the columns a sample has a value in, under any seed of either side
+    (module docstring); one group, ``arange(N)``, where every sample has values in the same columns."""
+    applies = ~np.isnan(np.concatenate([a, b])).all(axis=0)  # (N, C)
+    _, group = np.unique(applies, axis=0, return_inverse=True)
+    return [np.flatnonzero(group.ravel() == g) for g in range(int(group.max()) + 1)]
 
 
 def _seed_variance(a: np.ndarray, b: np.ndarray, relative: bool) -> tuple[float, float]:
