@@ -136,11 +136,14 @@ KERNELS_PROBE = (
 KERNEL_VARS = ("ATEN_CPU_CAPABILITY", "MKL_ENABLE_INSTRUCTIONS", "DNNL_MAX_CPU_ISA", "S2CONTACT_CPU_KERNELS")
 
 
-def _kernels_probe(first: str, env: dict[str, str]) -> tuple[list[str], str]:
+def _python(code: str, env: dict[str, str]) -> subprocess.CompletedProcess[str]:
+    """Run `code` in a fresh interpreter with none of the kernel variables but those in `env`."""
     base = {k: v for k, v in os.environ.items() if k not in KERNEL_VARS}
-    out = subprocess.run(
-        [sys.executable, "-c", KERNELS_PROBE.format(first=first)], env={**base, **env}, capture_output=True, text=True, check=True
-    )
+    return subprocess.run([sys.executable, "-c", code], env={**base, **env}, capture_output=True, text=True, check=True)
+
+
+def _kernels_probe(first: str, env: dict[str, str]) -> tuple[list[str], str]:
+    out = _python(KERNELS_PROBE.format(first=first), env)
     return out.stdout.splitlines(), out.stderr
 
 
@@ -151,7 +154,7 @@ def test_the_kernels_are_held_at_avx2_and_the_state_says_what_is_in_effect() -> 
     use); a level the user set is kept and shown, the opt-out leaves every library's choice, and an
     unknown opt-out value is named in a warning."""
     held = (["AVX2", "AVX2", "AVX2 AVX2"], "")
-    native = _kernels_probe("pass", {})[0][1]  # torch alone: the CPU's widest level
+    native = _python("import torch; print(torch.backends.cpu.get_cpu_capability())", {}).stdout.strip()  # no harness: the CPU's widest
     assert _kernels_probe("import s2contact", {}) == held
     assert _kernels_probe("import bench", {}) == held
     assert _kernels_probe("import torch", {}) == held  # torch loaded first, no op run yet: still in time
