@@ -78,6 +78,8 @@ def test_bootstrap_interval_covers_a_known_effect() -> None:
     assert side_mean(x) == pytest.approx((2.0 + 10.0) / 2)
     with pytest.raises(ValueError, match="over the same samples"):
         paired_bootstrap(a, b[:, :10], True)
+    with pytest.raises(ValueError, match=r"a seed, a sample and a column a side, got \(3, 0, 1\)"):
+        paired_bootstrap(a[:, :0], b[:, :0], True)
 
 
 def test_verdicts_on_constructed_records(tmp_path: Path) -> None:
@@ -105,6 +107,13 @@ def test_verdicts_on_constructed_records(tmp_path: Path) -> None:
         status(old, "t4b-d2:contactpose_joint_unaligned_mm") == NOT_TESTABLE
         and "predate per-sample" in old.loc[old["key"] == "t4b-d2:contactpose_joint_unaligned_mm", "why"].item()
     )
+    store = RunStore(tmp_path / "e" / "runs")  # an evaluation set with no samples: not testable, named
+    for spec in get_experiment("ablation_d").specs(SMOKE, 2):
+        empty = RunExtra(per_sample={"contactpose": {"id": [], "joint_unaligned_mm": []}})
+        store.write(spec, {"contactpose_joint_unaligned_mm": None}, {"total_s": 1.0}, empty)
+    empty_df = check_claims(tmp_path / "e", SMOKE, 2)
+    assert status(empty_df, "t4b-d2:contactpose_joint_unaligned_mm") == NOT_TESTABLE
+    assert "hold no contactpose samples" in empty_df.loc[empty_df["key"] == "t4b-d2:contactpose_joint_unaligned_mm", "why"].item()
     assert main(["--profile", "smoke", "--seeds", "2", "--out", str(tmp_path / "a")]) == 0
     md = (tmp_path / "a" / "claims.md").read_text()
     assert "| d = 4 improves on d = 2 (Table 4b) | 341 | `contactpose_joint_unaligned_mm` | effect > 0 | **holds** |" in md

@@ -123,6 +123,8 @@ def paired_bootstrap(
     Deterministic in `seed`."""
     if a.ndim != 3 or b.ndim != 3 or a.shape[1:] != b.shape[1:]:
         raise ValueError(f"paired_bootstrap needs (seeds, samples, columns) arrays over the same samples, got {a.shape} and {b.shape}")
+    if 0 in a.shape or 0 in b.shape:
+        raise ValueError(f"paired_bootstrap needs a seed, a sample and a column a side, got {a.shape} and {b.shape}")
     n = a.shape[1]
     strata = _strata(a, b)
     rng = np.random.default_rng(seed)

@@ -37,6 +37,6 @@ def set_size(records: list[RunRecord], set_name: str) -> int | None:
 def mdd(a: list[RunRecord], b: list[RunRecord], metric: str, lower_is_better: bool) -> float:
     """The MDD of A against B on `metric` (paired bootstrap, 95 %), NaN where it cannot be computed."""
     x, y = per_sample(a, metric), per_sample(b, metric)
-    if x is None or y is None or x.shape[1:] != y.shape[1:]:
+    if x is None or y is None or x.shape[1:] != y.shape[1:] or 0 in x.shape[1:]:
         return math.nan
     return paired_bootstrap(x, y, lower_is_better).mdd

@@ -47,6 +47,8 @@ def _side_values(records: dict[str, list[RunRecord]], exp: str, side: Side) -> t
         if per["id"] != ids:
             raise NotTestable(f"{exp}: the seeds of {side.row!r} were evaluated on different samples")
         arrays.append(np.array([[np.nan if v is None else v for v in per[c]] for c in cols], dtype=float).T)
+    if not ids:
+        raise NotTestable(f"{exp}: the records of {side.row!r} hold no {set_name} samples")
     return np.stack(arrays), ids
 
 
