@@ -31,15 +31,21 @@ CHOICES = ("avx2", "native")
 CPUINFO = Path("/proc/cpuinfo")
 
 
+def cpuinfo_field(name: str) -> str | None:
+    """The value of the first ``/proc/cpuinfo`` line that starts with `name` (the first core's); None
+    where there is no such line or no readable file."""
+    try:
+        lines = CPUINFO.read_text().splitlines() if CPUINFO.is_file() else []
+    except OSError:
+        return None
+    return next((line.partition(":")[2].strip() for line in lines if line.startswith(name)), None)
+
+
 def cpu_flags() -> frozenset[str]:
     """The x86-64 CPU's feature flags (``/proc/cpuinfo``); empty elsewhere or when unreadable."""
     if platform.machine().lower() not in ("x86_64", "amd64"):
         return frozenset()
-    try:
-        line = next((line for line in CPUINFO.read_text().splitlines() if line.startswith("flags")), "")
-    except OSError:
-        return frozenset()
-    return frozenset(line.partition(":")[2].split())
+    return frozenset((cpuinfo_field("flags") or "").split())
 
 
 def _choice() -> str:

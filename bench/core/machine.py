@@ -29,11 +29,8 @@ DISTRIBUTION = "s2contact-bench"
 
 def cpu_model() -> str:
     """The CPU's model name (``/proc/cpuinfo`` on Linux, else what `platform` knows)."""
-    lines = _kernels.CPUINFO.read_text().splitlines() if _kernels.CPUINFO.is_file() else []
-    for line in lines:
-        if line.startswith("model name"):
-            return line.split(":", 1)[1].strip()
-    return platform.processor() or platform.machine() or "unknown"
+    model = _kernels.cpuinfo_field("model name")
+    return model if model is not None else platform.processor() or platform.machine() or "unknown"
 
 
 AVX512 = frozenset({"avx512f", "avx512bw", "avx512vl", "avx512dq"})  # what torch's AVX512 kernels need
@@ -68,10 +65,8 @@ def cpu_ghz() -> tuple[float | None, str]:
     the host's nominal clock: turbo may exceed it), else (None, "unknown")."""
     if MAX_FREQ.is_file():
         return int(MAX_FREQ.read_text()) / 1e6, "cpufreq cpuinfo_max_freq"
-    for line in _kernels.CPUINFO.read_text().splitlines() if _kernels.CPUINFO.is_file() else []:
-        if line.startswith("cpu MHz"):
-            return float(line.split(":", 1)[1]) / 1e3, "/proc/cpuinfo cpu MHz"
-    return None, "unknown"
+    mhz = _kernels.cpuinfo_field("cpu MHz")
+    return (float(mhz) / 1e3, "/proc/cpuinfo cpu MHz") if mhz is not None else (None, "unknown")
 
 
 @dataclass(frozen=True)
