@@ -118,3 +118,31 @@ def test_a_status_generates_nothing(tmp_path: Path, monkeypatch: pytest.MonkeyPa
     line = time_left([get_experiment("ho3d")], SMOKE, 1, tmp_path)
     assert line.startswith(f"time left: no estimate ({cache}") and line.endswith("is not generated yet; the sweep generates it)")
     assert not cache.exists() or not any(p.is_dir() and not p.name.startswith(".") for p in cache.iterdir())
+
+
+def test_a_world_not_generated_leaves_the_rest_of_the_sweep_priced(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """An experiment whose world is not generated yet is named as not counted, with the folder it
+    needs; the others are priced as a sweep of them alone would be; with none priceable, no estimate."""
+    from bench.core import progress
+    from s2contact.util.io import NotGenerated
+
+    real = progress.sweep_work
+
+    def sweep_work(exps: list, *args: object, **kwargs: object) -> object:  # bench.core.work.sweep_work, failing for ho3d
+        if any(e.name == "ho3d" for e in exps):
+            raise NotGenerated("/cache/ho3d-train is not generated yet")
+        return real(exps, *args, **kwargs)
+
+    monkeypatch.setattr(progress, "sweep_work", sweep_work)
+    exps = [get_experiment("ablation_k"), get_experiment("ho3d")]
+    work = sweep_work(exps[:1], SMOKE, 1, None, left_in=tmp_path)
+    rows = [f"{u} {b},1" for u in ("train step", "val sample") for b in work.train_steps] + [f"eval sample {s},1" for s in work.evaluations]
+    units = tmp_path / "power" / "smoke" / "units.csv"
+    units.parent.mkdir(parents=True)
+    units.write_text("unit,seconds,cpu,device,commit\n" + "".join(f"{r},AMD EPYC,cpu,abc\n" for r in rows))
+    hours = sweep_hours(work, read_units(units)[0])
+    line = progress.time_left(exps, SMOKE, 1, tmp_path)
+    assert hours > 0 and line.startswith(f"time left: about {hours:.1f} h of work")
+    assert line.endswith("; not counted: ho3d (/cache/ho3d-train is not generated yet; the sweep generates it)")
+    none = progress.time_left(exps[1:], SMOKE, 1, tmp_path)
+    assert none == "time left: no estimate (/cache/ho3d-train is not generated yet; the sweep generates it)"

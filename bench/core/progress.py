@@ -15,7 +15,7 @@ from filelock import FileLock, Timeout
 from bench.core.experiments import Experiment, SweepProfile
 from bench.core.runner import model_dir, semi_dir
 from bench.core.store import RunSpec, RunStore, short_commit
-from bench.core.work import epochs_done, read_units, sweep_parts, sweep_work, units_file
+from bench.core.work import Work, epochs_done, read_units, sweep_parts, sweep_work, units_file
 from s2contact.util.io import NotGenerated, cached_only, lock_file
 
 RECORDED, RUNNING, TRAINED, STARTED, PENDING = "recorded", "running", "trained", "started", "pending"
@@ -112,18 +112,44 @@ def time_left(experiments: list[Experiment], profile: SweepProfile, seeds: int, 
         units, where = read_units(path)
     except ValueError as err:
         return f"time left: no estimate ({err})"
-    try:
-        with cached_only():  # the sets' sizes from the worlds already generated: a status runs nothing
-            work = sweep_work(experiments, profile, seeds, overrides, left_in=out)
-    except NotGenerated as err:
-        return f"time left: no estimate ({err}; the sweep generates it)"
+    work, unpriced = _countable_work(experiments, profile, seeds, out, overrides)
+    if work is None:
+        return f"time left: no estimate ({next(iter(unpriced.values()))}; the sweep generates it)"
     try:
         parts = sweep_parts(work, units)
     except KeyError as err:
         return f"time left: no estimate ({path} has no unit {err.args[0]!r})"
     evals = sum(v for k, v in parts.items() if k.startswith("eval "))
     split = ", ".join(f"{k} {parts[k]:.1f}" for k in ("training", "validation", "semi")) + f", evaluations {evals:.1f}"
-    return (
+    line = (
         f"time left: about {sum(parts.values()):.1f} h of work ({split}) at the unit costs of {path} ({where}); "
         "an evaluation kept by a run not yet recorded counts as left"
     )
+    missing = {why: [e for e, w in unpriced.items() if w == why] for why in unpriced.values()}
+    return line + "".join(f"; not counted: {', '.join(names)} ({why}; the sweep generates it)" for why, names in missing.items())
+
+
+def _countable_work(
+    experiments: list[Experiment], profile: SweepProfile, seeds: int, out: Path, overrides: dict | None
+) -> tuple[Work | None, dict[str, str]]:
+    """The work left in the experiments that can be counted from the worlds already generated (a
+    status runs nothing; None where none can), and for each other experiment the folder it still
+    needs: one world not generated yet (e.g. the semi-supervised stage's unlabelled frames) leaves
+    the rest of a sweep priced."""
+
+    def count(exps: list[Experiment]) -> Work:
+        with cached_only():
+            return sweep_work(exps, profile, seeds, overrides, left_in=out)
+
+    try:
+        return count(experiments), {}
+    except NotGenerated:
+        pass
+    priced, unpriced = [], {}
+    for exp in experiments:
+        try:
+            count([exp])
+            priced.append(exp)
+        except NotGenerated as err:
+            unpriced[exp.name] = str(err)
+    return (count(priced) if priced else None), unpriced
