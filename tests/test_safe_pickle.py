@@ -64,6 +64,14 @@ def _short_buffer() -> bytes:
     return data.replace(b"\x04K\x85", b"\x04M\x00\x10\x85") if b"\x04K\x85" in data else data.replace(b"K\x04\x85", b"M\x00\x10\x85")
 
 
+def _subclass() -> bytes:
+    """An array pickled as NumPy's matrix subclass (crafted from an ndarray's pickle: making an
+    np.matrix itself raises NumPy's PendingDeprecationWarning)."""
+    data = pickle.dumps(np.array([[1.0]]), protocol=2)
+    assert b"cnumpy\nndarray\n" in data
+    return data.replace(b"cnumpy\nndarray\n", b"cnumpy\nmatrix\n")
+
+
 @pytest.mark.parametrize(
     ("data", "error", "match"),
     [
@@ -71,7 +79,7 @@ def _short_buffer() -> bytes:
         (pickle.dumps(np.zeros(2, dtype=[("a", "<i4")]), protocol=2), ValueError, "structured dtypes are not read"),
         (_object_over_bytes(), ValueError, "structured dtypes are not read"),
         (_short_buffer(), ValueError, r"needs \d+ bytes, the pickle has 32"),
-        (pickle.dumps(np.matrix([[1.0]]), protocol=2), DisallowedGlobal, r"numpy\.(matrixlib\.defmatrix\.)?matrix, which is not allowed"),
+        (_subclass(), DisallowedGlobal, r"numpy\.(matrixlib\.defmatrix\.)?matrix, which is not allowed"),
         (pickle.dumps(print, protocol=2), DisallowedGlobal, r"(__builtin__|builtins)\.print, which is not allowed"),
         (b"\x80\x02]q\x00(K\x01", ValueError, "truncated or corrupt"),
     ],
