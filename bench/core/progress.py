@@ -144,8 +144,7 @@ def _countable_work(
     try:
         return count(experiments), {}
     except NotGenerated:
-        pass
-    priced, unpriced = [], {}
+        priced, unpriced = [], {}
     for exp in experiments:
         try:
             count([exp])
