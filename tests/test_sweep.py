@@ -285,7 +285,8 @@ def test_table_mean_and_std_over_seeds(tmp_path: Path) -> None:
     """Constructed records: the table is their mean ± sample std, best measured value in bold."""
     exp, profile = get_experiment("ablation_d"), SWEEP_PROFILES["smoke"]
     store = RunStore(tmp_path)
-    values = {"d=2": (6.0, 8.0), "d=4": (5.0, 5.5), "d=6": (7.0, 7.0)}
+    # d=6 deterministic: its seeds differ by one float rounding, as a per-sample sum in another order does
+    values = {"d=2": (6.0, 8.0), "d=4": (5.0, 5.5), "d=6": (7.0, float(np.nextafter(7.0, 8.0)))}
     for spec in exp.specs(profile, 2):
         if spec.name not in values:  # the oracle row stays "not run"
             continue
@@ -303,12 +304,13 @@ def test_table_mean_and_std_over_seeds(tmp_path: Path) -> None:
     df = build_table(exp, profile, 2, store).set_index("row")
     assert df.loc["d=2", "contactpose_joint_unaligned_mm"] == pytest.approx(7.0)
     assert df.loc["d=2", "contactpose_joint_unaligned_mm_std"] == pytest.approx(np.std([6.0, 8.0], ddof=1))
+    assert df.loc["d=6", "contactpose_joint_unaligned_mm_std"] == 0.0  # not 6e-16: no "7.000 ± 0.000"
     assert df.loc["d=4", "contactpose_joint_unaligned_mm_paper"] == pytest.approx(5.878)
     assert np.isnan(df.loc["d=4", "ho3d_joint_mm"])
     tex, _ = latex(exp, df.reset_index(), profile, 2)
     # means at their standard error's first digit: d=4 (5.0, 5.5): se 0.25 -> 5.2; d=2 (6, 8): se 1 -> 7
     assert r"$d=4$ & \textbf{5.2} (\textbf{5.878})" in tex and r"$d=2$ & 7 (5.959)" in tex
-    # d=6 deterministic (7.0, 7.0): the paper's 3 decimals, no "± 0"; compared at the group's coarsest precision
+    # d=6 deterministic: the paper's 3 decimals, no "± 0"; compared at the group's coarsest precision
     assert r"$d=6$ & 7.000 (5.911)" in tex and r"\pm$ 0" not in tex
 
 

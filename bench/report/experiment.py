@@ -39,11 +39,21 @@ def _values(records: list[RunRecord], metric: str) -> np.ndarray:
 Overrides = Mapping[str, Any] | None  # key -> value overrides of the runs (bench.core.run_config)
 
 
+FLOAT_AGREEMENT = 1e-12  # relative: seeds closer than this are one value in float64 sums
+
+
 def _cell(values: np.ndarray) -> tuple[float, float, int]:
+    """Mean, std over seeds (NaN for one) and the seed count of the finite `values`. Seeds that agree
+    to float rounding (a deterministic row whose per-sample sum ran in another order) have a std of 0,
+    so that the tables print the row as deterministic rather than "3.140 ± 0.000"."""
     values = values[np.isfinite(values)]
     if not len(values):
         return np.nan, np.nan, 0
-    return float(values.mean()), float(values.std(ddof=1)) if len(values) > 1 else np.nan, len(values)
+    mean = float(values.mean())
+    if len(values) == 1:
+        return mean, np.nan, 1
+    agree = np.allclose(values, mean, rtol=FLOAT_AGREEMENT, atol=0.0)
+    return mean, 0.0 if agree else float(values.std(ddof=1)), len(values)
 
 
 def records(exp: Experiment, profile: SweepProfile, seeds: int, store: RunStore, overrides: Overrides = None) -> dict[str, list[RunRecord]]:
