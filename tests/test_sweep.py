@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import logging
 import shutil
 from pathlib import Path
 from types import SimpleNamespace
@@ -346,7 +347,7 @@ def test_the_same_model_is_trained_once_across_experiments() -> None:
 
 
 @pytest.mark.slow
-def test_semi_supervised_sweep_end_to_end(tmp_path: Path) -> None:
+def test_semi_supervised_sweep_end_to_end(tmp_path: Path, caplog: pytest.LogCaptureFixture) -> None:
     """Table 2 at smoke size: three trained rows, the input row, Liu et al. as published only; the
     S2Contact run records its pseudo-label counts per epoch and exports its accepted labels."""
     from bench.core.runner import semi_dir
@@ -385,6 +386,13 @@ def test_semi_supervised_sweep_end_to_end(tmp_path: Path) -> None:
 
     png = plot_qualitative(tmp_path, "ho3d", SWEEP_PROFILES["smoke"]).read_bytes()  # the runs' own checkpoints
     assert png[:8] == b"\x89PNG\r\n\x1a\n" and len(png) > 20_000
+    # a record whose network is gone (made on another machine): the figure draws the others and names it
+    from bench.core.runner import trained_checkpoint
+
+    trained_checkpoint(tmp_path, specs["ContactOpt"]).unlink()
+    with caplog.at_level(logging.WARNING, logger="bench.report.plots"):
+        assert plot_qualitative(tmp_path, "ho3d", SWEEP_PROFILES["smoke"]).read_bytes() != png
+    assert "qualitative_ho3d: left out ContactOpt: no network under" in caplog.text
     # Table 3's semi-supervised row and Table 5's w/ semi reuse Table 2's semi-supervised model
     quick = SWEEP_PROFILES["quick"]
     s2 = {s.name: s for s in exp.specs(quick, 1)}["S2Contact"]

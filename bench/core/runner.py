@@ -65,6 +65,11 @@ def semi_dir(out: Path, spec: RunSpec) -> Path:
     return model_dir(out, spec) / f"semi-{_digest(key)}"
 
 
+def trained_checkpoint(out: Path, spec: RunSpec) -> Path:
+    """The checkpoint of a trained run's last stage (semi-supervised if any) under `out`."""
+    return (semi_dir(out, spec) if spec.config.semi is not None else model_dir(out, spec)) / CHECKPOINT
+
+
 def trained_model(out: Path, spec: RunSpec) -> torch.nn.Module:
     """The run's network as it was evaluated: its last stage's checkpoint (semi-supervised if any)."""
     cfg = spec.config
@@ -72,8 +77,7 @@ def trained_model(out: Path, spec: RunSpec) -> torch.nn.Module:
         raise ValueError(f"run {spec.run_id} is the oracle: it has no network")
     model = build_contact_model(cfg.backbone, **cfg.model)
     if cfg.train is not None:
-        folder = semi_dir(out, spec) if cfg.semi is not None else model_dir(out, spec)
-        load_weights(model, folder / CHECKPOINT)
+        load_weights(model, trained_checkpoint(out, spec))
     return model.eval()
 
 

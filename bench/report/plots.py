@@ -264,7 +264,7 @@ def plot_qualitative(out: Path, experiment: str, profile: SweepProfile, frames: 
     import torch
 
     from backbones.ops import knn
-    from bench.core.runner import trained_model
+    from bench.core.runner import trained_checkpoint, trained_model
     from s2contact.data.batch import hand_faces
     from s2contact.data.show import HAND_COLOR, INPUT_COLOR, OBJECT_COLOR, contact_colormap, draw_contact, draw_mesh, frame_axes
     from s2contact.refine.pipeline import predict_and_refine
@@ -272,6 +272,16 @@ def plot_qualitative(out: Path, experiment: str, profile: SweepProfile, frames: 
 
     exp, store = get_experiment(experiment), RunStore(out / "runs")
     specs = [s for s in exp.specs(profile, 1) if s.config.train is not None and store.has(s)]
+    # a record outlives its git-ignored network (made on another machine): draw the others and say so
+    missing = [s for s in specs if not trained_checkpoint(out, s).is_file()]
+    if missing:
+        log.warning(
+            "qualitative_%s: left out %s: no network under %s (the records stay; retraining the row writes it again)",
+            experiment,
+            ", ".join(s.name for s in missing),
+            out / "models",
+        )
+        specs = [s for s in specs if s not in missing]
     if not specs:
         return None
     first = specs[0].config
@@ -332,7 +342,8 @@ def plot_qualitative(out: Path, experiment: str, profile: SweepProfile, frames: 
         for n, c in (("refined / true hand", HAND_COLOR), ("input hand", INPUT_COLOR), ("object", OBJECT_COLOR))
     ]
     fig.legend(handles=handles, loc="lower center", ncol=3, frameon=False, bbox_to_anchor=(0.45, -0.04))
-    fig.suptitle(f"{experiment}: {dataset} {split}, profile {profile.name}", y=1.03, fontsize=8)
+    absent = f" (no network for {', '.join(s.name for s in missing)})" if missing else ""
+    fig.suptitle(f"{experiment}: {dataset} {split}, profile {profile.name}{absent}", y=1.03, fontsize=8)
     return save_figure(fig, out / "figures" / f"qualitative_{experiment}.png", _provenance(profile, 1, [store.read(s) for s in specs]))
 
 
