@@ -390,9 +390,17 @@ def test_semi_supervised_sweep_end_to_end(tmp_path: Path, caplog: pytest.LogCapt
     from bench.core.runner import trained_checkpoint
 
     trained_checkpoint(tmp_path, specs["ContactOpt"]).unlink()
+    logging.getLogger().addHandler(caplog.handler)  # sweep.main's logging set-up replaced the root's handlers
     with caplog.at_level(logging.WARNING, logger="bench.report.plots"):
         assert plot_qualitative(tmp_path, "ho3d", SWEEP_PROFILES["smoke"]).read_bytes() != png
     assert "qualitative_ho3d: left out ContactOpt: no network under" in caplog.text
+    # and one whose network was trained again to other weights than those its record evaluated
+    path = store.path(specs["S2Contact"])
+    path.write_text(path.read_text().replace(record.extra.weights, "0" * 40))
+    with caplog.at_level(logging.WARNING, logger="bench.report.plots"):
+        plot_qualitative(tmp_path, "ho3d", SWEEP_PROFILES["smoke"])
+    assert "qualitative_ho3d: left out S2Contact: its network is not the one its record evaluated" in caplog.text
+    logging.getLogger().removeHandler(caplog.handler)
     # Table 3's semi-supervised row and Table 5's w/ semi reuse Table 2's semi-supervised model
     quick = SWEEP_PROFILES["quick"]
     s2 = {s.name: s for s in exp.specs(quick, 1)}["S2Contact"]

@@ -41,7 +41,7 @@ def _shared() -> dict[str, tuple[str, dict[str, Any]]]:
                 "default": "quick",
                 "choices": sorted(SWEEP_PROFILES),
                 "help": "sweep profile: smoke (CI), quick (minutes), converged (trained where data and steps stop paying), "
-                "converged-quick (the committed records, until converged replaces them), paper",
+                "converged-quick (the tables before issue 26's regeneration), paper",
             },
         ),
         "world": (

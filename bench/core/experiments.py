@@ -4,7 +4,7 @@ A run is one (model variant, training, evaluation, seed); its config is plain JS
 store hashes it). Sizes come from a sweep profile (`SWEEP_PROFILES`): `smoke` for CI (seconds), `quick`
 for the README's main job (minutes on 2 cores), `converged` for the committed tables (trained on
 the paper-size world where more data and steps stop paying, the paper's refinement),
-`converged-quick` for the committed records until `converged` replaces them, `paper` for the
+`converged-quick` for the tables before issue 26's regeneration at `converged`, `paper` for the
 paper's settings. A variant with
 `semi` set is pre-trained like the others, then trained semi-supervised (`s2contact.train.semi`) with the
 profile's `SemiConfig` plus the variant's overrides (e.g. a filter switched off) on the unlabelled

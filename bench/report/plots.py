@@ -268,20 +268,21 @@ def plot_qualitative(out: Path, experiment: str, profile: SweepProfile, frames: 
     from s2contact.data.batch import hand_faces
     from s2contact.data.show import HAND_COLOR, INPUT_COLOR, OBJECT_COLOR, contact_colormap, draw_contact, draw_mesh, frame_axes
     from s2contact.refine.pipeline import predict_and_refine
+    from s2contact.train.pseudo import weights_digest
     from s2contact.util.seeding import seed_for
 
     exp, store = get_experiment(experiment), RunStore(out / "runs")
     specs = [s for s in exp.specs(profile, 1) if s.config.train is not None and store.has(s)]
     # a record outlives its git-ignored network (made on another machine): draw the others and say so
     missing = [s for s in specs if not trained_checkpoint(out, s).is_file()]
-    if missing:
-        log.warning(
-            "qualitative_%s: left out %s: no network under %s (the records stay; retraining the row writes it again)",
-            experiment,
-            ", ".join(s.name for s in missing),
-            out / "models",
-        )
-        specs = [s for s in specs if s not in missing]
+    models = {s.run_id: trained_model(out, s) for s in specs if s not in missing}
+    # a network trained again must be the one evaluated (its digest is in the record)
+    differ = [s for s in specs if s.run_id in models and store.read(s).extra.weights not in (None, weights_digest(models[s.run_id]))]
+    for left, why in ((missing, f"no network under {out / 'models'}"), (differ, "its network is not the one its record evaluated")):
+        if left:
+            log.warning("qualitative_%s: left out %s: %s", experiment, ", ".join(s.name for s in left), why)
+    missing += differ
+    specs = [s for s in specs if s not in missing]
     if not specs:
         return None
     first = specs[0].config
@@ -298,7 +299,7 @@ def plot_qualitative(out: Path, experiment: str, profile: SweepProfile, frames: 
         g = torch.Generator().manual_seed(seed_for("qualitative", spec.seed))
         results.append(
             predict_and_refine(
-                trained_model(out, spec),
+                models[spec.run_id],
                 samples,
                 cfg.batch_config(),
                 cfg.refine,
