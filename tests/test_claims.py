@@ -518,6 +518,10 @@ def test_claims_latex_prints_minus_signs_and_no_negative_zero() -> None:
     assert r"{\raggedright ContactPose joint error, PA (mm)}" in tex and "contactpose_joint" not in tex  # a name, not the key
     on_paper = claims_tex.latex(df.assign(paper="1 vs 2"), "On the paper", "claims_paper", measured=False)
     assert r"\renewcommand{\thetable}{P1}" in on_paper  # both reports fit one document without two "Table C1"
+    # why a claim is not testable names files and keys wider than its column: they break at underscores
+    untestable = row | {"status": NOT_TESTABLE, "effect": np.nan, "why": "mac_gb at 0 d in cost_mac_by_d.csv"}
+    tex = claims_tex.latex(pd.DataFrame([untestable]), "Claims", "claims", measured=True)
+    assert r"mac\_\allowbreak{}gb at 0 d in cost\_\allowbreak{}mac\_\allowbreak{}by\_\allowbreak{}d.csv" in tex
 
 
 def test_bootstrap_resamples_each_objects_frames_among_themselves() -> None:

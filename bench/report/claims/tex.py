@@ -79,7 +79,8 @@ def _cells(r: pd.Series, measured: bool, widths: tuple[str, ...]) -> list[str]:
         latex_escape(r["status"]),
     ]
     if pd.isna(r["effect"]):
-        return [*cells, rf"\multicolumn{{2}}{{l}}{{{_wrap(latex_escape(r['why']), WHY_WIDTH)}}}"]
+        why = latex_escape(r["why"]).replace(r"\_", r"\_\allowbreak{}")  # a file or key name breaks at its underscores
+        return [*cells, rf"\multicolumn{{2}}{{l}}{{{_wrap(why, WHY_WIDTH)}}}"]
     if measured:
         k = _digits(r)
         effect = f"{_number(r['effect'], k)} [{_number(r['low'], k)}, {_number(r['high'], k)}]"
