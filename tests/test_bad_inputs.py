@@ -307,7 +307,7 @@ def store_with(tmp: Path, edit: Callable[[Path], None]) -> Path:
     return tmp / "st"
 
 
-RECORD = "d2-s0-8c0c1cddbe.json"
+RECORD = "d2-s0-d5ebf6a735.json"
 
 
 def record_edit(change: Callable[[dict], None]) -> Callable[[Path], None]:

@@ -203,7 +203,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument(
         "--teacher",
         metavar="RUN",
-        help="a trained run of the store (e.g. ho3d/GCN-Contact-w-o-semi-s0-c7bb6b54a7): "
+        help="a trained run of the store (e.g. ho3d/GCN-Contact-w-o-semi-s0-2dfbd6ae77): "
         "refine towards its predicted contact, as the semi-supervised stage's first labelling pass does",
     )
     ap.add_argument(

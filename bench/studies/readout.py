@@ -126,7 +126,7 @@ def main(argv: list[str] | None = None) -> int:
         formatter_class=HelpFormatter,
         parents=[shared_parser("out", "store")],
     )
-    ap.add_argument("run", help="a run id of the store, e.g. contactpose/GCN-Contact-s0-b3c8cbc8eb")
+    ap.add_argument("run", help="a run id of the store, e.g. contactpose/GCN-Contact-s0-2f5d2f672d")
     ap.add_argument("--set", default="perturbed", help="one of the run's evaluation sets")
     ap.add_argument("--samples", type=positive_int, default=None, help="the first N samples of the set (default: all)")
     ap.add_argument("--fit-samples", type=positive_int, default=64, help="training samples the threshold is fitted on")
