@@ -1217,7 +1217,7 @@ CASES: list[tuple[str, Callable[[Path], object], type[Exception], str]] = [
             "--out",
             str(t),
             "--profile",
-            "converged-quick",  # the committed records
+            "converged",  # the committed records
             "--seeds",
             "3",
         ),

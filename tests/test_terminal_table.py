@@ -19,7 +19,7 @@ def test_the_printed_table_fits_the_terminal_and_wide_shows_every_column(name: s
     """On the committed records (the widest cells: mean±std, reference and paper), every line fits
     100 characters; the columns left out are named, and ``width=None`` shows them all."""
     exp = EXPERIMENTS[name]
-    df = build_table(exp, SWEEP_PROFILES["converged-quick"], 3, RunStore(RESULTS / "runs"))
+    df = build_table(exp, SWEEP_PROFILES["converged"], 3, RunStore(RESULTS / "runs"))
     reference = pd.read_csv(RESULTS / f"{exp.table}.csv")
     narrow, wide = text_table(exp, df, reference), text_table(exp, df, reference, width=None)
     assert max(map(len, narrow.splitlines())) <= TERMINAL_WIDTH
