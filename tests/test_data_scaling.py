@@ -128,6 +128,27 @@ def test_a_smoke_study_writes_one_row_per_probe_and_reads_finished_runs_back(tmp
     pd.testing.assert_frame_equal(pd.read_csv(root / "data_scaling.csv"), df)
 
 
+def test_a_study_of_one_more_size_keeps_the_earlier_runs_of_the_same_settings_only(tmp_path: Path, capsys) -> None:
+    """A second study adds its size to the CSV beside the first's finished run; a study with other
+    settings (fewer steps) hashes to other folders and writes its own rows alone."""
+    one = [*ARGV, "--seeds", "1", "--out", str(tmp_path)]
+    root = tmp_path / "data_scaling" / "smoke-smoke-v2"
+    assert data_scaling.main([*one, "--grasps", "1"]) == 0
+    assert "kept" not in capsys.readouterr().out
+    assert data_scaling.main([*one, "--grasps", "all"]) == 0
+    df = pd.read_csv(root / "data_scaling.csv")
+    assert sorted(set(zip(df["train_grasps"], df["step"]))) == [(1, 2), (1, 4), (2, 2), (2, 4)]
+    assert set(df["seed"]) == {0}
+    out = capsys.readouterr().out
+    assert "kept 1 finished runs of earlier studies with these settings: pointnet-train_grasps1-s0-" in out
+    assert "pointnet N=1: NLL/chance" in out and "pointnet N=2: NLL/chance" in out
+    assert data_scaling.main([*one, "--grasps", "all", "--steps", "2"]) == 0
+    df = pd.read_csv(root / "data_scaling.csv")
+    assert set(df["train_grasps"]) == {2} and set(df["step"]) == {2}
+    assert "kept" not in capsys.readouterr().out
+    assert len(list(root.glob("pointnet-train_grasps2-s0-*"))) == 2  # the 4-step run stays on disk
+
+
 def test_a_size_beyond_the_pool_is_refused_in_one_line(tmp_path: Path, capsys) -> None:
     with pytest.raises(SystemExit) as exit_:
         data_scaling.main([*ARGV, "--grasps", "1,3", "--out", str(tmp_path)])

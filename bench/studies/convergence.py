@@ -97,6 +97,37 @@ def describe(ds: SampleDataset) -> dict[str, object]:
     return {"name": ds.name, "split": ds.split, "samples": len(ds)}
 
 
+def run_folder(
+    backbone: str,
+    seed: int,
+    cfg: TrainConfig,
+    eval_cfg: EvalConfig,
+    train: SampleDataset,
+    val: SampleDataset,
+    probe_set: SampleDataset,
+    root: Path,
+    key: Mapping[str, object],
+    tags: Mapping[str, object] | None = None,
+    val_objective: SupervisedObjective | None = None,
+) -> Path:
+    """The folder under `root` that `run_one` trains these settings in: named by the backbone, the
+    `tags`, the seed and a hash of everything else (training and refinement configs, the sets,
+    `key`), so two folders hold the same settings exactly when their names are equal."""
+    tags = dict(tags or {})
+    ident = {
+        "backbone": backbone,
+        "seed": seed,
+        "train": asdict(cfg),
+        "eval": asdict(eval_cfg),
+        "sets": {"train": describe(train), "val": describe(val), "probe": describe(probe_set)},
+        "val_weights": None if val_objective is None else val_objective.weights.tolist(),
+        **key,
+        **tags,
+    }
+    digest = hashlib.sha1(json.dumps(ident, sort_keys=True, default=str).encode()).hexdigest()[:10]
+    return root / "-".join([backbone, *(f"{k}{v}" for k, v in tags.items()), f"s{seed}", digest])
+
+
 def run_one(
     backbone: str,
     seed: int,
@@ -114,25 +145,13 @@ def run_one(
     """Train `backbone` on `train` with `cfg` in chunks of ``cfg.max_steps_per_epoch`` steps (class
     weights from `train`); after each chunk, validate on `val` (with `val_objective`, default the
     training one) and refine `probe_set` with `eval_cfg`. One row per chunk, `tags` as columns after
-    the backbone. It trains in a folder under `root` named by a hash of all of these and `key` (what
-    else names the sets: data profile, world, selection), so an interrupted run resumes from its
-    checkpoint and a finished one is read back, not retrained."""
+    the backbone. It trains in its `run_folder`, so an interrupted run resumes from its checkpoint
+    and a finished one is read back, not retrained."""
     tags = dict(tags or {})
-    ident = {
-        "backbone": backbone,
-        "seed": seed,
-        "train": asdict(cfg),
-        "eval": asdict(eval_cfg),
-        "sets": {"train": describe(train), "val": describe(val), "probe": describe(probe_set)},
-        "val_weights": None if val_objective is None else val_objective.weights.tolist(),
-        **key,
-        **tags,
-    }
-    digest = hashlib.sha1(json.dumps(ident, sort_keys=True, default=str).encode()).hexdigest()[:10]
-    folder = root / "-".join([backbone, *(f"{k}{v}" for k, v in tags.items()), f"s{seed}", digest])
+    folder = run_folder(backbone, seed, cfg, eval_cfg, train, val, probe_set, root, key, tags, val_objective)
     done = folder / "rows.json"
     if done.is_file():
-        return _finished_rows(done)
+        return finished_rows(done)
     folder.mkdir(parents=True, exist_ok=True)
     torch.manual_seed(seed)
     model = build_contact_model(backbone)
@@ -171,7 +190,7 @@ def run_one(
     return rows
 
 
-def _finished_rows(done: Path) -> list[dict]:
+def finished_rows(done: Path) -> list[dict]:
     """The rows a finished run kept in `done`; `LoaderError` naming the file when they are not a
     list of rows (a hand edit, a foreign file), which is deleted to run it again."""
     try:

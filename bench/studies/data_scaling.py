@@ -16,15 +16,17 @@ Writes ``<out>/data_scaling/<profile>-<data>-<world>/data_scaling.csv`` (one row
 NLL is within ``--tolerance`` of chance of the largest N's (where more data stops paying) and,
 per N, the step after which the NLL never improves by more than that (`convergence.plateau_step`).
 Every (backbone, N, seed) trains in its own folder, so an interrupted study resumes and a finished
-one is read back.
+one is read back. The CSV also keeps the finished runs of earlier studies in the same folder that
+trained with the same settings (`earlier_runs`): a study of one more backbone or size adds to it.
 """
 
 from __future__ import annotations
 
 import argparse
 import logging
+import re
 import sys
-from collections.abc import Collection, Sequence
+from collections.abc import Callable, Collection, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -36,7 +38,7 @@ from bench.core.cli import shared_parser
 from bench.core.experiments import EVAL_SETS, TRAIN_SET
 from bench.core.store import git_commit, short_commit
 from bench.report.plots import save_figure
-from bench.studies.convergence import add_training_arguments, plateau_step, run_one, training_setup
+from bench.studies.convergence import add_training_arguments, finished_rows, plateau_step, run_folder, run_one, training_setup
 from s2contact.data import DATA_PROFILES, SpreadSamples, build_dataset
 from s2contact.data.grasp_folder import GraspFolder, PerturbedGraspDataset
 from s2contact.data.registry import SampleSubset
@@ -47,6 +49,7 @@ from s2contact.util.io import write_text_atomic
 
 log = logging.getLogger(__name__)
 ALL = "all"  # in --grasps: every training grasp outside the validation participants
+RUN_NAME = re.compile(r"(?P<backbone>\w+)-train_grasps(?P<n>\d+)-s(?P<seed>\d+)-[0-9a-f]{10}")  # `run_folder`'s names here
 
 
 @dataclass(frozen=True)
@@ -117,6 +120,22 @@ def data_plateau(sizes: Sequence[int], final_nll: Sequence[float], tolerance: fl
     `tolerance` of the largest size's: past it, more data stops paying."""
     values = np.asarray(final_nll, dtype=float)
     return int(next(n for n, v in zip(sizes, values) if v <= values[-1] + tolerance))
+
+
+def earlier_runs(root: Path, covered: Collection[tuple[str, int, int]], folder_for: Callable[[str, int, int], Path | None]) -> list[Path]:
+    """The finished run folders under `root` that this study did not name (`covered`: its
+    (backbone, N, seed)) but that trained with its settings: a folder counts when its name is
+    `folder_for(backbone, N, seed)`, the folder these settings give (None: N is not a size of this
+    pool). A run with other settings (steps, probes, overrides) hashes to another name and stays out."""
+    found = []
+    for folder in sorted(root.iterdir() if root.is_dir() else ()):
+        m = RUN_NAME.fullmatch(folder.name)
+        if m is None or not (folder / "rows.json").is_file():
+            continue
+        run = (m["backbone"], int(m["n"]), int(m["seed"]))
+        if run not in covered and folder_for(*run) == folder:
+            found.append(folder)
+    return found
 
 
 def plot(df: pd.DataFrame, path: Path, provenance: str) -> Path:
@@ -221,11 +240,24 @@ def main(argv: list[str] | None = None) -> int:
                 rows += run_one(
                     backbone, seed, cfg, profile.eval, train, val, probe_set, root, device, key, {"train_grasps": n}, val_objective
                 )
+
+    def folder_for(backbone: str, n: int, seed: int) -> Path | None:
+        if n > len(split.pool):
+            return None
+        train = grasp_samples(perturbed, split.pool[:n])
+        return run_folder(backbone, seed, cfg, profile.eval, train, val, probe_set, root, key, {"train_grasps": n}, val_objective)
+
+    covered = {(b, n, seed) for b in backbones for n in sizes for seed in range(args.seeds)}
+    earlier = earlier_runs(root, covered, folder_for)
+    for folder in earlier:
+        rows += finished_rows(folder / "rows.json")
     df = pd.DataFrame(rows)
     write_text_atomic(root / "data_scaling.csv", df.to_csv(index=False))
     command = "python -m bench.studies.data_scaling " + " ".join(sys.argv[1:] if argv is None else argv)
     plot(df, root / "figures" / "data_scaling.png", f"{command}; commit {short_commit(git_commit())}")
     print("\n".join(summary(df, args.tolerance)))
+    if earlier:
+        print(f"kept {len(earlier)} finished runs of earlier studies with these settings: {', '.join(f.name for f in earlier)}")
     print(f"wrote {root / 'data_scaling.csv'} and {root / 'figures' / 'data_scaling.png'}")
     return 0
 
