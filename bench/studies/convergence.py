@@ -26,7 +26,7 @@ import logging
 import math
 import sys
 from collections.abc import Mapping, Sequence
-from dataclasses import asdict, replace
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 
 import matplotlib.pyplot as plt
@@ -97,79 +97,69 @@ def describe(ds: SampleDataset) -> dict[str, object]:
     return {"name": ds.name, "split": ds.split, "samples": len(ds)}
 
 
-def run_folder(
-    backbone: str,
-    seed: int,
-    cfg: TrainConfig,
-    eval_cfg: EvalConfig,
-    train: SampleDataset,
-    val: SampleDataset,
-    probe_set: SampleDataset,
-    root: Path,
-    key: Mapping[str, object],
-    tags: Mapping[str, object] | None = None,
-    val_objective: SupervisedObjective | None = None,
-) -> Path:
-    """The folder under `root` that `run_one` trains these settings in: named by the backbone, the
-    `tags`, the seed and a hash of everything else (training and refinement configs, the sets,
-    `key`), so two folders hold the same settings exactly when their names are equal."""
-    tags = dict(tags or {})
-    ident = {
-        "backbone": backbone,
-        "seed": seed,
-        "train": asdict(cfg),
-        "eval": asdict(eval_cfg),
-        "sets": {"train": describe(train), "val": describe(val), "probe": describe(probe_set)},
-        "val_weights": None if val_objective is None else val_objective.weights.tolist(),
-        **key,
-        **tags,
-    }
-    digest = hashlib.sha1(json.dumps(ident, sort_keys=True, default=str).encode()).hexdigest()[:10]
-    return root / "-".join([backbone, *(f"{k}{v}" for k, v in tags.items()), f"s{seed}", digest])
+@dataclass(frozen=True, eq=False)
+class StudyRun:
+    """One training of a study: `backbone` at `seed` trained on `train` with `cfg`, validated on
+    `val` (with `val_objective`, default the training one) and probed by refining `probe_set` with
+    `eval_cfg`; `key` names what else selects the sets (data profile, world, selection), `tags` are
+    the study's own columns (e.g. ``{"train_grasps": 400}``)."""
+
+    backbone: str
+    seed: int
+    cfg: TrainConfig
+    eval_cfg: EvalConfig
+    train: SampleDataset
+    val: SampleDataset
+    probe_set: SampleDataset
+    key: Mapping[str, object]
+    tags: Mapping[str, object] = field(default_factory=dict)
+    val_objective: SupervisedObjective | None = None
+
+    def folder(self, root: Path) -> Path:
+        """Where under `root` it trains: named by the backbone, the tags, the seed and a hash of
+        everything else, so two folders hold the same settings exactly when their names are equal."""
+        ident = {
+            "backbone": self.backbone,
+            "seed": self.seed,
+            "train": asdict(self.cfg),
+            "eval": asdict(self.eval_cfg),
+            "sets": {"train": describe(self.train), "val": describe(self.val), "probe": describe(self.probe_set)},
+            "val_weights": None if self.val_objective is None else self.val_objective.weights.tolist(),
+            **self.key,
+            **self.tags,
+        }
+        digest = hashlib.sha1(json.dumps(ident, sort_keys=True, default=str).encode()).hexdigest()[:10]
+        return root / "-".join([self.backbone, *(f"{k}{v}" for k, v in self.tags.items()), f"s{self.seed}", digest])
 
 
-def run_one(
-    backbone: str,
-    seed: int,
-    cfg: TrainConfig,
-    eval_cfg: EvalConfig,
-    train: SampleDataset,
-    val: SampleDataset,
-    probe_set: SampleDataset,
-    root: Path,
-    device: torch.device,
-    key: Mapping[str, object],
-    tags: Mapping[str, object] | None = None,
-    val_objective: SupervisedObjective | None = None,
-) -> list[dict]:
-    """Train `backbone` on `train` with `cfg` in chunks of ``cfg.max_steps_per_epoch`` steps (class
-    weights from `train`); after each chunk, validate on `val` (with `val_objective`, default the
-    training one) and refine `probe_set` with `eval_cfg`. One row per chunk, `tags` as columns after
-    the backbone. It trains in its `run_folder`, so an interrupted run resumes from its checkpoint
-    and a finished one is read back, not retrained."""
-    tags = dict(tags or {})
-    folder = run_folder(backbone, seed, cfg, eval_cfg, train, val, probe_set, root, key, tags, val_objective)
+def run_one(run: StudyRun, root: Path, device: torch.device) -> list[dict]:
+    """Train `run` in chunks of ``cfg.max_steps_per_epoch`` steps (class weights from its training
+    set), validating and refining its probe set after each: one row per chunk, its tags as columns
+    after the backbone. It trains in ``run.folder(root)``, so an interrupted run resumes from its
+    checkpoint and a finished one is read back, not retrained."""
+    cfg, seed = run.cfg, run.seed
+    folder = run.folder(root)
     done = folder / "rows.json"
     if done.is_file():
         return finished_rows(done)
     folder.mkdir(parents=True, exist_ok=True)
     torch.manual_seed(seed)
-    model = build_contact_model(backbone)
+    model = build_contact_model(run.backbone)
 
     def probe(net: torch.nn.Module, epoch: int) -> dict[str, float]:
-        m = evaluate(net, probe_set, eval_cfg, device, seed).metrics
+        m = evaluate(net, run.probe_set, run.eval_cfg, device, seed).metrics
         net.train()
         return {k: m[k] for k in ("joint_unaligned_mm", "joint_mm", "before_joint_unaligned_mm", "before_joint_mm")}
 
-    objective = SupervisedObjective.for_training_set(train, cfg)
-    result = Trainer(model, cfg, device, seed, folder).fit(in_chunks(train, cfg), objective, val, val_objective, probe=probe)
+    objective = SupervisedObjective.for_training_set(run.train, cfg)
+    result = Trainer(model, cfg, device, seed, folder).fit(in_chunks(run.train, cfg), objective, run.val, run.val_objective, probe=probe)
     rows = []
     for h in result.history:
         v = h.val
         rows.append(
             {
-                "backbone": backbone,
-                **tags,
+                "backbone": run.backbone,
+                **run.tags,
                 "seed": seed,
                 "step": (h.epoch + 1) * cfg.max_steps_per_epoch,
                 "train_loss": h.train["loss"],
@@ -277,7 +267,7 @@ def main(argv: list[str] | None = None) -> int:
     for backbone in backbones:
         for seed in range(args.seeds):
             log.info("%s seed %d: %d steps", backbone, seed, args.steps)
-            rows += run_one(backbone, seed, cfg, profile.eval, train, val, probe_set, root, device, key)
+            rows += run_one(StudyRun(backbone, seed, cfg, profile.eval, train, val, probe_set, key), root, device)
     df = pd.DataFrame(rows)
     write_text_atomic(root / "convergence.csv", df.to_csv(index=False))
     command = "python -m bench.studies.convergence " + " ".join(sys.argv[1:] if argv is None else argv)

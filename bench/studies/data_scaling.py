@@ -38,7 +38,7 @@ from bench.core.cli import shared_parser
 from bench.core.experiments import EVAL_SETS, TRAIN_SET
 from bench.core.store import git_commit, short_commit
 from bench.report.plots import save_figure
-from bench.studies.convergence import add_training_arguments, finished_rows, plateau_step, run_folder, run_one, training_setup
+from bench.studies.convergence import StudyRun, add_training_arguments, finished_rows, plateau_step, run_one, training_setup
 from s2contact.data import DATA_PROFILES, SpreadSamples, build_dataset
 from s2contact.data.grasp_folder import GraspFolder, PerturbedGraspDataset
 from s2contact.data.registry import SampleSubset
@@ -49,7 +49,7 @@ from s2contact.util.io import write_text_atomic
 
 log = logging.getLogger(__name__)
 ALL = "all"  # in --grasps: every training grasp outside the validation participants
-RUN_NAME = re.compile(r"(?P<backbone>\w+)-train_grasps(?P<n>\d+)-s(?P<seed>\d+)-[0-9a-f]{10}")  # `run_folder`'s names here
+RUN_NAME = re.compile(r"(?P<backbone>\w+)-train_grasps(?P<n>\d+)-s(?P<seed>\d+)-[0-9a-f]{10}")  # `StudyRun.folder`'s names here
 
 
 @dataclass(frozen=True)
@@ -231,22 +231,20 @@ def main(argv: list[str] | None = None) -> int:
     val_objective = SupervisedObjective.for_training_set(grasp_samples(perturbed, split.pool, 1), cfg)
     key = {"data": args.data_profile, "world": args.world, "val_participants": split.participants, "probe": probe_set.indices}
     log.info("validation: participants %s, %d grasps; pool %d grasps", split.participants, len(split.val), len(split.pool))
+
+    def study_run(backbone: str, n: int, seed: int) -> StudyRun:
+        train = grasp_samples(perturbed, split.pool[:n])
+        return StudyRun(backbone, seed, cfg, profile.eval, train, val, probe_set, key, {"train_grasps": n}, val_objective)
+
+    def folder_for(backbone: str, n: int, seed: int) -> Path | None:
+        return study_run(backbone, n, seed).folder(root) if n <= len(split.pool) else None
+
     rows = []
     for backbone in backbones:
         for n in sizes:
-            train = grasp_samples(perturbed, split.pool[:n])
             for seed in range(args.seeds):
                 log.info("%s N=%d seed %d: %d steps", backbone, n, seed, args.steps)
-                rows += run_one(
-                    backbone, seed, cfg, profile.eval, train, val, probe_set, root, device, key, {"train_grasps": n}, val_objective
-                )
-
-    def folder_for(backbone: str, n: int, seed: int) -> Path | None:
-        if n > len(split.pool):
-            return None
-        train = grasp_samples(perturbed, split.pool[:n])
-        return run_folder(backbone, seed, cfg, profile.eval, train, val, probe_set, root, key, {"train_grasps": n}, val_objective)
-
+                rows += run_one(study_run(backbone, n, seed), root, device)
     covered = {(b, n, seed) for b in backbones for n in sizes for seed in range(args.seeds)}
     earlier = earlier_runs(root, covered, folder_for)
     for folder in earlier:
