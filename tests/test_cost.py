@@ -19,7 +19,7 @@ from bench.cost.counting import MemoryAccessCounter, Workload, ceiling_share, co
 from bench.report import claims as paper_claims
 from bench.report.claims.cost import MAC_FLAT_TOLERANCE
 from s2contact.util.device import resolve_device
-from s2contact.util.io import write_bytes_atomic, write_dir_atomic, write_text_atomic
+from s2contact.util.io import read_csv_checked, write_bytes_atomic, write_dir_atomic, write_text_atomic
 from s2contact.util.runtime import cpu_kernels
 
 SMALL = Workload(batch=2, hand_points=50, object_points=100)
@@ -118,7 +118,7 @@ def test_cli_writes_tables(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -
         str(tmp_path),
     ]
     assert cost.main(argv) == 0
-    df = pd.read_csv(tmp_path / "cost.csv")
+    df = read_csv_checked(tmp_path / "cost.csv")
     assert list(df["model"]) == ["pointnet2", "gcn_contact", "dgcnn"]
     assert list(df["params"]) == [1_424_138, 587_658, 530_442]
     assert set(df["inputs"]) == {"random"}
@@ -229,6 +229,16 @@ def test_write_text_atomic_leaves_no_partial_file(tmp_path: Path) -> None:
     assert target.read_text() == "old"
     assert [p.name for p in tmp_path.iterdir()] == ["t.csv"]
     assert target.stat().st_mode & 0o044 == 0o044  # readable by group and others, unlike mkstemp's 0600
+
+
+def test_a_commit_that_reads_as_a_number_stays_text(tmp_path: Path) -> None:
+    """Commits such as 33501e513373 (digits, one e, digits) are floats to pandas (inf); the project's
+    reader keeps them, and the commits lists the tables write, as text."""
+    path = tmp_path / "t.csv"
+    write_text_atomic(path, "model,commit,commits,params\nx,33501e513373,1234e56 33501e513373,5\n")
+    df = read_csv_checked(path, ("commit",))
+    assert df["commit"].tolist() == ["33501e513373"] and df["commits"].tolist() == ["1234e56 33501e513373"]
+    assert df["params"].tolist() == [5]  # other columns keep their inferred types
 
 
 def test_write_dir_atomic_replaces_a_folder_whole(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:

@@ -155,15 +155,19 @@ def read_npy(path: str | os.PathLike[str], what: str, mmap: bool = True) -> np.n
         raise LoaderError(f"{path}: unreadable or truncated array ({err})") from err
 
 
+COMMIT_COLUMNS = ("commit", "commits")  # git hashes: text, though "33501e513373" parses as a float (inf)
+
+
 def read_csv_checked(path: str | os.PathLike[str], columns: tuple[str, ...] = ()) -> pd.DataFrame:
     """The table in the CSV `path`, with at least the `columns`; a `LoaderError` naming the file
-    when it cannot be read, is empty or lacks one (a stale file from an older command, say)."""
+    when it cannot be read, is empty or lacks one (a stale file from an older command, say). Its
+    `COMMIT_COLUMNS` are read as text."""
     import pandas as pd
 
     from s2contact.util.safe_pickle import LoaderError
 
     try:
-        df = pd.read_csv(path)
+        df = pd.read_csv(path, dtype=dict.fromkeys(COMMIT_COLUMNS, str))
     except (pd.errors.EmptyDataError, pd.errors.ParserError, UnicodeDecodeError) as err:
         raise LoaderError(f"{path}: not a readable CSV table ({' '.join(str(err).split())})") from err
     except OSError as err:
