@@ -281,8 +281,8 @@ def plot_qualitative(out: Path, experiment: str, profile: SweepProfile, frames: 
     for left, why in ((missing, f"no network under {out / 'models'}"), (differ, "its network is not the one its record evaluated")):
         if left:
             log.warning("qualitative_%s: left out %s: %s", experiment, ", ".join(s.name for s in left), why)
-    missing += differ
-    specs = [s for s in specs if s not in missing]
+    left_out = missing + differ
+    specs = [s for s in specs if s not in left_out]
     if not specs:
         return None
     first = specs[0].config
@@ -343,7 +343,7 @@ def plot_qualitative(out: Path, experiment: str, profile: SweepProfile, frames: 
         for n, c in (("refined / true hand", HAND_COLOR), ("input hand", INPUT_COLOR), ("object", OBJECT_COLOR))
     ]
     fig.legend(handles=handles, loc="lower center", ncol=3, frameon=False, bbox_to_anchor=(0.45, -0.04))
-    absent = f" (no network for {', '.join(s.name for s in missing)})" if missing else ""
+    absent = f" (left out: {', '.join(s.name for s in left_out)})" if left_out else ""
     fig.suptitle(f"{experiment}: {dataset} {split}, profile {profile.name}{absent}", y=1.03, fontsize=8)
     return save_figure(fig, out / "figures" / f"qualitative_{experiment}.png", _provenance(profile, 1, [store.read(s) for s in specs]))
 
