@@ -82,6 +82,21 @@ def test_a_smoke_study_writes_its_table_and_figure_and_reads_back_finished_runs(
     assert refused.value.code == 2 and f"{done}: not a readable list of rows" in capsys.readouterr().err
 
 
+def test_a_study_of_one_more_backbone_keeps_the_earlier_runs_of_the_same_settings_only(tmp_path: Path, capsys) -> None:
+    argv = ["--profile", "smoke", "--steps", "2", "--every", "1", "--probe-samples", "1", "--out", str(tmp_path), "-q"]
+    root = tmp_path / "convergence" / "smoke"
+    assert convergence.main([*argv, "--backbones", "pointnet"]) == 0
+    assert "kept" not in capsys.readouterr().out
+    assert convergence.main([*argv, "--backbones", "gcn_contact"]) == 0
+    df = pd.read_csv(root / "convergence.csv")
+    assert sorted(set(zip(df["backbone"], df["step"]))) == [("gcn_contact", 1), ("gcn_contact", 2), ("pointnet", 1), ("pointnet", 2)]
+    out = capsys.readouterr().out
+    assert "kept 1 finished runs of earlier studies with these settings: pointnet-s0-" in out and "pointnet: NLL/chance" in out
+    assert convergence.main([*argv, "--backbones", "gcn_contact", "--steps", "1"]) == 0  # other settings: its rows alone
+    df = pd.read_csv(root / "convergence.csv")
+    assert set(df["backbone"]) == {"gcn_contact"} and set(df["step"]) == {1}
+
+
 def test_bad_arguments_are_refused(tmp_path: Path) -> None:
     assert "--backbones: unknown backbone(s) nope; registered: pointnet" in refusal(
         convergence.main, ["--backbones", "nope", "--out", str(tmp_path)]

@@ -14,7 +14,8 @@ plateaus (the first chunk after which it never improves by more than ``--toleran
 grasps, validated on held-out participants.
 
 Every (backbone, seed) trains in its own folder with the trainer's checkpoint, so an interrupted
-study resumes where it stopped; a finished one is read back, not retrained.
+study resumes where it stopped; a finished one is read back, not retrained. The CSV also keeps the
+finished runs of earlier studies in the folder that trained with the same settings (`earlier_rows`).
 """
 
 from __future__ import annotations
@@ -24,8 +25,9 @@ import hashlib
 import json
 import logging
 import math
+import re
 import sys
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Collection, Mapping, Sequence
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 
@@ -52,6 +54,7 @@ from s2contact.util.io import write_text_atomic
 from s2contact.util.safe_pickle import LoaderError
 
 log = logging.getLogger(__name__)
+RUN_NAME = re.compile(r"(?P<backbone>\w+)-s(?P<seed>\d+)-[0-9a-f]{10}")  # `StudyRun.folder`'s names, no tags
 CHANCE_NLL = math.log(10)  # class-weighted NLL of a uniform prediction over the 10 bins, per term
 
 
@@ -180,6 +183,29 @@ def run_one(run: StudyRun, root: Path, device: torch.device) -> list[dict]:
     return rows
 
 
+def earlier_rows(root: Path, runs: Collection[StudyRun], run_for: Callable[[str], StudyRun | None]) -> tuple[list[dict], list[str]]:
+    """The rows and folder names of the finished runs under `root` that are not `runs` (this study's
+    own) but trained with its settings: `run_for(name)` is the run these settings give for the
+    backbone, tags and seed a folder's name spells (None: it spells none), and a folder counts when
+    that run's folder is it. A run with other settings (steps, probes, overrides) hashes to another
+    name and stays out, so a study of one more backbone or size adds to its CSV instead of replacing it."""
+    own = {run.folder(root) for run in runs}
+    rows, names = [], []
+    for folder in sorted(root.iterdir() if root.is_dir() else ()):
+        if folder in own or not (folder / "rows.json").is_file():
+            continue
+        run = run_for(folder.name)
+        if run is not None and run.folder(root) == folder:
+            rows += finished_rows(folder / "rows.json")
+            names.append(folder.name)
+    return rows, names
+
+
+def kept_line(names: Sequence[str]) -> str:
+    """What a study prints of the earlier runs its CSV keeps (`earlier_rows`)."""
+    return f"kept {len(names)} finished runs of earlier studies with these settings: {', '.join(names)}"
+
+
 def finished_rows(done: Path) -> list[dict]:
     """The rows a finished run kept in `done`; `LoaderError` naming the file when they are not a
     list of rows (a hand edit, a foreign file), which is deleted to run it again."""
@@ -263,12 +289,18 @@ def main(argv: list[str] | None = None) -> int:
     val = build_dataset(TRAIN_SET[0], VAL_SPLIT, profile=profile.data, world=args.world)
     probe_set = FirstSamples(build_dataset(perturbed.dataset, perturbed.split, profile=profile.data, world=args.world), args.probe_samples)
     key = {"data": profile.data, "world": args.world}
+
+    def run_for(name: str) -> StudyRun | None:
+        m = RUN_NAME.fullmatch(name)
+        return None if m is None else StudyRun(m["backbone"], int(m["seed"]), cfg, profile.eval, train, val, probe_set, key)
+
+    runs = [StudyRun(backbone, seed, cfg, profile.eval, train, val, probe_set, key) for backbone in backbones for seed in range(args.seeds)]
     rows = []
-    for backbone in backbones:
-        for seed in range(args.seeds):
-            log.info("%s seed %d: %d steps", backbone, seed, args.steps)
-            rows += run_one(StudyRun(backbone, seed, cfg, profile.eval, train, val, probe_set, key), root, device)
-    df = pd.DataFrame(rows)
+    for run in runs:
+        log.info("%s seed %d: %d steps", run.backbone, run.seed, args.steps)
+        rows += run_one(run, root, device)
+    kept, earlier = earlier_rows(root, runs, run_for)
+    df = pd.DataFrame(rows + kept)
     write_text_atomic(root / "convergence.csv", df.to_csv(index=False))
     command = "python -m bench.studies.convergence " + " ".join(sys.argv[1:] if argv is None else argv)
     plot(df, root / "figures" / "convergence.png", f"{command}; commit {short_commit(git_commit())}")
@@ -281,6 +313,8 @@ def main(argv: list[str] | None = None) -> int:
             f"refined {last['refined_joint_unaligned_mm']:.1f} mm (before {last['before_joint_unaligned_mm']:.1f}) "
             f"after {int(mean.index[-1])} steps; plateau at {step} steps"
         )
+    if earlier:
+        print(kept_line(earlier))
     print(f"wrote {root / 'convergence.csv'} and {root / 'figures' / 'convergence.png'}")
     return 0
 

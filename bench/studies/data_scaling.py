@@ -17,7 +17,7 @@ NLL is within ``--tolerance`` of chance of the largest N's (where more data stop
 per N, the step after which the NLL never improves by more than that (`convergence.plateau_step`).
 Every (backbone, N, seed) trains in its own folder, so an interrupted study resumes and a finished
 one is read back. The CSV also keeps the finished runs of earlier studies in the same folder that
-trained with the same settings (`earlier_runs`): a study of one more backbone or size adds to it.
+trained with the same settings (`convergence.earlier_rows`): a study of one more backbone or size adds to it.
 """
 
 from __future__ import annotations
@@ -26,7 +26,7 @@ import argparse
 import logging
 import re
 import sys
-from collections.abc import Callable, Collection, Sequence
+from collections.abc import Collection, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -38,7 +38,7 @@ from bench.core.cli import shared_parser
 from bench.core.experiments import EVAL_SETS, TRAIN_SET
 from bench.core.store import git_commit, short_commit
 from bench.report.plots import save_figure
-from bench.studies.convergence import StudyRun, add_training_arguments, finished_rows, plateau_step, run_one, training_setup
+from bench.studies.convergence import StudyRun, add_training_arguments, earlier_rows, kept_line, plateau_step, run_one, training_setup
 from s2contact.data import DATA_PROFILES, SpreadSamples, build_dataset
 from s2contact.data.grasp_folder import GraspFolder, PerturbedGraspDataset
 from s2contact.data.registry import SampleSubset
@@ -120,22 +120,6 @@ def data_plateau(sizes: Sequence[int], final_nll: Sequence[float], tolerance: fl
     `tolerance` of the largest size's: past it, more data stops paying."""
     values = np.asarray(final_nll, dtype=float)
     return int(next(n for n, v in zip(sizes, values) if v <= values[-1] + tolerance))
-
-
-def earlier_runs(root: Path, covered: Collection[tuple[str, int, int]], folder_for: Callable[[str, int, int], Path | None]) -> list[Path]:
-    """The finished run folders under `root` that this study did not name (`covered`: its
-    (backbone, N, seed)) but that trained with its settings: a folder counts when its name is
-    `folder_for(backbone, N, seed)`, the folder these settings give (None: N is not a size of this
-    pool). A run with other settings (steps, probes, overrides) hashes to another name and stays out."""
-    found = []
-    for folder in sorted(root.iterdir() if root.is_dir() else ()):
-        m = RUN_NAME.fullmatch(folder.name)
-        if m is None or not (folder / "rows.json").is_file():
-            continue
-        run = (m["backbone"], int(m["n"]), int(m["seed"]))
-        if run not in covered and folder_for(*run) == folder:
-            found.append(folder)
-    return found
 
 
 def plot(df: pd.DataFrame, path: Path, provenance: str) -> Path:
@@ -236,26 +220,24 @@ def main(argv: list[str] | None = None) -> int:
         train = grasp_samples(perturbed, split.pool[:n])
         return StudyRun(backbone, seed, cfg, profile.eval, train, val, probe_set, key, {"train_grasps": n}, val_objective)
 
-    def folder_for(backbone: str, n: int, seed: int) -> Path | None:
-        return study_run(backbone, n, seed).folder(root) if n <= len(split.pool) else None
+    def run_for(name: str) -> StudyRun | None:
+        m = RUN_NAME.fullmatch(name)
+        return None if m is None or int(m["n"]) > len(split.pool) else study_run(m["backbone"], int(m["n"]), int(m["seed"]))
 
+    runs = [study_run(backbone, n, seed) for backbone in backbones for n in sizes for seed in range(args.seeds)]
     rows = []
-    for backbone in backbones:
-        for n in sizes:
-            for seed in range(args.seeds):
-                log.info("%s N=%d seed %d: %d steps", backbone, n, seed, args.steps)
-                rows += run_one(study_run(backbone, n, seed), root, device)
-    covered = {(b, n, seed) for b in backbones for n in sizes for seed in range(args.seeds)}
-    earlier = earlier_runs(root, covered, folder_for)
-    for folder in earlier:
-        rows += finished_rows(folder / "rows.json")
+    for run in runs:
+        log.info("%s N=%d seed %d: %d steps", run.backbone, run.tags["train_grasps"], run.seed, args.steps)
+        rows += run_one(run, root, device)
+    kept, earlier = earlier_rows(root, runs, run_for)
+    rows += kept
     df = pd.DataFrame(rows)
     write_text_atomic(root / "data_scaling.csv", df.to_csv(index=False))
     command = "python -m bench.studies.data_scaling " + " ".join(sys.argv[1:] if argv is None else argv)
     plot(df, root / "figures" / "data_scaling.png", f"{command}; commit {short_commit(git_commit())}")
     print("\n".join(summary(df, args.tolerance)))
     if earlier:
-        print(f"kept {len(earlier)} finished runs of earlier studies with these settings: {', '.join(f.name for f in earlier)}")
+        print(kept_line(earlier))
     print(f"wrote {root / 'data_scaling.csv'} and {root / 'figures' / 'data_scaling.png'}")
     return 0
 
