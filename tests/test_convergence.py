@@ -11,6 +11,7 @@ import pytest
 from _helpers import refusal
 
 from bench.core.experiments import SWEEP_PROFILES
+from bench.core.store import git_commit, short_commit
 from bench.studies import convergence
 
 pytestmark = pytest.mark.usefixtures("sweep_cache")
@@ -95,6 +96,9 @@ def test_a_study_of_one_more_backbone_keeps_the_earlier_runs_of_the_same_setting
     assert convergence.main([*argv, "--backbones", "gcn_contact", "--steps", "1"]) == 0  # other settings: its rows alone
     df = pd.read_csv(root / "convergence.csv")
     assert set(df["backbone"]) == {"gcn_contact"} and set(df["step"]) == {1}
+    head = f"cmd; commit {short_commit(git_commit())}"
+    assert convergence.provenance("cmd", []) == head  # the figure's footer counts the runs it adds
+    assert convergence.provenance("cmd", ["a", "b"]) == f"{head}; with 2 finished runs of earlier studies with these settings"
 
 
 def test_bad_arguments_are_refused(tmp_path: Path) -> None:

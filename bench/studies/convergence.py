@@ -206,6 +206,12 @@ def kept_line(names: Sequence[str]) -> str:
     return f"kept {len(names)} finished runs of earlier studies with these settings: {', '.join(names)}"
 
 
+def provenance(command: str, earlier: Sequence[str]) -> str:
+    """A study figure's footer: the command, HEAD's commit and how many earlier runs it shows beside them."""
+    kept = f"; with {len(earlier)} finished runs of earlier studies with these settings" if earlier else ""
+    return f"{command}; commit {short_commit(git_commit())}{kept}"
+
+
 def finished_rows(done: Path) -> list[dict]:
     """The rows a finished run kept in `done`; `LoaderError` naming the file when they are not a
     list of rows (a hand edit, a foreign file), which is deleted to run it again."""
@@ -303,7 +309,7 @@ def main(argv: list[str] | None = None) -> int:
     df = pd.DataFrame(rows + kept)
     write_text_atomic(root / "convergence.csv", df.to_csv(index=False))
     command = "python -m bench.studies.convergence " + " ".join(sys.argv[1:] if argv is None else argv)
-    plot(df, root / "figures" / "convergence.png", f"{command}; commit {short_commit(git_commit())}")
+    plot(df, root / "figures" / "convergence.png", provenance(command, earlier))
     for backbone, part in df.groupby("backbone", sort=False):
         mean = part.groupby("step").mean(numeric_only=True)
         last = mean.iloc[-1]

@@ -36,9 +36,17 @@ import pandas as pd
 
 from bench.core.cli import shared_parser
 from bench.core.experiments import EVAL_SETS, TRAIN_SET
-from bench.core.store import git_commit, short_commit
 from bench.report.plots import save_figure
-from bench.studies.convergence import StudyRun, add_training_arguments, earlier_rows, kept_line, plateau_step, run_one, training_setup
+from bench.studies.convergence import (
+    StudyRun,
+    add_training_arguments,
+    earlier_rows,
+    kept_line,
+    plateau_step,
+    provenance,
+    run_one,
+    training_setup,
+)
 from s2contact.data import DATA_PROFILES, SpreadSamples, build_dataset
 from s2contact.data.grasp_folder import GraspFolder, PerturbedGraspDataset
 from s2contact.data.registry import SampleSubset
@@ -234,7 +242,7 @@ def main(argv: list[str] | None = None) -> int:
     df = pd.DataFrame(rows)
     write_text_atomic(root / "data_scaling.csv", df.to_csv(index=False))
     command = "python -m bench.studies.data_scaling " + " ".join(sys.argv[1:] if argv is None else argv)
-    plot(df, root / "figures" / "data_scaling.png", f"{command}; commit {short_commit(git_commit())}")
+    plot(df, root / "figures" / "data_scaling.png", provenance(command, earlier))
     print("\n".join(summary(df, args.tolerance)))
     if earlier:
         print(kept_line(earlier))
