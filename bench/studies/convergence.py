@@ -190,15 +190,15 @@ def earlier_rows(root: Path, runs: Collection[StudyRun], run_for: Callable[[str]
     that run's folder is it. A run with other settings (steps, probes, overrides) hashes to another
     name and stays out, so a study of one more backbone or size adds to its CSV instead of replacing it."""
     own = {run.folder(root) for run in runs}
-    rows, names = [], []
-    for folder in sorted(root.iterdir() if root.is_dir() else ()):
+    found = []
+    for folder in root.iterdir() if root.is_dir() else ():
         if folder in own or not (folder / "rows.json").is_file():
             continue
         run = run_for(folder.name)
         if run is not None and run.folder(root) == folder:
-            rows += finished_rows(folder / "rows.json")
-            names.append(folder.name)
-    return rows, names
+            found.append(((run.backbone, *run.tags.values(), run.seed), folder))
+    found.sort(key=lambda item: item[0])  # by backbone, tags (e.g. N as a number) and seed
+    return [row for _, f in found for row in finished_rows(f / "rows.json")], [f.name for _, f in found]
 
 
 def kept_line(names: Sequence[str]) -> str:
